@@ -1,0 +1,132 @@
+//! Events and batches of events: the currency between the simulator, formats and reconstruction.
+//!
+//! Time is in microseconds (`i64`) everywhere in memory. Coordinates have their origin at the top-left
+//! pixel, x to the right, y down.
+
+/// Polarity of a DVS event: ON (brightness went up by a threshold) or OFF (down).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Polarity {
+    Off = 0,
+    On = 1,
+}
+
+impl Polarity {
+    /// From the file convention 1 = ON, 0 = OFF.
+    pub fn from_bit(bit: bool) -> Self {
+        if bit {
+            Polarity::On
+        } else {
+            Polarity::Off
+        }
+    }
+
+    /// True for ON.
+    pub fn is_on(self) -> bool {
+        self == Polarity::On
+    }
+}
+
+/// One event: time (µs), pixel (x, y) and polarity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Event {
+    /// Time in microseconds.
+    pub t: i64,
+    /// Column, 0 at the left.
+    pub x: u16,
+    /// Row, 0 at the top.
+    pub y: u16,
+    /// ON or OFF.
+    pub p: Polarity,
+}
+
+/// A time-ordered run of events stored as a struct of arrays, so stages work over slices.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct EventBatch {
+    /// Times in microseconds, non-decreasing within a batch and across consecutive batches.
+    pub t: Vec<i64>,
+    /// Columns.
+    pub x: Vec<u16>,
+    /// Rows.
+    pub y: Vec<u16>,
+    /// Polarities: `true` = ON.
+    pub p: Vec<bool>,
+}
+
+impl EventBatch {
+    /// An empty batch with room for `n` events.
+    pub fn with_capacity(n: usize) -> Self {
+        EventBatch {
+            t: Vec::with_capacity(n),
+            x: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            p: Vec::with_capacity(n),
+        }
+    }
+
+    /// Number of events.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// True when the batch holds no event.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Appends one event.
+    pub fn push(&mut self, e: Event) {
+        self.t.push(e.t);
+        self.x.push(e.x);
+        self.y.push(e.y);
+        self.p.push(e.p.is_on());
+    }
+
+    /// Removes all events, keeping the allocation.
+    pub fn clear(&mut self) {
+        self.t.clear();
+        self.x.clear();
+        self.y.clear();
+        self.p.clear();
+    }
+
+    /// The `i`-th event.
+    pub fn get(&self, i: usize) -> Event {
+        Event {
+            t: self.t[i],
+            x: self.x[i],
+            y: self.y[i],
+            p: Polarity::from_bit(self.p[i]),
+        }
+    }
+
+    /// Iterates over the events in order.
+    pub fn iter(&self) -> impl Iterator<Item = Event> + '_ {
+        (0..self.len()).map(|i| self.get(i))
+    }
+}
+
+impl FromIterator<Event> for EventBatch {
+    fn from_iter<I: IntoIterator<Item = Event>>(iter: I) -> Self {
+        let mut b = EventBatch::default();
+        for e in iter {
+            b.push(e);
+        }
+        b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batch_round_trips_events() {
+        let events = vec![
+            Event { t: 1, x: 2, y: 3, p: Polarity::On },
+            Event { t: 5, x: 0, y: 9, p: Polarity::Off },
+        ];
+        let b: EventBatch = events.iter().copied().collect();
+        assert_eq!(b.len(), 2);
+        assert_eq!(b.iter().collect::<Vec<_>>(), events);
+    }
+}

@@ -1,0 +1,511 @@
+//! Video files as a frame source, read through the system `ffprobe` and `ffmpeg` programs at run
+//! time: `ffprobe` gives the size, a frame-count hint and the per-frame container timestamps;
+//! `ffmpeg` decodes to raw 16-bit RGB (`rgb48le`) on a pipe, read one frame at a time.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+
+use crate::error::{Error, Result};
+use crate::frames::{Frame, FrameSource, Pixels};
+
+/// The message given when `ffmpeg` or `ffprobe` cannot be started.
+pub const FFMPEG_MISSING: &str = "ffmpeg not found: chromadvs reads video through the ffmpeg program; install it (e.g. `apt-get install ffmpeg`, `brew install ffmpeg`) or convert the video to a folder of PNG frames";
+
+/// Most bytes of a program's stderr kept for error messages.
+const STDERR_KEEP: usize = 16 * 1024;
+
+/// A video file decoded by `ffmpeg`, one frame at a time.
+///
+/// * Pixels: [`Pixels::Rgb16`] (ffmpeg's `rgb48le`), so 10- and 12-bit video keeps its precision;
+///   8-bit video arrives scaled to 16 bits by ffmpeg (v · 257).
+/// * Times: the container's per-frame presentation timestamps (ffprobe's
+///   `best_effort_timestamp` in the stream time base), made relative to the first frame, so the
+///   first frame is at t = 0 s. They must strictly increase, otherwise reading fails at that frame.
+///   Every decoded frame is kept (`-fps_mode passthrough`): no frames are duplicated or dropped to
+///   make a constant rate.
+/// * Size: the stream's coded size, swapped for a ±90° rotation tag (ffmpeg applies rotation), or
+///   the `resize` size, scaled by ffmpeg with `flags=area`.
+///
+/// Both programs run concurrently: `ffprobe` lists the timestamps while `ffmpeg` decodes pixels.
+pub struct VideoSource {
+    path: PathBuf,
+    width: usize,
+    height: usize,
+    frames_hint: Option<usize>,
+    time_base: (i64, i64),
+    ffmpeg: Child,
+    probe: Child,
+    stdout: BufReader<ChildStdout>,
+    ffmpeg_err: Option<JoinHandle<String>>,
+    times: mpsc::Receiver<std::result::Result<i64, String>>,
+    index: usize,
+    first_ts: Option<i64>,
+    prev_t: f64,
+    done: bool,
+    buf: Vec<u8>,
+}
+
+fn spawn(cmd: &mut Command) -> Result<Child> {
+    cmd.spawn().map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            Error::External(FFMPEG_MISSING.to_string())
+        } else {
+            Error::External(format!("cannot start {:?}: {e}", cmd.get_program()))
+        }
+    })
+}
+
+/// Reads a pipe to the end, keeping the last [`STDERR_KEEP`] bytes as (lossy) text.
+fn drain_to_string(mut r: impl Read + Send + 'static) -> JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut kept: Vec<u8> = Vec::new();
+        let mut chunk = [0u8; 4096];
+        loop {
+            match r.read(&mut chunk) {
+                Ok(0) | Err(_) => break,
+                Ok(n) => {
+                    kept.extend_from_slice(&chunk[..n]);
+                    if kept.len() > 2 * STDERR_KEEP {
+                        kept.drain(..kept.len() - STDERR_KEEP);
+                    }
+                }
+            }
+        }
+        let s = String::from_utf8_lossy(&kept);
+        s.trim().lines().map(str::trim).collect::<Vec<_>>().join("; ")
+    })
+}
+
+/// Stream facts from `ffprobe`.
+#[derive(Debug, Default)]
+struct StreamInfo {
+    width: Option<usize>,
+    height: Option<usize>,
+    nb_frames: Option<usize>,
+    time_base: Option<(i64, i64)>,
+    rotation: i64,
+}
+
+fn parse_ratio(s: &str) -> Option<(i64, i64)> {
+    let (a, b) = s.split_once('/')?;
+    let (a, b) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+    (a > 0 && b > 0).then_some((a, b))
+}
+
+fn parse_stream_info(text: &str) -> StreamInfo {
+    let mut info = StreamInfo::default();
+    for line in text.lines() {
+        let Some((k, v)) = line.trim().split_once('=') else {
+            continue;
+        };
+        let v = v.trim();
+        match k.trim() {
+            "width" => info.width = v.parse().ok(),
+            "height" => info.height = v.parse().ok(),
+            "nb_frames" => info.nb_frames = v.parse().ok(),
+            "time_base" => info.time_base = parse_ratio(v),
+            "rotation" | "TAG:rotate" | "rotate" => {
+                if let Ok(r) = v.parse::<f64>() {
+                    info.rotation = r.round() as i64;
+                }
+            }
+            _ => {}
+        }
+    }
+    info
+}
+
+impl VideoSource {
+    /// Opens `path` with `ffprobe`, then starts `ffmpeg` decoding. `resize` = Some((w, h)) scales
+    /// every frame to w × h pixels in ffmpeg (area averaging). Errors: missing programs
+    /// ([`FFMPEG_MISSING`]), a file ffprobe cannot read or without a video stream (naming the
+    /// file).
+    pub fn open(path: &Path, resize: Option<(usize, usize)>) -> Result<VideoSource> {
+        Self::open_with(path, resize, "ffprobe", "ffmpeg")
+    }
+
+    fn open_with(path: &Path, resize: Option<(usize, usize)>, ffprobe: &str, ffmpeg: &str) -> Result<VideoSource> {
+        std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        if let Some((w, h)) = resize {
+            if w == 0 || h == 0 {
+                return Err(Error::param("--resize", format!("{w}x{h} has a zero side")));
+            }
+        }
+        let out = spawn(
+            Command::new(ffprobe)
+                .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+                .arg("stream=width,height,nb_frames,time_base:stream_side_data=rotation:stream_tags=rotate")
+                .args(["-of", "default=noprint_wrappers=1"])
+                .arg(path)
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped()),
+        )?
+        .wait_with_output()
+        .map_err(|e| Error::io(path, e))?;
+        let stderr = String::from_utf8_lossy(&out.stderr).trim().replace('\n', "; ");
+        if !out.status.success() {
+            return Err(Error::format(
+                path,
+                "video",
+                format!("ffprobe cannot read it: {stderr}"),
+            ));
+        }
+        let info = parse_stream_info(&String::from_utf8_lossy(&out.stdout));
+        let (Some(w0), Some(h0)) = (info.width, info.height) else {
+            return Err(Error::format(path, "video", "no video stream found"));
+        };
+        if w0 == 0 || h0 == 0 {
+            return Err(Error::format(path, "video", format!("video stream has size {w0}x{h0}")));
+        }
+        let time_base = info
+            .time_base
+            .ok_or_else(|| Error::format(path, "video", "ffprobe gave no stream time base"))?;
+        let (w_rot, h_rot) = if info.rotation.rem_euclid(180) == 90 {
+            (h0, w0)
+        } else {
+            (w0, h0)
+        };
+        let (width, height) = resize.unwrap_or((w_rot, h_rot));
+
+        let mut probe = spawn(
+            Command::new(ffprobe)
+                .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+                .arg("frame=best_effort_timestamp")
+                .args(["-of", "default=noprint_wrappers=1"])
+                .arg(path)
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null()),
+        )?;
+        let probe_out = probe.stdout.take().expect("piped ffprobe stdout");
+        let (tx, times) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut k = 0usize;
+            for line in BufReader::new(probe_out).lines() {
+                let Ok(line) = line else { break };
+                let Some(v) = line.trim().strip_prefix("best_effort_timestamp=") else {
+                    continue;
+                };
+                let msg = v
+                    .trim()
+                    .parse::<i64>()
+                    .map_err(|_| format!("frame {k}: the container gives no timestamp ('{v}')"));
+                k += 1;
+                if tx.send(msg).is_err() {
+                    break;
+                }
+            }
+        });
+
+        let mut cmd = Command::new(ffmpeg);
+        cmd.args(["-nostdin", "-v", "error", "-i"]).arg(path);
+        cmd.args(["-map", "0:v:0", "-an", "-sn", "-dn"]);
+        if let Some((w, h)) = resize {
+            cmd.arg("-vf").arg(format!("scale={w}:{h}:flags=area"));
+        }
+        cmd.args(["-f", "rawvideo", "-pix_fmt", "rgb48le", "-fps_mode", "passthrough", "-"]);
+        cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        let mut child = match spawn(&mut cmd) {
+            Ok(c) => c,
+            Err(e) => {
+                let _ = probe.kill();
+                let _ = probe.wait();
+                return Err(e);
+            }
+        };
+        let stdout = BufReader::with_capacity(1 << 20, child.stdout.take().expect("piped ffmpeg stdout"));
+        let ffmpeg_err = Some(drain_to_string(child.stderr.take().expect("piped ffmpeg stderr")));
+        Ok(VideoSource {
+            path: path.to_path_buf(),
+            width,
+            height,
+            frames_hint: info.nb_frames.filter(|&n| n > 0),
+            time_base,
+            ffmpeg: child,
+            probe,
+            stdout,
+            ffmpeg_err,
+            times,
+            index: 0,
+            first_ts: None,
+            prev_t: f64::NEG_INFINITY,
+            done: false,
+            buf: vec![0u8; width * height * 6],
+        })
+    }
+
+    fn fail(&mut self, problem: impl Into<String>) -> Error {
+        self.done = true;
+        self.stop();
+        Error::format(&self.path, format!("frame {}", self.index), problem)
+    }
+
+    fn stop(&mut self) {
+        let _ = self.ffmpeg.kill();
+        let _ = self.ffmpeg.wait();
+        let _ = self.probe.kill();
+        let _ = self.probe.wait();
+    }
+
+    /// Reads one raw frame; Ok(false) at a clean end of stream.
+    fn read_raw(&mut self) -> std::io::Result<std::result::Result<bool, usize>> {
+        let mut filled = 0;
+        while filled < self.buf.len() {
+            match self.stdout.read(&mut self.buf[filled..]) {
+                Ok(0) => break,
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(match filled {
+            0 => Ok(false),
+            n if n == self.buf.len() => Ok(true),
+            n => Err(n),
+        })
+    }
+}
+
+impl FrameSource for VideoSource {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    fn len_hint(&self) -> Option<usize> {
+        self.frames_hint
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        if self.done {
+            return Ok(None);
+        }
+        let got = match self.read_raw() {
+            Ok(r) => r,
+            Err(e) => return Err(self.fail(format!("cannot read from ffmpeg: {e}"))),
+        };
+        match got {
+            Ok(true) => {}
+            Ok(false) => {
+                // End of stream: ffmpeg must have succeeded.
+                self.done = true;
+                let status = self.ffmpeg.wait().map_err(|e| Error::io(&self.path, e))?;
+                let stderr = self.ffmpeg_err.take().and_then(|h| h.join().ok()).unwrap_or_default();
+                let _ = self.probe.kill();
+                let _ = self.probe.wait();
+                if !status.success() {
+                    return Err(Error::format(
+                        &self.path,
+                        format!("frame {}", self.index),
+                        format!("ffmpeg failed ({status}): {stderr}"),
+                    ));
+                }
+                if self.index == 0 {
+                    return Err(Error::format(
+                        &self.path,
+                        "video",
+                        format!("ffmpeg decoded no frames: {stderr}"),
+                    ));
+                }
+                return Ok(None);
+            }
+            Err(n) => {
+                let _ = self.ffmpeg.wait();
+                let stderr = self.ffmpeg_err.take().and_then(|h| h.join().ok()).unwrap_or_default();
+                let len = self.buf.len();
+                return Err(self.fail(format!("ffmpeg output ended mid-frame ({n} of {len} bytes): {stderr}")));
+            }
+        }
+        let ts = match self.times.recv() {
+            Ok(Ok(ts)) => ts,
+            Ok(Err(msg)) => {
+                self.done = true;
+                self.stop();
+                return Err(Error::format(&self.path, "timestamps", msg));
+            }
+            Err(_) => {
+                return Err(self.fail("ffprobe listed fewer frame timestamps than ffmpeg decoded frames"));
+            }
+        };
+        let first = *self.first_ts.get_or_insert(ts);
+        let (num, den) = self.time_base;
+        let t_s = (ts - first) as f64 * num as f64 / den as f64;
+        if t_s <= self.prev_t {
+            let prev = self.prev_t;
+            return Err(self.fail(format!(
+                "frame time {t_s} s is not after the previous frame's {prev} s; container timestamps must strictly increase"
+            )));
+        }
+        self.prev_t = t_s;
+        let pixels: Vec<u16> = self
+            .buf
+            .chunks_exact(2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+            .collect();
+        self.index += 1;
+        Ok(Some(Frame {
+            t_s,
+            width: self.width,
+            height: self.height,
+            pixels: Pixels::Rgb16(pixels),
+        }))
+    }
+
+    fn describe(&self) -> String {
+        format!("video {} ({}x{})", self.path.display(), self.width, self.height)
+    }
+}
+
+impl Drop for VideoSource {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CARPHONE: &str = "/work/shared/data/video/carphone_pristine.mp4";
+
+    fn have_ffmpeg() -> bool {
+        let ok = |p: &str| {
+            Command::new(p)
+                .arg("-version")
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok()
+        };
+        if ok("ffmpeg") && ok("ffprobe") {
+            true
+        } else {
+            eprintln!("note: ffmpeg/ffprobe not on PATH; skipping video test");
+            false
+        }
+    }
+
+    fn carphone() -> Option<PathBuf> {
+        let p = PathBuf::from(CARPHONE);
+        if p.exists() {
+            Some(p)
+        } else {
+            eprintln!("note: {CARPHONE} not present; skipping video test");
+            None
+        }
+    }
+
+    #[test]
+    fn parses_stream_info() {
+        let i = parse_stream_info("width=1920\nheight=1080\ntime_base=1/90000\nnb_frames=N/A\nrotation=-90\n");
+        assert_eq!(
+            (i.width, i.height, i.nb_frames, i.time_base, i.rotation),
+            (Some(1920), Some(1080), None, Some((1, 90000)), -90)
+        );
+    }
+
+    #[test]
+    fn missing_programs_say_how_to_install() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v.mp4");
+        std::fs::write(&p, b"x").unwrap();
+        let err = VideoSource::open_with(&p, None, "chromadvs-no-such-ffprobe", "chromadvs-no-such-ffmpeg")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.starts_with("ffmpeg not found") && err.contains("apt-get install ffmpeg"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn carphone_frames_and_times() {
+        let (true, Some(p)) = (have_ffmpeg(), carphone()) else {
+            return;
+        };
+        let mut src = VideoSource::open(&p, None).unwrap();
+        assert_eq!(src.size(), (176, 144));
+        assert_eq!(src.len_hint(), Some(120));
+        let mut n = 0;
+        let mut last = None;
+        while let Some(f) = src.next_frame().unwrap() {
+            let expect = n as f64 * 1001.0 / 30000.0;
+            assert!((f.t_s - expect).abs() < 1e-6, "frame {n}: {} vs {expect}", f.t_s);
+            assert_eq!((f.width, f.height), (176, 144));
+            let Pixels::Rgb16(v) = &f.pixels else {
+                panic!("expected Rgb16")
+            };
+            assert_eq!(v.len(), 176 * 144 * 3);
+            last = Some(f);
+            n += 1;
+        }
+        assert_eq!(n, 120);
+        // Not a blank picture.
+        let f = last.unwrap();
+        let Pixels::Rgb16(v) = &f.pixels else { unreachable!() };
+        let (mn, mx) = (v.iter().min().unwrap(), v.iter().max().unwrap());
+        assert!(mx - mn > 20000, "{mn}..{mx}");
+        assert!(src.next_frame().unwrap().is_none());
+    }
+
+    #[test]
+    fn carphone_resized_and_early_drop() {
+        let (true, Some(p)) = (have_ffmpeg(), carphone()) else {
+            return;
+        };
+        let mut src = VideoSource::open(&p, Some((88, 72))).unwrap();
+        assert_eq!(src.size(), (88, 72));
+        for _ in 0..3 {
+            let f = src.next_frame().unwrap().unwrap();
+            assert_eq!(f.pixels.len(), 88 * 72 * 3);
+        }
+        drop(src);
+    }
+
+    #[test]
+    fn not_a_video_names_file() {
+        if !have_ffmpeg() {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("fake.mp4");
+        std::fs::write(&p, b"this is not a video").unwrap();
+        let err = VideoSource::open(&p, None).err().unwrap().to_string();
+        assert!(err.contains("fake.mp4"), "{err}");
+        let err = VideoSource::open(&dir.path().join("none.mp4"), None)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("none.mp4"), "{err}");
+    }
+
+    #[test]
+    fn truncated_video_fails_or_ends_cleanly() {
+        let (true, Some(p)) = (have_ffmpeg(), carphone()) else {
+            return;
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        let t = dir.path().join("cut.mp4");
+        std::fs::write(&t, &bytes[..bytes.len() / 2]).unwrap();
+        // A cut MP4 may be unreadable (moov atom at the end) or decode fewer frames; either way any
+        // error names the file and nothing panics.
+        match VideoSource::open(&t, None) {
+            Err(e) => assert!(e.to_string().contains("cut.mp4"), "{e}"),
+            Ok(mut src) => loop {
+                match src.next_frame() {
+                    Ok(Some(_)) => {}
+                    Ok(None) => break,
+                    Err(e) => {
+                        assert!(e.to_string().contains("cut.mp4"), "{e}");
+                        break;
+                    }
+                }
+            },
+        }
+    }
+}

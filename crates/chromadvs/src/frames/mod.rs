@@ -1,0 +1,90 @@
+//! Frame sources: everything that turns an input (image folder, video, GIF, built-in stimulus) into a
+//! stream of timed RGB frames for the sensor model.
+//!
+//! Pixel values are kept at the input's full precision (8-bit, 16-bit or 32-bit float) and in the
+//! input's own encoding; the sensor decides whether they are sRGB-encoded or linear.
+
+pub mod folder;
+pub mod gif;
+pub mod ffmpeg;
+// pub mod open;
+pub mod resize;
+// pub mod stimulus;
+
+use crate::error::Result;
+
+/// Interleaved RGB pixels, row-major, origin top-left.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Pixels {
+    /// 8 bits per channel, 0..=255 full scale.
+    Rgb8(Vec<u8>),
+    /// 16 bits per channel, 0..=65535 full scale.
+    Rgb16(Vec<u16>),
+    /// 32-bit float per channel, 1.0 = full scale (HDR inputs may exceed 1).
+    RgbF32(Vec<f32>),
+}
+
+impl Pixels {
+    /// Number of stored values (3 per pixel).
+    pub fn len(&self) -> usize {
+        match self {
+            Pixels::Rgb8(v) => v.len(),
+            Pixels::Rgb16(v) => v.len(),
+            Pixels::RgbF32(v) => v.len(),
+        }
+    }
+
+    /// True when no value is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Value `i` scaled so 1.0 is full scale.
+    #[inline]
+    pub fn value(&self, i: usize) -> f32 {
+        match self {
+            Pixels::Rgb8(v) => v[i] as f32 / 255.0,
+            Pixels::Rgb16(v) => v[i] as f32 / 65535.0,
+            Pixels::RgbF32(v) => v[i],
+        }
+    }
+}
+
+/// One input frame: a time and an RGB image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Time of the frame in seconds from the start of the input.
+    pub t_s: f64,
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `width * height * 3` values.
+    pub pixels: Pixels,
+}
+
+impl Frame {
+    /// The (r, g, b) of pixel (x, y), 1.0 = full scale.
+    pub fn rgb(&self, x: usize, y: usize) -> [f32; 3] {
+        let i = (y * self.width + x) * 3;
+        [self.pixels.value(i), self.pixels.value(i + 1), self.pixels.value(i + 2)]
+    }
+}
+
+/// A stream of frames in increasing time order.
+///
+/// Sources check their own input (sizes agree, times increase) and report problems as errors naming
+/// the file and frame.
+pub trait FrameSource: Send {
+    /// Frame size (width, height) in pixels, known before the first frame is read.
+    fn size(&self) -> (usize, usize);
+
+    /// Number of frames if known in advance (for progress bars).
+    fn len_hint(&self) -> Option<usize>;
+
+    /// The next frame, or `None` at the end.
+    fn next_frame(&mut self) -> Result<Option<Frame>>;
+
+    /// A short description of the input for headers and summaries.
+    fn describe(&self) -> String;
+}

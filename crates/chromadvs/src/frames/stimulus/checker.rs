@@ -1,0 +1,243 @@
+//! `stimulus:checker` (paper Fig. 4A): the 24-patch ColorChecker chart (6 × 4 square patches with
+//! thin dark gaps and border, like the real chart) translating sinusoidally left and right in
+//! front of a white background.
+//!
+//! Geometry, in pixels of a `width` × `height` frame: patch pitch
+//! `p = CHART_FRACTION · min(width / 6.2, height / 4.2)`, gap and border `g = GAP_FRACTION · p`,
+//! so the chart body (patches, gaps and border) is `6p + g` wide and `4p + g` tall and fills
+//! [`CHART_FRACTION`] of the frame in its limiting dimension. The chart is centred vertically; its
+//! centre moves horizontally as `x_c(t) = width · (0.5 + AMPLITUDE · sin(2π · FREQ_HZ · t))`.
+
+use std::f64::consts::PI;
+
+/// Patch colours, row by row from the top-left ("dark skin") to the bottom-right ("black 2"),
+/// as 8-bit sRGB-encoded values.
+///
+/// Source: ColorChecker24 "After November 2014" reference, sRGB with D65 white, via
+/// colour-science 0.4.7 (`/work/shared/data/colorchecker/colorchecker24_srgb.csv` in the
+/// project's shared data).
+pub const SRGB8: [[u8; 3]; 24] = [
+    [116, 79, 65],   // 1 dark skin
+    [197, 144, 127], // 2 light skin
+    [91, 120, 155],  // 3 blue sky
+    [91, 108, 64],   // 4 foliage
+    [131, 127, 175], // 5 blue flower
+    [95, 189, 172],  // 6 bluish green
+    [224, 124, 48],  // 7 orange
+    [69, 90, 167],   // 8 purplish blue
+    [197, 80, 95],   // 9 moderate red
+    [93, 58, 104],   // 10 purple
+    [156, 187, 58],  // 11 yellow green
+    [227, 161, 39],  // 12 orange yellow
+    [40, 62, 145],   // 13 blue
+    [61, 147, 70],   // 14 green
+    [178, 54, 57],   // 15 red
+    [236, 200, 15],  // 16 yellow
+    [191, 79, 146],  // 17 magenta
+    [0, 133, 165],   // 18 cyan
+    [241, 242, 235], // 19 white 9.5 (.05 D)
+    [201, 202, 201], // 20 neutral 8 (.23 D)
+    [161, 163, 163], // 21 neutral 6.5 (.44 D)
+    [121, 121, 121], // 22 neutral 5 (.70 D)
+    [83, 84, 85],    // 23 neutral 3.5 (1.05 D)
+    [50, 50, 50],    // 24 black 2 (1.5 D)
+];
+
+/// Patch names, in the order of [`SRGB8`].
+pub const NAMES: [&str; 24] = [
+    "dark skin",
+    "light skin",
+    "blue sky",
+    "foliage",
+    "blue flower",
+    "bluish green",
+    "orange",
+    "purplish blue",
+    "moderate red",
+    "purple",
+    "yellow green",
+    "orange yellow",
+    "blue",
+    "green",
+    "red",
+    "yellow",
+    "magenta",
+    "cyan",
+    "white 9.5",
+    "neutral 8",
+    "neutral 6.5",
+    "neutral 5",
+    "neutral 3.5",
+    "black 2",
+];
+
+/// Patch columns and rows.
+pub const COLS: usize = 6;
+/// Patch rows.
+pub const ROWS: usize = 4;
+/// Fraction of the frame the chart body fills in its limiting dimension.
+pub const CHART_FRACTION: f64 = 0.6;
+/// Gap between patches (and border width) as a fraction of the patch pitch.
+pub const GAP_FRACTION: f64 = 0.2;
+/// Colour of the chart's gaps and border (fraction of full scale, sRGB-encoded, all channels).
+pub const GAP_LEVEL: f64 = 0.1;
+/// Background colour (white).
+pub const BACKGROUND: f64 = 1.0;
+/// Amplitude of the horizontal motion of the chart centre, as a fraction of the frame width.
+pub const AMPLITUDE: f64 = 0.15;
+/// Frequency of the horizontal motion, in Hz.
+pub const FREQ_HZ: f64 = 1.0;
+
+/// Patch `i`'s colour as sRGB-encoded values in 0..=1 (`SRGB8 / 255`).
+pub fn patch_rgb(i: usize) -> [f32; 3] {
+    SRGB8[i].map(|c| c as f32 / 255.0)
+}
+
+/// Chart layout at one time, in pixels.
+#[derive(Clone, Copy, Debug)]
+pub struct Layout {
+    /// Left edge of the chart body.
+    pub x0: f64,
+    /// Top edge of the chart body.
+    pub y0: f64,
+    /// Patch pitch.
+    pub pitch: f64,
+    /// Gap (and border) width.
+    pub gap: f64,
+}
+
+impl Layout {
+    /// The layout for a `width` × `height` frame at time `t_s` seconds.
+    pub fn at(width: usize, height: usize, t_s: f64) -> Layout {
+        let (w, h) = (width as f64, height as f64);
+        let pitch = CHART_FRACTION * (w / (COLS as f64 + GAP_FRACTION)).min(h / (ROWS as f64 + GAP_FRACTION));
+        let gap = GAP_FRACTION * pitch;
+        let body_w = COLS as f64 * pitch + gap;
+        let body_h = ROWS as f64 * pitch + gap;
+        let cx = w * (0.5 + AMPLITUDE * (2.0 * PI * FREQ_HZ * t_s).sin());
+        Layout {
+            x0: cx - body_w / 2.0,
+            y0: (h - body_h) / 2.0,
+            pitch,
+            gap,
+        }
+    }
+
+    /// Patch `i`'s rectangle (x0, y0, x1, y1) in continuous pixel coordinates.
+    pub fn patch(&self, i: usize) -> (f64, f64, f64, f64) {
+        let (c, r) = ((i % COLS) as f64, (i / COLS) as f64);
+        let x0 = self.x0 + self.gap + c * self.pitch;
+        let y0 = self.y0 + self.gap + r * self.pitch;
+        let side = self.pitch - self.gap;
+        (x0, y0, x0 + side, y0 + side)
+    }
+}
+
+/// RGB (sRGB-encoded, 0..=1) at pixel position (`px`, `py`) (pixels, continuous) of a
+/// `width` × `height` frame at time `t_s`.
+pub fn rgb(px: f64, py: f64, width: usize, height: usize, t_s: f64) -> [f32; 3] {
+    let l = Layout::at(width, height, t_s);
+    let (dx, dy) = (px - l.x0, py - l.y0);
+    let body_w = COLS as f64 * l.pitch + l.gap;
+    let body_h = ROWS as f64 * l.pitch + l.gap;
+    if dx < 0.0 || dy < 0.0 || dx >= body_w || dy >= body_h {
+        return [BACKGROUND as f32; 3];
+    }
+    // Inside the body: which cell, and is the point inside the patch or in the gap before it?
+    let (cx, cy) = ((dx - l.gap) / l.pitch, (dy - l.gap) / l.pitch);
+    if cx >= 0.0 && cy >= 0.0 {
+        let (c, r) = (cx.floor() as usize, cy.floor() as usize);
+        let side = 1.0 - GAP_FRACTION;
+        if c < COLS && r < ROWS && cx - (c as f64) < side && cy - (r as f64) < side {
+            return patch_rgb(r * COLS + c);
+        }
+    }
+    [GAP_LEVEL as f32; 3]
+}
+
+/// Length of the overlap of intervals [a0, a1) and [b0, b1).
+fn overlap(a0: f64, a1: f64, b0: f64, b1: f64) -> f64 {
+    (a1.min(b1) - a0.max(b0)).max(0.0)
+}
+
+/// The exact mean of [`rgb`] over pixel (`x`, `y`) (the unit square [x, x+1) × [y, y+1)) at
+/// `t_s`: the chart is piecewise constant on axis-aligned rectangles, so the box-filtered value is
+/// the area-weighted sum of the patch, gap and background colours. Continuous in time (no
+/// sub-pixel quantisation of the motion); a pixel wholly inside a patch gets exactly the patch
+/// colour.
+pub fn pixel(x: usize, y: usize, width: usize, height: usize, t_s: f64) -> [f32; 3] {
+    let l = Layout::at(width, height, t_s);
+    let (x0, y0) = (x as f64, y as f64);
+    let (x1, y1) = (x0 + 1.0, y0 + 1.0);
+    let body_w = COLS as f64 * l.pitch + l.gap;
+    let body_h = ROWS as f64 * l.pitch + l.gap;
+    let body = overlap(x0, x1, l.x0, l.x0 + body_w) * overlap(y0, y1, l.y0, l.y0 + body_h);
+    let mut acc = [BACKGROUND * (1.0 - body); 3];
+    let mut patches = 0.0;
+    if body > 0.0 {
+        for i in 0..COLS * ROWS {
+            let (px0, py0, px1, py1) = l.patch(i);
+            let a = overlap(x0, x1, px0, px1) * overlap(y0, y1, py0, py1);
+            if a > 0.0 {
+                let c = patch_rgb(i);
+                for k in 0..3 {
+                    acc[k] += a * c[k] as f64;
+                }
+                patches += a;
+            }
+        }
+    }
+    let gap = (body - patches).max(0.0);
+    acc.map(|v| (v + gap * GAP_LEVEL) as f32)
+}
+
+/// Pixel rectangles `(x0, y0, x1, y1)` (end-exclusive) of the pixels lying wholly inside each
+/// of the 24 patches at time `t_s`, for a `width` × `height` frame, in [`SRGB8`] order. Pixels on a
+/// patch's edge (partly covered) are excluded, so every pixel in a rectangle has exactly the
+/// patch colour in the rendered frame. A rectangle may be empty (`x0 == x1` or `y0 == y1`) when
+/// patches are smaller than about two pixels, and is clipped to the frame.
+pub fn checker_patch_rect(width: usize, height: usize, t_s: f64) -> [(usize, usize, usize, usize); 24] {
+    let l = Layout::at(width, height, t_s);
+    let clip = |a: f64, b: f64, n: usize| -> (usize, usize) {
+        let lo = a.ceil().clamp(0.0, n as f64) as usize;
+        let hi = b.floor().clamp(0.0, n as f64) as usize;
+        (lo, hi.max(lo))
+    };
+    std::array::from_fn(|i| {
+        let (x0, y0, x1, y1) = l.patch(i);
+        let (xa, xb) = clip(x0, x1, width);
+        let (ya, yb) = clip(y0, y1, height);
+        (xa, ya, xb, yb)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constants_match_shared_csv() {
+        let csv = std::path::Path::new("/work/shared/data/colorchecker/colorchecker24_srgb.csv");
+        let Ok(text) = std::fs::read_to_string(csv) else {
+            eprintln!("note: {} not present; skipping", csv.display());
+            return;
+        };
+        for (i, line) in text.lines().skip(1).enumerate() {
+            let f: Vec<&str> = line.split(',').collect();
+            let v: [u8; 3] = [f[2].parse().unwrap(), f[3].parse().unwrap(), f[4].parse().unwrap()];
+            assert_eq!(v, SRGB8[i], "patch {}", i + 1);
+            assert!(f[1].starts_with(NAMES[i]), "{} vs {}", f[1], NAMES[i]);
+        }
+    }
+
+    #[test]
+    fn layout_fits_frame_at_extremes() {
+        for (w, h) in [(32, 32), (128, 96), (346, 260), (640, 120)] {
+            for t in [0.25, 0.75] {
+                let l = Layout::at(w, h, t);
+                let body_w = COLS as f64 * l.pitch + l.gap;
+                assert!(l.x0 > 0.0 && l.x0 + body_w < w as f64, "{w}x{h} t={t}: {l:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,418 @@
+//! Built-in analytic stimuli from the paper (Fig. 2 and Fig. 4), defined as exact functions of
+//! position and time so the ground truth is known at any instant:
+//!
+//! * `rainbow` — a horizontal hue rainbow whose intensity varies sinusoidally in time
+//!   ([`rainbow`]);
+//! * `blobs` — three Gaussian-edged colour blobs (red, green, blue) circling over dark grey
+//!   ([`blobs`]);
+//! * `checker` — the 24-patch ColorChecker moving left and right in front of white
+//!   ([`checker`]).
+//!
+//! Values are in 0..=1. The ColorChecker values are sRGB-encoded (the chart's published sRGB
+//! values / 255); the rainbow and blobs are defined directly as pixel values.
+//!
+//! Rendered pixels are box-filtered (the mean of the stimulus over the pixel's area), so motion is
+//! smooth at sub-pixel speeds: the checker, piecewise constant on rectangles, is integrated
+//! exactly; the rainbow and blobs (smooth functions) average [`SUPERSAMPLE`]² point samples.
+
+pub mod blobs;
+pub mod checker;
+pub mod rainbow;
+
+pub use checker::checker_patch_rect;
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::frames::{Frame, FrameSource, Pixels};
+
+/// Names accepted after `stimulus:`.
+pub const STIMULUS_NAMES: &[&str] = &["rainbow", "blobs", "checker"];
+
+/// Point samples per pixel along each axis when rendering frames (4 × 4 = 16 per pixel).
+pub const SUPERSAMPLE: usize = 4;
+
+/// Which built-in stimulus.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StimulusKind {
+    /// See [`rainbow`].
+    Rainbow,
+    /// See [`blobs`].
+    Blobs,
+    /// See [`checker`].
+    Checker,
+}
+
+impl StimulusKind {
+    /// Parses a name from [`STIMULUS_NAMES`]; anything else is an [`Error::Parameter`] listing the
+    /// valid names.
+    pub fn from_name(name: &str) -> Result<StimulusKind> {
+        match name {
+            "rainbow" => Ok(StimulusKind::Rainbow),
+            "blobs" => Ok(StimulusKind::Blobs),
+            "checker" => Ok(StimulusKind::Checker),
+            _ => Err(Error::param(
+                "stimulus",
+                format!(
+                    "unknown stimulus '{name}'; valid names are {}",
+                    STIMULUS_NAMES
+                        .iter()
+                        .map(|n| format!("stimulus:{n}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            )),
+        }
+    }
+
+    /// The stimulus's name as in [`STIMULUS_NAMES`].
+    pub fn name(self) -> &'static str {
+        match self {
+            StimulusKind::Rainbow => "rainbow",
+            StimulusKind::Blobs => "blobs",
+            StimulusKind::Checker => "checker",
+        }
+    }
+}
+
+/// A stimulus laid out on a `width` × `height` frame (the size fixes the aspect ratio and the
+/// geometry, e.g. round blobs and square chart patches).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stimulus {
+    /// Which stimulus.
+    pub kind: StimulusKind,
+    /// Frame width in pixels.
+    pub width: usize,
+    /// Frame height in pixels.
+    pub height: usize,
+}
+
+impl Stimulus {
+    /// The stimulus `name` (one of [`STIMULUS_NAMES`]) on a `width` × `height` frame.
+    pub fn new(name: &str, width: usize, height: usize) -> Result<Stimulus> {
+        let kind = StimulusKind::from_name(name)?;
+        if width == 0 || height == 0 {
+            return Err(Error::param("--size", format!("{width}x{height} has a zero side")));
+        }
+        Ok(Stimulus { kind, width, height })
+    }
+
+    /// The exact RGB value (0..=1) at normalised position (`u`, `v`) (u = x / width,
+    /// v = y / height, origin at the top-left corner of the frame, so the centre of pixel (x, y)
+    /// is ((x + 0.5) / width, (y + 0.5) / height)) and time `t_s` seconds.
+    pub fn rgb(&self, u: f64, v: f64, t_s: f64) -> [f32; 3] {
+        let (px, py) = (u * self.width as f64, v * self.height as f64);
+        match self.kind {
+            StimulusKind::Rainbow => rainbow::rgb(u, t_s).map(|c| c as f32),
+            StimulusKind::Blobs => blobs::rgb(px, py, self.width, self.height, t_s).map(|c| c as f32),
+            StimulusKind::Checker => checker::rgb(px, py, self.width, self.height, t_s),
+        }
+    }
+
+    /// The rendered value of pixel (`x`, `y`) at `t_s`: the mean of [`Stimulus::rgb`] over the
+    /// pixel's area — exact for the checker ([`checker::pixel`]), otherwise the mean of
+    /// [`SUPERSAMPLE`]² point samples on a regular grid inside the pixel (accumulated in f64).
+    pub fn pixel(&self, x: usize, y: usize, t_s: f64) -> [f32; 3] {
+        if self.kind == StimulusKind::Checker {
+            return checker::pixel(x, y, self.width, self.height, t_s);
+        }
+        let n = SUPERSAMPLE;
+        let (w, h) = (self.width as f64, self.height as f64);
+        let mut acc = [0f64; 3];
+        for j in 0..n {
+            let v = (y as f64 + (j as f64 + 0.5) / n as f64) / h;
+            for i in 0..n {
+                let u = (x as f64 + (i as f64 + 0.5) / n as f64) / w;
+                let c = self.rgb(u, v, t_s);
+                for k in 0..3 {
+                    acc[k] += c[k] as f64;
+                }
+            }
+        }
+        acc.map(|a| (a / (n * n) as f64) as f32)
+    }
+
+    /// Renders the whole frame at `t_s` as interleaved RGB f32 (rows in parallel).
+    pub fn render(&self, t_s: f64) -> Vec<f32> {
+        let w = self.width;
+        let mut out = vec![0f32; w * self.height * 3];
+        out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+            for (x, px) in row.chunks_exact_mut(3).enumerate() {
+                px.copy_from_slice(&self.pixel(x, y, t_s));
+            }
+        });
+        out
+    }
+}
+
+/// A built-in stimulus as a frame source: [`Pixels::RgbF32`] frames at t = k / fps seconds for
+/// k = 0, 1, …, floor(duration · fps) (so a 1 s stimulus at 100 fps has 101 frames, from 0 to
+/// 1 s inclusive).
+pub struct StimulusSource {
+    stimulus: Stimulus,
+    duration_s: f64,
+    fps: f64,
+    frames: usize,
+    next: usize,
+}
+
+impl StimulusSource {
+    /// The stimulus `name` (see [`STIMULUS_NAMES`]) on a `width` × `height` frame lasting
+    /// `duration_s` seconds (≥ 0) sampled at `fps` frames per second (> 0).
+    pub fn new(name: &str, width: usize, height: usize, duration_s: f64, fps: f64) -> Result<StimulusSource> {
+        let stimulus = Stimulus::new(name, width, height)?;
+        if !(duration_s.is_finite() && duration_s >= 0.0) {
+            return Err(Error::param(
+                "--duration",
+                format!("must be a number of seconds ≥ 0, got {duration_s}"),
+            ));
+        }
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(Error::param("--fps", format!("must be a positive number, got {fps}")));
+        }
+        // Tolerate rounding in duration·fps (e.g. 0.3 · 10 = 2.9999999999999996).
+        let last = (duration_s * fps * (1.0 + 1e-12) + 1e-9).floor();
+        if last >= 1e9 {
+            return Err(Error::param(
+                "--duration",
+                format!("{duration_s} s at {fps} fps is too many frames"),
+            ));
+        }
+        Ok(StimulusSource {
+            stimulus,
+            duration_s,
+            fps,
+            frames: last as usize + 1,
+            next: 0,
+        })
+    }
+
+    /// The analytic stimulus (for exact ground truth at any time).
+    pub fn stimulus(&self) -> &Stimulus {
+        &self.stimulus
+    }
+
+    /// Frame rate in frames per second.
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// Duration in seconds.
+    pub fn duration_s(&self) -> f64 {
+        self.duration_s
+    }
+}
+
+impl FrameSource for StimulusSource {
+    fn size(&self) -> (usize, usize) {
+        (self.stimulus.width, self.stimulus.height)
+    }
+
+    fn len_hint(&self) -> Option<usize> {
+        Some(self.frames)
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        if self.next >= self.frames {
+            return Ok(None);
+        }
+        let t_s = self.next as f64 / self.fps;
+        self.next += 1;
+        Ok(Some(Frame {
+            t_s,
+            width: self.stimulus.width,
+            height: self.stimulus.height,
+            pixels: Pixels::RgbF32(self.stimulus.render(t_s)),
+        }))
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "stimulus:{} {}x{}, {} s at {} fps",
+            self.stimulus.kind.name(),
+            self.stimulus.width,
+            self.stimulus.height,
+            self.duration_s,
+            self.fps
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mean(v: &[f32]) -> f64 {
+        v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64
+    }
+
+    #[test]
+    fn frame_times_count_and_description() {
+        let mut s = StimulusSource::new("rainbow", 32, 32, 1.0, 100.0).unwrap();
+        assert_eq!(s.describe(), "stimulus:rainbow 32x32, 1 s at 100 fps");
+        assert_eq!(s.len_hint(), Some(101));
+        let mut n = 0;
+        while let Some(f) = s.next_frame().unwrap() {
+            assert_eq!(f.t_s, n as f64 / 100.0);
+            assert!(matches!(f.pixels, Pixels::RgbF32(_)));
+            n += 1;
+        }
+        assert_eq!(n, 101);
+        assert_eq!(
+            StimulusSource::new("blobs", 8, 8, 0.3, 10.0).unwrap().len_hint(),
+            Some(4)
+        );
+        assert_eq!(
+            StimulusSource::new("blobs", 8, 8, 0.0, 10.0).unwrap().len_hint(),
+            Some(1)
+        );
+    }
+
+    #[test]
+    fn bad_parameters() {
+        let e = StimulusSource::new("zebra", 32, 32, 1.0, 100.0)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("zebra") && e.contains("stimulus:rainbow, stimulus:blobs, stimulus:checker"),
+            "{e}"
+        );
+        assert!(StimulusSource::new("rainbow", 0, 32, 1.0, 100.0).is_err());
+        assert!(StimulusSource::new("rainbow", 32, 32, -1.0, 100.0).is_err());
+        assert!(StimulusSource::new("rainbow", 32, 32, 1.0, 0.0).is_err());
+        assert!(StimulusSource::new("rainbow", 32, 32, f64::NAN, 10.0).is_err());
+    }
+
+    #[test]
+    fn values_in_range_and_deterministic() {
+        for &name in STIMULUS_NAMES {
+            let s = Stimulus::new(name, 40, 30).unwrap();
+            for t in [0.0, 0.013, 0.37, 0.9] {
+                let a = s.render(t);
+                assert!(a.iter().all(|&v| (0.0..=1.0).contains(&v)), "{name} t={t}");
+                assert_eq!(a, s.render(t), "{name} not deterministic");
+            }
+        }
+    }
+
+    #[test]
+    fn rainbow_follows_sinusoid() {
+        let s = Stimulus::new("rainbow", 32, 32).unwrap();
+        let hi = mean(&s.render(0.125)); // sin = +1
+        let lo = mean(&s.render(0.375)); // sin = -1
+        let mid = mean(&s.render(0.0));
+        assert!((hi / lo - 10.0).abs() < 1e-4, "{hi} / {lo}");
+        assert!((mid / hi - 0.55).abs() < 1e-5);
+        // Hue across x: left is red, a third of the way is green-ish.
+        let left = s.pixel(0, 5, 0.125);
+        assert!(left[0] > 0.9 && left[2] == 0.0, "{left:?}");
+        // Constant down each column.
+        assert_eq!(s.pixel(10, 0, 0.2), s.pixel(10, 31, 0.2));
+    }
+
+    #[test]
+    fn checker_patches_have_exact_srgb_values() {
+        for (w, h) in [(128usize, 96usize), (346, 260)] {
+            let s = Stimulus::new("checker", w, h).unwrap();
+            for t in [0.0, 0.1, 0.33, 0.8] {
+                let frame = s.render(t);
+                let rects = checker_patch_rect(w, h, t);
+                for (i, &(x0, y0, x1, y1)) in rects.iter().enumerate() {
+                    assert!(x1 > x0 + 2 && y1 > y0 + 2, "patch {i} at {w}x{h}: {:?}", rects[i]);
+                    let want = checker::patch_rgb(i);
+                    for y in y0..y1 {
+                        for x in x0..x1 {
+                            let p = (y * w + x) * 3;
+                            assert_eq!(&frame[p..p + 3], &want, "patch {i} pixel ({x},{y}) t={t}");
+                        }
+                    }
+                    // Centre of the patch, from the analytic function.
+                    let (u, v) = ((x0 + x1) as f64 / 2.0 / w as f64, (y0 + y1) as f64 / 2.0 / h as f64);
+                    assert_eq!(s.rgb(u, v, t), want);
+                }
+                // White background at the frame corners.
+                assert_eq!(&frame[..3], &[1.0, 1.0, 1.0]);
+                assert_eq!(&frame[frame.len() - 3..], &[1.0, 1.0, 1.0]);
+            }
+        }
+        // At the paper's 32x32 the patches are tiny but the rectangles stay inside the frame.
+        for r in checker_patch_rect(32, 32, 0.2) {
+            assert!(r.0 <= r.2 && r.1 <= r.3 && r.2 <= 32 && r.3 <= 32);
+        }
+    }
+
+    #[test]
+    fn checker_moves_smoothly() {
+        let s = Stimulus::new("checker", 64, 48).unwrap();
+        let a = s.render(0.0);
+        let b = s.render(0.001);
+        let diff: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).collect();
+        let max = diff.iter().cloned().fold(0.0, f32::max);
+        // The chart moves ~0.06 px in 1 ms: edge pixels change by about 0.06 of the edge
+        // contrast, nothing jumps.
+        assert!(max > 0.0 && max < 0.07, "max change {max}");
+        // Area integration agrees with dense point sampling.
+        let t = 0.37;
+        for (x, y) in [(20, 14), (33, 20), (10, 30), (45, 17)] {
+            let exact = s.pixel(x, y, t);
+            let n = 64;
+            let mut acc = [0f64; 3];
+            for j in 0..n {
+                for i in 0..n {
+                    let u = (x as f64 + (i as f64 + 0.5) / n as f64) / 64.0;
+                    let v = (y as f64 + (j as f64 + 0.5) / n as f64) / 48.0;
+                    let c = s.rgb(u, v, t);
+                    for k in 0..3 {
+                        acc[k] += c[k] as f64 / (n * n) as f64;
+                    }
+                }
+            }
+            for k in 0..3 {
+                assert!(
+                    (exact[k] as f64 - acc[k]).abs() < 0.02,
+                    "({x},{y}): {exact:?} vs {acc:?}"
+                );
+            }
+        }
+        let r0 = checker_patch_rect(64, 48, 0.0);
+        let r1 = checker_patch_rect(64, 48, 0.25);
+        assert!(r1[0].0 > r0[0].0, "chart moves right first: {:?} {:?}", r0[0], r1[0]);
+        assert_eq!(r1[0].1, r0[0].1, "no vertical motion");
+    }
+
+    #[test]
+    fn blobs_move() {
+        let s = Stimulus::new("blobs", 64, 64).unwrap();
+        let centroid = |t: f64, c: usize| {
+            let f = s.render(t);
+            let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+            for y in 0..64 {
+                for x in 0..64 {
+                    let p = (y * 64 + x) * 3;
+                    let others = (0..3).filter(|&k| k != c).map(|k| f[p + k] as f64).sum::<f64>() / 2.0;
+                    let wgt = (f[p + c] as f64 - others).max(0.0);
+                    sx += wgt * (x as f64 + 0.5);
+                    sy += wgt * (y as f64 + 0.5);
+                    sw += wgt;
+                }
+            }
+            (sx / sw, sy / sw)
+        };
+        for c in 0..3 {
+            let (x0, y0) = centroid(0.0, c);
+            let (ex, ey) = blobs::centre(c, 64, 64, 0.0);
+            assert!(
+                (x0 - ex).abs() < 0.5 && (y0 - ey).abs() < 0.5,
+                "blob {c}: ({x0},{y0}) vs ({ex},{ey})"
+            );
+            let (x1, y1) = centroid(0.25, c);
+            let (fx, fy) = blobs::centre(c, 64, 64, 0.25);
+            assert!((x1 - fx).abs() < 0.5 && (y1 - fy).abs() < 0.5);
+            let moved = ((x1 - x0).powi(2) + (y1 - y0).powi(2)).sqrt();
+            // A quarter turn on a 16-px-radius circle: chord 16·√2 ≈ 22.6 px.
+            assert!((moved - 16.0 * 2f64.sqrt()).abs() < 1.0, "blob {c} moved {moved}");
+        }
+        assert_ne!(s.render(0.0), s.render(0.001));
+    }
+}

@@ -1,0 +1,442 @@
+//! NumPy `.npy` arrays of 32-bit floats: a writer (format version 1.0, little-endian `<f4`,
+//! C order, written atomically) and a defensive reader (versions 1.0–3.0, `<f4` or `<f8`
+//! converted to f32, C order) that checks every header field against the file's real size before
+//! allocating anything.
+//!
+//! Format: <https://numpy.org/doc/stable/reference/generated/numpy.lib.format.html>.
+
+use std::fs::File;
+use std::io::{Read, Write};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::io::atomic::AtomicFile;
+
+const MAGIC: &[u8; 6] = b"\x93NUMPY";
+/// Alignment of the data start, in bytes (the NPY spec asks for 64).
+const ALIGN: usize = 64;
+/// Largest header accepted by the reader, in bytes (NumPy itself limits headers to 10 000 bytes
+/// by default; allow more but not unbounded).
+const MAX_HEADER_BYTES: usize = 1 << 20;
+
+/// The header bytes (magic, version, length, dict, padding, `\n`) of a version 1.0 `<f4` C-order
+/// file with `shape`. Its length is a multiple of 64.
+fn header_v1(shape: &[usize]) -> Vec<u8> {
+    let shape_str = match shape.len() {
+        0 => "()".to_string(),
+        1 => format!("({},)", shape[0]),
+        _ => format!(
+            "({})",
+            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+        ),
+    };
+    let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_str}, }}");
+    let unpadded = MAGIC.len() + 2 + 2 + dict.len() + 1;
+    let padded = unpadded.div_ceil(ALIGN) * ALIGN;
+    dict.extend(std::iter::repeat_n(' ', padded - unpadded));
+    dict.push('\n');
+    let mut out = Vec::with_capacity(padded);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&[1, 0]);
+    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    debug_assert_eq!(out.len() % ALIGN, 0);
+    out
+}
+
+/// Writes `data` (C order, row-major) as a little-endian float32 `.npy` file (format 1.0) with
+/// `shape`, atomically (via `<path>.partial`). `data.len()` must equal the product of `shape`.
+pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
+    let count = shape
+        .iter()
+        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .ok_or_else(|| Error::param("npy shape", format!("{shape:?} overflows")))?;
+    if count != data.len() {
+        return Err(Error::param(
+            "npy shape",
+            format!(
+                "shape {shape:?} has {count} elements but {} values were given",
+                data.len()
+            ),
+        ));
+    }
+    let header = header_v1(shape);
+    if header.len() > u16::MAX as usize {
+        return Err(Error::param(
+            "npy shape",
+            format!("{shape:?} gives a header too long for .npy 1.0"),
+        ));
+    }
+    let mut f = AtomicFile::create(path)?;
+    let io = |e| Error::io(path, e);
+    f.write_all(&header).map_err(io)?;
+    let mut buf = Vec::with_capacity(4 * data.len().min(1 << 16));
+    for chunk in data.chunks(1 << 16) {
+        buf.clear();
+        for v in chunk {
+            buf.extend_from_slice(&v.to_le_bytes());
+        }
+        f.write_all(&buf).map_err(io)?;
+    }
+    f.commit()
+}
+
+/// A parsed header value.
+#[derive(Debug, PartialEq)]
+enum Value {
+    Str(String),
+    Bool(bool),
+    Tuple(Vec<usize>),
+}
+
+/// A tiny parser for the Python dict literal in an NPY header.
+struct Parser<'a> {
+    s: &'a [u8],
+    i: usize,
+}
+
+impl Parser<'_> {
+    fn ws(&mut self) {
+        while self.i < self.s.len() && self.s[self.i].is_ascii_whitespace() {
+            self.i += 1;
+        }
+    }
+
+    fn eat(&mut self, c: u8) -> bool {
+        self.ws();
+        if self.s.get(self.i) == Some(&c) {
+            self.i += 1;
+            true
+        } else {
+            false
+        }
+    }
+
+    fn string(&mut self) -> std::result::Result<String, String> {
+        self.ws();
+        let q = match self.s.get(self.i) {
+            Some(&q @ (b'\'' | b'"')) => q,
+            _ => return Err(format!("expected a quoted string at header byte {}", self.i)),
+        };
+        let start = self.i + 1;
+        let end = self.s[start..]
+            .iter()
+            .position(|&c| c == q)
+            .ok_or("unterminated string in header")?
+            + start;
+        self.i = end + 1;
+        String::from_utf8(self.s[start..end].to_vec()).map_err(|_| "header is not UTF-8".to_string())
+    }
+
+    fn value(&mut self) -> std::result::Result<Value, String> {
+        self.ws();
+        match self.s.get(self.i) {
+            Some(b'\'' | b'"') => Ok(Value::Str(self.string()?)),
+            Some(b'(') => {
+                self.i += 1;
+                let mut dims = Vec::new();
+                loop {
+                    if self.eat(b')') {
+                        break;
+                    }
+                    self.ws();
+                    let start = self.i;
+                    while self.i < self.s.len() && self.s[self.i].is_ascii_digit() {
+                        self.i += 1;
+                    }
+                    // Python 2 era files may write long integers as `3L`.
+                    let digits = std::str::from_utf8(&self.s[start..self.i]).unwrap_or("");
+                    if self.s.get(self.i) == Some(&b'L') {
+                        self.i += 1;
+                    }
+                    let d: usize = digits
+                        .parse()
+                        .map_err(|_| format!("bad shape dimension at header byte {start}"))?;
+                    dims.push(d);
+                    if !self.eat(b',') {
+                        if self.eat(b')') {
+                            break;
+                        }
+                        return Err(format!("bad shape tuple at header byte {}", self.i));
+                    }
+                }
+                Ok(Value::Tuple(dims))
+            }
+            _ => {
+                let rest = &self.s[self.i..];
+                if rest.starts_with(b"True") {
+                    self.i += 4;
+                    Ok(Value::Bool(true))
+                } else if rest.starts_with(b"False") {
+                    self.i += 5;
+                    Ok(Value::Bool(false))
+                } else {
+                    Err(format!("unexpected value at header byte {}", self.i))
+                }
+            }
+        }
+    }
+
+    /// Parses `{'descr': ..., 'fortran_order': ..., 'shape': ...}` into (descr, fortran, shape).
+    fn dict(&mut self) -> std::result::Result<(String, bool, Vec<usize>), String> {
+        if !self.eat(b'{') {
+            return Err("header does not start with '{'".into());
+        }
+        let (mut descr, mut fortran, mut shape) = (None, None, None);
+        loop {
+            if self.eat(b'}') {
+                break;
+            }
+            let key = self.string()?;
+            if !self.eat(b':') {
+                return Err(format!("expected ':' after key '{key}'"));
+            }
+            let v = self.value()?;
+            match (key.as_str(), v) {
+                ("descr", Value::Str(s)) => descr = Some(s),
+                ("fortran_order", Value::Bool(b)) => fortran = Some(b),
+                ("shape", Value::Tuple(t)) => shape = Some(t),
+                (k @ ("descr" | "fortran_order" | "shape"), _) => {
+                    return Err(format!("key '{k}' has a value of the wrong type"))
+                }
+                (k, _) => return Err(format!("unexpected key '{k}'")),
+            }
+            if !self.eat(b',') {
+                if self.eat(b'}') {
+                    break;
+                }
+                return Err(format!("expected ',' or '}}' at header byte {}", self.i));
+            }
+        }
+        self.ws();
+        if self.i != self.s.len() {
+            return Err("trailing bytes after the header dict".into());
+        }
+        Ok((
+            descr.ok_or("header has no 'descr'")?,
+            fortran.ok_or("header has no 'fortran_order'")?,
+            shape.ok_or("header has no 'shape'")?,
+        ))
+    }
+}
+
+/// Reads a `.npy` file of little-endian float32 (`<f4`) or float64 (`<f8`, converted to f32) in
+/// C order. Returns (shape, values in C order).
+///
+/// The header is validated before any data is allocated: magic, version (1.0, 2.0, 3.0), header
+/// length within the file, dict syntax, dtype, C order, and that the shape's byte size equals the
+/// rest of the file exactly. Errors name the file and the problem.
+pub fn read_npy_f32(path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
+    let bad = |place: &str, problem: String| Error::format(path, place, problem);
+    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = f.metadata().map_err(|e| Error::io(path, e))?.len();
+
+    let mut prefix = [0u8; 8];
+    if file_len < 10 {
+        return Err(bad(
+            "header",
+            format!("file is {file_len} bytes, too short for a .npy header"),
+        ));
+    }
+    f.read_exact(&mut prefix).map_err(|e| Error::io(path, e))?;
+    if &prefix[..6] != MAGIC {
+        return Err(bad("header", "not a .npy file (bad magic bytes)".into()));
+    }
+    let (major, minor) = (prefix[6], prefix[7]);
+    let (len_bytes, utf8) = match (major, minor) {
+        (1, 0) => (2usize, false),
+        (2, 0) => (4, false),
+        (3, 0) => (4, true),
+        _ => return Err(bad("header", format!("unsupported .npy version {major}.{minor}"))),
+    };
+    let mut lb = [0u8; 4];
+    f.read_exact(&mut lb[..len_bytes]).map_err(|e| Error::io(path, e))?;
+    let header_len = u32::from_le_bytes(lb) as u64;
+    let data_start = 8 + len_bytes as u64 + header_len;
+    if header_len as usize > MAX_HEADER_BYTES || data_start > file_len {
+        return Err(bad(
+            "header",
+            format!("header length {header_len} does not fit in the {file_len}-byte file"),
+        ));
+    }
+    let mut header = vec![0u8; header_len as usize];
+    f.read_exact(&mut header).map_err(|e| Error::io(path, e))?;
+    if !utf8 && !header.is_ascii() {
+        return Err(bad("header", "header is not ASCII".into()));
+    }
+    let (descr, fortran, shape) = Parser { s: &header, i: 0 }.dict().map_err(|p| bad("header", p))?;
+    let item = match descr.as_str() {
+        "<f4" => 4u64,
+        "<f8" => 8u64,
+        other => {
+            return Err(bad(
+                "header",
+                format!("dtype '{other}' is not supported (expected '<f4' or '<f8')"),
+            ))
+        }
+    };
+    if fortran {
+        return Err(bad(
+            "header",
+            "Fortran-order arrays are not supported (save in C order)".into(),
+        ));
+    }
+    let count = shape
+        .iter()
+        .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))
+        .ok_or_else(|| bad("header", format!("shape {shape:?} is too large")))?;
+    let data_len = file_len - data_start;
+    if count.checked_mul(item) != Some(data_len) {
+        return Err(bad(
+            "data",
+            format!(
+                "shape {shape:?} needs {} bytes of data but the file has {data_len}",
+                count.saturating_mul(item)
+            ),
+        ));
+    }
+    let mut raw = vec![0u8; data_len as usize];
+    f.read_exact(&mut raw).map_err(|e| Error::io(path, e))?;
+    let values: Vec<f32> = if item == 4 {
+        raw.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    } else {
+        raw.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8-byte chunk")) as f32)
+            .collect()
+    };
+    Ok((shape, values))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raw_npy(version: (u8, u8), dict: &str, data: &[u8]) -> Vec<u8> {
+        let mut v = MAGIC.to_vec();
+        v.extend_from_slice(&[version.0, version.1]);
+        if version.0 == 1 {
+            v.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        } else {
+            v.extend_from_slice(&(dict.len() as u32).to_le_bytes());
+        }
+        v.extend_from_slice(dict.as_bytes());
+        v.extend_from_slice(data);
+        v
+    }
+
+    #[test]
+    fn round_trip_and_layout() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.npy");
+        let data: Vec<f32> = (0..12).map(|i| i as f32 * 0.5 - 1.0).collect();
+        write_npy_f32(&p, &[3, 4], &data).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00");
+        let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        assert_eq!((10 + hlen) % 64, 0);
+        assert_eq!(bytes[10 + hlen - 1], b'\n');
+        let h = std::str::from_utf8(&bytes[10..10 + hlen]).unwrap();
+        assert!(
+            h.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 4), }"),
+            "{h}"
+        );
+        assert_eq!(bytes.len(), 10 + hlen + 48);
+        let (shape, back) = read_npy_f32(&p).unwrap();
+        assert_eq!(shape, vec![3, 4]);
+        assert_eq!(back, data);
+    }
+
+    #[test]
+    fn one_and_zero_dimensional_shapes() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v.npy");
+        write_npy_f32(&p, &[5], &[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+        assert_eq!(read_npy_f32(&p).unwrap(), (vec![5], vec![1.0, 2.0, 3.0, 4.0, 5.0]));
+        write_npy_f32(&p, &[], &[7.5]).unwrap();
+        assert_eq!(read_npy_f32(&p).unwrap(), (vec![], vec![7.5]));
+        write_npy_f32(&p, &[0, 3], &[]).unwrap();
+        assert_eq!(read_npy_f32(&p).unwrap(), (vec![0, 3], vec![]));
+    }
+
+    #[test]
+    fn wrong_length_is_rejected_on_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("w.npy");
+        assert!(write_npy_f32(&p, &[2, 2], &[1.0; 3]).is_err());
+        assert!(!p.exists());
+    }
+
+    #[test]
+    fn reads_f8_and_v2() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.npy");
+        let data: Vec<u8> = [0.25f64, -3.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let dict = "{\"descr\": \"<f8\", \"fortran_order\": False, \"shape\": (2,)}\n";
+        std::fs::write(&p, raw_npy((2, 0), dict, &data)).unwrap();
+        assert_eq!(read_npy_f32(&p).unwrap(), (vec![2], vec![0.25, -3.0]));
+    }
+
+    #[test]
+    fn truncated_file_is_rejected() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.npy");
+        write_npy_f32(&p, &[4, 4], &[1.0; 16]).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 3]).unwrap();
+        let err = read_npy_f32(&p).unwrap_err().to_string();
+        assert!(err.contains("t.npy") && err.contains("needs 64 bytes"), "{err}");
+        std::fs::write(&p, &bytes[..40]).unwrap();
+        let err = read_npy_f32(&p).unwrap_err().to_string();
+        assert!(err.contains("t.npy") && err.contains("header length"), "{err}");
+        std::fs::write(&p, &bytes[..5]).unwrap();
+        assert!(read_npy_f32(&p).is_err());
+    }
+
+    #[test]
+    fn hostile_headers_are_rejected_without_allocating() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("h.npy");
+        let cases: &[(&str, &str)] = &[
+            // A shape claiming exabytes of data in a tiny file.
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (65536, 65536, 1024), }",
+                "needs",
+            ),
+            // Overflowing shape product.
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (18446744073709551615, 18446744073709551615), }",
+                "too large",
+            ),
+            ("{'descr': '>f4', 'fortran_order': False, 'shape': (1,), }", "dtype"),
+            ("{'descr': '<i4', 'fortran_order': False, 'shape': (1,), }", "dtype"),
+            ("{'descr': '<f4', 'fortran_order': True, 'shape': (1,), }", "Fortran"),
+            ("{'descr': '<f4', 'shape': (1,), }", "fortran_order"),
+            ("{'descr': '<f4', 'fortran_order': False, 'shape': (1,-2), }", "shape"),
+            (
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (1,), 'evil': 'x'}",
+                "unexpected key",
+            ),
+            ("[1, 2, 3]", "'{'"),
+            ("{'descr': '<f4", "unterminated"),
+        ];
+        for (dict, expect) in cases {
+            std::fs::write(&p, raw_npy((1, 0), dict, &[0u8; 4])).unwrap();
+            let err = read_npy_f32(&p).unwrap_err().to_string();
+            assert!(err.contains("h.npy") && err.contains(expect), "{dict}: {err}");
+        }
+        // Header length pointing far past the end of the file (v2 u32 length).
+        let mut v = MAGIC.to_vec();
+        v.extend_from_slice(&[2, 0]);
+        v.extend_from_slice(&u32::MAX.to_le_bytes());
+        v.extend_from_slice(b"{}");
+        std::fs::write(&p, &v).unwrap();
+        assert!(read_npy_f32(&p).unwrap_err().to_string().contains("header length"));
+        // Bad magic and version.
+        std::fs::write(&p, b"NOTNUMPYxxxxxxxxxxxx").unwrap();
+        assert!(read_npy_f32(&p).unwrap_err().to_string().contains("magic"));
+        std::fs::write(&p, raw_npy((9, 9), "{}", &[])).unwrap();
+        assert!(read_npy_f32(&p).unwrap_err().to_string().contains("version"));
+    }
+}

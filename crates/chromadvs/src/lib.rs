@@ -1,0 +1,17 @@
+//! chromadvs: colour event-camera (colour DVS) simulation, event formats and reconstruction.
+//!
+//! Data flows one way: an input ([`frames::FrameSource`]) gives timed RGB frames; the
+//! [`sensor::Sensor`] model (colour filter array and spectral QE) turns them into per-pixel
+//! photocurrents; the [`simulate::Simulator`] turns photocurrents into time-ordered events, which go to an
+//! [`formats::EventSink`].
+
+pub mod error;
+pub mod event;
+pub mod formats;
+pub mod frames;
+pub mod io;
+pub mod sensor;
+pub mod simulate;
+
+pub use error::{Error, Result};
+pub use event::{Event, EventBatch, Polarity};

@@ -1,0 +1,78 @@
+//! Branch-free f32 logarithm and exponential that the compiler vectorises, accurate to a few ulp.
+//! The per-pixel brightness ln(I + ε) is computed for every pixel of every frame, so libm's scalar
+//! call would dominate the simulator's cost.
+
+const SQRT2: f32 = std::f32::consts::SQRT_2;
+
+/// Natural logarithm for finite x > 0 (normal numbers), max error about 2 ulp.
+#[inline(always)]
+pub fn ln(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let mut e = ((bits >> 23) & 0xff) as i32 - 127;
+    let mut m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000); // [1, 2)
+    let big = m > SQRT2;
+    m = if big { m * 0.5 } else { m };
+    e += big as i32;
+    let f = m - 1.0; // [sqrt(1/2) - 1, sqrt(2) - 1]
+    let z = f * f;
+    // Minimax polynomial for log(1+f) = f - f²/2 + f³·P(f) (Cephes logf coefficients).
+    let mut p = 7.037_683_6e-2f32;
+    p = p * f - 1.151_461_1e-1;
+    p = p * f + 1.167_699_9e-1;
+    p = p * f - 1.242_014_1e-1;
+    p = p * f + 1.424_932_3e-1;
+    p = p * f - 1.666_805_8e-1;
+    p = p * f + 2.000_071_5e-1;
+    p = p * f - 2.499_999_4e-1;
+    p = p * f + 3.333_333_1e-1;
+    let ef = e as f32;
+    let mut y = f * z * p;
+    y += ef * -2.121_944_4e-4;
+    y -= 0.5 * z;
+    f + y + ef * 0.693_359_4
+}
+
+/// e^x for x in about [-87, 88], max error about 2 ulp; saturates outside.
+#[inline(always)]
+pub fn exp(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * std::f32::consts::LOG2_E).round();
+    // Cody–Waite split of ln 2.
+    let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
+    let r2 = r * r;
+    let mut p = 1.987_569_1e-4f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let y = p * r2 + r + 1.0;
+    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    y * scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ln_matches_std() {
+        let mut x = 1e-4f32;
+        while x < 1e5 {
+            let (a, b) = (ln(x), x.ln());
+            assert!((a - b).abs() <= 3.0 * f32::EPSILON * b.abs().max(1.0), "{x}: {a} vs {b}");
+            x *= 1.001_3;
+        }
+        assert_eq!(ln(1.0), 0.0);
+    }
+
+    #[test]
+    fn exp_matches_std() {
+        let mut x = -30.0f32;
+        while x < 30.0 {
+            let (a, b) = (exp(x), x.exp());
+            assert!((a - b).abs() <= 4.0 * f32::EPSILON * b, "{x}: {a} vs {b}");
+            x += 0.0137;
+        }
+    }
+}

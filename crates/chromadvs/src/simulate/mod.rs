@@ -1,0 +1,686 @@
+//! The colour DVS simulator: photocurrents from the sensor model in, time-ordered events out.
+//!
+//! For every pair of consecutive frames the pixel array is processed in horizontal bands on the rayon
+//! pool. Each pixel's brightness is L = ln(I_c + ε); crossings of its thresholds are timed per pixel
+//! and per crossing (see [`pixel`]). Every random draw is keyed by (seed, purpose, pixel, frame), so the
+//! output is identical for any thread count. The events of one interval are sorted by
+//! (t, y, x, polarity) before they leave, so the stream is globally time-ordered.
+//!
+//! Times: frame times are f64 seconds; event times are rounded once to the nearest microsecond.
+
+pub mod aps;
+pub(crate) mod fastmath;
+pub(crate) mod photocurrent;
+pub(crate) mod pixel;
+pub mod rng;
+pub mod run;
+
+use crate::error::{Error, Result};
+use crate::event::EventBatch;
+use crate::frames::{Frame, Pixels};
+use crate::sensor::{Channel, InputGamma, PixelParams, Sensor};
+use photocurrent::Photocurrent;
+use pixel::{Interval, NoiseReset, PixelModel, PixelState};
+use rayon::prelude::*;
+use rng::Purpose;
+use serde::{Deserialize, Serialize};
+
+pub use aps::{ApsConfig, ApsFrame};
+
+/// Default ε of L = ln(I + ε).
+pub const DEFAULT_LOG_EPS: f64 = 1e-3;
+
+/// Simulation settings that are not properties of the sensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimulationConfig {
+    /// ε in L = ln(I + ε), with I the normalised photocurrent (1 = full-scale white).
+    pub log_eps: f64,
+    /// Transfer curve of the input values.
+    pub input_gamma: InputGamma,
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// APS frame output, if wanted.
+    pub aps: Option<ApsConfig>,
+}
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        SimulationConfig {
+            log_eps: DEFAULT_LOG_EPS,
+            input_gamma: InputGamma::Srgb,
+            seed: 0,
+            aps: None,
+        }
+    }
+}
+
+/// Event counts per channel and polarity.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct EventCounts {
+    /// ON events per channel, indexed by [`Channel::index`].
+    pub on: [u64; 4],
+    /// OFF events per channel.
+    pub off: [u64; 4],
+}
+
+impl EventCounts {
+    /// All events.
+    pub fn total(&self) -> u64 {
+        self.on.iter().sum::<u64>() + self.off.iter().sum::<u64>()
+    }
+}
+
+/// Per-channel constants of the pixel model.
+#[derive(Clone, Copy, Debug, Default)]
+struct ChannelModel {
+    theta_on: f32,
+    theta_off: f32,
+    refractory_s: f64,
+    cutoff_hz: f64,
+    shot_hz: f64,
+    hot_hz: f64,
+}
+
+/// Everything one band needs about the current interval.
+struct IntervalCtx<'a> {
+    iv: Interval,
+    dt_s: f64,
+    base_us: i64,
+    pixels: &'a Pixels,
+    /// exp(−λ_max)·2⁶⁴ per channel: a shot-noise candidate exists when the pixel's draw is ≥ this.
+    shot_threshold: [u64; 4],
+    shot_lambda: [f64; 4],
+    shot_stream: u64,
+    shot_detail: u64,
+    hot_stream: u64,
+    /// 1 − exp(−2π f_c(I) dt) needs the per-channel 2π·cutoff·dt factor.
+    lowpass_k: [f32; 4],
+}
+
+/// The simulator: the sensor model plus every pixel's state.
+pub struct Simulator {
+    sensor: Sensor,
+    config: SimulationConfig,
+    photo: Photocurrent,
+    channels: [ChannelModel; 4],
+    general: bool,
+    // Pixel state, row-major.
+    reference: Vec<f32>,
+    signal: Vec<f32>,
+    theta_on: Vec<f32>,
+    theta_off: Vec<f32>,
+    /// Leak slope of the reference, log units per second (empty when there is no leak).
+    leak: Vec<f32>,
+    /// End of refractory period, µs (empty when there is no refractory period).
+    blind_until: Vec<f64>,
+    /// Indices of hot pixels, increasing.
+    hot: Vec<u32>,
+    key_shift: u32,
+    frame_index: u64,
+    t_prev_s: Option<f64>,
+    counts: EventCounts,
+    aps: Option<aps::ApsState>,
+    keys: Vec<u64>,
+    /// Events at the last frame time, held back to merge with the next interval's.
+    pending: Vec<(i64, u64)>,
+}
+
+/// Rows per band: small enough to balance two or more threads, large enough to amortise overhead.
+fn band_rows(width: usize, height: usize) -> usize {
+    let target_pixels = 16 * 1024;
+    (target_pixels / width.max(1)).clamp(1, height.max(1))
+}
+
+impl Simulator {
+    /// A simulator for `sensor` with `config`. Validates both.
+    pub fn new(sensor: Sensor, config: SimulationConfig) -> Result<Simulator> {
+        sensor.validate()?;
+        if !(config.log_eps > 0.0 && config.log_eps.is_finite()) {
+            return Err(Error::param("--log-eps", format!("{} (must be > 0)", config.log_eps)));
+        }
+        if let Some(a) = &config.aps {
+            a.validate()?;
+        }
+        let n = sensor.width * sensor.height;
+        let mut channels = [ChannelModel::default(); 4];
+        let mut params: [PixelParams; 4] = Default::default();
+        for ch in Channel::ALL {
+            let p = sensor.channel_params(ch);
+            channels[ch.index()] = ChannelModel {
+                theta_on: p.theta_on as f32,
+                theta_off: p.theta_off as f32,
+                refractory_s: p.refractory_us * 1e-6,
+                cutoff_hz: p.cutoff_hz,
+                shot_hz: p.shot_hz,
+                hot_hz: if p.hot_pixel_fraction > 0.0 { p.hot_pixel_hz } else { 0.0 },
+            };
+            params[ch.index()] = p;
+        }
+        let used = sensor.cfa.channels();
+        let general = used.iter().any(|c| !params[c.index()].is_ideal());
+        let seed = config.seed;
+        let chan_of = |i: usize| sensor.channel_at(i % sensor.width, i / sensor.width).index();
+        let mismatch = used
+            .iter()
+            .any(|c| params[c.index()].sigma_theta_on > 0.0 || params[c.index()].sigma_theta_off > 0.0);
+        let (theta_on, theta_off) = if mismatch {
+            let son = rng::stream(seed, Purpose::ThetaOn, 0);
+            let soff = rng::stream(seed, Purpose::ThetaOff, 0);
+            let draw = |s: u64, i: usize, mean: f64, sigma: f64| -> f32 {
+                let z = rng::normal(rng::draw(s, i as u64, 0), rng::draw(s, i as u64, 1));
+                (mean + sigma * z).max(crate::sensor::params::THETA_FLOOR) as f32
+            };
+            (0..n)
+                .map(|i| {
+                    let p = &params[chan_of(i)];
+                    (
+                        draw(son, i, p.theta_on, p.sigma_theta_on),
+                        draw(soff, i, p.theta_off, p.sigma_theta_off),
+                    )
+                })
+                .unzip()
+        } else if general {
+            (0..n)
+                .map(|i| (channels[chan_of(i)].theta_on, channels[chan_of(i)].theta_off))
+                .unzip()
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        let leak = if used.iter().any(|c| params[c.index()].leak_hz > 0.0) {
+            let s = rng::stream(seed, Purpose::LeakRate, 0);
+            (0..n)
+                .map(|i| {
+                    let p = &params[chan_of(i)];
+                    let z = rng::normal(rng::draw(s, i as u64, 0), rng::draw(s, i as u64, 1));
+                    let rate = p.leak_hz * 10f64.powf(p.leak_spread_decades * z);
+                    (rate * theta_on[i] as f64) as f32
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let blind_until = if used.iter().any(|c| params[c.index()].refractory_us > 0.0) {
+            vec![f64::NEG_INFINITY; n]
+        } else {
+            Vec::new()
+        };
+        let hot_stream = rng::stream(seed, Purpose::HotPixel, 0);
+        let hot = (0..n)
+            .filter(|&i| {
+                let p = &params[chan_of(i)];
+                p.hot_pixel_fraction > 0.0
+                    && p.hot_pixel_hz > 0.0
+                    && rng::unit(rng::draw(hot_stream, i as u64, 0)) < p.hot_pixel_fraction
+            })
+            .map(|i| i as u32)
+            .collect();
+        let pix_bits = 64 - ((n as u64).saturating_sub(1)).leading_zeros();
+        let aps = config.aps.clone().map(|a| aps::ApsState::new(a, sensor.width, sensor.height));
+        Ok(Simulator {
+            photo: Photocurrent::new(&sensor, config.input_gamma),
+            channels,
+            general,
+            reference: vec![0.0; n],
+            signal: vec![0.0; n],
+            theta_on,
+            theta_off,
+            leak,
+            blind_until,
+            hot,
+            key_shift: pix_bits + 1,
+            frame_index: 0,
+            t_prev_s: None,
+            counts: EventCounts::default(),
+            aps,
+            keys: Vec::new(),
+            pending: Vec::new(),
+            sensor,
+            config,
+        })
+    }
+
+    /// The sensor being simulated.
+    pub fn sensor(&self) -> &Sensor {
+        &self.sensor
+    }
+
+    /// The simulation settings.
+    pub fn config(&self) -> &SimulationConfig {
+        &self.config
+    }
+
+    /// Events made so far, per channel and polarity.
+    pub fn counts(&self) -> &EventCounts {
+        &self.counts
+    }
+
+    /// Number of frames consumed.
+    pub fn frames(&self) -> u64 {
+        self.frame_index
+    }
+
+    /// True when some non-ideality is on (the general pixel kernel runs).
+    pub fn is_general(&self) -> bool {
+        self.general
+    }
+
+    /// Indices (y·width + x) of the hot pixels.
+    pub fn hot_pixels(&self) -> &[u32] {
+        &self.hot
+    }
+
+    /// Current brightness L (after low-pass, if on) of every pixel, row-major: the log frame the
+    /// sensor saw at the last frame.
+    pub fn brightness(&self) -> &[f32] {
+        &self.signal
+    }
+
+    /// Memorised reference brightness of every pixel, log units.
+    pub fn reference(&self) -> &[f32] {
+        &self.reference
+    }
+
+    /// Consumes one frame and appends the events of the interval since the previous frame to `out`
+    /// (nothing for the first frame, which sets every pixel's reference). APS frames completed by
+    /// this frame are appended to `aps_out`.
+    pub fn process_frame(&mut self, frame: &Frame, out: &mut EventBatch, aps_out: &mut Vec<ApsFrame>) -> Result<()> {
+        let (w, h) = (self.sensor.width, self.sensor.height);
+        if frame.width != w || frame.height != h {
+            return Err(Error::param(
+                "frame size",
+                format!(
+                    "frame {} is {}x{} but the sensor is {w}x{h} (use --resize {w}x{h} or a sensor of that size)",
+                    self.frame_index, frame.width, frame.height
+                ),
+            ));
+        }
+        if frame.pixels.len() != w * h * 3 {
+            return Err(Error::param("frame", format!("frame {} has the wrong number of values", self.frame_index)));
+        }
+        if let Pixels::RgbF32(v) = &frame.pixels {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::param(
+                    "frame",
+                    format!(
+                        "frame {} has a non-finite value at pixel ({}, {})",
+                        self.frame_index,
+                        (i / 3) % w,
+                        i / 3 / w
+                    ),
+                ));
+            }
+        }
+        if !frame.t_s.is_finite() {
+            return Err(Error::param("frame time", format!("frame {} time is not finite", self.frame_index)));
+        }
+        self.photo.prepare(&frame.pixels);
+        match self.t_prev_s {
+            None => self.initialise(frame),
+            Some(t_prev) => {
+                if frame.t_s <= t_prev {
+                    return Err(Error::param(
+                        "frame time",
+                        format!(
+                            "frame {} at {} s does not come after the previous frame at {} s (times must increase)",
+                            self.frame_index, frame.t_s, t_prev
+                        ),
+                    ));
+                }
+                self.interval(t_prev, frame, out)?;
+            }
+        }
+        if self.aps.is_some() {
+            let current = self.photocurrent(frame);
+            if let Some(a) = &mut self.aps {
+                a.add_frame(frame.t_s, &current, self.config.seed, aps_out);
+            }
+        }
+        self.t_prev_s = Some(frame.t_s);
+        self.frame_index += 1;
+        Ok(())
+    }
+
+    /// Photocurrent I_c of every pixel for `frame` (normalised: 1 = full-scale white on the most
+    /// sensitive channel), row-major.
+    pub fn photocurrent(&mut self, frame: &Frame) -> Vec<f32> {
+        let w = self.sensor.width;
+        self.photo.prepare(&frame.pixels);
+        let mut out = vec![0.0f32; w * self.sensor.height];
+        let photo = &self.photo;
+        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| photo.row(&frame.pixels, y, row));
+        out
+    }
+
+    /// The true brightness L = ln(I_c + ε) of every pixel for `frame` (before any low-pass),
+    /// row-major: what `--save-frames` records.
+    pub fn true_brightness(&mut self, frame: &Frame) -> Vec<f32> {
+        let eps = self.config.log_eps as f32;
+        let mut v = self.photocurrent(frame);
+        v.par_iter_mut().for_each(|x| *x = fastmath::ln(*x + eps));
+        v
+    }
+
+    /// Sets every pixel's brightness and reference from the first frame.
+    fn initialise(&mut self, frame: &Frame) {
+        let w = self.sensor.width;
+        let eps = self.config.log_eps as f32;
+        let photo = &self.photo;
+        self.signal.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+            photo.row(&frame.pixels, y, row);
+            for v in row.iter_mut() {
+                *v = fastmath::ln(*v + eps);
+            }
+        });
+        self.reference.copy_from_slice(&self.signal);
+    }
+
+    fn interval(&mut self, t_prev: f64, frame: &Frame, out: &mut EventBatch) -> Result<()> {
+        let w = self.sensor.width;
+        let h = self.sensor.height;
+        let t0_us = t_prev * 1e6;
+        let dt_s = frame.t_s - t_prev;
+        let dt_us = dt_s * 1e6;
+        let base_us = t0_us.floor() as i64;
+        let time_bits = 64 - self.key_shift;
+        if dt_us + 2.0 >= 2f64.powi(time_bits as i32) {
+            return Err(Error::param(
+                "frame time",
+                format!("interval of {dt_s} s before frame {} is too long for a {w}x{h} sensor", self.frame_index),
+            ));
+        }
+        let seed = self.config.seed;
+        let f = self.frame_index;
+        let mut ctx = IntervalCtx {
+            iv: Interval { t0_us, dt_us },
+            dt_s,
+            base_us,
+            pixels: &frame.pixels,
+            shot_threshold: [u64::MAX; 4],
+            shot_lambda: [0.0; 4],
+            shot_stream: rng::stream(seed, Purpose::ShotCandidates, f),
+            shot_detail: rng::stream(seed, Purpose::ShotDetail, f),
+            hot_stream: rng::stream(seed, Purpose::HotEvents, f),
+            lowpass_k: [0.0; 4],
+        };
+        for (c, m) in self.channels.iter().enumerate() {
+            if m.shot_hz > 0.0 {
+                let lambda = m.shot_hz * dt_s;
+                ctx.shot_lambda[c] = lambda;
+                ctx.shot_threshold[c] = ((-lambda).exp() * 18_446_744_073_709_551_616.0).min(u64::MAX as f64) as u64;
+            }
+            ctx.lowpass_k[c] = (std::f64::consts::TAU * m.cutoff_hz * dt_s) as f32;
+        }
+
+        let rows = band_rows(w, h);
+        let n_bands = h.div_ceil(rows);
+        let chunk = rows * w;
+        let bands = split(&mut self.reference, chunk, n_bands)
+            .into_iter()
+            .zip(split(&mut self.signal, chunk, n_bands))
+            .zip(split_ref(&self.theta_on, chunk, n_bands))
+            .zip(split_ref(&self.theta_off, chunk, n_bands))
+            .zip(split_ref(&self.leak, chunk, n_bands))
+            .zip(split(&mut self.blind_until, chunk, n_bands))
+            .enumerate()
+            .map(|(b, (((((reference, signal), theta_on), theta_off), leak), blind_until))| Band {
+                y0: b * rows,
+                reference,
+                signal,
+                theta_on,
+                theta_off,
+                leak,
+                blind_until,
+            })
+            .collect::<Vec<_>>();
+
+        let photo = &self.photo;
+        let channels = &self.channels;
+        let hot = &self.hot;
+        let eps = self.config.log_eps as f32;
+        let shift = self.key_shift;
+        let general = self.general;
+        let band_keys: Vec<Vec<u64>> = bands
+            .into_par_iter()
+            .map(|band| {
+                let mut keys = Vec::new();
+                band.run(&ctx, photo, channels, hot, eps, shift, general, w, &mut keys);
+                keys
+            })
+            .collect();
+
+        self.keys.clear();
+        for k in &band_keys {
+            self.keys.extend_from_slice(k);
+        }
+        if self.keys.len() > 1 << 16 {
+            self.keys.par_sort_unstable();
+        } else {
+            self.keys.sort_unstable();
+        }
+        // Events exactly at the interval's last microsecond may tie with the next interval's first
+        // ones: hold them back and merge them there, so equal times are ordered by (y, x, polarity).
+        let end_us = (t0_us + dt_us).round() as i64;
+        let mut merged: Vec<(i64, u64)> = Vec::with_capacity(self.keys.len() + self.pending.len());
+        let mut pending = std::mem::take(&mut self.pending).into_iter().peekable();
+        for &k in &self.keys {
+            let t = base_us + (k >> shift) as i64;
+            let pk = k & ((1u64 << shift) - 1);
+            while let Some(&(pt, ppk)) = pending.peek() {
+                if (pt, ppk) <= (t, pk) {
+                    merged.push((pt, ppk));
+                    pending.next();
+                } else {
+                    break;
+                }
+            }
+            merged.push((t, pk));
+        }
+        merged.extend(pending);
+        let hold = merged.partition_point(|&(t, _)| t < end_us);
+        self.pending = merged.split_off(hold);
+        self.emit(&merged, out);
+        Ok(())
+    }
+
+    /// Flushes events held back at the last frame boundary; call once after the last frame.
+    pub fn finish(&mut self, out: &mut EventBatch) {
+        let pending = std::mem::take(&mut self.pending);
+        self.emit(&pending, out);
+    }
+
+    /// Appends decoded (t, pixel << 1 | polarity) events to `out`, counting them per channel.
+    fn emit(&mut self, events: &[(i64, u64)], out: &mut EventBatch) {
+        let w = self.sensor.width;
+        out.t.reserve(events.len());
+        out.x.reserve(events.len());
+        out.y.reserve(events.len());
+        out.p.reserve(events.len());
+        for &(t, pk) in events {
+            let on = pk & 1 == 1;
+            let pix = (pk >> 1) as usize;
+            let (x, y) = (pix % w, pix / w);
+            out.t.push(t);
+            out.x.push(x as u16);
+            out.y.push(y as u16);
+            out.p.push(on);
+            let c = self.photo.channels(y)[x] as usize;
+            if on {
+                self.counts.on[c] += 1;
+            } else {
+                self.counts.off[c] += 1;
+            }
+        }
+    }
+}
+
+/// Splits `v` into `n` consecutive chunks of `chunk` elements (the last may be shorter); an empty
+/// `v` gives `n` empty slices.
+fn split<T>(v: &mut [T], chunk: usize, n: usize) -> Vec<&mut [T]> {
+    if v.is_empty() {
+        return (0..n).map(|_| <&mut [T]>::default()).collect();
+    }
+    v.chunks_mut(chunk).collect()
+}
+
+fn split_ref<T>(v: &[T], chunk: usize, n: usize) -> Vec<&[T]> {
+    if v.is_empty() {
+        return vec![&[]; n];
+    }
+    v.chunks(chunk).collect()
+}
+
+/// A horizontal band of the pixel array: rows y0.. with their state.
+struct Band<'a> {
+    y0: usize,
+    reference: &'a mut [f32],
+    signal: &'a mut [f32],
+    theta_on: &'a [f32],
+    theta_off: &'a [f32],
+    leak: &'a [f32],
+    blind_until: &'a mut [f64],
+}
+
+impl Band<'_> {
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        self,
+        ctx: &IntervalCtx<'_>,
+        photo: &Photocurrent,
+        channels: &[ChannelModel; 4],
+        hot: &[u32],
+        eps: f32,
+        shift: u32,
+        general: bool,
+        width: usize,
+        keys: &mut Vec<u64>,
+    ) {
+        let n_rows = self.reference.len() / width;
+        let mut current = vec![0.0f32; width];
+        let mut bright = vec![0.0f32; width];
+        let mut noise: Vec<NoiseReset> = Vec::new();
+        let iv = ctx.iv;
+        let base = ctx.base_us;
+        let emit = |keys: &mut Vec<u64>, pix: usize, s: f64, on: bool| {
+            let rel = (iv.time_us(s) - base).max(0) as u64;
+            keys.push((rel << shift) | ((pix as u64) << 1) | on as u64);
+        };
+        for r in 0..n_rows {
+            let y = self.y0 + r;
+            photo.row(ctx.pixels, y, &mut current);
+            for (b, &i) in bright.iter_mut().zip(&current) {
+                *b = fastmath::ln(i + eps);
+            }
+            let chans = photo.channels(y);
+            let off = r * width;
+            let reference = &mut self.reference[off..off + width];
+            let signal = &mut self.signal[off..off + width];
+            if !general {
+                for x in 0..width {
+                    let l1 = bright[x];
+                    let rf = reference[x];
+                    let d = l1 - rf;
+                    let m = &channels[chans[x] as usize];
+                    if d >= m.theta_on || d <= -m.theta_off {
+                        let model = PixelModel {
+                            theta_on: m.theta_on as f64,
+                            theta_off: m.theta_off as f64,
+                            leak_drop: 0.0,
+                            refractory_frac: 0.0,
+                        };
+                        let mut st = PixelState {
+                            reference: rf as f64,
+                            blind_until_us: f64::NEG_INFINITY,
+                        };
+                        let pix = y * width + x;
+                        pixel::step(signal[x] as f64, l1 as f64, &model, &iv, &[], &mut st, |s, on| {
+                            emit(keys, pix, s, on)
+                        });
+                        reference[x] = st.reference as f32;
+                    }
+                    signal[x] = l1;
+                }
+                continue;
+            }
+            for x in 0..width {
+                let ci = chans[x] as usize;
+                let m = &channels[ci];
+                let pix = y * width + x;
+                let i = off + x;
+                let l_new = bright[x];
+                let l_old = signal[x];
+                let sig = if m.cutoff_hz > 0.0 {
+                    // First-order photoreceptor low-pass whose cutoff scales with photocurrent.
+                    let a = 1.0 - fastmath::exp(-ctx.lowpass_k[ci] * (current[x] + 0.07) / 1.07);
+                    l_old + a * (l_new - l_old)
+                } else {
+                    l_new
+                };
+                let rf = reference[x];
+                let leak_drop = if self.leak.is_empty() { 0.0 } else { self.leak[i] * ctx.dt_s as f32 };
+                let (ton, toff) = (self.theta_on[i], self.theta_off[i]);
+                let d1 = sig - (rf - leak_drop);
+                let blind = !self.blind_until.is_empty() && self.blind_until[i] > iv.t0_us;
+                let shot = m.shot_hz > 0.0 && rng::draw(ctx.shot_stream, pix as u64, 0) >= ctx.shot_threshold[ci];
+                if d1 >= ton || d1 <= -toff || blind || shot {
+                    noise.clear();
+                    if shot {
+                        let u = rng::unit(rng::draw(ctx.shot_stream, pix as u64, 0));
+                        let k = rng::poisson_inverse(ctx.shot_lambda[ci], u);
+                        // Thinning: the dark rate falls linearly to a quarter at full scale.
+                        let keep = 1.0 - 0.75 * (current[x] as f64).clamp(0.0, 1.0);
+                        for j in 0..k as u64 {
+                            let s = rng::unit(rng::draw(ctx.shot_detail, pix as u64, 2 * j));
+                            let h2 = rng::draw(ctx.shot_detail, pix as u64, 2 * j + 1);
+                            if rng::unit(h2) < keep {
+                                noise.push(NoiseReset { s, on: h2 & 1 == 1 });
+                            }
+                        }
+                        noise.sort_by(|a, b| a.s.total_cmp(&b.s));
+                    }
+                    let model = PixelModel {
+                        theta_on: ton as f64,
+                        theta_off: toff as f64,
+                        leak_drop: leak_drop as f64,
+                        refractory_frac: m.refractory_s / ctx.dt_s,
+                    };
+                    let mut st = PixelState {
+                        reference: rf as f64,
+                        blind_until_us: if self.blind_until.is_empty() {
+                            f64::NEG_INFINITY
+                        } else {
+                            self.blind_until[i]
+                        },
+                    };
+                    pixel::step(l_old as f64, sig as f64, &model, &iv, &noise, &mut st, |s, on| {
+                        emit(keys, pix, s, on)
+                    });
+                    reference[x] = st.reference as f32;
+                    if !self.blind_until.is_empty() {
+                        self.blind_until[i] = st.blind_until_us;
+                    }
+                } else {
+                    reference[x] = rf - leak_drop;
+                }
+                signal[x] = sig;
+            }
+        }
+        // Hot pixels of this band: extra ON events, Poisson in time, independent of the signal.
+        let lo = (self.y0 * width) as u32;
+        let hi = lo + self.reference.len() as u32;
+        let start = hot.partition_point(|&p| p < lo);
+        for &p in hot[start..].iter().take_while(|&&p| p < hi) {
+            let pix = p as usize;
+            let c = photo.channels(pix / width)[pix % width] as usize;
+            let lambda = channels[c].hot_hz * ctx.dt_s;
+            let k = rng::poisson_inverse(lambda, rng::unit(rng::draw(ctx.hot_stream, p as u64, 0)));
+            for j in 0..k as u64 {
+                let s = rng::unit(rng::draw(ctx.hot_stream, p as u64, j + 1));
+                emit(keys, pix, s, true);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

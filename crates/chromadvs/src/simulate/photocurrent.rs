@@ -1,0 +1,92 @@
+//! Input pixels to photocurrent: decode the input's transfer curve, then weight the three primaries
+//! by the QE of the pixel's CFA channel (see [`crate::sensor`]).
+
+use crate::frames::Pixels;
+use crate::sensor::{Channel, InputGamma, Sensor};
+
+/// Per-row-phase tables that turn one row of RGB values into per-pixel photocurrents.
+pub(crate) struct Photocurrent {
+    width: usize,
+    gamma: InputGamma,
+    /// For each row of the CFA tile: the channel index of every column.
+    channel_rows: Vec<Vec<u8>>,
+    /// For each row of the CFA tile: the (w_R, w_G, w_B) of every column.
+    weight_rows: Vec<Vec<[f32; 3]>>,
+    /// 8-bit value → linear light.
+    lut8: Vec<f32>,
+    /// 16-bit value → linear light, built on first use.
+    lut16: Vec<f32>,
+}
+
+impl Photocurrent {
+    pub fn new(sensor: &Sensor, gamma: InputGamma) -> Photocurrent {
+        let th = sensor.cfa.tile_height();
+        let weights: Vec<[f32; 3]> = Channel::ALL
+            .iter()
+            .map(|&c| {
+                let w = sensor.channel_weights(c);
+                [w[0] as f32, w[1] as f32, w[2] as f32]
+            })
+            .collect();
+        let channel_rows: Vec<Vec<u8>> = (0..th)
+            .map(|y| (0..sensor.width).map(|x| sensor.channel_at(x, y).index() as u8).collect())
+            .collect();
+        let weight_rows = channel_rows
+            .iter()
+            .map(|row| row.iter().map(|&c| weights[c as usize]).collect())
+            .collect();
+        let lut8 = (0..256).map(|v| gamma.decode(v as f32 / 255.0)).collect();
+        Photocurrent {
+            width: sensor.width,
+            gamma,
+            channel_rows,
+            weight_rows,
+            lut8,
+            lut16: Vec::new(),
+        }
+    }
+
+    /// Makes sure the tables needed for `pixels` exist (the 16-bit table is 256 KiB, built lazily).
+    pub fn prepare(&mut self, pixels: &Pixels) {
+        if matches!(pixels, Pixels::Rgb16(_)) && self.lut16.is_empty() {
+            self.lut16 = (0..65536).map(|v| self.gamma.decode(v as f32 / 65535.0)).collect();
+        }
+    }
+
+    /// Channel indices (R=0, G=1, B=2, W=3) of row `y`.
+    #[inline]
+    pub fn channels(&self, y: usize) -> &[u8] {
+        &self.channel_rows[y % self.channel_rows.len()]
+    }
+
+    /// Photocurrent of every pixel of row `y` into `out` (length = width).
+    pub fn row(&self, pixels: &Pixels, y: usize, out: &mut [f32]) {
+        let w = self.width;
+        let weights = &self.weight_rows[y % self.weight_rows.len()][..w];
+        let out = &mut out[..w];
+        let start = y * w * 3;
+        match pixels {
+            Pixels::Rgb8(v) => {
+                let row = &v[start..start + 3 * w];
+                let lut = &self.lut8[..256];
+                for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
+                    *o = wt[0] * lut[px[0] as usize] + wt[1] * lut[px[1] as usize] + wt[2] * lut[px[2] as usize];
+                }
+            }
+            Pixels::Rgb16(v) => {
+                let row = &v[start..start + 3 * w];
+                let lut = &self.lut16[..65536];
+                for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
+                    *o = wt[0] * lut[px[0] as usize] + wt[1] * lut[px[1] as usize] + wt[2] * lut[px[2] as usize];
+                }
+            }
+            Pixels::RgbF32(v) => {
+                let row = &v[start..start + 3 * w];
+                let g = self.gamma;
+                for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
+                    *o = wt[0] * g.decode(px[0]) + wt[1] * g.decode(px[1]) + wt[2] * g.decode(px[2]);
+                }
+            }
+        }
+    }
+}

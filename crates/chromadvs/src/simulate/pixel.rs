@@ -1,0 +1,247 @@
+//! One pixel's event generation over one frame interval: the paper's Eq. (1) with per-crossing
+//! timing, plus refractory period, leak and shot-noise resets.
+//!
+//! Within an interval [t0, t1] the brightness L is linear in time between its values at the two
+//! frames (after the optional photoreceptor low-pass), and leak lowers the memorised reference at a
+//! constant rate, so the difference d(s) = L(s) − ref(s) is linear in the interval fraction s. Each
+//! crossing of +θ_ON or −θ_OFF is therefore timed exactly by solving a linear equation, separately for
+//! every crossing of every pixel (no shared sub-frame grid). After an event the reference moves by
+//! exactly one threshold, so a change of n thresholds gives n events and the remainder is kept.
+//!
+//! Refractory period: after an event at t_e the pixel is blind until t_e + refractory; crossings in
+//! that time are lost, and at its end the reference is reset to the brightness at that moment (the
+//! reset switch of the differencing amplifier is held during the refractory period, as in IEBCS and
+//! the improved ESIM). Shot-noise events also reset the reference to the current brightness.
+
+/// Constants of one interval shared by all pixels.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Interval {
+    /// Start time, µs (unrounded).
+    pub t0_us: f64,
+    /// Length, µs.
+    pub dt_us: f64,
+}
+
+impl Interval {
+    /// Time of fraction `s` of the interval, rounded to the nearest µs.
+    #[inline]
+    pub fn time_us(&self, s: f64) -> i64 {
+        (self.t0_us + s.clamp(0.0, 1.0) * self.dt_us).round() as i64
+    }
+}
+
+/// The model parameters of one pixel for one interval, in interval units.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PixelModel {
+    pub theta_on: f64,
+    pub theta_off: f64,
+    /// Reference drop over the whole interval from leak, log units.
+    pub leak_drop: f64,
+    /// Refractory period as a fraction of the interval (0 = none).
+    pub refractory_frac: f64,
+}
+
+/// A noise event that resets the pixel (shot noise) at fraction `s`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct NoiseReset {
+    pub s: f64,
+    pub on: bool,
+}
+
+/// What the pixel holds between intervals.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PixelState {
+    /// Memorised log brightness at the end of the interval.
+    pub reference: f64,
+    /// End of the current refractory period, absolute µs; `f64::NEG_INFINITY` when not blind.
+    pub blind_until_us: f64,
+}
+
+/// Runs one pixel through one interval. `l0`, `l1` are the brightness at the interval ends; `state`
+/// is updated in place; each event is passed to `emit(s, on)` in time order.
+#[inline]
+pub(crate) fn step(
+    l0: f64,
+    l1: f64,
+    model: &PixelModel,
+    iv: &Interval,
+    noise: &[NoiseReset],
+    state: &mut PixelState,
+    mut emit: impl FnMut(f64, bool),
+) {
+    let slope_l = l1 - l0;
+    let g = slope_l + model.leak_drop; // slope of d(s)
+    let brightness = |s: f64| l0 + slope_l * s;
+    // rbase: the reference extrapolated back to s = 0, so ref(s) = rbase − leak_drop · s.
+    let mut rbase = state.reference;
+    let mut s_cur = 0.0f64;
+
+    if state.blind_until_us > iv.t0_us {
+        let s_rel = (state.blind_until_us - iv.t0_us) / iv.dt_us;
+        if s_rel >= 1.0 {
+            // Blind for the whole interval: the reset switch keeps the reference at the brightness.
+            state.reference = l1;
+            return;
+        }
+        s_cur = s_rel;
+        rbase = brightness(s_rel) + model.leak_drop * s_rel;
+        state.blind_until_us = f64::NEG_INFINITY;
+    }
+
+    let mut next_noise = 0;
+    loop {
+        // Skip noise that falls before the current time (inside a blind period).
+        while next_noise < noise.len() && noise[next_noise].s < s_cur {
+            next_noise += 1;
+        }
+        let seg_end = noise.get(next_noise).map_or(1.0, |n| n.s);
+        // Signal crossings up to seg_end.
+        loop {
+            let d = l0 - rbase + g * s_cur;
+            let (s_x, on) = if d >= model.theta_on {
+                (s_cur, true)
+            } else if d <= -model.theta_off {
+                (s_cur, false)
+            } else if g > 0.0 {
+                (s_cur + (model.theta_on - d) / g, true)
+            } else if g < 0.0 {
+                (s_cur + (-model.theta_off - d) / g, false)
+            } else {
+                break;
+            };
+            if s_x > seg_end {
+                break;
+            }
+            emit(s_x, on);
+            if on {
+                rbase += model.theta_on;
+            } else {
+                rbase -= model.theta_off;
+            }
+            s_cur = s_x;
+            if model.refractory_frac > 0.0 {
+                let s_rel = s_x + model.refractory_frac;
+                if s_rel >= 1.0 {
+                    state.blind_until_us = iv.t0_us + s_rel * iv.dt_us;
+                    state.reference = l1;
+                    return;
+                }
+                s_cur = s_rel;
+                rbase = brightness(s_rel) + model.leak_drop * s_rel;
+                if s_cur > seg_end {
+                    break; // the noise event at seg_end is inside the blind period
+                }
+            }
+        }
+        let Some(n) = noise.get(next_noise) else {
+            break;
+        };
+        next_noise += 1;
+        if n.s < s_cur {
+            continue;
+        }
+        emit(n.s, n.on);
+        s_cur = n.s;
+        rbase = brightness(n.s) + model.leak_drop * n.s;
+        if model.refractory_frac > 0.0 {
+            let s_rel = n.s + model.refractory_frac;
+            if s_rel >= 1.0 {
+                state.blind_until_us = iv.t0_us + s_rel * iv.dt_us;
+                state.reference = l1;
+                return;
+            }
+            s_cur = s_rel;
+            rbase = brightness(s_rel) + model.leak_drop * s_rel;
+        }
+    }
+    state.reference = rbase - model.leak_drop;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const IV: Interval = Interval {
+        t0_us: 1000.0,
+        dt_us: 1000.0,
+    };
+
+    fn ideal(theta: f64) -> PixelModel {
+        PixelModel {
+            theta_on: theta,
+            theta_off: theta,
+            leak_drop: 0.0,
+            refractory_frac: 0.0,
+        }
+    }
+
+    fn run(l0: f64, l1: f64, m: &PixelModel, noise: &[NoiseReset], st: &mut PixelState) -> Vec<(i64, bool)> {
+        let mut ev = Vec::new();
+        step(l0, l1, m, &IV, noise, st, |s, on| ev.push((IV.time_us(s), on)));
+        ev
+    }
+
+    fn fresh(r: f64) -> PixelState {
+        PixelState {
+            reference: r,
+            blind_until_us: f64::NEG_INFINITY,
+        }
+    }
+
+    #[test]
+    fn step_of_n_thresholds_gives_n_events_at_interpolated_times() {
+        let mut st = fresh(0.0);
+        // L rises linearly from 0 to 0.7 over 1000 µs with θ = 0.2: crossings at 0.2, 0.4, 0.6.
+        let ev = run(0.0, 0.7, &ideal(0.2), &[], &mut st);
+        let want: Vec<(i64, bool)> = [0.2, 0.4, 0.6]
+            .iter()
+            .map(|l| ((1000.0 + l / 0.7 * 1000.0_f64).round() as i64, true))
+            .collect();
+        assert_eq!(ev, want);
+        // Reference moved by exactly 3θ; the remainder 0.1 is kept.
+        assert!((st.reference - 0.6).abs() < 1e-12);
+        // Falling to 0.15 from there: OFF crossings at 0.4 and 0.2 (not at 0.0).
+        let ev = run(0.7, 0.15, &ideal(0.2), &[], &mut st);
+        assert_eq!(ev.len(), 2);
+        assert!(ev.iter().all(|e| !e.1));
+        assert!((st.reference - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn refractory_drops_crossings_and_resets_at_release() {
+        let mut st = fresh(0.0);
+        let m = PixelModel {
+            refractory_frac: 0.5,
+            ..ideal(0.2)
+        };
+        // Steep rise 0 → 1: first crossing at s = 0.2; blind until s = 0.7, then reference = L(0.7)
+        // = 0.7 and the next crossing (0.9) comes at s = 0.9.
+        let ev = run(0.0, 1.0, &m, &[], &mut st);
+        assert_eq!(ev, vec![(1200, true), (1900, true)]);
+        // Blind again until 1900 + 500 = 2400 µs, into the next interval.
+        assert!((st.blind_until_us - 2400.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn leak_makes_a_static_pixel_fire_on_events() {
+        let mut st = fresh(0.0);
+        let m = PixelModel {
+            leak_drop: 0.5,
+            ..ideal(0.2)
+        };
+        let ev = run(0.0, 0.0, &m, &[], &mut st);
+        assert_eq!(ev, vec![(1400, true), (1800, true)]);
+        assert!((st.reference - (-0.5 + 0.4)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn noise_event_resets_reference() {
+        let mut st = fresh(0.0);
+        let noise = [NoiseReset { s: 0.5, on: false }];
+        // L rises 0 → 0.3: crossing at 0.2 (s = 2/3)? No: noise at s = 0.5 resets ref to 0.15 first,
+        // so the next ON needs 0.35 > 0.3: only the noise event fires.
+        let ev = run(0.0, 0.3, &ideal(0.2), &noise, &mut st);
+        assert_eq!(ev, vec![(1500, false)]);
+        assert!((st.reference - 0.15).abs() < 1e-12);
+    }
+}

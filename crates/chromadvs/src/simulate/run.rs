@@ -1,0 +1,239 @@
+//! The simulation loop: frames from a source through the simulator into a sink, streaming, with
+//! progress reports and an optional ground-truth recorder (`--save-frames`).
+
+use super::{ApsFrame, EventCounts, Simulator};
+use crate::error::{Error, Result};
+use crate::event::EventBatch;
+use crate::formats::EventSink;
+use crate::frames::{Frame, FrameSource, Pixels};
+use crate::io::atomic::write_atomic;
+use crate::io::npy::write_npy_f32;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a finished run did.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RunSummary {
+    /// Frames read.
+    pub frames: u64,
+    /// Events written, per channel and polarity.
+    pub counts: EventCounts,
+    /// APS frames written.
+    pub aps_frames: u64,
+    /// Time of the first and last frame, s.
+    pub t_first_s: f64,
+    pub t_last_s: f64,
+    /// Pixels processed (sensor pixels × frames).
+    pub pixels: u64,
+    /// Wall time, s.
+    pub wall_s: f64,
+}
+
+impl RunSummary {
+    /// Mean event rate over the simulated time, events per second.
+    pub fn event_rate(&self) -> f64 {
+        let d = self.t_last_s - self.t_first_s;
+        if d > 0.0 {
+            self.counts.total() as f64 / d
+        } else {
+            0.0
+        }
+    }
+
+    /// Throughput, megapixels per second of wall time.
+    pub fn mpixels_per_s(&self) -> f64 {
+        self.pixels as f64 / 1e6 / self.wall_s.max(1e-9)
+    }
+}
+
+/// Writes the ground truth the sensor saw: `DIR/frames/NNNNNN.png` (the input frame after resizing),
+/// `DIR/log/NNNNNN.npy` (float32 H×W brightness L after CFA and QE) and `DIR/timestamps.txt`.
+pub struct TruthWriter {
+    dir: PathBuf,
+    times: String,
+    index: usize,
+}
+
+impl TruthWriter {
+    /// Creates `dir/frames` and `dir/log`.
+    pub fn create(dir: &Path) -> Result<TruthWriter> {
+        for sub in ["frames", "log"] {
+            let d = dir.join(sub);
+            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+        }
+        Ok(TruthWriter {
+            dir: dir.to_path_buf(),
+            times: String::new(),
+            index: 0,
+        })
+    }
+
+    /// Records one frame and its brightness.
+    pub fn write(&mut self, frame: &Frame, brightness: &[f32]) -> Result<()> {
+        let name = format!("{:06}", self.index);
+        let png = self.dir.join("frames").join(format!("{name}.png"));
+        write_png(&png, frame)?;
+        let npy = self.dir.join("log").join(format!("{name}.npy"));
+        write_npy_f32(&npy, &[frame.height, frame.width], brightness)?;
+        self.times.push_str(&format!("{:.9}\n", frame.t_s));
+        self.index += 1;
+        Ok(())
+    }
+
+    /// Writes `timestamps.txt`.
+    pub fn finish(self) -> Result<()> {
+        write_atomic(&self.dir.join("timestamps.txt"), self.times.as_bytes())
+    }
+}
+
+/// Writes a frame as PNG: 8-bit frames as 8-bit, 16-bit and float frames as 16-bit (floats clamped
+/// to 0..1).
+pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
+    let (w, h) = (frame.width as u32, frame.height as u32);
+    let mut bytes = Vec::new();
+    let enc = image::codecs::png::PngEncoder::new(&mut bytes);
+    use image::ImageEncoder;
+    let res = match &frame.pixels {
+        Pixels::Rgb8(v) => enc.write_image(v, w, h, image::ExtendedColorType::Rgb8),
+        Pixels::Rgb16(v) => {
+            let b: Vec<u8> = v.iter().flat_map(|x| x.to_be_bytes()).collect();
+            enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
+        }
+        Pixels::RgbF32(v) => {
+            let b: Vec<u8> = v
+                .iter()
+                .flat_map(|x| ((x.clamp(0.0, 1.0) * 65535.0).round() as u16).to_be_bytes())
+                .collect();
+            enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
+        }
+    };
+    res.map_err(|e| Error::format(path, "png", e.to_string()))?;
+    write_atomic(path, &bytes)
+}
+
+/// A progress report after each frame.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// Frames done.
+    pub frames: u64,
+    /// Frames expected, if known.
+    pub total: Option<u64>,
+    /// Events so far.
+    pub events: u64,
+}
+
+/// Runs `source` through `sim` into `sink`; `truth` records ground truth; `progress` is called after
+/// each frame. The sink is finished (file renamed into place) only when everything succeeded.
+pub fn run(
+    source: &mut dyn FrameSource,
+    sim: &mut Simulator,
+    mut sink: Box<dyn EventSink>,
+    mut truth: Option<TruthWriter>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary> {
+    let start = Instant::now();
+    let total = source.len_hint().map(|n| n as u64);
+    let mut batch = EventBatch::default();
+    let mut aps: Vec<ApsFrame> = Vec::new();
+    let mut aps_frames = 0;
+    let (mut t_first, mut t_last) = (None, 0.0);
+    let npix = (sim.sensor().width * sim.sensor().height) as u64;
+    if sim.config().aps.is_some() && !sink.supports_frames() {
+        return Err(Error::param(
+            "--aps-fps",
+            "the output format cannot hold APS frames; use --aps-dir DIR to write them as PNG",
+        ));
+    }
+    while let Some(frame) = source.next_frame()? {
+        batch.clear();
+        aps.clear();
+        sim.process_frame(&frame, &mut batch, &mut aps)?;
+        sink.write_batch(&batch)?;
+        for f in &aps {
+            sink.write_aps_frame(f)?;
+        }
+        aps_frames += aps.len() as u64;
+        if let Some(t) = truth.as_mut() {
+            let l = sim.true_brightness(&frame);
+            t.write(&frame, &l)?;
+        }
+        t_first.get_or_insert(frame.t_s);
+        t_last = frame.t_s;
+        progress(Progress {
+            frames: sim.frames(),
+            total,
+            events: sim.counts().total(),
+        });
+    }
+    if sim.frames() == 0 {
+        return Err(Error::param("input", format!("{} has no frames", source.describe())));
+    }
+    batch.clear();
+    sim.finish(&mut batch);
+    sink.write_batch(&batch)?;
+    sink.finish()?;
+    if let Some(t) = truth {
+        t.finish()?;
+    }
+    let frames = sim.frames();
+    Ok(RunSummary {
+        frames,
+        counts: sim.counts().clone(),
+        aps_frames,
+        t_first_s: t_first.unwrap_or(0.0),
+        t_last_s: t_last,
+        pixels: npix * frames,
+        wall_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// An APS sink that writes each frame as a 16-bit grey PNG `DIR/NNNNNN.png` (values shifted to the
+/// top of 16 bits) plus `DIR/timestamps.txt` (exposure start and end, µs), wrapping another sink.
+pub struct ApsDirSink {
+    inner: Box<dyn EventSink>,
+    dir: PathBuf,
+    times: Vec<u8>,
+}
+
+impl ApsDirSink {
+    /// Wraps `inner`, writing frames into `dir`.
+    pub fn new(inner: Box<dyn EventSink>, dir: &Path) -> Result<ApsDirSink> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        Ok(ApsDirSink {
+            inner,
+            dir: dir.to_path_buf(),
+            times: b"# index t_start_us t_end_us (raw mosaic DN, shifted to the top bits of a 16-bit PNG)\n".to_vec(),
+        })
+    }
+}
+
+impl EventSink for ApsDirSink {
+    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        self.inner.write_batch(batch)
+    }
+
+    fn write_aps_frame(&mut self, f: &ApsFrame) -> Result<()> {
+        let path = self.dir.join(format!("{:06}.png", f.index));
+        let shift = 16 - f.bits;
+        let bytes: Vec<u8> = f.values.iter().flat_map(|&v| (v << shift).to_be_bytes()).collect();
+        let mut png = Vec::new();
+        use image::ImageEncoder;
+        image::codecs::png::PngEncoder::new(&mut png)
+            .write_image(&bytes, f.width as u32, f.height as u32, image::ExtendedColorType::L16)
+            .map_err(|e| Error::format(&path, "png", e.to_string()))?;
+        write_atomic(&path, &png)?;
+        writeln!(self.times, "{} {} {}", f.index, f.t_start_us, f.t_end_us).map_err(|e| Error::io(&path, e))?;
+        Ok(())
+    }
+
+    fn supports_frames(&self) -> bool {
+        true
+    }
+
+    fn finish(self: Box<Self>) -> Result<()> {
+        let this = *self;
+        write_atomic(&this.dir.join("timestamps.txt"), &this.times)?;
+        this.inner.finish()
+    }
+}

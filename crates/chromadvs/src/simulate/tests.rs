@@ -1,0 +1,422 @@
+//! Tests of the simulator derived from the pixel model (Eq. (1) of the paper), not from its output.
+
+use super::*;
+use crate::event::Event;
+use crate::sensor::presets::preset;
+
+fn mono(w: usize, h: usize) -> Sensor {
+    preset("mono").unwrap().with_size(w, h)
+}
+
+fn linear() -> SimulationConfig {
+    SimulationConfig {
+        input_gamma: InputGamma::Linear,
+        ..SimulationConfig::default()
+    }
+}
+
+/// A grey frame (R = G = B) from per-pixel values.
+fn grey(t_s: f64, w: usize, h: usize, v: impl Fn(usize, usize) -> f32) -> Frame {
+    let mut p = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            let g = v(x, y);
+            p.extend_from_slice(&[g, g, g]);
+        }
+    }
+    Frame {
+        t_s,
+        width: w,
+        height: h,
+        pixels: Pixels::RgbF32(p),
+    }
+}
+
+fn simulate(sim: &mut Simulator, frames: &[Frame]) -> Vec<Event> {
+    let mut out = EventBatch::default();
+    let mut aps = Vec::new();
+    for f in frames {
+        sim.process_frame(f, &mut out, &mut aps).unwrap();
+    }
+    sim.finish(&mut out);
+    out.iter().collect()
+}
+
+const EPS: f64 = DEFAULT_LOG_EPS;
+
+fn l(v: f64) -> f64 {
+    (v + EPS).ln()
+}
+
+#[test]
+fn constant_input_gives_no_events() {
+    let mut sim = Simulator::new(mono(8, 6), linear()).unwrap();
+    let frames: Vec<Frame> = (0..20).map(|k| grey(k as f64 * 0.01, 8, 6, |x, y| 0.1 * (x + y) as f32 / 12.0)).collect();
+    assert!(simulate(&mut sim, &frames).is_empty());
+}
+
+#[test]
+fn a_step_of_c_gives_floor_c_over_theta_events_at_interpolated_times() {
+    let theta = 0.2;
+    for (v0, v1) in [(0.1f32, 0.55f32), (0.9, 0.05), (0.3, 0.31)] {
+        let mut sim = Simulator::new(mono(1, 1), linear()).unwrap();
+        let ev = simulate(&mut sim, &[grey(0.0, 1, 1, |_, _| v0), grey(0.01, 1, 1, |_, _| v1)]);
+        let c = l(v1 as f64) - l(v0 as f64);
+        let n = (c.abs() / theta).floor() as usize;
+        assert_eq!(ev.len(), n, "{v0} -> {v1}");
+        for (k, e) in ev.iter().enumerate() {
+            assert_eq!(e.p.is_on(), c > 0.0);
+            // The k-th crossing is at brightness L0 ± (k+1)θ; L is linear in time over the interval.
+            let frac = (k + 1) as f64 * theta / c.abs();
+            let t = (frac * 10_000.0).round() as i64;
+            assert!((e.t - t).abs() <= 1, "event {k}: {} vs {t}", e.t);
+        }
+    }
+}
+
+#[test]
+fn a_linear_ramp_in_brightness_gives_evenly_spaced_events() {
+    // L(t) = L0 + a t with a = 20 /s, θ = 0.2: one event every 10 ms, whatever the frame rate.
+    let a = 20.0;
+    let fps = 37.0; // deliberately not a multiple of the event rate
+    let frames: Vec<Frame> = (0..40)
+        .map(|k| {
+            let t = k as f64 / fps;
+            grey(t, 1, 1, |_, _| ((l(0.001) + a * t).exp() - EPS) as f32)
+        })
+        .collect();
+    let mut sim = Simulator::new(mono(1, 1), linear()).unwrap();
+    let ev = simulate(&mut sim, &frames);
+    let span = 39.0 / fps;
+    assert_eq!(ev.len(), (a * span / 0.2).floor() as usize);
+    for w in ev.windows(2) {
+        let gap = w[1].t - w[0].t;
+        assert!((gap - 10_000).abs() <= 2, "gap {gap} µs");
+    }
+}
+
+#[test]
+fn a_sinusoid_gives_balanced_on_and_off_events() {
+    let frames: Vec<Frame> = (0..=400)
+        .map(|k| {
+            let t = k as f64 / 400.0;
+            grey(t, 4, 4, |x, _| {
+                (0.3 + 0.25 * (std::f64::consts::TAU * 4.0 * t + x as f64).sin()) as f32
+            })
+        })
+        .collect();
+    let mut sim = Simulator::new(mono(4, 4), linear()).unwrap();
+    let ev = simulate(&mut sim, &frames);
+    let on = ev.iter().filter(|e| e.p.is_on()).count() as i64;
+    let off = ev.len() as i64 - on;
+    assert!(on > 100);
+    // Each pixel's net count is bounded by the change of L over the run divided by θ (≤ 1 here per
+    // pixel plus rounding), so ON and OFF balance to within one event per pixel.
+    assert!((on - off).abs() <= 16, "on {on} off {off}");
+}
+
+#[test]
+fn events_are_time_ordered_with_deterministic_ties() {
+    let frames: Vec<Frame> = (0..10)
+        .map(|k| grey(k as f64 * 0.001, 16, 16, |x, y| if (x + y + k) % 3 == 0 { 0.8 } else { 0.05 }))
+        .collect();
+    let mut sim = Simulator::new(mono(16, 16), linear()).unwrap();
+    let ev = simulate(&mut sim, &frames);
+    assert!(!ev.is_empty());
+    for w in ev.windows(2) {
+        assert!((w[0].t, w[0].y, w[0].x, w[0].p) <= (w[1].t, w[1].y, w[1].x, w[1].p), "{:?}", w);
+    }
+}
+
+#[test]
+fn pure_red_excites_r_pixels_by_the_qe_ratios() {
+    let s = preset("sdavis192").unwrap().with_size(4, 4);
+    let qe = s.qe.clone();
+    let mut sim = Simulator::new(s.clone(), linear()).unwrap();
+    let red = Frame {
+        t_s: 0.0,
+        width: 4,
+        height: 4,
+        pixels: Pixels::RgbF32([1.0f32, 0.0, 0.0].repeat(16)),
+    };
+    let i = sim.photocurrent(&red);
+    let at = |ch: Channel| {
+        let (x, y) = (0..4)
+            .flat_map(|y| (0..4).map(move |x| (x, y)))
+            .find(|&(x, y)| s.channel_at(x, y) == ch)
+            .unwrap();
+        i[y * 4 + x] as f64
+    };
+    for ch in [Channel::G, Channel::B, Channel::W] {
+        let want = qe.value(ch, 650.0) / qe.value(Channel::R, 650.0);
+        assert!((at(ch) / at(Channel::R) - want).abs() < 1e-6, "{ch}");
+    }
+    assert!(at(Channel::R) > 3.0 * at(Channel::G) && at(Channel::R) > 3.0 * at(Channel::B));
+    // A red flash from black: more events on R pixels than on G and B (larger log contrast over ε).
+    let black = Frame {
+        t_s: 0.0,
+        pixels: Pixels::RgbF32(vec![0.0; 48]),
+        ..red.clone()
+    };
+    let ev = simulate(&mut sim, &[black, Frame { t_s: 0.01, ..red }]);
+    let count = |ch| ev.iter().filter(|e| s.channel_at(e.x as usize, e.y as usize) == ch).count();
+    assert!(count(Channel::R) > count(Channel::G) && count(Channel::R) > count(Channel::B));
+}
+
+/// An independent, literal implementation of the ESIM pixel model (rpg_esim's event simulator):
+/// per pixel, while the brightness passed the next level, step the reference by C and time the
+/// crossing by linear interpolation between the two frames.
+fn esim_reference(frames: &[Vec<f64>], times: &[f64], c: f64) -> Vec<(i64, usize, bool)> {
+    let mut reference = frames[0].clone();
+    let mut out = Vec::new();
+    for k in 1..frames.len() {
+        let (t0, t1) = (times[k - 1], times[k]);
+        for i in 0..frames[k].len() {
+            let (l0, l1) = (frames[k - 1][i], frames[k][i]);
+            if l1 == l0 {
+                continue;
+            }
+            let pol = if l1 > l0 { 1.0 } else { -1.0 };
+            loop {
+                let next = reference[i] + pol * c;
+                let passed = if pol > 0.0 { next <= l1 } else { next >= l1 };
+                if !passed {
+                    break;
+                }
+                reference[i] = next;
+                let t = t0 + (next - l0) / (l1 - l0) * (t1 - t0);
+                out.push(((t * 1e6).round() as i64, i, pol > 0.0));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn mono_linear_ideal_model_matches_esim() {
+    let (w, h) = (24, 16);
+    let mut frames = Vec::new();
+    let mut logs = Vec::new();
+    let mut times = Vec::new();
+    for k in 0..60 {
+        let t = k as f64 / 30.0 + 0.000_123 * (k % 7) as f64;
+        let f = grey(t, w, h, |x, y| {
+            let phase = (x as f64 * 0.37 + y as f64 * 0.61 + 3.0 * t).sin();
+            (0.02 + 0.5 * (1.0 + phase) * (1.0 + 0.3 * (k as f64 * 0.2).cos())) as f32 * 0.6
+        });
+        let lg: Vec<f64> = (0..w * h).map(|i| l(f.rgb(i % w, i / w)[0] as f64)).collect();
+        frames.push(f);
+        logs.push(lg);
+        times.push(t);
+    }
+    let want = esim_reference(&logs, &times, 0.2);
+    let mut sim = Simulator::new(mono(w, h), linear()).unwrap();
+    let got: Vec<(i64, usize, bool)> = simulate(&mut sim, &frames)
+        .iter()
+        .map(|e| (e.t, e.y as usize * w + e.x as usize, e.p.is_on()))
+        .collect();
+    assert!(want.len() > 500);
+    // Same events pixel by pixel, in the same order, at the same time to within the 1 µs rounding
+    // of a time computed from f32 brightness (as ESIM's own float images do).
+    let per_pixel = |v: &[(i64, usize, bool)]| {
+        let mut m = vec![Vec::new(); w * h];
+        for &(t, i, p) in v {
+            m[i].push((t, p));
+        }
+        m
+    };
+    // Where the brightness barely changes over an interval the f32 rounding of L moves the
+    // crossing by more than 1 µs, so 99 % (not all) must be within 1 µs.
+    let (a, b) = (per_pixel(&got), per_pixel(&want));
+    let mut off_by_more = 0;
+    for i in 0..w * h {
+        assert_eq!(a[i].len(), b[i].len(), "pixel {i}");
+        for (x, y) in a[i].iter().zip(&b[i]) {
+            assert_eq!(x.1, y.1, "pixel {i}");
+            off_by_more += ((x.0 - y.0).abs() > 1) as usize;
+        }
+    }
+    assert!(off_by_more * 100 <= want.len(), "{off_by_more} of {}", want.len());
+}
+
+fn typical(s: &Sensor) -> Sensor {
+    let mut s = s.clone();
+    s.pixel = s.pixel.with_typical_realism();
+    s
+}
+
+fn noisy_run(threads: usize) -> Vec<Event> {
+    let s = typical(&preset("sdavis192").unwrap().with_size(40, 30));
+    let frames: Vec<Frame> = (0..50)
+        .map(|k| grey(k as f64 * 0.004, 40, 30, |x, y| (0.05 + 0.9 * ((x + k) % 10) as f32 / 10.0) * (1.0 + y as f32 / 30.0) / 2.0))
+        .collect();
+    let cfg = SimulationConfig { seed: 42, ..linear() };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let mut sim = Simulator::new(s, cfg).unwrap();
+        assert!(sim.is_general());
+        simulate(&mut sim, &frames)
+    })
+}
+
+#[test]
+fn output_is_identical_for_one_and_two_threads() {
+    let a = noisy_run(1);
+    let b = noisy_run(2);
+    assert!(a.len() > 100);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn different_seeds_give_different_noise() {
+    let s = typical(&mono(20, 20));
+    let frames: Vec<Frame> = (0..100).map(|k| grey(k as f64 * 0.01, 20, 20, |_, _| 0.0)).collect();
+    let run = |seed| {
+        let mut sim = Simulator::new(s.clone(), SimulationConfig { seed, ..linear() }).unwrap();
+        simulate(&mut sim, &frames)
+    };
+    assert_ne!(run(1), run(2));
+    assert_eq!(run(3), run(3));
+}
+
+fn static_rate(p: PixelParams, value: f32, seconds: f64) -> (f64, f64) {
+    let (w, h) = (50, 40);
+    let mut s = mono(w, h);
+    s.pixel = p;
+    let fps = 100.0;
+    let frames: Vec<Frame> = (0..=(seconds * fps) as usize).map(|k| grey(k as f64 / fps, w, h, |_, _| value)).collect();
+    let mut sim = Simulator::new(s, linear()).unwrap();
+    let ev = simulate(&mut sim, &frames);
+    let on = ev.iter().filter(|e| e.p.is_on()).count() as f64;
+    let per = (w * h) as f64 * seconds;
+    (on / per, (ev.len() as f64 - on) / per)
+}
+
+#[test]
+fn leak_rate_matches_the_parameter() {
+    let p = PixelParams {
+        leak_hz: 2.0,
+        ..PixelParams::default()
+    };
+    let (on, off) = static_rate(p, 0.5, 5.0);
+    // The reference drops θ·leak_hz per second: exactly leak_hz ON events per second per pixel,
+    // minus at most one per pixel at the end of the run.
+    assert!(on > 2.0 - 1.0 / 5.0 - 1e-9 && on <= 2.0 + 1e-9, "{on}");
+    assert_eq!(off, 0.0);
+}
+
+#[test]
+fn shot_noise_rate_matches_the_parameter_in_the_dark() {
+    let p = PixelParams {
+        shot_hz: 3.0,
+        ..PixelParams::default()
+    };
+    let (on, off) = static_rate(p.clone(), 0.0, 4.0);
+    // 2000 pixels × 4 s × 3 Hz = 24 000 expected; Poisson sd ≈ 155 (0.02 Hz here). Half each.
+    assert!((on + off - 3.0).abs() < 0.1, "{}", on + off);
+    assert!((on - off).abs() < 0.15, "{on} {off}");
+    // At full scale the rate falls to a quarter.
+    let (on, off) = static_rate(p, 1.0, 4.0);
+    assert!((on + off - 0.75).abs() < 0.05, "{}", on + off);
+}
+
+#[test]
+fn hot_pixels_have_the_asked_fraction_and_rate() {
+    let (w, h) = (100, 100);
+    let mut s = mono(w, h);
+    s.pixel.hot_pixel_fraction = 0.01;
+    s.pixel.hot_pixel_hz = 200.0;
+    let mut sim = Simulator::new(s, linear()).unwrap();
+    let n_hot = sim.hot_pixels().len();
+    assert!((60..=140).contains(&n_hot), "{n_hot}");
+    let frames: Vec<Frame> = (0..=100).map(|k| grey(k as f64 / 100.0, w, h, |_, _| 0.5)).collect();
+    let ev = simulate(&mut sim, &frames);
+    let rate = ev.len() as f64 / n_hot as f64;
+    assert!((rate - 200.0).abs() < 200.0 * 0.05, "{rate}");
+    let hot = sim.hot_pixels().to_vec();
+    assert!(ev.iter().all(|e| hot.binary_search(&((e.y as u32) * w as u32 + e.x as u32)).is_ok()));
+}
+
+#[test]
+fn refractory_period_separates_events_of_a_pixel() {
+    let mut s = mono(1, 1);
+    s.pixel.refractory_us = 1000.0;
+    let mut sim = Simulator::new(s, linear()).unwrap();
+    // A fast ramp: one threshold every 250 µs without refractory, one per 1.25 ms with it.
+    let frames: Vec<Frame> = (0..=20)
+        .map(|k| {
+            let t = k as f64 * 0.001;
+            grey(t, 1, 1, |_, _| ((l(0.001) + 800.0 * t).exp() - EPS) as f32)
+        })
+        .collect();
+    let ev = simulate(&mut sim, &frames);
+    assert!((14..=17).contains(&ev.len()), "{}", ev.len());
+    for w in ev.windows(2) {
+        assert!(w[1].t - w[0].t >= 999, "{} {}", w[0].t, w[1].t);
+    }
+}
+
+#[test]
+fn threshold_mismatch_has_the_asked_spread() {
+    let mut s = mono(200, 100);
+    s.pixel.sigma_theta_on = 0.03;
+    s.pixel.sigma_theta_off = 0.05;
+    let sim = Simulator::new(s, linear()).unwrap();
+    let stats = |v: &[f32]| {
+        let m = v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|&x| (x as f64 - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        (m, sd)
+    };
+    let (m, sd) = stats(&sim.theta_on);
+    assert!((m - 0.2).abs() < 0.002 && (sd - 0.03).abs() < 0.002, "{m} {sd}");
+    let (m, sd) = stats(&sim.theta_off);
+    assert!((m - 0.2).abs() < 0.002 && (sd - 0.05).abs() < 0.002, "{m} {sd}");
+}
+
+#[test]
+fn low_pass_delays_response_more_in_dim_light() {
+    let first_event = |level: f32| {
+        let mut s = mono(1, 1);
+        s.pixel.cutoff_hz = 100.0;
+        let mut sim = Simulator::new(s, linear()).unwrap();
+        // A ×4 step at t = 0 (contrast ln 4 ≈ 1.39, 6 thresholds), then constant.
+        let mut frames = vec![grey(0.0, 1, 1, |_, _| level)];
+        frames.extend((1..=200).map(|k| grey(k as f64 * 1e-4, 1, 1, |_, _| level * 4.0)));
+        let ev = simulate(&mut sim, &frames);
+        assert!(!ev.is_empty());
+        ev.last().unwrap().t
+    };
+    let bright = first_event(0.2);
+    let dim = first_event(0.01);
+    assert!(bright > 100, "a low-pass pixel needs time to settle: {bright}");
+    assert!(dim > 2 * bright, "dim {dim} bright {bright}");
+}
+
+#[test]
+fn bad_frames_are_rejected() {
+    let mut sim = Simulator::new(mono(2, 2), linear()).unwrap();
+    let mut out = EventBatch::default();
+    let mut aps = Vec::new();
+    sim.process_frame(&grey(0.0, 2, 2, |_, _| 0.5), &mut out, &mut aps).unwrap();
+    let e = sim.process_frame(&grey(0.0, 2, 2, |_, _| 0.5), &mut out, &mut aps).unwrap_err();
+    assert!(e.to_string().contains("does not come after"), "{e}");
+    let e = sim.process_frame(&grey(1.0, 3, 2, |_, _| 0.5), &mut out, &mut aps).unwrap_err();
+    assert!(e.to_string().contains("3x2"), "{e}");
+    let e = sim.process_frame(&grey(1.0, 2, 2, |_, _| f32::NAN), &mut out, &mut aps).unwrap_err();
+    assert!(e.to_string().contains("non-finite"), "{e}");
+    let mut s = mono(2, 2);
+    s.pixel.theta_off = -0.2;
+    assert!(Simulator::new(s, linear()).is_err());
+    let cfg = SimulationConfig { log_eps: 0.0, ..linear() };
+    assert!(Simulator::new(mono(2, 2), cfg).is_err());
+}
+
+#[test]
+fn srgb_input_is_decoded_before_the_log() {
+    // sRGB 0.5 is linear 0.214: a step from sRGB 0.5 to 1.0 has contrast ln((1+ε)/(0.214+ε)).
+    let mut sim = Simulator::new(mono(1, 1), SimulationConfig::default()).unwrap();
+    let ev = simulate(&mut sim, &[grey(0.0, 1, 1, |_, _| 0.5), grey(0.01, 1, 1, |_, _| 1.0)]);
+    let c = l(1.0) - l(crate::sensor::srgb_to_linear(0.5) as f64);
+    assert_eq!(ev.len(), (c / 0.2).floor() as usize);
+}
