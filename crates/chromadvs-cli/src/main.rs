@@ -1,1 +1,144 @@
-fn main(){}
+//! `chromadvs`: the command-line front end of the chromadvs library. It parses arguments and calls
+//! the library; every model, file format and check lives in the library.
+//!
+//! Errors are printed as one line `chromadvs: error: <message>` on stderr. Exit codes: 0 success,
+//! 2 usage or parameter error, 1 input, output or format error.
+
+mod sensors;
+mod simulate;
+
+use clap::{Parser, Subcommand};
+use std::io::Write;
+use std::process::ExitCode;
+
+const AFTER_HELP: &str = "\
+Examples:
+  chromadvs simulate stimulus:checker -o events.txt
+  chromadvs simulate frames/ --fps 240 -o events.txt
+  chromadvs simulate clip.mp4 --realism typical -o events.txt
+  chromadvs sensors
+  chromadvs sensors show sdavis192 > my_sensor.toml
+
+Run 'chromadvs <COMMAND> --help' for the options of a command.";
+
+/// Colour event-camera (colour DVS) simulator.
+#[derive(Parser, Debug)]
+#[command(
+    name = "chromadvs",
+    version,
+    about = "chromadvs: colour event-camera (colour DVS) simulator",
+    after_help = AFTER_HELP
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Simulate a colour event camera watching INPUT; write its events to OUT.
+    Simulate(Box<simulate::SimulateArgs>),
+    /// List the built-in sensor presets, or print one as TOML or its QE curves as CSV.
+    Sensors(sensors::SensorsArgs),
+}
+
+/// A failure of the command, with its exit code.
+#[derive(Debug)]
+pub enum CliError {
+    /// From the library.
+    Lib(chromadvs::Error),
+    /// Writing to stdout failed (other than a closed pipe).
+    Stdout(std::io::Error),
+}
+
+impl From<chromadvs::Error> for CliError {
+    fn from(e: chromadvs::Error) -> Self {
+        CliError::Lib(e)
+    }
+}
+
+impl CliError {
+    fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Lib(chromadvs::Error::Parameter { .. }) => 2,
+            CliError::Lib(_) | CliError::Stdout(_) => 1,
+        }
+    }
+
+    fn message(&self) -> String {
+        match self {
+            CliError::Lib(e) => e.to_string(),
+            CliError::Stdout(e) => format!("stdout: {e}"),
+        }
+    }
+}
+
+/// Writes `text` to stdout; a closed pipe (`chromadvs sensors | head`) is not an error.
+pub fn print_stdout(text: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(CliError::Stdout(e)),
+    }
+}
+
+/// Writes `text` to stderr, ignoring failures (there is nowhere left to report them).
+pub fn print_stderr(text: &str) {
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
+}
+
+/// Prints the one-line error message.
+fn report_error(message: &str) {
+    let one_line = message.split_whitespace().collect::<Vec<_>>().join(" ");
+    print_stderr(&format!("chromadvs: error: {one_line}\n"));
+}
+
+/// A clap error as one line: its first line plus its tip, if any.
+fn clap_one_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+    let first = lines.next().unwrap_or("invalid arguments");
+    let first = first.strip_prefix("error:").unwrap_or(first).trim();
+    let tip = lines.find(|l| l.starts_with("tip:"));
+    let mut msg = first.to_string();
+    if let Some(t) = tip {
+        msg.push_str(&format!(" ({t})"));
+    }
+    msg.push_str("; see --help");
+    msg
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            return match e.kind() {
+                ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+                    let _ = e.print();
+                    ExitCode::SUCCESS
+                }
+                ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+                    let _ = e.print();
+                    ExitCode::from(2)
+                }
+                _ => {
+                    report_error(&clap_one_line(&e));
+                    ExitCode::from(2)
+                }
+            };
+        }
+    };
+    let result = match cli.command {
+        Command::Simulate(args) => simulate::run(*args),
+        Command::Sensors(args) => sensors::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            report_error(&e.message());
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

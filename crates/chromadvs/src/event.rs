@@ -122,8 +122,18 @@ mod tests {
     #[test]
     fn batch_round_trips_events() {
         let events = vec![
-            Event { t: 1, x: 2, y: 3, p: Polarity::On },
-            Event { t: 5, x: 0, y: 9, p: Polarity::Off },
+            Event {
+                t: 1,
+                x: 2,
+                y: 3,
+                p: Polarity::On,
+            },
+            Event {
+                t: 5,
+                x: 0,
+                y: 9,
+                p: Polarity::Off,
+            },
         ];
         let b: EventBatch = events.iter().copied().collect();
         assert_eq!(b.len(), 2);

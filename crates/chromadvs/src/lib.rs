@@ -5,6 +5,7 @@
 //! photocurrents; the [`simulate::Simulator`] turns photocurrents into time-ordered events, which go to an
 //! [`formats::EventSink`].
 
+pub mod config;
 pub mod error;
 pub mod event;
 pub mod formats;

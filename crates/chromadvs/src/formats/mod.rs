@@ -82,7 +82,11 @@ pub fn sink_format(path: &Path, format: Option<&str>) -> Result<String> {
     if let Some(f) = format {
         return Ok(f.to_ascii_lowercase());
     }
-    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+    {
         Some(e) => Ok(e),
         None => Err(Error::param(
             "output",
@@ -103,7 +107,11 @@ pub fn create_sink(path: &Path, format: Option<&str>, info: &StreamInfo) -> Resu
         "null" => Ok(Box::new(CountingSink::default())),
         other => Err(Error::param(
             "output format",
-            format!("'{other}' for {} (this build writes: {})", path.display(), SINK_FORMATS.join(", ")),
+            format!(
+                "'{other}' for {} (this build writes: {})",
+                path.display(),
+                SINK_FORMATS.join(", ")
+            ),
         )),
     }
 }

@@ -134,8 +134,18 @@ mod tests {
         info.theta_on = 0.25;
         let mut s = Box::new(TextSink::create(&path, &info).unwrap());
         let b: EventBatch = [
-            Event { t: 10, x: 1, y: 2, p: Polarity::On },
-            Event { t: 2_000_001, x: 3, y: 0, p: Polarity::Off },
+            Event {
+                t: 10,
+                x: 1,
+                y: 2,
+                p: Polarity::On,
+            },
+            Event {
+                t: 2_000_001,
+                x: 3,
+                y: 0,
+                p: Polarity::Off,
+            },
         ]
         .into_iter()
         .collect();

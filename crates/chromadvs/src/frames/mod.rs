@@ -4,12 +4,12 @@
 //! Pixel values are kept at the input's full precision (8-bit, 16-bit or 32-bit float) and in the
 //! input's own encoding; the sensor decides whether they are sRGB-encoded or linear.
 
+pub mod ffmpeg;
 pub mod folder;
 pub mod gif;
-pub mod ffmpeg;
-// pub mod open;
+pub mod open;
 pub mod resize;
-// pub mod stimulus;
+pub mod stimulus;
 
 use crate::error::Result;
 

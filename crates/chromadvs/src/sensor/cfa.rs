@@ -86,9 +86,10 @@ impl Cfa {
                 )));
             }
             for c in row.chars() {
-                tile.push(Channel::from_letter(c).ok_or_else(|| {
-                    bad(format!("'{c}' is not a channel letter (use R, G, B or W)"))
-                })?);
+                tile.push(
+                    Channel::from_letter(c)
+                        .ok_or_else(|| bad(format!("'{c}' is not a channel letter (use R, G, B or W)")))?,
+                );
             }
         }
         Ok(Cfa {
@@ -130,10 +131,7 @@ impl Cfa {
 
     /// Channels present in the tile, in [`Channel::ALL`] order.
     pub fn channels(&self) -> Vec<Channel> {
-        Channel::ALL
-            .into_iter()
-            .filter(|c| self.tile.contains(c))
-            .collect()
+        Channel::ALL.into_iter().filter(|c| self.tile.contains(c)).collect()
     }
 }
 
@@ -171,10 +169,10 @@ mod tests {
     #[test]
     fn accepts_big_tiles_and_rejects_bad_ones() {
         let row = "RGBWRGBW";
-        let eight = vec![row; 8].join("/");
+        let eight = [row; 8].join("/");
         assert!(Cfa::parse(&eight).is_ok());
         assert!(Cfa::parse("RGBWRGBWR").is_err());
-        assert!(Cfa::parse(&vec!["R"; 9].join("/")).is_err());
+        assert!(Cfa::parse(&["R"; 9].join("/")).is_err());
         assert!(Cfa::parse("RG/B").is_err());
         assert!(Cfa::parse("RX").is_err());
         assert!(Cfa::parse("").is_err());

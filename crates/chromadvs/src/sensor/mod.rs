@@ -64,7 +64,7 @@ impl InputGamma {
 /// symmetry below 0 clamped to 0, and by the power law above 1 for HDR values).
 #[inline]
 pub fn srgb_to_linear(v: f32) -> f32 {
-    if !(v > 0.0) {
+    if v.is_nan() || v <= 0.0 {
         0.0
     } else if v <= 0.04045 {
         v / 12.92
@@ -193,7 +193,8 @@ impl Sensor {
             pixel: t.pixel,
             channel: t.channel,
         };
-        s.validate().map_err(|e| Error::format(origin, "sensor", e.to_string()))?;
+        s.validate()
+            .map_err(|e| Error::format(origin, "sensor", e.to_string()))?;
         Ok(s)
     }
 
@@ -229,7 +230,10 @@ impl Sensor {
             ));
         }
         if !(self.fill_factor > 0.0 && self.fill_factor <= 1.0) {
-            return Err(Error::param("fill_factor", format!("{} (must be in (0, 1])", self.fill_factor)));
+            return Err(Error::param(
+                "fill_factor",
+                format!("{} (must be in (0, 1])", self.fill_factor),
+            ));
         }
         for &nm in &self.primaries_nm {
             if !(qe::QE_MIN_NM..=qe::QE_MAX_NM).contains(&nm) {
@@ -243,7 +247,10 @@ impl Sensor {
             if !self.qe.has(ch) {
                 return Err(Error::param(
                     "qe",
-                    format!("the CFA uses channel {ch} but the QE table '{}' has no {ch} column", self.qe_source),
+                    format!(
+                        "the CFA uses channel {ch} but the QE table '{}' has no {ch} column",
+                        self.qe_source
+                    ),
                 ));
             }
             self.channel_params(ch).validate(&format!("channel {ch}"))?;
@@ -355,7 +362,9 @@ mod tests {
 
     #[test]
     fn bad_toml_names_file_and_line() {
-        let e = Sensor::from_toml("name = \"a\"\nwidth = -3\n", Path::new("bad.toml")).unwrap_err().to_string();
+        let e = Sensor::from_toml("name = \"a\"\nwidth = -3\n", Path::new("bad.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("bad.toml: line"), "{e}");
         let mut text = presets::preset("mono").unwrap().to_toml();
         text = text.replace("cfa = \"W\"", "cfa = \"RQ\"");

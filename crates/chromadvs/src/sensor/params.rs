@@ -102,9 +102,24 @@ impl PixelParams {
         };
         check("theta_on", self.theta_on, self.theta_on > 0.0, "must be > 0")?;
         check("theta_off", self.theta_off, self.theta_off > 0.0, "must be > 0")?;
-        check("sigma_theta_on", self.sigma_theta_on, self.sigma_theta_on >= 0.0, "must be >= 0")?;
-        check("sigma_theta_off", self.sigma_theta_off, self.sigma_theta_off >= 0.0, "must be >= 0")?;
-        check("refractory_us", self.refractory_us, self.refractory_us >= 0.0, "must be >= 0")?;
+        check(
+            "sigma_theta_on",
+            self.sigma_theta_on,
+            self.sigma_theta_on >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "sigma_theta_off",
+            self.sigma_theta_off,
+            self.sigma_theta_off >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "refractory_us",
+            self.refractory_us,
+            self.refractory_us >= 0.0,
+            "must be >= 0",
+        )?;
         check("cutoff_hz", self.cutoff_hz, self.cutoff_hz >= 0.0, "must be >= 0")?;
         check("leak_hz", self.leak_hz, self.leak_hz >= 0.0, "must be >= 0")?;
         check(
@@ -120,7 +135,12 @@ impl PixelParams {
             (0.0..=1.0).contains(&self.hot_pixel_fraction),
             "must be in 0..1",
         )?;
-        check("hot_pixel_hz", self.hot_pixel_hz, self.hot_pixel_hz >= 0.0, "must be >= 0")?;
+        check(
+            "hot_pixel_hz",
+            self.hot_pixel_hz,
+            self.hot_pixel_hz >= 0.0,
+            "must be >= 0",
+        )?;
         Ok(())
     }
 }
@@ -213,14 +233,20 @@ mod tests {
 
     #[test]
     fn validation_rejects_negative_threshold() {
-        let p = PixelParams { theta_on: -0.1, ..Default::default() };
+        let p = PixelParams {
+            theta_on: -0.1,
+            ..Default::default()
+        };
         let e = p.validate("sensor").unwrap_err().to_string();
         assert!(e.contains("theta_on") && e.contains("-0.1"), "{e}");
     }
 
     #[test]
     fn overrides_apply_per_field() {
-        let o = PixelOverrides { theta_on: Some(0.3), ..Default::default() };
+        let o = PixelOverrides {
+            theta_on: Some(0.3),
+            ..Default::default()
+        };
         let p = o.apply(&PixelParams::default());
         assert_eq!(p.theta_on, 0.3);
         assert_eq!(p.theta_off, 0.2);

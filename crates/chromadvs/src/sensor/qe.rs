@@ -69,7 +69,11 @@ impl QeCurves {
             chans.push(ch);
         }
         if chans.is_empty() {
-            return Err(Error::format(origin, format!("line {}", hline + 1), "no channel columns"));
+            return Err(Error::format(
+                origin,
+                format!("line {}", hline + 1),
+                "no channel columns",
+            ));
         }
         let mut wl = Vec::new();
         let mut vals: Vec<Vec<f64>> = vec![Vec::new(); chans.len()];
@@ -98,7 +102,10 @@ impl QeCurves {
                     return Err(Error::format(
                         origin,
                         place,
-                        format!("gap of {} nm after {last} nm; at most {QE_MAX_STEP_NM} nm allowed", w - last),
+                        format!(
+                            "gap of {} nm after {last} nm; at most {QE_MAX_STEP_NM} nm allowed",
+                            w - last
+                        ),
                     ));
                 }
             }
@@ -231,7 +238,10 @@ mod tests {
         let p = Path::new("bad.csv");
         let mut gap = full();
         gap.remove(10);
-        assert!(QeCurves::from_csv(&table(&gap), p).unwrap_err().to_string().contains("gap"));
+        assert!(QeCurves::from_csv(&table(&gap), p)
+            .unwrap_err()
+            .to_string()
+            .contains("gap"));
         let mut short = full();
         short.pop();
         assert!(QeCurves::from_csv(&table(&short), p).is_err());
@@ -240,7 +250,9 @@ mod tests {
         assert!(QeCurves::from_csv(&table(&neg), p).is_err());
         assert!(QeCurves::from_csv("nm,W\n300,0.1\n", p).is_err());
         assert!(QeCurves::from_csv("wavelength_nm,X\n300,0.1\n", p).is_err());
-        let e = QeCurves::from_csv("wavelength_nm,W\n300,abc\n", p).unwrap_err().to_string();
+        let e = QeCurves::from_csv("wavelength_nm,W\n300,abc\n", p)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bad.csv") && e.contains("line 2"), "{e}");
     }
 

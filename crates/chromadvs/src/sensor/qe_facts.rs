@@ -20,22 +20,21 @@ fn sdavis() -> QeCurves {
 
 /// `(nm, QE)` at 1 nm steps over `from..=to` nm.
 fn scan(q: &QeCurves, ch: Channel, from: u32, to: u32) -> Vec<(f64, f64)> {
-    (from..=to)
-        .map(|nm| (nm as f64, q.value(ch, nm as f64)))
-        .collect()
+    (from..=to).map(|nm| (nm as f64, q.value(ch, nm as f64))).collect()
 }
 
 /// Location and height of the highest point of `ch` over `from..=to` nm (1 nm steps).
 fn peak(q: &QeCurves, ch: Channel, from: u32, to: u32) -> (f64, f64) {
-    scan(q, ch, from, to)
-        .into_iter()
-        .fold((f64::NAN, f64::NEG_INFINITY), |best, p| {
+    scan(q, ch, from, to).into_iter().fold(
+        (f64::NAN, f64::NEG_INFINITY),
+        |best, p| {
             if p.1 > best.1 {
                 p
             } else {
                 best
             }
-        })
+        },
+    )
 }
 
 /// The main (global) peak of `ch` over the whole table range.
@@ -49,11 +48,7 @@ fn local_maxima(q: &QeCurves, ch: Channel, from: u32, to: u32) -> Vec<(f64, f64)
     (from.max(301)..=to.min(1099))
         .map(|nm| nm as f64)
         .filter_map(|nm| {
-            let (a, v, b) = (
-                q.value(ch, nm - 1.0),
-                q.value(ch, nm),
-                q.value(ch, nm + 1.0),
-            );
+            let (a, v, b) = (q.value(ch, nm - 1.0), q.value(ch, nm), q.value(ch, nm + 1.0));
             (v > a && v >= b).then_some((nm, v))
         })
         .collect()
@@ -99,10 +94,7 @@ fn cut_off_at_300_nm() {
 fn w_peaks_at_18_percent_at_600_nm() {
     let q = sdavis();
     let (nm, v) = main_peak(&q, Channel::W);
-    assert!(
-        (590.0..=610.0).contains(&nm),
-        "W peaks at {nm} nm, paper: 600 nm"
-    );
+    assert!((590.0..=610.0).contains(&nm), "W peaks at {nm} nm, paper: 600 nm");
     assert!((v - 0.18).abs() <= 0.002, "W peak QE {v}, paper: 18 %");
     // Broad: above half its peak over the whole visible range and well into the NIR.
     for (nm, w) in scan(&q, Channel::W, 400, 850) {
@@ -116,10 +108,7 @@ fn w_peaks_at_18_percent_at_600_nm() {
     for p in tail.windows(2) {
         assert!(p[1].1 <= p[0].1 + 1e-12, "W rises again at {} nm", p[1].0);
     }
-    assert!(
-        q.value(Channel::W, 1100.0) <= 0.01,
-        "W should be ~0 at 1100 nm"
-    );
+    assert!(q.value(Channel::W, 1100.0) <= 0.01, "W should be ~0 at 1100 nm");
 }
 
 /// "R almost exactly follows the white response from 600 nm to longer wavelengths." Being a red
@@ -201,10 +190,7 @@ fn nir_response_at_850_nm() {
             .iter()
             .copied()
             .fold((0.0, 0.0), |b, p| if p.1 > b.1 { p } else { b });
-        assert!(
-            (nm - main_nm).abs() > 200.0,
-            "{ch}: the NIR peak must be secondary"
-        );
+        assert!((nm - main_nm).abs() > 200.0, "{ch}: the NIR peak must be secondary");
         let ratio = v / main;
         assert!(
             (0.65..=0.75).contains(&ratio),
@@ -234,10 +220,7 @@ fn r_secondary_peak_at_350_nm() {
     let (_, dip) = scan(&q, Channel::R, nm as u32, main_nm as u32)
         .into_iter()
         .fold((0.0, f64::INFINITY), |b, p| if p.1 < b.1 { p } else { b });
-    assert!(
-        dip < 0.5 * v,
-        "R does not dip between its UV peak and its main lobe"
-    );
+    assert!(dip < 0.5 * v, "R does not dip between its UV peak and its main lobe");
     // "only": unlike B and G, R has no other secondary peak (none in the NIR).
     for (at, h) in local_maxima(&q, Channel::R, 300, 1100) {
         assert!(
@@ -274,16 +257,8 @@ fn mono_curve_weights_primaries_as_bt601_luma() {
         q.value(Channel::W, 470.0),
     );
     assert!(g > 0.0);
-    assert!(
-        (r / g - 0.299 / 0.587).abs() < 1e-9,
-        "650/510 nm ratio {}",
-        r / g
-    );
-    assert!(
-        (b / g - 0.114 / 0.587).abs() < 1e-9,
-        "470/510 nm ratio {}",
-        b / g
-    );
+    assert!((r / g - 0.299 / 0.587).abs() < 1e-9, "650/510 nm ratio {}", r / g);
+    assert!((b / g - 0.114 / 0.587).abs() < 1e-9, "470/510 nm ratio {}", b / g);
     let (nm, v) = main_peak(&q, Channel::W);
     assert!(v <= 1.0, "QE above 1");
     assert!(

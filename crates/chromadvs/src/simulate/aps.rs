@@ -45,11 +45,18 @@ impl ApsConfig {
         if !(self.exposure_us > 0.0 && self.exposure_us <= 1e6 / self.fps) {
             return Err(Error::param(
                 "--aps-exposure-us",
-                format!("{} (must be > 0 and at most one frame period, {} µs)", self.exposure_us, 1e6 / self.fps),
+                format!(
+                    "{} (must be > 0 and at most one frame period, {} µs)",
+                    self.exposure_us,
+                    1e6 / self.fps
+                ),
             ));
         }
         if !(self.read_noise_dn >= 0.0 && self.read_noise_dn.is_finite()) {
-            return Err(Error::param("--aps-read-noise", format!("{} (must be >= 0)", self.read_noise_dn)));
+            return Err(Error::param(
+                "--aps-read-noise",
+                format!("{} (must be >= 0)", self.read_noise_dn),
+            ));
         }
         if !(1..=16).contains(&self.bits) {
             return Err(Error::param("aps bits", format!("{} (must be 1..=16)", self.bits)));

@@ -2,6 +2,8 @@
 //! The per-pixel brightness ln(I + ε) is computed for every pixel of every frame, so libm's scalar
 //! call would dominate the simulator's cost.
 
+#![allow(clippy::excessive_precision)] // coefficients as published
+
 const SQRT2: f32 = std::f32::consts::SQRT_2;
 
 /// Natural logarithm for finite x > 0 (normal numbers), max error about 2 ulp.
@@ -36,7 +38,9 @@ pub fn ln(x: f32) -> f32 {
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
-    let n = (x * std::f32::consts::LOG2_E).round();
+    // Round to nearest by the 1.5·2²³ trick (no libm call, vectorises).
+    const MAGIC: f32 = 12_582_912.0;
+    let n = (x * std::f32::consts::LOG2_E + MAGIC) - MAGIC;
     // Cody–Waite split of ln 2.
     let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
     let r2 = r * r;
@@ -60,7 +64,10 @@ mod tests {
         let mut x = 1e-4f32;
         while x < 1e5 {
             let (a, b) = (ln(x), x.ln());
-            assert!((a - b).abs() <= 3.0 * f32::EPSILON * b.abs().max(1.0), "{x}: {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 3.0 * f32::EPSILON * b.abs().max(1.0),
+                "{x}: {a} vs {b}"
+            );
             x *= 1.001_3;
         }
         assert_eq!(ln(1.0), 0.0);

@@ -96,6 +96,7 @@ struct IntervalCtx<'a> {
     hot_stream: u64,
     /// 1 − exp(−2π f_c(I) dt) needs the per-channel 2π·cutoff·dt factor.
     lowpass_k: [f32; 4],
+    theta_rows: &'a ThetaRows,
 }
 
 /// The simulator: the sensor model plus every pixel's state.
@@ -116,14 +117,63 @@ pub struct Simulator {
     blind_until: Vec<f64>,
     /// Indices of hot pixels, increasing.
     hot: Vec<u32>,
-    key_shift: u32,
+    key: KeyCodec,
+    theta_rows: ThetaRows,
     frame_index: u64,
     t_prev_s: Option<f64>,
     counts: EventCounts,
     aps: Option<aps::ApsState>,
     keys: Vec<u64>,
+    scratch: Vec<u64>,
     /// Events at the last frame time, held back to merge with the next interval's.
     pending: Vec<(i64, u64)>,
+    /// Rounded time of the last frame, µs.
+    prev_end_us: i64,
+}
+
+/// Packs an event of one interval into a u64 whose order is (t, y, x, polarity):
+/// time since the interval's base in the high bits, then y, x and the polarity bit.
+#[derive(Clone, Copy, Debug)]
+struct KeyCodec {
+    xbits: u32,
+    ybits: u32,
+    shift: u32,
+}
+
+impl KeyCodec {
+    fn new(width: usize, height: usize) -> KeyCodec {
+        let bits = |n: usize| 64 - (n.saturating_sub(1) as u64).leading_zeros();
+        let (xbits, ybits) = (bits(width), bits(height));
+        KeyCodec {
+            xbits,
+            ybits,
+            shift: xbits + ybits + 1,
+        }
+    }
+
+    #[inline(always)]
+    fn encode(&self, rel_us: u64, x: usize, y: usize, on: bool) -> u64 {
+        (rel_us << self.shift) | ((y as u64) << (self.xbits + 1)) | ((x as u64) << 1) | on as u64
+    }
+
+    #[inline(always)]
+    fn time(&self, k: u64) -> u64 {
+        k >> self.shift
+    }
+
+    /// The (y, x, polarity) part of a key, still in sort order.
+    #[inline(always)]
+    fn place(&self, k: u64) -> u64 {
+        k & ((1u64 << self.shift) - 1)
+    }
+
+    #[inline(always)]
+    fn unplace(&self, place: u64) -> (usize, usize, bool) {
+        let on = place & 1 == 1;
+        let x = ((place >> 1) & ((1u64 << self.xbits) - 1)) as usize;
+        let y = ((place >> (self.xbits + 1)) & ((1u64 << self.ybits) - 1)) as usize;
+        (x, y, on)
+    }
 }
 
 /// Rows per band: small enough to balance two or more threads, large enough to amortise overhead.
@@ -153,7 +203,11 @@ impl Simulator {
                 refractory_s: p.refractory_us * 1e-6,
                 cutoff_hz: p.cutoff_hz,
                 shot_hz: p.shot_hz,
-                hot_hz: if p.hot_pixel_fraction > 0.0 { p.hot_pixel_hz } else { 0.0 },
+                hot_hz: if p.hot_pixel_fraction > 0.0 {
+                    p.hot_pixel_hz
+                } else {
+                    0.0
+                },
             };
             params[ch.index()] = p;
         }
@@ -215,8 +269,11 @@ impl Simulator {
             })
             .map(|i| i as u32)
             .collect();
-        let pix_bits = 64 - ((n as u64).saturating_sub(1)).leading_zeros();
-        let aps = config.aps.clone().map(|a| aps::ApsState::new(a, sensor.width, sensor.height));
+        let key = KeyCodec::new(sensor.width, sensor.height);
+        let aps = config
+            .aps
+            .clone()
+            .map(|a| aps::ApsState::new(a, sensor.width, sensor.height));
         Ok(Simulator {
             photo: Photocurrent::new(&sensor, config.input_gamma),
             channels,
@@ -228,13 +285,16 @@ impl Simulator {
             leak,
             blind_until,
             hot,
-            key_shift: pix_bits + 1,
+            key,
+            theta_rows: ThetaRows::new(&sensor, &channels),
             frame_index: 0,
             t_prev_s: None,
             counts: EventCounts::default(),
             aps,
             keys: Vec::new(),
+            scratch: Vec::new(),
             pending: Vec::new(),
+            prev_end_us: i64::MIN,
             sensor,
             config,
         })
@@ -296,7 +356,10 @@ impl Simulator {
             ));
         }
         if frame.pixels.len() != w * h * 3 {
-            return Err(Error::param("frame", format!("frame {} has the wrong number of values", self.frame_index)));
+            return Err(Error::param(
+                "frame",
+                format!("frame {} has the wrong number of values", self.frame_index),
+            ));
         }
         if let Pixels::RgbF32(v) = &frame.pixels {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
@@ -312,7 +375,10 @@ impl Simulator {
             }
         }
         if !frame.t_s.is_finite() {
-            return Err(Error::param("frame time", format!("frame {} time is not finite", self.frame_index)));
+            return Err(Error::param(
+                "frame time",
+                format!("frame {} time is not finite", self.frame_index),
+            ));
         }
         self.photo.prepare(&frame.pixels);
         match self.t_prev_s {
@@ -348,7 +414,9 @@ impl Simulator {
         self.photo.prepare(&frame.pixels);
         let mut out = vec![0.0f32; w * self.sensor.height];
         let photo = &self.photo;
-        out.par_chunks_mut(w).enumerate().for_each(|(y, row)| photo.row(&frame.pixels, y, row));
+        out.par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(y, row)| photo.row(&frame.pixels, y, row));
         out
     }
 
@@ -382,11 +450,14 @@ impl Simulator {
         let dt_s = frame.t_s - t_prev;
         let dt_us = dt_s * 1e6;
         let base_us = t0_us.floor() as i64;
-        let time_bits = 64 - self.key_shift;
+        let time_bits = 64 - self.key.shift;
         if dt_us + 2.0 >= 2f64.powi(time_bits as i32) {
             return Err(Error::param(
                 "frame time",
-                format!("interval of {dt_s} s before frame {} is too long for a {w}x{h} sensor", self.frame_index),
+                format!(
+                    "interval of {dt_s} s before frame {} is too long for a {w}x{h} sensor",
+                    self.frame_index
+                ),
             ));
         }
         let seed = self.config.seed;
@@ -402,6 +473,7 @@ impl Simulator {
             shot_detail: rng::stream(seed, Purpose::ShotDetail, f),
             hot_stream: rng::stream(seed, Purpose::HotEvents, f),
             lowpass_k: [0.0; 4],
+            theta_rows: &self.theta_rows,
         };
         for (c, m) in self.channels.iter().enumerate() {
             if m.shot_hz > 0.0 {
@@ -423,28 +495,30 @@ impl Simulator {
             .zip(split_ref(&self.leak, chunk, n_bands))
             .zip(split(&mut self.blind_until, chunk, n_bands))
             .enumerate()
-            .map(|(b, (((((reference, signal), theta_on), theta_off), leak), blind_until))| Band {
-                y0: b * rows,
-                reference,
-                signal,
-                theta_on,
-                theta_off,
-                leak,
-                blind_until,
-            })
+            .map(
+                |(b, (((((reference, signal), theta_on), theta_off), leak), blind_until))| Band {
+                    y0: b * rows,
+                    reference,
+                    signal,
+                    theta_on,
+                    theta_off,
+                    leak,
+                    blind_until,
+                },
+            )
             .collect::<Vec<_>>();
 
         let photo = &self.photo;
         let channels = &self.channels;
         let hot = &self.hot;
         let eps = self.config.log_eps as f32;
-        let shift = self.key_shift;
+        let key = self.key;
         let general = self.general;
         let band_keys: Vec<Vec<u64>> = bands
             .into_par_iter()
             .map(|band| {
                 let mut keys = Vec::new();
-                band.run(&ctx, photo, channels, hot, eps, shift, general, w, &mut keys);
+                band.run(&ctx, photo, channels, hot, eps, key, general, w, &mut keys);
                 keys
             })
             .collect();
@@ -453,53 +527,51 @@ impl Simulator {
         for k in &band_keys {
             self.keys.extend_from_slice(k);
         }
-        if self.keys.len() > 1 << 16 {
-            self.keys.par_sort_unstable();
-        } else {
-            self.keys.sort_unstable();
-        }
+        // Bands are in row order and each emits in (y, x) order, so a stable sort by time alone
+        // gives the (t, y, x) order.
+        sort_by_time(&mut self.keys, &mut self.scratch, key, (dt_us + 2.0) as usize);
+
         // Events exactly at the interval's last microsecond may tie with the next interval's first
         // ones: hold them back and merge them there, so equal times are ordered by (y, x, polarity).
-        let end_us = (t0_us + dt_us).round() as i64;
-        let mut merged: Vec<(i64, u64)> = Vec::with_capacity(self.keys.len() + self.pending.len());
-        let mut pending = std::mem::take(&mut self.pending).into_iter().peekable();
-        for &k in &self.keys {
-            let t = base_us + (k >> shift) as i64;
-            let pk = k & ((1u64 << shift) - 1);
-            while let Some(&(pt, ppk)) = pending.peek() {
-                if (pt, ppk) <= (t, pk) {
-                    merged.push((pt, ppk));
-                    pending.next();
-                } else {
-                    break;
-                }
-            }
-            merged.push((t, pk));
+        let end_us = pixel::round_us(t0_us + dt_us);
+        let keys = std::mem::take(&mut self.keys);
+        let decoded = |k: u64| (base_us + key.time(k) as i64, key.place(k));
+        let front = keys.partition_point(|&k| decoded(k).0 <= self.prev_end_us);
+        let mut head: Vec<(i64, u64)> = std::mem::take(&mut self.pending);
+        head.extend(keys[..front].iter().map(|&k| decoded(k)));
+        head.sort_unstable();
+        let tail_start = keys.partition_point(|&k| decoded(k).0 < end_us).max(front);
+        if end_us <= self.prev_end_us {
+            // An interval shorter than a microsecond: everything is still at the boundary.
+            head.extend(keys[tail_start..].iter().map(|&k| decoded(k)));
+            head.sort_unstable();
+            self.pending = head;
+        } else {
+            self.emit(head.into_iter(), out);
+            self.emit(keys[front..tail_start].iter().map(|&k| decoded(k)), out);
+            self.pending = keys[tail_start..].iter().map(|&k| decoded(k)).collect();
         }
-        merged.extend(pending);
-        let hold = merged.partition_point(|&(t, _)| t < end_us);
-        self.pending = merged.split_off(hold);
-        self.emit(&merged, out);
+        self.prev_end_us = end_us;
+        self.keys = keys;
         Ok(())
     }
 
     /// Flushes events held back at the last frame boundary; call once after the last frame.
     pub fn finish(&mut self, out: &mut EventBatch) {
         let pending = std::mem::take(&mut self.pending);
-        self.emit(&pending, out);
+        self.emit(pending.into_iter(), out);
     }
 
-    /// Appends decoded (t, pixel << 1 | polarity) events to `out`, counting them per channel.
-    fn emit(&mut self, events: &[(i64, u64)], out: &mut EventBatch) {
-        let w = self.sensor.width;
-        out.t.reserve(events.len());
-        out.x.reserve(events.len());
-        out.y.reserve(events.len());
-        out.p.reserve(events.len());
-        for &(t, pk) in events {
-            let on = pk & 1 == 1;
-            let pix = (pk >> 1) as usize;
-            let (x, y) = (pix % w, pix / w);
+    /// Appends decoded (t, place) events to `out`, counting them per channel.
+    fn emit(&mut self, events: impl ExactSizeIterator<Item = (i64, u64)>, out: &mut EventBatch) {
+        let n = events.len();
+        out.t.reserve(n);
+        out.x.reserve(n);
+        out.y.reserve(n);
+        out.p.reserve(n);
+        let key = self.key;
+        for (t, place) in events {
+            let (x, y, on) = key.unplace(place);
             out.t.push(t);
             out.x.push(x as u16);
             out.y.push(y as u16);
@@ -512,6 +584,36 @@ impl Simulator {
             }
         }
     }
+}
+
+/// Stable sort of interval keys by their time field: a counting sort when the interval spans at
+/// most 2¹⁶ µs (one pass, O(n + span)), else the standard stable sort.
+fn sort_by_time(keys: &mut Vec<u64>, scratch: &mut Vec<u64>, key: KeyCodec, span: usize) {
+    if keys.len() < 2 {
+        return;
+    }
+    if span > 1 << 16 {
+        keys.sort_by_key(|&k| key.time(k));
+        return;
+    }
+    let mut counts = vec![0u32; span + 1];
+    for &k in keys.iter() {
+        counts[(key.time(k) as usize).min(span)] += 1;
+    }
+    let mut sum = 0u32;
+    for c in counts.iter_mut() {
+        let n = *c;
+        *c = sum;
+        sum += n;
+    }
+    scratch.clear();
+    scratch.resize(keys.len(), 0);
+    for &k in keys.iter() {
+        let b = &mut counts[(key.time(k) as usize).min(span)];
+        scratch[*b as usize] = k;
+        *b += 1;
+    }
+    std::mem::swap(keys, scratch);
 }
 
 /// Splits `v` into `n` consecutive chunks of `chunk` elements (the last may be shorter); an empty
@@ -530,6 +632,68 @@ fn split_ref<T>(v: &[T], chunk: usize, n: usize) -> Vec<&[T]> {
     v.chunks(chunk).collect()
 }
 
+/// The slow path of the ideal model for one pixel whose brightness went from `l0` to `l1` and
+/// passed at least one threshold: emits each crossing at its interpolated fraction of the interval
+/// and returns the new reference, moved by exactly n thresholds. This is [`pixel::step`] without
+/// refractory, leak or noise, written out for speed (one division per pixel, not per event).
+#[inline(never)]
+fn ideal_crossings(l0: f32, l1: f32, reference: f32, ton: f32, toff: f32, mut emit: impl FnMut(f64, bool)) -> f32 {
+    let (l0, l1, r) = (l0 as f64, l1 as f64, reference as f64);
+    let inv = 1.0 / (l1 - l0);
+    let (theta, on) = if l1 > r {
+        (ton as f64, true)
+    } else {
+        (-(toff as f64), false)
+    };
+    // (l1 − r)/θ ≥ 0 here, so the cast truncates like floor (and avoids a libm call).
+    let n = ((l1 - r) / theta).max(0.0) as u64;
+    for k in 1..=n {
+        let level = r + k as f64 * theta;
+        let s = if inv.is_finite() {
+            ((level - l0) * inv).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        emit(s, on);
+    }
+    (r + n as f64 * theta) as f32
+}
+
+/// Nominal thresholds of every column, for each row of the CFA tile (the ideal model has no
+/// per-pixel mismatch).
+struct ThetaRows {
+    on: Vec<Vec<f32>>,
+    off: Vec<Vec<f32>>,
+}
+
+impl ThetaRows {
+    fn new(sensor: &Sensor, channels: &[ChannelModel; 4]) -> ThetaRows {
+        let rows = |f: &dyn Fn(&ChannelModel) -> f32| {
+            (0..sensor.cfa.tile_height())
+                .map(|y| {
+                    (0..sensor.width)
+                        .map(|x| f(&channels[sensor.channel_at(x, y).index()]))
+                        .collect()
+                })
+                .collect()
+        };
+        ThetaRows {
+            on: rows(&|c| c.theta_on),
+            off: rows(&|c| c.theta_off),
+        }
+    }
+
+    #[inline]
+    fn on(&self, y: usize) -> &[f32] {
+        &self.on[y % self.on.len()]
+    }
+
+    #[inline]
+    fn off(&self, y: usize) -> &[f32] {
+        &self.off[y % self.off.len()]
+    }
+}
+
 /// A horizontal band of the pixel array: rows y0.. with their state.
 struct Band<'a> {
     y0: usize,
@@ -542,6 +706,7 @@ struct Band<'a> {
 }
 
 impl Band<'_> {
+    /// Processes the band's rows; uses AVX2 when the CPU has it (identical results).
     #[allow(clippy::too_many_arguments)]
     fn run(
         self,
@@ -550,7 +715,50 @@ impl Band<'_> {
         channels: &[ChannelModel; 4],
         hot: &[u32],
         eps: f32,
-        shift: u32,
+        key: KeyCodec,
+        general: bool,
+        width: usize,
+        keys: &mut Vec<u64>,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                unsafe { self.run_avx2(ctx, photo, channels, hot, eps, key, general, width, keys) };
+                return;
+            }
+        }
+        self.run_portable(ctx, photo, channels, hot, eps, key, general, width, keys);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn run_avx2(
+        self,
+        ctx: &IntervalCtx<'_>,
+        photo: &Photocurrent,
+        channels: &[ChannelModel; 4],
+        hot: &[u32],
+        eps: f32,
+        key: KeyCodec,
+        general: bool,
+        width: usize,
+        keys: &mut Vec<u64>,
+    ) {
+        self.run_portable(ctx, photo, channels, hot, eps, key, general, width, keys);
+    }
+
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn run_portable(
+        self,
+        ctx: &IntervalCtx<'_>,
+        photo: &Photocurrent,
+        channels: &[ChannelModel; 4],
+        hot: &[u32],
+        eps: f32,
+        key: KeyCodec,
         general: bool,
         width: usize,
         keys: &mut Vec<u64>,
@@ -561,9 +769,9 @@ impl Band<'_> {
         let mut noise: Vec<NoiseReset> = Vec::new();
         let iv = ctx.iv;
         let base = ctx.base_us;
-        let emit = |keys: &mut Vec<u64>, pix: usize, s: f64, on: bool| {
+        let emit = |keys: &mut Vec<u64>, x: usize, y: usize, s: f64, on: bool| {
             let rel = (iv.time_us(s) - base).max(0) as u64;
-            keys.push((rel << shift) | ((pix as u64) << 1) | on as u64);
+            keys.push(key.encode(rel, x, y, on));
         };
         for r in 0..n_rows {
             let y = self.y0 + r;
@@ -572,34 +780,47 @@ impl Band<'_> {
                 *b = fastmath::ln(i + eps);
             }
             let chans = photo.channels(y);
+            let keys_at_row_start = keys.len();
             let off = r * width;
             let reference = &mut self.reference[off..off + width];
             let signal = &mut self.signal[off..off + width];
             if !general {
-                for x in 0..width {
-                    let l1 = bright[x];
-                    let rf = reference[x];
-                    let d = l1 - rf;
-                    let m = &channels[chans[x] as usize];
-                    if d >= m.theta_on || d <= -m.theta_off {
-                        let model = PixelModel {
-                            theta_on: m.theta_on as f64,
-                            theta_off: m.theta_off as f64,
-                            leak_drop: 0.0,
-                            refractory_frac: 0.0,
-                        };
-                        let mut st = PixelState {
-                            reference: rf as f64,
-                            blind_until_us: f64::NEG_INFINITY,
-                        };
-                        let pix = y * width + x;
-                        pixel::step(signal[x] as f64, l1 as f64, &model, &iv, &[], &mut st, |s, on| {
-                            emit(keys, pix, s, on)
-                        });
-                        reference[x] = st.reference as f32;
+                // Ideal model: a vectorised test of 16 pixels at a time; only pixels that cross a
+                // threshold take the slow path.
+                let th = ctx.theta_rows;
+                let (ton, toff) = (th.on(y), th.off(y));
+                const CHUNK: usize = 16;
+                let mut c0 = 0;
+                while c0 < width {
+                    let c1 = (c0 + CHUNK).min(width);
+                    let any = if c1 - c0 == CHUNK {
+                        let b: &[f32; CHUNK] = bright[c0..c1].try_into().unwrap();
+                        let r: &[f32; CHUNK] = reference[c0..c1].try_into().unwrap();
+                        let on: &[f32; CHUNK] = ton[c0..c1].try_into().unwrap();
+                        let off: &[f32; CHUNK] = toff[c0..c1].try_into().unwrap();
+                        let mut acc = 0u32;
+                        for j in 0..CHUNK {
+                            let d = b[j] - r[j];
+                            acc |= ((d >= on[j]) as u32) | ((d <= -off[j]) as u32);
+                        }
+                        acc != 0
+                    } else {
+                        true
+                    };
+                    if any {
+                        for x in c0..c1 {
+                            let d = bright[x] - reference[x];
+                            if d >= ton[x] || d <= -toff[x] {
+                                reference[x] =
+                                    ideal_crossings(signal[x], bright[x], reference[x], ton[x], toff[x], |s, on| {
+                                        emit(keys, x, y, s, on)
+                                    });
+                            }
+                        }
                     }
-                    signal[x] = l1;
+                    c0 = c1;
                 }
+                signal.copy_from_slice(&bright);
                 continue;
             }
             for x in 0..width {
@@ -617,7 +838,11 @@ impl Band<'_> {
                     l_new
                 };
                 let rf = reference[x];
-                let leak_drop = if self.leak.is_empty() { 0.0 } else { self.leak[i] * ctx.dt_s as f32 };
+                let leak_drop = if self.leak.is_empty() {
+                    0.0
+                } else {
+                    self.leak[i] * ctx.dt_s as f32
+                };
                 let (ton, toff) = (self.theta_on[i], self.theta_off[i]);
                 let d1 = sig - (rf - leak_drop);
                 let blind = !self.blind_until.is_empty() && self.blind_until[i] > iv.t0_us;
@@ -653,7 +878,7 @@ impl Band<'_> {
                         },
                     };
                     pixel::step(l_old as f64, sig as f64, &model, &iv, &noise, &mut st, |s, on| {
-                        emit(keys, pix, s, on)
+                        emit(keys, x, y, s, on)
                     });
                     reference[x] = st.reference as f32;
                     if !self.blind_until.is_empty() {
@@ -664,19 +889,24 @@ impl Band<'_> {
                 }
                 signal[x] = sig;
             }
-        }
-        // Hot pixels of this band: extra ON events, Poisson in time, independent of the signal.
-        let lo = (self.y0 * width) as u32;
-        let hi = lo + self.reference.len() as u32;
-        let start = hot.partition_point(|&p| p < lo);
-        for &p in hot[start..].iter().take_while(|&&p| p < hi) {
-            let pix = p as usize;
-            let c = photo.channels(pix / width)[pix % width] as usize;
-            let lambda = channels[c].hot_hz * ctx.dt_s;
-            let k = rng::poisson_inverse(lambda, rng::unit(rng::draw(ctx.hot_stream, p as u64, 0)));
-            for j in 0..k as u64 {
-                let s = rng::unit(rng::draw(ctx.hot_stream, p as u64, j + 1));
-                emit(keys, pix, s, true);
+            // Hot pixels of this row: extra ON events, Poisson in time, independent of the signal.
+            let row_lo = (y * width) as u32;
+            let first = hot.partition_point(|&p| p < row_lo);
+            let row_start = keys_at_row_start;
+            let mut any_hot = false;
+            for &p in hot[first..].iter().take_while(|&&p| p < row_lo + width as u32) {
+                let pix = p as usize;
+                let lambda = channels[chans[pix % width] as usize].hot_hz * ctx.dt_s;
+                let k = rng::poisson_inverse(lambda, rng::unit(rng::draw(ctx.hot_stream, p as u64, 0)));
+                for j in 0..k as u64 {
+                    let s = rng::unit(rng::draw(ctx.hot_stream, p as u64, j + 1));
+                    emit(keys, pix % width, y, s, true);
+                    any_hot = true;
+                }
+            }
+            if any_hot {
+                // Restore the row's x order; the stable sort keeps each pixel's events in time order.
+                keys[row_start..].sort_by_key(|&k| key.place(k));
             }
         }
     }

@@ -29,7 +29,11 @@ impl Photocurrent {
             })
             .collect();
         let channel_rows: Vec<Vec<u8>> = (0..th)
-            .map(|y| (0..sensor.width).map(|x| sensor.channel_at(x, y).index() as u8).collect())
+            .map(|y| {
+                (0..sensor.width)
+                    .map(|x| sensor.channel_at(x, y).index() as u8)
+                    .collect()
+            })
             .collect();
         let weight_rows = channel_rows
             .iter()
@@ -60,6 +64,7 @@ impl Photocurrent {
     }
 
     /// Photocurrent of every pixel of row `y` into `out` (length = width).
+    #[inline(always)]
     pub fn row(&self, pixels: &Pixels, y: usize, out: &mut [f32]) {
         let w = self.width;
         let weights = &self.weight_rows[y % self.weight_rows.len()][..w];

@@ -13,6 +13,17 @@
 //! reset switch of the differencing amplifier is held during the refractory period, as in IEBCS and
 //! the improved ESIM). Shot-noise events also reset the reference to the current brightness.
 
+/// Rounds to the nearest integer, halves away from zero, like `f64::round` but without a libm call
+/// (which the baseline x86-64 target makes for `round`). Valid for |t| < 2⁶².
+#[inline(always)]
+pub(crate) fn round_us(t: f64) -> i64 {
+    if t >= 0.0 {
+        (t + 0.5) as i64
+    } else {
+        -((-t + 0.5) as i64)
+    }
+}
+
 /// Constants of one interval shared by all pixels.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Interval {
@@ -26,7 +37,7 @@ impl Interval {
     /// Time of fraction `s` of the interval, rounded to the nearest µs.
     #[inline]
     pub fn time_us(&self, s: f64) -> i64 {
-        (self.t0_us + s.clamp(0.0, 1.0) * self.dt_us).round() as i64
+        round_us(self.t0_us + s.clamp(0.0, 1.0) * self.dt_us)
     }
 }
 

@@ -26,7 +26,9 @@ pub fn mix64(mut z: u64) -> u64 {
 /// A stream key for (seed, purpose, frame); combine with a pixel index by [`draw`].
 #[inline]
 pub fn stream(seed: u64, purpose: Purpose, frame: u64) -> u64 {
-    mix64(mix64(seed ^ (purpose as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) ^ frame.wrapping_mul(0xd1b5_4a32_d192_ed03))
+    mix64(
+        mix64(seed ^ (purpose as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)) ^ frame.wrapping_mul(0xd1b5_4a32_d192_ed03),
+    )
 }
 
 /// The 64-bit draw of `pixel` (and sub-index `k`) in a stream.
@@ -93,8 +95,14 @@ mod tests {
         let s = stream(2, Purpose::HotEvents, 0);
         for lambda in [0.01, 0.7, 5.0] {
             let n = 100_000u64;
-            let mean = (0..n).map(|i| poisson_inverse(lambda, unit(draw(s, i, 0))) as f64).sum::<f64>() / n as f64;
-            assert!((mean - lambda).abs() < 4.0 * (lambda / n as f64).sqrt() + 1e-3, "{lambda} {mean}");
+            let mean = (0..n)
+                .map(|i| poisson_inverse(lambda, unit(draw(s, i, 0))) as f64)
+                .sum::<f64>()
+                / n as f64;
+            assert!(
+                (mean - lambda).abs() < 4.0 * (lambda / n as f64).sqrt() + 1e-3,
+                "{lambda} {mean}"
+            );
         }
     }
 

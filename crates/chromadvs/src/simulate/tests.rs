@@ -51,7 +51,9 @@ fn l(v: f64) -> f64 {
 #[test]
 fn constant_input_gives_no_events() {
     let mut sim = Simulator::new(mono(8, 6), linear()).unwrap();
-    let frames: Vec<Frame> = (0..20).map(|k| grey(k as f64 * 0.01, 8, 6, |x, y| 0.1 * (x + y) as f32 / 12.0)).collect();
+    let frames: Vec<Frame> = (0..20)
+        .map(|k| grey(k as f64 * 0.01, 8, 6, |x, y| 0.1 * (x + y) as f32 / 12.0))
+        .collect();
     assert!(simulate(&mut sim, &frames).is_empty());
 }
 
@@ -118,13 +120,24 @@ fn a_sinusoid_gives_balanced_on_and_off_events() {
 #[test]
 fn events_are_time_ordered_with_deterministic_ties() {
     let frames: Vec<Frame> = (0..10)
-        .map(|k| grey(k as f64 * 0.001, 16, 16, |x, y| if (x + y + k) % 3 == 0 { 0.8 } else { 0.05 }))
+        .map(|k| {
+            grey(
+                k as f64 * 0.001,
+                16,
+                16,
+                |x, y| if (x + y + k) % 3 == 0 { 0.8 } else { 0.05 },
+            )
+        })
         .collect();
     let mut sim = Simulator::new(mono(16, 16), linear()).unwrap();
     let ev = simulate(&mut sim, &frames);
     assert!(!ev.is_empty());
     for w in ev.windows(2) {
-        assert!((w[0].t, w[0].y, w[0].x, w[0].p) <= (w[1].t, w[1].y, w[1].x, w[1].p), "{:?}", w);
+        assert!(
+            (w[0].t, w[0].y, w[0].x, w[0].p) <= (w[1].t, w[1].y, w[1].x, w[1].p),
+            "{:?}",
+            w
+        );
     }
 }
 
@@ -159,7 +172,11 @@ fn pure_red_excites_r_pixels_by_the_qe_ratios() {
         ..red.clone()
     };
     let ev = simulate(&mut sim, &[black, Frame { t_s: 0.01, ..red }]);
-    let count = |ch| ev.iter().filter(|e| s.channel_at(e.x as usize, e.y as usize) == ch).count();
+    let count = |ch| {
+        ev.iter()
+            .filter(|e| s.channel_at(e.x as usize, e.y as usize) == ch)
+            .count()
+    };
     assert!(count(Channel::R) > count(Channel::G) && count(Channel::R) > count(Channel::B));
 }
 
@@ -249,7 +266,11 @@ fn typical(s: &Sensor) -> Sensor {
 fn noisy_run(threads: usize) -> Vec<Event> {
     let s = typical(&preset("sdavis192").unwrap().with_size(40, 30));
     let frames: Vec<Frame> = (0..50)
-        .map(|k| grey(k as f64 * 0.004, 40, 30, |x, y| (0.05 + 0.9 * ((x + k) % 10) as f32 / 10.0) * (1.0 + y as f32 / 30.0) / 2.0))
+        .map(|k| {
+            grey(k as f64 * 0.004, 40, 30, |x, y| {
+                (0.05 + 0.9 * ((x + k) % 10) as f32 / 10.0) * (1.0 + y as f32 / 30.0) / 2.0
+            })
+        })
         .collect();
     let cfg = SimulationConfig { seed: 42, ..linear() };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -266,6 +287,10 @@ fn output_is_identical_for_one_and_two_threads() {
     let b = noisy_run(2);
     assert!(a.len() > 100);
     assert_eq!(a, b);
+    // With every non-ideality on (hot pixels included) the stream is still in (t, y, x) order.
+    for w in a.windows(2) {
+        assert!((w[0].t, w[0].y, w[0].x) <= (w[1].t, w[1].y, w[1].x), "{w:?}");
+    }
 }
 
 #[test]
@@ -285,7 +310,9 @@ fn static_rate(p: PixelParams, value: f32, seconds: f64) -> (f64, f64) {
     let mut s = mono(w, h);
     s.pixel = p;
     let fps = 100.0;
-    let frames: Vec<Frame> = (0..=(seconds * fps) as usize).map(|k| grey(k as f64 / fps, w, h, |_, _| value)).collect();
+    let frames: Vec<Frame> = (0..=(seconds * fps) as usize)
+        .map(|k| grey(k as f64 / fps, w, h, |_, _| value))
+        .collect();
     let mut sim = Simulator::new(s, linear()).unwrap();
     let ev = simulate(&mut sim, &frames);
     let on = ev.iter().filter(|e| e.p.is_on()).count() as f64;
@@ -335,7 +362,9 @@ fn hot_pixels_have_the_asked_fraction_and_rate() {
     let rate = ev.len() as f64 / n_hot as f64;
     assert!((rate - 200.0).abs() < 200.0 * 0.05, "{rate}");
     let hot = sim.hot_pixels().to_vec();
-    assert!(ev.iter().all(|e| hot.binary_search(&((e.y as u32) * w as u32 + e.x as u32)).is_ok()));
+    assert!(ev
+        .iter()
+        .all(|e| hot.binary_search(&((e.y as u32) * w as u32 + e.x as u32)).is_ok()));
 }
 
 #[test]
@@ -398,17 +427,27 @@ fn bad_frames_are_rejected() {
     let mut sim = Simulator::new(mono(2, 2), linear()).unwrap();
     let mut out = EventBatch::default();
     let mut aps = Vec::new();
-    sim.process_frame(&grey(0.0, 2, 2, |_, _| 0.5), &mut out, &mut aps).unwrap();
-    let e = sim.process_frame(&grey(0.0, 2, 2, |_, _| 0.5), &mut out, &mut aps).unwrap_err();
+    sim.process_frame(&grey(0.0, 2, 2, |_, _| 0.5), &mut out, &mut aps)
+        .unwrap();
+    let e = sim
+        .process_frame(&grey(0.0, 2, 2, |_, _| 0.5), &mut out, &mut aps)
+        .unwrap_err();
     assert!(e.to_string().contains("does not come after"), "{e}");
-    let e = sim.process_frame(&grey(1.0, 3, 2, |_, _| 0.5), &mut out, &mut aps).unwrap_err();
+    let e = sim
+        .process_frame(&grey(1.0, 3, 2, |_, _| 0.5), &mut out, &mut aps)
+        .unwrap_err();
     assert!(e.to_string().contains("3x2"), "{e}");
-    let e = sim.process_frame(&grey(1.0, 2, 2, |_, _| f32::NAN), &mut out, &mut aps).unwrap_err();
+    let e = sim
+        .process_frame(&grey(1.0, 2, 2, |_, _| f32::NAN), &mut out, &mut aps)
+        .unwrap_err();
     assert!(e.to_string().contains("non-finite"), "{e}");
     let mut s = mono(2, 2);
     s.pixel.theta_off = -0.2;
     assert!(Simulator::new(s, linear()).is_err());
-    let cfg = SimulationConfig { log_eps: 0.0, ..linear() };
+    let cfg = SimulationConfig {
+        log_eps: 0.0,
+        ..linear()
+    };
     assert!(Simulator::new(mono(2, 2), cfg).is_err());
 }
 

@@ -1,0 +1,1002 @@
+//! The options of a simulation run (`chromadvs simulate`), as one serde model that command-line flags
+//! and `--config FILE.toml` both fill, and their resolution into a sensor, a simulation config, an
+//! opened input and output settings.
+//!
+//! # Layering
+//!
+//! Options are [`SimulateOptions`]; a config file is read with [`SimulateOptions::load`], and flags
+//! given on the command line win over file values ([`SimulateOptions::overlay`]). Resolution
+//! ([`SimulateOptions::prepare`]) then builds the sensor in this order, each step overriding the
+//! previous one:
+//!
+//! 1. the sensor: a preset name (`sdavis192` by default) or a sensor TOML file ([`load_sensor`]);
+//! 2. `qe`: a QE CSV replacing the sensor's curves (the sensor's `qe_source` becomes the path);
+//! 3. `realism`: `typical` switches every non-ideality on ([`PixelParams::with_typical_realism`]);
+//! 4. individual pixel parameters (`theta_on`, `sigma_theta`, then `sigma_theta_on`/`_off`, ...), which
+//!    set the sensor-wide `pixel` values. Per-channel overrides written in a sensor TOML
+//!    (`[channel.R]` ...) still apply on top for their channel.
+//!
+//! # Sensor size
+//!
+//! * Stimuli are rendered at the sensor's size, unless `size` (or `resize`) is given: then the sensor
+//!   is resized to that size ([`Sensor::with_size`]).
+//! * Files (image folders, GIFs, videos) are never resampled unless `resize` is given: without it the
+//!   sensor takes the input's size. `resize = "WxH"` resamples the input to W × H (and the sensor
+//!   takes that size); `resize = "sensor"` resamples the input to the sensor's size.
+//!
+//! Every size change of the sensor is reported in [`PreparedSimulation::notes`].
+//!
+//! # Paths in config files
+//!
+//! Relative paths in a config file (input, output, sensor file, QE CSV, folders) are taken relative to
+//! the config file's folder, so a config file and its data can move together.
+//!
+//! # Example
+//!
+//! ```
+//! use chromadvs::config::SimulateOptions;
+//! # let dir = tempfile::tempdir().unwrap();
+//! let opts = SimulateOptions {
+//!     input: Some("stimulus:blobs".into()),
+//!     output: Some(dir.path().join("events.txt")),
+//!     size: Some("32x32".into()),
+//!     duration: Some(0.05),
+//!     realism: Some("typical".into()),
+//!     ..Default::default()
+//! };
+//! let report = opts.prepare()?.run(&mut |_progress| {})?;
+//! assert!(report.events_total > 0);
+//! assert_eq!(report.run.frames, 51);
+//! # Ok::<(), chromadvs::Error>(())
+//! ```
+
+use crate::error::{Error, Result};
+use crate::formats::{self, StreamInfo, SINK_FORMATS};
+use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
+use crate::frames::{Frame, FrameSource};
+use crate::sensor::{presets, Channel, InputGamma, PixelOverrides, PixelParams, QeCurves, Sensor};
+use crate::simulate::run::{self, ApsDirSink, Progress, RunSummary, TruthWriter};
+use crate::simulate::{ApsConfig, SimulationConfig, Simulator, DEFAULT_LOG_EPS};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The sensor used when none is named.
+pub const DEFAULT_SENSOR: &str = "sdavis192";
+
+/// `--realism`: which non-idealities are on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Realism {
+    /// The paper's ideal model: the sensor's own parameters (every preset is ideal).
+    #[default]
+    Ideal,
+    /// Every non-ideality on with the documented typical values.
+    Typical,
+}
+
+impl Realism {
+    /// Parses `ideal` or `typical`.
+    pub fn parse(s: &str) -> Result<Realism> {
+        match s.to_ascii_lowercase().as_str() {
+            "ideal" => Ok(Realism::Ideal),
+            "typical" => Ok(Realism::Typical),
+            _ => Err(Error::param("--realism", format!("'{s}' (use ideal or typical)"))),
+        }
+    }
+
+    /// The name as written on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Realism::Ideal => "ideal",
+            Realism::Typical => "typical",
+        }
+    }
+}
+
+/// Wavelengths of the input primaries: `"650,510,470"` on the command line, or an array in TOML.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Primaries {
+    /// `[650.0, 510.0, 470.0]`
+    List([f64; 3]),
+    /// `"650,510,470"`
+    Text(String),
+}
+
+impl Primaries {
+    /// The three wavelengths, nm.
+    pub fn resolve(&self) -> Result<[f64; 3]> {
+        match self {
+            Primaries::List(v) => Ok(*v),
+            Primaries::Text(s) => parse_primaries(s),
+        }
+    }
+}
+
+/// Parses `R,G,B` wavelengths in nm, e.g. `650,510,470`.
+pub fn parse_primaries(s: &str) -> Result<[f64; 3]> {
+    let bad = || {
+        Error::param(
+            "--primaries-nm",
+            format!("'{s}' (give three wavelengths in nm: R,G,B, e.g. 650,510,470)"),
+        )
+    };
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut v = [0.0; 3];
+    for (slot, p) in v.iter_mut().zip(parts) {
+        *slot = p.parse::<f64>().map_err(|_| bad())?;
+        if !slot.is_finite() {
+            return Err(bad());
+        }
+    }
+    Ok(v)
+}
+
+/// Parses a size `WxH` (e.g. `64x48`); `flag` names the option in errors.
+pub fn parse_size(s: &str, flag: &str) -> Result<(usize, usize)> {
+    let bad = || Error::param(flag, format!("'{s}' (write the size as WxH, e.g. 64x48)"));
+    let t = s.trim().to_ascii_lowercase().replace('×', "x");
+    let (w, h) = t.split_once('x').ok_or_else(bad)?;
+    let w: usize = w.trim().parse().map_err(|_| bad())?;
+    let h: usize = h.trim().parse().map_err(|_| bad())?;
+    if w == 0 || h == 0 {
+        return Err(Error::param(flag, format!("'{s}' has a zero side")));
+    }
+    if w > crate::sensor::MAX_SENSOR_SIDE || h > crate::sensor::MAX_SENSOR_SIDE {
+        return Err(Error::param(
+            flag,
+            format!("'{s}': each side must be at most {}", crate::sensor::MAX_SENSOR_SIDE),
+        ));
+    }
+    Ok((w, h))
+}
+
+/// A sensor by name or file: a preset name ([`presets::PRESET_NAMES`]) or the path of a sensor TOML
+/// (as `chromadvs sensors show NAME` prints).
+pub fn load_sensor(spec: &str) -> Result<Sensor> {
+    if presets::PRESET_NAMES.contains(&spec) {
+        return presets::preset(spec);
+    }
+    let p = Path::new(spec);
+    let looks_like_file = p.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"))
+        || spec.contains('/')
+        || spec.contains(std::path::MAIN_SEPARATOR)
+        || p.exists();
+    if looks_like_file {
+        return Sensor::load(p);
+    }
+    Err(Error::param(
+        "--sensor",
+        format!(
+            "unknown preset '{spec}' (presets: {}; or give a sensor .toml file)",
+            presets::PRESET_NAMES.join(", ")
+        ),
+    ))
+}
+
+/// Size of a built-in stimulus when neither --size nor --resize is given (the paper's 32x32).
+pub const DEFAULT_STIMULUS_SIZE: (usize, usize) = (32, 32);
+
+/// Every option of `chromadvs simulate`. All fields are optional; unset fields take the defaults
+/// documented on each. In a config file the keys are these field names (`theta_on = 0.3`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimulateOptions {
+    /// INPUT: `stimulus:rainbow|blobs|checker`, an image folder, a `.gif` or a video file.
+    pub input: Option<String>,
+    /// `-o OUT`: the event file.
+    pub output: Option<PathBuf>,
+    /// `--format F`: output format, overriding the extension of `output`.
+    pub format: Option<String>,
+    /// `--sensor NAME|FILE.toml` (default [`DEFAULT_SENSOR`]).
+    pub sensor: Option<String>,
+    /// `--qe FILE`: QE curves CSV replacing the sensor's.
+    pub qe: Option<PathBuf>,
+    /// `--realism ideal|typical` (default ideal).
+    pub realism: Option<String>,
+    /// `--theta-on`, log units.
+    pub theta_on: Option<f64>,
+    /// `--theta-off`, log units.
+    pub theta_off: Option<f64>,
+    /// `--sigma-theta`: sets both `sigma_theta_on` and `sigma_theta_off`.
+    pub sigma_theta: Option<f64>,
+    /// `--sigma-theta-on` (wins over `sigma_theta`).
+    pub sigma_theta_on: Option<f64>,
+    /// `--sigma-theta-off` (wins over `sigma_theta`).
+    pub sigma_theta_off: Option<f64>,
+    /// `--refractory-us`.
+    pub refractory_us: Option<f64>,
+    /// `--cutoff-hz`.
+    pub cutoff_hz: Option<f64>,
+    /// `--leak-hz`.
+    pub leak_hz: Option<f64>,
+    /// `--leak-spread-decades`.
+    pub leak_spread_decades: Option<f64>,
+    /// `--shot-hz`.
+    pub shot_hz: Option<f64>,
+    /// `--hot-pixel-fraction`.
+    pub hot_pixel_fraction: Option<f64>,
+    /// `--hot-pixel-hz`.
+    pub hot_pixel_hz: Option<f64>,
+    /// `--log-eps` (default 1e-3).
+    pub log_eps: Option<f64>,
+    /// `--input-gamma srgb|linear` (default srgb).
+    pub input_gamma: Option<String>,
+    /// `--seed` (default 0).
+    pub seed: Option<u64>,
+    /// `--primaries-nm R,G,B` (default: the sensor's, 650,510,470 for the presets).
+    pub primaries_nm: Option<Primaries>,
+    /// `--fps F`: frame rate of image folders (instead of `timestamps.txt`) and stimuli (default 1000).
+    pub fps: Option<f64>,
+    /// `--resize WxH|sensor`: resample the input.
+    pub resize: Option<String>,
+    /// `--size WxH`: stimulus size (default: the sensor's size).
+    pub size: Option<String>,
+    /// `--duration S`: stimulus length (default 1 s); for files, stop after S seconds of input.
+    pub duration: Option<f64>,
+    /// `--threads N` (default: all cores).
+    pub threads: Option<usize>,
+    /// `--save-frames DIR`: write the ground truth the sensor saw.
+    pub save_frames: Option<PathBuf>,
+    /// `--aps-fps F`: APS frame rate (default 25 when `aps_dir` is given).
+    pub aps_fps: Option<f64>,
+    /// `--aps-exposure-us` (default 10000).
+    pub aps_exposure_us: Option<f64>,
+    /// `--aps-read-noise`, digital numbers (default 2).
+    pub aps_read_noise: Option<f64>,
+    /// `--aps-dir DIR`: write APS frames as 16-bit PNG into DIR.
+    pub aps_dir: Option<PathBuf>,
+    /// `--quiet`: no progress bar and no summary.
+    pub quiet: Option<bool>,
+    /// `--summary-json FILE`: write the run summary as JSON.
+    pub summary_json: Option<PathBuf>,
+}
+
+macro_rules! overlay_fields {
+    ($base:ident, $over:ident; $($f:ident),* $(,)?) => {
+        SimulateOptions { $($f: $over.$f.or($base.$f)),* }
+    };
+}
+
+impl SimulateOptions {
+    /// Parses a config file's text; `origin` names the file in errors and anchors relative paths.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<SimulateOptions> {
+        let mut o: SimulateOptions = toml::from_str(text).map_err(|e| {
+            let place = e
+                .span()
+                .map(|s| format!("line {}", text[..s.start.min(text.len())].matches('\n').count() + 1))
+                .unwrap_or_else(|| "toml".into());
+            let mut msg = e.message().trim().replace('\n', " ");
+            if msg.contains("unknown field") && msg.contains('-') {
+                msg.push_str(" (config keys use underscores: theta_on, not theta-on)");
+            }
+            Error::format(origin, place, msg)
+        })?;
+        if let Some(dir) = origin.parent().filter(|d| !d.as_os_str().is_empty()) {
+            let anchor = |p: &mut Option<PathBuf>| {
+                if let Some(path) = p.as_mut() {
+                    if path.is_relative() {
+                        *path = dir.join(&*path);
+                    }
+                }
+            };
+            anchor(&mut o.output);
+            anchor(&mut o.qe);
+            anchor(&mut o.save_frames);
+            anchor(&mut o.aps_dir);
+            anchor(&mut o.summary_json);
+            let anchor_spec = |s: &mut Option<String>, keep: &dyn Fn(&str) -> bool| {
+                if let Some(v) = s.as_mut() {
+                    if !keep(v) && Path::new(v.as_str()).is_relative() {
+                        *v = dir.join(v.as_str()).to_string_lossy().into_owned();
+                    }
+                }
+            };
+            anchor_spec(&mut o.input, &|v| v.starts_with(STIMULUS_PREFIX));
+            anchor_spec(&mut o.sensor, &|v| presets::PRESET_NAMES.contains(&v));
+        }
+        Ok(o)
+    }
+
+    /// Loads a config file.
+    pub fn load(path: &Path) -> Result<SimulateOptions> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        SimulateOptions::from_toml(&text, path)
+    }
+
+    /// These options with every field set in `over` replaced by `over`'s value (flags over a file).
+    pub fn overlay(self, over: SimulateOptions) -> SimulateOptions {
+        let base = self;
+        overlay_fields!(base, over;
+            input, output, format, sensor, qe, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
+            sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
+            hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, size,
+            duration, threads, save_frames, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
+            summary_json,
+        )
+    }
+
+    /// The realism level.
+    pub fn realism(&self) -> Result<Realism> {
+        self.realism
+            .as_deref()
+            .map(Realism::parse)
+            .transpose()
+            .map(Option::unwrap_or_default)
+    }
+
+    /// The sensor after the preset/file, QE, realism and pixel-parameter layers, before any size
+    /// change for the input.
+    pub fn resolve_sensor(&self) -> Result<Sensor> {
+        let mut sensor = load_sensor(self.sensor.as_deref().unwrap_or(DEFAULT_SENSOR))?;
+        if let Some(qe) = &self.qe {
+            sensor.qe = QeCurves::load(qe)?;
+            sensor.qe_source = qe.to_string_lossy().into_owned();
+        }
+        if let Some(p) = &self.primaries_nm {
+            sensor.primaries_nm = p.resolve()?;
+        }
+        if self.realism()? == Realism::Typical {
+            sensor.pixel = sensor.pixel.with_typical_realism();
+        }
+        let px = &mut sensor.pixel;
+        let set = |slot: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *slot = v;
+            }
+        };
+        set(&mut px.theta_on, self.theta_on);
+        set(&mut px.theta_off, self.theta_off);
+        set(&mut px.sigma_theta_on, self.sigma_theta);
+        set(&mut px.sigma_theta_off, self.sigma_theta);
+        set(&mut px.sigma_theta_on, self.sigma_theta_on);
+        set(&mut px.sigma_theta_off, self.sigma_theta_off);
+        set(&mut px.refractory_us, self.refractory_us);
+        set(&mut px.cutoff_hz, self.cutoff_hz);
+        set(&mut px.leak_hz, self.leak_hz);
+        set(&mut px.leak_spread_decades, self.leak_spread_decades);
+        set(&mut px.shot_hz, self.shot_hz);
+        set(&mut px.hot_pixel_fraction, self.hot_pixel_fraction);
+        set(&mut px.hot_pixel_hz, self.hot_pixel_hz);
+        // Name the flag in the message when a flag set the bad value.
+        sensor.pixel.validate("pixel").map_err(|e| match e {
+            Error::Parameter { name, problem } => {
+                let field = name.strip_prefix("pixel ").unwrap_or(&name).to_string();
+                Error::Parameter {
+                    name: format!("--{} (sensor {} pixel.{field})", field.replace('_', "-"), sensor.name),
+                    problem,
+                }
+            }
+            other => other,
+        })?;
+        sensor.validate()?;
+        Ok(sensor)
+    }
+
+    /// The simulation settings (ε, gamma, seed, APS).
+    pub fn resolve_config(&self) -> Result<SimulationConfig> {
+        let log_eps = self.log_eps.unwrap_or(DEFAULT_LOG_EPS);
+        if !(log_eps > 0.0 && log_eps.is_finite()) {
+            return Err(Error::param("--log-eps", format!("{log_eps} (must be > 0)")));
+        }
+        let input_gamma = match &self.input_gamma {
+            Some(s) => InputGamma::parse(s)?,
+            None => InputGamma::Srgb,
+        };
+        let want_aps = self.aps_fps.is_some() || self.aps_dir.is_some();
+        let aps = if want_aps {
+            let d = ApsConfig::default();
+            let a = ApsConfig {
+                fps: self.aps_fps.unwrap_or(d.fps),
+                exposure_us: self.aps_exposure_us.unwrap_or(d.exposure_us),
+                read_noise_dn: self.aps_read_noise.unwrap_or(d.read_noise_dn),
+                bits: d.bits,
+            };
+            a.validate()?;
+            Some(a)
+        } else {
+            for (v, flag) in [
+                (self.aps_exposure_us, "--aps-exposure-us"),
+                (self.aps_read_noise, "--aps-read-noise"),
+            ] {
+                if v.is_some() {
+                    return Err(Error::param(flag, "has no effect without --aps-fps or --aps-dir"));
+                }
+            }
+            None
+        };
+        Ok(SimulationConfig {
+            log_eps,
+            input_gamma,
+            seed: self.seed.unwrap_or(0),
+            aps,
+        })
+    }
+
+    /// Checks every option, builds the sensor and config, opens the input and sizes the sensor to it
+    /// (see the module docs). Nothing is written.
+    pub fn prepare(&self) -> Result<PreparedSimulation> {
+        let input = self.input.clone().ok_or_else(|| {
+            Error::param(
+                "INPUT",
+                "missing (give stimulus:NAME, an image folder, a .gif or a video)",
+            )
+        })?;
+        let output = self
+            .output
+            .clone()
+            .ok_or_else(|| Error::param("-o/--output", "missing (the event file to write, e.g. -o events.txt)"))?;
+        let format = formats::sink_format(&output, self.format.as_deref())?;
+        if !SINK_FORMATS.contains(&format.as_str()) && format != "text" {
+            return Err(Error::param(
+                "output format",
+                format!(
+                    "'{format}' for {} (this build writes: {})",
+                    output.display(),
+                    SINK_FORMATS.join(", ")
+                ),
+            ));
+        }
+        if self.threads == Some(0) {
+            return Err(Error::param("--threads", "0 (must be at least 1)"));
+        }
+        if let Some(fps) = self.fps {
+            if !(fps > 0.0 && fps.is_finite()) {
+                return Err(Error::param("--fps", format!("{fps} (must be > 0)")));
+            }
+        }
+        if let Some(d) = self.duration {
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(Error::param("--duration", format!("{d} (must be > 0)")));
+            }
+        }
+        let realism = self.realism()?;
+        let mut sensor = self.resolve_sensor()?;
+        let config = self.resolve_config()?;
+        let size = self.size.as_deref().map(|s| parse_size(s, "--size")).transpose()?;
+        let sensor_size = (sensor.width, sensor.height);
+        let resize = match self.resize.as_deref() {
+            None => None,
+            Some(s) if s.trim().eq_ignore_ascii_case("sensor") => Some(sensor_size),
+            Some(s) => Some(parse_size(s, "--resize")?),
+        };
+        let mut notes = Vec::new();
+        let stimulus = input.starts_with(STIMULUS_PREFIX);
+        let mut opts = InputOptions {
+            fps: self.fps,
+            ..InputOptions::default()
+        };
+        if let Some(d) = self.duration {
+            opts.duration_s = d;
+        }
+        let source: Box<dyn FrameSource> = if stimulus {
+            // The paper's stimuli are 32x32; --size (or --resize) picks another size.
+            let target = resize.or(size).unwrap_or(DEFAULT_STIMULUS_SIZE);
+            opts.size = target;
+            open_input(&input, &opts)?
+        } else {
+            if size.is_some() {
+                return Err(Error::param(
+                    "--size",
+                    "sets the size of a stimulus; to resample a file input use --resize WxH (or --resize sensor)",
+                ));
+            }
+            opts.resize = resize;
+            let src = open_input(&input, &opts)?;
+            match self.duration {
+                Some(d) => Box::new(Limited::new(src, d)),
+                None => src,
+            }
+        };
+        let (w, h) = source.size();
+        if (w, h) != sensor_size {
+            let why = if stimulus {
+                "the stimulus size"
+            } else if resize.is_some() {
+                "the --resize size"
+            } else {
+                "the input's size (pass --resize sensor to resample the input to the sensor instead)"
+            };
+            notes.push(format!(
+                "sensor {} is {}x{}; simulating it at {w}x{h}, {why}",
+                sensor.name, sensor_size.0, sensor_size.1
+            ));
+            sensor = sensor.with_size(w, h);
+            sensor.validate()?;
+        }
+        Ok(PreparedSimulation {
+            input_description: source.describe(),
+            source,
+            sensor,
+            config,
+            realism,
+            input,
+            output,
+            format,
+            save_frames: self.save_frames.clone(),
+            aps_dir: self.aps_dir.clone(),
+            threads: self.threads,
+            notes,
+        })
+    }
+}
+
+/// Stops a file input after `limit_s` seconds (`--duration` on a file).
+struct Limited {
+    inner: Box<dyn FrameSource>,
+    limit_s: f64,
+    t0: Option<f64>,
+    done: bool,
+}
+
+impl Limited {
+    fn new(inner: Box<dyn FrameSource>, limit_s: f64) -> Limited {
+        Limited {
+            inner,
+            limit_s,
+            t0: None,
+            done: false,
+        }
+    }
+}
+
+impl FrameSource for Limited {
+    fn size(&self) -> (usize, usize) {
+        self.inner.size()
+    }
+
+    fn len_hint(&self) -> Option<usize> {
+        None
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        if self.done {
+            return Ok(None);
+        }
+        let Some(f) = self.inner.next_frame()? else {
+            self.done = true;
+            return Ok(None);
+        };
+        let t0 = *self.t0.get_or_insert(f.t_s);
+        if f.t_s - t0 > self.limit_s + 1e-9 {
+            self.done = true;
+            return Ok(None);
+        }
+        Ok(Some(f))
+    }
+
+    fn describe(&self) -> String {
+        format!("{}, first {} s", self.inner.describe(), self.limit_s)
+    }
+}
+
+/// A checked, ready-to-run simulation: the opened input, the final sensor and every setting.
+pub struct PreparedSimulation {
+    /// The opened input.
+    pub source: Box<dyn FrameSource>,
+    /// The sensor, sized to the input.
+    pub sensor: Sensor,
+    /// Simulation settings.
+    pub config: SimulationConfig,
+    /// Realism level asked for.
+    pub realism: Realism,
+    /// The input spec as given.
+    pub input: String,
+    /// The source's description.
+    pub input_description: String,
+    /// The event file.
+    pub output: PathBuf,
+    /// The output format (`txt`, `null`, ...).
+    pub format: String,
+    /// `--save-frames` folder.
+    pub save_frames: Option<PathBuf>,
+    /// `--aps-dir` folder.
+    pub aps_dir: Option<PathBuf>,
+    /// Worker threads (`None`: all cores).
+    pub threads: Option<usize>,
+    /// Remarks for the summary (e.g. the sensor was resized to the input).
+    pub notes: Vec<String>,
+}
+
+/// `v` as text: the shortest form that reads back as the same f64.
+fn num(v: f64) -> String {
+    format!("{v}")
+}
+
+/// The pixel parameters as (name, value) pairs, in the order of [`PixelParams`].
+pub fn pixel_param_list(p: &PixelParams) -> Vec<(&'static str, f64)> {
+    vec![
+        ("theta_on", p.theta_on),
+        ("theta_off", p.theta_off),
+        ("sigma_theta_on", p.sigma_theta_on),
+        ("sigma_theta_off", p.sigma_theta_off),
+        ("refractory_us", p.refractory_us),
+        ("cutoff_hz", p.cutoff_hz),
+        ("leak_hz", p.leak_hz),
+        ("leak_spread_decades", p.leak_spread_decades),
+        ("shot_hz", p.shot_hz),
+        ("hot_pixel_fraction", p.hot_pixel_fraction),
+        ("hot_pixel_hz", p.hot_pixel_hz),
+    ]
+}
+
+/// The overridden fields of `o` as (name, value) pairs.
+pub fn override_list(o: &PixelOverrides) -> Vec<(&'static str, f64)> {
+    [
+        ("theta_on", o.theta_on),
+        ("theta_off", o.theta_off),
+        ("sigma_theta_on", o.sigma_theta_on),
+        ("sigma_theta_off", o.sigma_theta_off),
+        ("refractory_us", o.refractory_us),
+        ("cutoff_hz", o.cutoff_hz),
+        ("leak_hz", o.leak_hz),
+        ("leak_spread_decades", o.leak_spread_decades),
+        ("shot_hz", o.shot_hz),
+        ("hot_pixel_fraction", o.hot_pixel_fraction),
+        ("hot_pixel_hz", o.hot_pixel_hz),
+    ]
+    .into_iter()
+    .filter_map(|(k, v)| v.map(|v| (k, v)))
+    .collect()
+}
+
+impl PreparedSimulation {
+    /// What the sink records: sensor, CFA, thresholds and every parameter of the run. It holds no
+    /// thread count, path of a sensor file or time of day, so equal runs give equal headers.
+    pub fn stream_info(&self) -> StreamInfo {
+        let s = &self.sensor;
+        let mut info = StreamInfo::new(s.width, s.height, s.cfa.clone());
+        info.sensor_name = s.name.clone();
+        info.theta_on = s.pixel.theta_on;
+        info.theta_off = s.pixel.theta_off;
+        let mut p: Vec<(String, String)> = vec![
+            ("input".into(), self.input_description.clone()),
+            ("sensor_description".into(), s.description.clone()),
+            ("fill_factor".into(), num(s.fill_factor)),
+            ("qe_source".into(), s.qe_source.clone()),
+            (
+                "primaries_nm".into(),
+                s.primaries_nm.iter().map(|v| num(*v)).collect::<Vec<_>>().join(","),
+            ),
+            (
+                "input_gamma".into(),
+                match self.config.input_gamma {
+                    InputGamma::Srgb => "srgb".into(),
+                    InputGamma::Linear => "linear".into(),
+                },
+            ),
+            ("log_eps".into(), num(self.config.log_eps)),
+            ("seed".into(), self.config.seed.to_string()),
+            ("realism".into(), self.realism.name().into()),
+        ];
+        for (k, v) in pixel_param_list(&s.pixel) {
+            if k != "theta_on" && k != "theta_off" {
+                p.push((k.into(), num(v)));
+            }
+        }
+        for ch in Channel::ALL {
+            for (k, v) in override_list(s.channel.get(ch)) {
+                p.push((format!("channel.{ch}.{k}"), num(v)));
+            }
+        }
+        match &self.config.aps {
+            Some(a) => {
+                p.push(("aps_fps".into(), num(a.fps)));
+                p.push(("aps_exposure_us".into(), num(a.exposure_us)));
+                p.push(("aps_read_noise_dn".into(), num(a.read_noise_dn)));
+                p.push(("aps_bits".into(), a.bits.to_string()));
+            }
+            None => p.push(("aps".into(), "off".into())),
+        }
+        p.push(("time_rounding".into(), "nearest microsecond".into()));
+        info.params = p;
+        info
+    }
+
+    /// Runs the simulation on `threads` worker threads (all cores when `None`), writing the event file
+    /// (atomically: a failed run leaves nothing under the final name), the ground truth and APS frames
+    /// if asked. `progress` is called after each frame.
+    pub fn run(mut self, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<SimulationReport> {
+        let info = self.stream_info();
+        let sim = Simulator::new(self.sensor.clone(), self.config.clone())?;
+        let pool = match self.threads {
+            Some(n) => Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .map_err(|e| Error::External(format!("cannot start {n} threads: {e}")))?,
+            ),
+            None => None,
+        };
+        let source = &mut self.source;
+        let (output, format, save_frames, aps_dir) = (&self.output, &self.format, &self.save_frames, &self.aps_dir);
+        let work = move || -> Result<RunSummary> {
+            let mut sim = sim;
+            let truth = save_frames.as_deref().map(TruthWriter::create).transpose()?;
+            let mut sink = formats::create_sink(output, Some(format), &info)?;
+            if let Some(dir) = aps_dir {
+                sink = Box::new(ApsDirSink::new(sink, dir)?);
+            }
+            run::run(source.as_mut(), &mut sim, sink, truth, progress)
+        };
+        let summary = match &pool {
+            Some(pool) => pool.install(work)?,
+            None => work()?,
+        };
+        Ok(SimulationReport::new(&self, summary))
+    }
+}
+
+/// Events of one channel.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ChannelCounts {
+    /// Channel letter.
+    pub channel: String,
+    /// ON events.
+    pub on: u64,
+    /// OFF events.
+    pub off: u64,
+}
+
+/// What a finished simulation did, for the summary on stderr and `--summary-json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SimulationReport {
+    /// Sensor name.
+    pub sensor: String,
+    /// Sensor width, pixels.
+    pub width: usize,
+    /// Sensor height, pixels.
+    pub height: usize,
+    /// CFA tile.
+    pub cfa: String,
+    /// Input description.
+    pub input: String,
+    /// Event file.
+    pub output: String,
+    /// Output format.
+    pub format: String,
+    /// Events per channel present in the CFA.
+    pub channels: Vec<ChannelCounts>,
+    /// All ON events.
+    pub events_on: u64,
+    /// All OFF events.
+    pub events_off: u64,
+    /// All events.
+    pub events_total: u64,
+    /// Simulated time from first to last frame, s.
+    pub simulated_s: f64,
+    /// Events per second of simulated time.
+    pub event_rate_hz: f64,
+    /// Throughput, Mpixel/s of wall time.
+    pub mpixels_per_s: f64,
+    /// Remarks (sensor resized, ...).
+    pub notes: Vec<String>,
+    /// The library's run summary.
+    pub run: RunSummary,
+}
+
+impl SimulationReport {
+    fn new(p: &PreparedSimulation, run: RunSummary) -> SimulationReport {
+        let channels: Vec<ChannelCounts> = p
+            .sensor
+            .cfa
+            .channels()
+            .into_iter()
+            .map(|c| ChannelCounts {
+                channel: c.to_string(),
+                on: run.counts.on[c.index()],
+                off: run.counts.off[c.index()],
+            })
+            .collect();
+        SimulationReport {
+            sensor: p.sensor.name.clone(),
+            width: p.sensor.width,
+            height: p.sensor.height,
+            cfa: p.sensor.cfa.to_string(),
+            input: p.input_description.clone(),
+            output: p.output.to_string_lossy().into_owned(),
+            format: p.format.clone(),
+            events_on: run.counts.on.iter().sum(),
+            events_off: run.counts.off.iter().sum(),
+            events_total: run.counts.total(),
+            channels,
+            simulated_s: run.t_last_s - run.t_first_s,
+            event_rate_hz: run.event_rate(),
+            mpixels_per_s: run.mpixels_per_s(),
+            notes: p.notes.clone(),
+            run,
+        }
+    }
+
+    /// The human-readable summary, several lines, each ending in a newline.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        s.push_str(&format!("input:    {}\n", self.input));
+        s.push_str(&format!(
+            "sensor:   {} {}x{}, CFA {}\n",
+            self.sensor, self.width, self.height, self.cfa
+        ));
+        for n in &self.notes {
+            s.push_str(&format!("note:     {n}\n"));
+        }
+        s.push_str(&format!(
+            "frames:   {} ({} s simulated){}\n",
+            self.run.frames,
+            fmt_sig(self.simulated_s),
+            if self.run.aps_frames > 0 {
+                format!(", {} APS frames", self.run.aps_frames)
+            } else {
+                String::new()
+            }
+        ));
+        for c in &self.channels {
+            s.push_str(&format!("events {}: {} ON, {} OFF\n", c.channel, c.on, c.off));
+        }
+        s.push_str(&format!(
+            "total:    {} events ({} ON, {} OFF), {} events/s\n",
+            self.events_total,
+            self.events_on,
+            self.events_off,
+            fmt_sig(self.event_rate_hz)
+        ));
+        s.push_str(&format!(
+            "wall:     {:.3} s, {:.1} Mpixel/s\n",
+            self.run.wall_s, self.mpixels_per_s
+        ));
+        s.push_str(&format!("output:   {} ({})\n", self.output, self.format));
+        s
+    }
+}
+
+/// A number with about four significant digits, without exponent for ordinary magnitudes.
+fn fmt_sig(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let mag = v.abs().log10().floor() as i32;
+    let decimals = (3 - mag).clamp(0, 9) as usize;
+    format!("{v:.decimals$}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn opts(input: &str, out: &Path) -> SimulateOptions {
+        SimulateOptions {
+            input: Some(input.into()),
+            output: Some(out.to_path_buf()),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn sizes_and_primaries_parse() {
+        assert_eq!(parse_size("64x48", "--size").unwrap(), (64, 48));
+        assert_eq!(parse_size(" 3X2 ", "--size").unwrap(), (3, 2));
+        assert!(parse_size("64", "--size").is_err());
+        assert!(parse_size("0x5", "--size").is_err());
+        assert_eq!(parse_primaries("650, 510,470").unwrap(), [650.0, 510.0, 470.0]);
+        assert!(parse_primaries("650,510").is_err());
+    }
+
+    #[test]
+    fn layers_apply_in_order() {
+        let o = SimulateOptions {
+            realism: Some("typical".into()),
+            sigma_theta: Some(0.05),
+            sigma_theta_off: Some(0.07),
+            theta_on: Some(0.3),
+            ..Default::default()
+        };
+        let s = o.resolve_sensor().unwrap();
+        assert_eq!(s.name, "sdavis192");
+        assert_eq!(s.pixel.theta_on, 0.3);
+        assert_eq!(s.pixel.theta_off, 0.2, "preset value kept");
+        assert_eq!((s.pixel.sigma_theta_on, s.pixel.sigma_theta_off), (0.05, 0.07));
+        assert_eq!(s.pixel.refractory_us, 100.0, "typical realism");
+    }
+
+    #[test]
+    fn negative_threshold_names_the_flag() {
+        let o = SimulateOptions {
+            theta_off: Some(-0.1),
+            ..Default::default()
+        };
+        let e = o.resolve_sensor().unwrap_err();
+        assert!(matches!(e, Error::Parameter { .. }));
+        assert!(e.to_string().contains("--theta-off"), "{e}");
+    }
+
+    #[test]
+    fn overlay_prefers_the_overlay() {
+        let file = SimulateOptions {
+            seed: Some(1),
+            theta_on: Some(0.3),
+            ..Default::default()
+        };
+        let flags = SimulateOptions {
+            seed: Some(2),
+            ..Default::default()
+        };
+        let m = file.overlay(flags);
+        assert_eq!((m.seed, m.theta_on), (Some(2), Some(0.3)));
+    }
+
+    #[test]
+    fn config_toml_anchors_paths_and_rejects_unknown_keys() {
+        let o = SimulateOptions::from_toml(
+            "input = \"frames\"\noutput = \"ev.txt\"\nsensor = \"mono\"\nprimaries_nm = [600, 500, 450]\n",
+            Path::new("/data/run.toml"),
+        )
+        .unwrap();
+        assert_eq!(o.input.as_deref(), Some("/data/frames"));
+        assert_eq!(o.output.as_deref(), Some(Path::new("/data/ev.txt")));
+        assert_eq!(o.sensor.as_deref(), Some("mono"));
+        assert_eq!(o.primaries_nm.unwrap().resolve().unwrap(), [600.0, 500.0, 450.0]);
+        let e = SimulateOptions::from_toml("seed = 1\ntheta-on = 0.3\n", Path::new("c.toml")).unwrap_err();
+        let m = e.to_string();
+        assert!(m.starts_with("c.toml: line 2") && m.contains("underscores"), "{m}");
+    }
+
+    #[test]
+    fn stimulus_is_32x32_unless_sized() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("e.txt");
+        let p = opts("stimulus:checker", &out).prepare().unwrap();
+        assert_eq!((p.sensor.width, p.sensor.height), (32, 32));
+        assert_eq!(p.notes.len(), 1);
+        let mut o = opts("stimulus:checker", &out);
+        o.resize = Some("sensor".into());
+        let p = o.prepare().unwrap();
+        assert_eq!((p.sensor.width, p.sensor.height), (188, 192));
+        assert!(p.notes.is_empty());
+        let mut o = opts("stimulus:checker", &out);
+        o.size = Some("16x8".into());
+        let p = o.prepare().unwrap();
+        assert_eq!((p.sensor.width, p.sensor.height), (16, 8));
+        assert_eq!(p.notes.len(), 1);
+    }
+
+    #[test]
+    fn small_run_writes_header_with_every_parameter() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("e.txt");
+        let mut o = opts("stimulus:blobs", &out);
+        o.size = Some("8x8".into());
+        o.duration = Some(0.02);
+        o.threads = Some(1);
+        let p = o.prepare().unwrap();
+        let info = p.stream_info();
+        for key in [
+            "qe_source",
+            "log_eps",
+            "seed",
+            "realism",
+            "refractory_us",
+            "hot_pixel_hz",
+            "input",
+        ] {
+            assert!(info.params.iter().any(|(k, _)| k == key), "{key}");
+        }
+        let r = p.run(&mut |_| {}).unwrap();
+        assert_eq!(r.channels.len(), 4);
+        assert_eq!(r.run.frames, 21);
+        let text = std::fs::read_to_string(&out).unwrap();
+        assert!(text.contains("# cfa: RG/BW\n") && text.contains("# seed: 0\n"));
+        assert!(r.to_text().contains("events W:"));
+    }
+
+    #[test]
+    fn bad_format_fails_before_work() {
+        let dir = tempfile::tempdir().unwrap();
+        let e = opts("stimulus:checker", &dir.path().join("e.xyz"))
+            .prepare()
+            .err()
+            .unwrap();
+        assert!(matches!(e, Error::Parameter { .. }), "{e}");
+    }
+}
