@@ -123,8 +123,8 @@ pub struct Simulator {
     t_prev_s: Option<f64>,
     counts: EventCounts,
     aps: Option<aps::ApsState>,
-    keys: Vec<u64>,
-    scratch: Vec<u64>,
+    /// Per-band event buffers, reused between frames.
+    band_keys: Vec<Vec<u64>>,
     /// Events at the last frame time, held back to merge with the next interval's.
     pending: Vec<(i64, u64)>,
     /// Rounded time of the last frame, µs.
@@ -291,9 +291,8 @@ impl Simulator {
             t_prev_s: None,
             counts: EventCounts::default(),
             aps,
-            keys: Vec::new(),
-            scratch: Vec::new(),
             pending: Vec::new(),
+            band_keys: Vec::new(),
             prev_end_us: i64::MIN,
             sensor,
             config,
@@ -514,106 +513,166 @@ impl Simulator {
         let eps = self.config.log_eps as f32;
         let key = self.key;
         let general = self.general;
-        let band_keys: Vec<Vec<u64>> = bands
+        // Each band appends its events to its own buffer, kept between frames to avoid regrowing.
+        let mut band_keys = std::mem::take(&mut self.band_keys);
+        band_keys.resize_with(n_bands, Vec::new);
+        bands
             .into_par_iter()
-            .map(|band| {
-                let mut keys = Vec::new();
-                band.run(&ctx, photo, channels, hot, eps, key, general, w, &mut keys);
-                keys
+            .zip(band_keys.par_iter_mut())
+            .for_each(|(band, keys)| {
+                keys.clear();
+                band.run(&ctx, photo, channels, hot, eps, key, general, w, keys);
+            });
+
+        // Order the interval's events by time in parallel: each task takes one slice of the time
+        // range, gathers its events from every band in band order (bands are in row order and emit
+        // in (y, x) order), sorts them stably by time and decodes them. Concatenating the slices
+        // gives the (t, y, x) order, identical for any number of tasks.
+        let span = (dt_us + 2.0) as usize;
+        let tasks = if span < 64 {
+            1
+        } else {
+            rayon::current_num_threads().clamp(1, 16)
+        };
+        let step = span.div_ceil(tasks);
+        let photo = &self.photo;
+        // Phase 1: each task gathers its slice of the time range and counts events per µs.
+        let gathered: Vec<(Vec<u64>, Vec<u32>)> = (0..tasks)
+            .into_par_iter()
+            .map(|j| {
+                let (lo, hi) = ((j * step) as u64, ((j + 1) * step) as u64);
+                let mut local: Vec<u64> = Vec::new();
+                for b in &band_keys {
+                    local.extend(b.iter().filter(|&&k| (lo..hi).contains(&key.time(k))));
+                }
+                let mut hist = vec![0u32; (hi - lo) as usize];
+                for &k in &local {
+                    hist[(key.time(k) - lo) as usize] += 1;
+                }
+                (local, hist)
             })
             .collect();
-
-        self.keys.clear();
-        for k in &band_keys {
-            self.keys.extend_from_slice(k);
+        // Phase 2: every task scatters its events, decoded, into its own disjoint part of `out`, after
+        // room for the events held back at the previous boundary.
+        let held = self.pending.len();
+        let start = out.len();
+        let n: usize = gathered.iter().map(|g| g.0.len()).sum();
+        out.t.resize(start + held + n, 0);
+        out.x.resize(start + held + n, 0);
+        out.y.resize(start + held + n, 0);
+        out.p.resize(start + held + n, false);
+        let mut parts = Vec::with_capacity(tasks);
+        {
+            let (mut t, mut x, mut y, mut p) = (
+                &mut out.t[start + held..],
+                &mut out.x[start + held..],
+                &mut out.y[start + held..],
+                &mut out.p[start + held..],
+            );
+            for (g, _) in &gathered {
+                let m = g.len();
+                let (t0, t1) = std::mem::take(&mut t).split_at_mut(m);
+                let (x0, x1) = std::mem::take(&mut x).split_at_mut(m);
+                let (y0, y1) = std::mem::take(&mut y).split_at_mut(m);
+                let (p0, p1) = std::mem::take(&mut p).split_at_mut(m);
+                parts.push((t0, x0, y0, p0));
+                (t, x, y, p) = (t1, x1, y1, p1);
+            }
         }
-        // Bands are in row order and each emits in (y, x) order, so a stable sort by time alone
-        // gives the (t, y, x) order.
-        sort_by_time(&mut self.keys, &mut self.scratch, key, (dt_us + 2.0) as usize);
+        let counts: Vec<EventCounts> = parts
+            .into_par_iter()
+            .zip(gathered.into_par_iter())
+            .enumerate()
+            .map(|(j, ((t, x, y, p), (local, mut hist)))| {
+                let lo = (j * step) as u64;
+                let mut sum = 0u32;
+                for c in hist.iter_mut() {
+                    let n = *c;
+                    *c = sum;
+                    sum += n;
+                }
+                let mut counts = EventCounts::default();
+                for &k in &local {
+                    let slot = &mut hist[(key.time(k) - lo) as usize];
+                    let i = *slot as usize;
+                    *slot += 1;
+                    let (ex, ey, on) = key.unplace(key.place(k));
+                    t[i] = base_us + key.time(k) as i64;
+                    x[i] = ex as u16;
+                    y[i] = ey as u16;
+                    p[i] = on;
+                    let c = photo.channels(ey)[ex] as usize;
+                    if on {
+                        counts.on[c] += 1;
+                    } else {
+                        counts.off[c] += 1;
+                    }
+                }
+                counts
+            })
+            .collect();
+        self.band_keys = band_keys;
+        for c in &counts {
+            for i in 0..4 {
+                self.counts.on[i] += c.on[i];
+                self.counts.off[i] += c.off[i];
+            }
+        }
 
         // Events exactly at the interval's last microsecond may tie with the next interval's first
-        // ones: hold them back and merge them there, so equal times are ordered by (y, x, polarity).
+        // ones: they were held back; merge them with this interval's first events, so equal times
+        // are ordered by (y, x, polarity), and hold back this interval's last ones.
         let end_us = pixel::round_us(t0_us + dt_us);
-        let keys = std::mem::take(&mut self.keys);
-        let decoded = |k: u64| (base_us + key.time(k) as i64, key.place(k));
-        let front = keys.partition_point(|&k| decoded(k).0 <= self.prev_end_us);
-        let mut head: Vec<(i64, u64)> = std::mem::take(&mut self.pending);
-        head.extend(keys[..front].iter().map(|&k| decoded(k)));
+        let place = |b: &EventBatch, i: usize| key.place(key.encode(0, b.x[i] as usize, b.y[i] as usize, b.p[i]));
+        let new = start + held;
+        let front = new + out.t[new..].partition_point(|&t| t <= self.prev_end_us);
+        let mut head = std::mem::take(&mut self.pending);
+        head.extend((new..front).map(|i| (out.t[i], place(out, i))));
         head.sort_unstable();
-        let tail_start = keys.partition_point(|&k| decoded(k).0 < end_us).max(front);
-        if end_us <= self.prev_end_us {
-            // An interval shorter than a microsecond: everything is still at the boundary.
-            head.extend(keys[tail_start..].iter().map(|&k| decoded(k)));
-            head.sort_unstable();
-            self.pending = head;
+        write_places(out, start, &head, key);
+        let cut = if end_us <= self.prev_end_us {
+            start // an interval shorter than a microsecond: everything is still at the boundary
         } else {
-            self.emit(head.into_iter(), out);
-            self.emit(keys[front..tail_start].iter().map(|&k| decoded(k)), out);
-            self.pending = keys[tail_start..].iter().map(|&k| decoded(k)).collect();
-        }
+            front + out.t[front..].partition_point(|&t| t < end_us)
+        };
+        self.pending = (cut..out.len()).map(|i| (out.t[i], place(out, i))).collect();
+        self.pending.sort_unstable();
+        out.t.truncate(cut);
+        out.x.truncate(cut);
+        out.y.truncate(cut);
+        out.p.truncate(cut);
         self.prev_end_us = end_us;
-        self.keys = keys;
         Ok(())
     }
 
-    /// Flushes events held back at the last frame boundary; call once after the last frame.
+    /// Flushes events held back at the last frame boundary (already counted); call once after the
+    /// last frame.
     pub fn finish(&mut self, out: &mut EventBatch) {
         let pending = std::mem::take(&mut self.pending);
-        self.emit(pending.into_iter(), out);
-    }
-
-    /// Appends decoded (t, place) events to `out`, counting them per channel.
-    fn emit(&mut self, events: impl ExactSizeIterator<Item = (i64, u64)>, out: &mut EventBatch) {
-        let n = events.len();
-        out.t.reserve(n);
-        out.x.reserve(n);
-        out.y.reserve(n);
-        out.p.reserve(n);
-        let key = self.key;
-        for (t, place) in events {
-            let (x, y, on) = key.unplace(place);
-            out.t.push(t);
-            out.x.push(x as u16);
-            out.y.push(y as u16);
-            out.p.push(on);
-            let c = self.photo.channels(y)[x] as usize;
-            if on {
-                self.counts.on[c] += 1;
-            } else {
-                self.counts.off[c] += 1;
-            }
-        }
+        push_places(out, &pending, self.key);
     }
 }
 
-/// Stable sort of interval keys by their time field: a counting sort when the interval spans at
-/// most 2¹⁶ µs (one pass, O(n + span)), else the standard stable sort.
-fn sort_by_time(keys: &mut Vec<u64>, scratch: &mut Vec<u64>, key: KeyCodec, span: usize) {
-    if keys.len() < 2 {
-        return;
+/// Overwrites `out` from index `at` with (t, place) events.
+fn write_places(out: &mut EventBatch, at: usize, events: &[(i64, u64)], key: KeyCodec) {
+    for (i, &(t, place)) in events.iter().enumerate() {
+        let (x, y, on) = key.unplace(place);
+        out.t[at + i] = t;
+        out.x[at + i] = x as u16;
+        out.y[at + i] = y as u16;
+        out.p[at + i] = on;
     }
-    if span > 1 << 16 {
-        keys.sort_by_key(|&k| key.time(k));
-        return;
+}
+
+/// Appends (t, place) events to `out`.
+fn push_places(out: &mut EventBatch, events: &[(i64, u64)], key: KeyCodec) {
+    for &(t, place) in events {
+        let (x, y, on) = key.unplace(place);
+        out.t.push(t);
+        out.x.push(x as u16);
+        out.y.push(y as u16);
+        out.p.push(on);
     }
-    let mut counts = vec![0u32; span + 1];
-    for &k in keys.iter() {
-        counts[(key.time(k) as usize).min(span)] += 1;
-    }
-    let mut sum = 0u32;
-    for c in counts.iter_mut() {
-        let n = *c;
-        *c = sum;
-        sum += n;
-    }
-    scratch.clear();
-    scratch.resize(keys.len(), 0);
-    for &k in keys.iter() {
-        let b = &mut counts[(key.time(k) as usize).min(span)];
-        scratch[*b as usize] = k;
-        *b += 1;
-    }
-    std::mem::swap(keys, scratch);
 }
 
 /// Splits `v` into `n` consecutive chunks of `chunk` elements (the last may be shorter); an empty
