@@ -95,8 +95,11 @@ struct IntervalCtx<'a> {
     shot_detail: u64,
     hot_stream: u64,
     /// 1 − exp(−2π f_c(I) dt) needs the per-channel 2π·cutoff·dt factor.
-    lowpass_k: [f32; 4],
     theta_rows: &'a ThetaRows,
+    /// 2π · cutoff_hz per column (a huge value where a channel has no low-pass, so a = 1).
+    cutoff_rows: &'a ChannelTable,
+    /// Some channel has a photoreceptor low-pass.
+    lowpass: bool,
 }
 
 /// The simulator: the sensor model plus every pixel's state.
@@ -119,6 +122,7 @@ pub struct Simulator {
     hot: Vec<u32>,
     key: KeyCodec,
     theta_rows: ThetaRows,
+    cutoff_rows: ChannelTable,
     frame_index: u64,
     t_prev_s: Option<f64>,
     counts: EventCounts,
@@ -287,6 +291,14 @@ impl Simulator {
             hot,
             key,
             theta_rows: ThetaRows::new(&sensor, &channels),
+            cutoff_rows: ChannelTable::new(&sensor, |c| {
+                let f = channels[c.index()].cutoff_hz;
+                if f > 0.0 {
+                    (std::f64::consts::TAU * f) as f32
+                } else {
+                    1e30
+                }
+            }),
             frame_index: 0,
             t_prev_s: None,
             counts: EventCounts::default(),
@@ -471,8 +483,9 @@ impl Simulator {
             shot_stream: rng::stream(seed, Purpose::ShotCandidates, f),
             shot_detail: rng::stream(seed, Purpose::ShotDetail, f),
             hot_stream: rng::stream(seed, Purpose::HotEvents, f),
-            lowpass_k: [0.0; 4],
             theta_rows: &self.theta_rows,
+            cutoff_rows: &self.cutoff_rows,
+            lowpass: self.channels.iter().any(|m| m.cutoff_hz > 0.0),
         };
         for (c, m) in self.channels.iter().enumerate() {
             if m.shot_hz > 0.0 {
@@ -480,7 +493,6 @@ impl Simulator {
                 ctx.shot_lambda[c] = lambda;
                 ctx.shot_threshold[c] = ((-lambda).exp() * 18_446_744_073_709_551_616.0).min(u64::MAX as f64) as u64;
             }
-            ctx.lowpass_k[c] = (std::f64::consts::TAU * m.cutoff_hz * dt_s) as f32;
         }
 
         let rows = band_rows(w, h);
@@ -718,38 +730,49 @@ fn ideal_crossings(l0: f32, l1: f32, reference: f32, ton: f32, toff: f32, mut em
     (r + n as f64 * theta) as f32
 }
 
-/// Nominal thresholds of every column, for each row of the CFA tile (the ideal model has no
-/// per-pixel mismatch).
+/// A per-channel constant laid out per column, for each row of the CFA tile, so row loops read it
+/// as a plain slice (and vectorise).
+struct ChannelTable {
+    rows: Vec<Vec<f32>>,
+}
+
+impl ChannelTable {
+    fn new(sensor: &Sensor, value: impl Fn(Channel) -> f32) -> ChannelTable {
+        ChannelTable {
+            rows: (0..sensor.cfa.tile_height())
+                .map(|y| (0..sensor.width).map(|x| value(sensor.channel_at(x, y))).collect())
+                .collect(),
+        }
+    }
+
+    #[inline]
+    fn row(&self, y: usize) -> &[f32] {
+        &self.rows[y % self.rows.len()]
+    }
+}
+
+/// Nominal thresholds of every column (the ideal model has no per-pixel mismatch).
 struct ThetaRows {
-    on: Vec<Vec<f32>>,
-    off: Vec<Vec<f32>>,
+    on: ChannelTable,
+    off: ChannelTable,
 }
 
 impl ThetaRows {
     fn new(sensor: &Sensor, channels: &[ChannelModel; 4]) -> ThetaRows {
-        let rows = |f: &dyn Fn(&ChannelModel) -> f32| {
-            (0..sensor.cfa.tile_height())
-                .map(|y| {
-                    (0..sensor.width)
-                        .map(|x| f(&channels[sensor.channel_at(x, y).index()]))
-                        .collect()
-                })
-                .collect()
-        };
         ThetaRows {
-            on: rows(&|c| c.theta_on),
-            off: rows(&|c| c.theta_off),
+            on: ChannelTable::new(sensor, |c| channels[c.index()].theta_on),
+            off: ChannelTable::new(sensor, |c| channels[c.index()].theta_off),
         }
     }
 
     #[inline]
     fn on(&self, y: usize) -> &[f32] {
-        &self.on[y % self.on.len()]
+        self.on.row(y)
     }
 
     #[inline]
     fn off(&self, y: usize) -> &[f32] {
-        &self.off[y % self.off.len()]
+        self.off.row(y)
     }
 }
 
@@ -826,6 +849,10 @@ impl Band<'_> {
         let mut current = vec![0.0f32; width];
         let mut bright = vec![0.0f32; width];
         let mut noise: Vec<NoiseReset> = Vec::new();
+        let mut sig_row = vec![0.0f32; width];
+        let mut drop_row = vec![0.0f32; width];
+        let mut flag_row = vec![0u8; width];
+        let any_shot = channels.iter().any(|m| m.shot_hz > 0.0);
         let iv = ctx.iv;
         let base = ctx.base_us;
         let emit = |keys: &mut Vec<u64>, x: usize, y: usize, s: f64, on: bool| {
@@ -882,72 +909,102 @@ impl Band<'_> {
                 signal.copy_from_slice(&bright);
                 continue;
             }
+            // General model, in passes over the row: the vectorisable arithmetic first, then the
+            // slow path for the pixels that fire, are blind or have a shot-noise candidate.
+            let sig = &mut sig_row[..width];
+            if ctx.lowpass {
+                // First-order photoreceptor low-pass whose cutoff scales with photocurrent:
+                // a = 1 − exp(−2π f_c (I + 0.07)/1.07 · dt).
+                let k = ctx.cutoff_rows.row(y);
+                let dt = ctx.dt_s as f32;
+                for x in 0..width {
+                    let a = 1.0 - fastmath::exp(-k[x] * dt * (current[x] + 0.07) * (1.0 / 1.07));
+                    sig[x] = signal[x] + a * (bright[x] - signal[x]);
+                }
+            } else {
+                sig.copy_from_slice(&bright);
+            }
+            let th_on = &self.theta_on[off..off + width];
+            let th_off = &self.theta_off[off..off + width];
+            let drop = &mut drop_row[..width];
+            if self.leak.is_empty() {
+                drop.fill(0.0);
+            } else {
+                let dt = ctx.dt_s as f32;
+                for (d, &l) in drop.iter_mut().zip(&self.leak[off..off + width]) {
+                    *d = l * dt;
+                }
+            }
+            let flag = &mut flag_row[..width];
             for x in 0..width {
+                let d1 = sig[x] - (reference[x] - drop[x]);
+                flag[x] = ((d1 >= th_on[x]) | (d1 <= -th_off[x])) as u8;
+            }
+            if !self.blind_until.is_empty() {
+                for (f, &b) in flag.iter_mut().zip(&self.blind_until[off..off + width]) {
+                    *f |= (b > iv.t0_us) as u8;
+                }
+            }
+            if any_shot {
+                for x in 0..width {
+                    let ci = chans[x] as usize;
+                    let h = rng::draw(ctx.shot_stream, (y * width + x) as u64, 0);
+                    flag[x] |= ((h >= ctx.shot_threshold[ci]) as u8) << 1;
+                }
+            }
+            for x in 0..width {
+                if flag[x] == 0 {
+                    reference[x] -= drop[x];
+                    continue;
+                }
                 let ci = chans[x] as usize;
                 let m = &channels[ci];
                 let pix = y * width + x;
                 let i = off + x;
-                let l_new = bright[x];
-                let l_old = signal[x];
-                let sig = if m.cutoff_hz > 0.0 {
-                    // First-order photoreceptor low-pass whose cutoff scales with photocurrent.
-                    let a = 1.0 - fastmath::exp(-ctx.lowpass_k[ci] * (current[x] + 0.07) / 1.07);
-                    l_old + a * (l_new - l_old)
-                } else {
-                    l_new
-                };
-                let rf = reference[x];
-                let leak_drop = if self.leak.is_empty() {
-                    0.0
-                } else {
-                    self.leak[i] * ctx.dt_s as f32
-                };
-                let (ton, toff) = (self.theta_on[i], self.theta_off[i]);
-                let d1 = sig - (rf - leak_drop);
-                let blind = !self.blind_until.is_empty() && self.blind_until[i] > iv.t0_us;
-                let shot = m.shot_hz > 0.0 && rng::draw(ctx.shot_stream, pix as u64, 0) >= ctx.shot_threshold[ci];
-                if d1 >= ton || d1 <= -toff || blind || shot {
-                    noise.clear();
-                    if shot {
-                        let u = rng::unit(rng::draw(ctx.shot_stream, pix as u64, 0));
-                        let k = rng::poisson_inverse(ctx.shot_lambda[ci], u);
-                        // Thinning: the dark rate falls linearly to a quarter at full scale.
-                        let keep = 1.0 - 0.75 * (current[x] as f64).clamp(0.0, 1.0);
-                        for j in 0..k as u64 {
-                            let s = rng::unit(rng::draw(ctx.shot_detail, pix as u64, 2 * j));
-                            let h2 = rng::draw(ctx.shot_detail, pix as u64, 2 * j + 1);
-                            if rng::unit(h2) < keep {
-                                noise.push(NoiseReset { s, on: h2 & 1 == 1 });
-                            }
+                noise.clear();
+                if flag[x] & 2 != 0 {
+                    let u = rng::unit(rng::draw(ctx.shot_stream, pix as u64, 0));
+                    let k = rng::poisson_inverse(ctx.shot_lambda[ci], u);
+                    // Thinning: the dark rate falls linearly to a quarter at full scale.
+                    let keep = 1.0 - 0.75 * (current[x] as f64).clamp(0.0, 1.0);
+                    for j in 0..k as u64 {
+                        let s = rng::unit(rng::draw(ctx.shot_detail, pix as u64, 2 * j));
+                        let h2 = rng::draw(ctx.shot_detail, pix as u64, 2 * j + 1);
+                        if rng::unit(h2) < keep {
+                            noise.push(NoiseReset { s, on: h2 & 1 == 1 });
                         }
-                        noise.sort_by(|a, b| a.s.total_cmp(&b.s));
                     }
-                    let model = PixelModel {
-                        theta_on: ton as f64,
-                        theta_off: toff as f64,
-                        leak_drop: leak_drop as f64,
-                        refractory_frac: m.refractory_s / ctx.dt_s,
-                    };
-                    let mut st = PixelState {
-                        reference: rf as f64,
-                        blind_until_us: if self.blind_until.is_empty() {
-                            f64::NEG_INFINITY
-                        } else {
-                            self.blind_until[i]
-                        },
-                    };
-                    pixel::step(l_old as f64, sig as f64, &model, &iv, &noise, &mut st, |s, on| {
-                        emit(keys, x, y, s, on)
-                    });
-                    reference[x] = st.reference as f32;
-                    if !self.blind_until.is_empty() {
-                        self.blind_until[i] = st.blind_until_us;
-                    }
-                } else {
-                    reference[x] = rf - leak_drop;
+                    noise.sort_by(|a, b| a.s.total_cmp(&b.s));
                 }
-                signal[x] = sig;
+                let model = PixelModel {
+                    theta_on: th_on[x] as f64,
+                    theta_off: th_off[x] as f64,
+                    leak_drop: drop[x] as f64,
+                    refractory_frac: m.refractory_s / ctx.dt_s,
+                };
+                let mut st = PixelState {
+                    reference: reference[x] as f64,
+                    blind_until_us: if self.blind_until.is_empty() {
+                        f64::NEG_INFINITY
+                    } else {
+                        self.blind_until[i]
+                    },
+                };
+                pixel::step(
+                    signal[x] as f64,
+                    sig[x] as f64,
+                    &model,
+                    &iv,
+                    &noise,
+                    &mut st,
+                    |s, on| emit(keys, x, y, s, on),
+                );
+                reference[x] = st.reference as f32;
+                if !self.blind_until.is_empty() {
+                    self.blind_until[i] = st.blind_until_us;
+                }
             }
+            signal.copy_from_slice(sig);
             // Hot pixels of this row: extra ON events, Poisson in time, independent of the signal.
             let row_lo = (y * width) as u32;
             let first = hot.partition_point(|&p| p < row_lo);
