@@ -12,37 +12,35 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
 const W: usize = 1280;
 const H: usize = 720;
-const FRAMES: usize = 16;
+const FRAMES: usize = 24;
 
-/// A smooth colour scene panning one pixel per frame, 8-bit sRGB, 240 fps: about 0.05 events per
-/// pixel per frame, as for real video at that frame rate.
+#[path = "common/scene.rs"]
+mod scene;
+
+/// The shared natural-looking scene (smooth colour fields and texture panning 1 px per frame),
+/// 8-bit sRGB at 240 fps.
 fn frames() -> Vec<Frame> {
     (0..FRAMES)
-        .map(|k| {
-            let mut p = Vec::with_capacity(W * H * 3);
-            for y in 0..H {
-                for x in 0..W {
-                    let u = (x + k) as f32 * 0.02;
-                    let v = (y + k) as f32 * 0.015;
-                    p.push((128.0 + 100.0 * u.sin()) as u8);
-                    p.push((128.0 + 100.0 * (u + v).cos()) as u8);
-                    p.push((128.0 + 100.0 * v.sin()) as u8);
-                }
-            }
-            Frame {
-                t_s: k as f64 / 240.0,
-                width: W,
-                height: H,
-                pixels: Pixels::Rgb8(p),
-            }
+        .map(|k| Frame {
+            t_s: k as f64 / 240.0,
+            width: W,
+            height: H,
+            pixels: Pixels::Rgb8(scene::frame(k, W, H)),
         })
         .collect()
+}
+
+/// One pass plays the frames forward then backward (ping-pong), so consecutive frames always
+/// differ by a one-pixel pan and the simulator stays in steady state across iterations.
+fn ping_pong() -> Vec<usize> {
+    (1..FRAMES).chain((0..FRAMES - 1).rev()).collect()
 }
 
 fn bench(c: &mut Criterion) {
     let frames = frames();
     let mut g = c.benchmark_group("simulate_1280x720");
-    g.throughput(Throughput::Elements((FRAMES * W * H) as u64));
+    let order = ping_pong();
+    g.throughput(Throughput::Elements((order.len() * W * H) as u64));
     g.sample_size(10);
     for (name, typical) in [("ideal", false), ("typical_realism", true)] {
         let mut sensor = preset("davis346-color").unwrap().with_size(W, H);
@@ -61,21 +59,22 @@ fn bench(c: &mut Criterion) {
         let mut out = EventBatch::default();
         let mut aps = Vec::new();
         sim.process_frame(&frames[0], &mut out, &mut aps).unwrap();
-        let period = FRAMES as f64 / 240.0;
+        let mut t = 0.0;
         let mut probe_events = None;
         g.bench_function(name, |b| {
             b.iter(|| {
-                for f in frames.iter_mut() {
-                    f.t_s += period;
+                for &k in &order {
+                    t += 1.0 / 240.0;
+                    frames[k].t_s = t;
                     out.clear();
-                    sim.process_frame(f, &mut out, &mut aps).unwrap();
+                    sim.process_frame(&frames[k], &mut out, &mut aps).unwrap();
                 }
                 probe_events.get_or_insert(sim.counts().total());
             })
         });
         eprintln!(
-            "{name}: {:.3} events per pixel per frame",
-            probe_events.unwrap_or(0) as f64 / (FRAMES * W * H) as f64
+            "{name}: {:.4} events per pixel per frame",
+            probe_events.unwrap_or(0) as f64 / (order.len() * W * H) as f64
         );
     }
     g.finish();

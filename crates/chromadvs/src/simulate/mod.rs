@@ -638,9 +638,11 @@ impl Simulator {
         let place = |b: &EventBatch, i: usize| key.place(key.encode(0, b.x[i] as usize, b.y[i] as usize, b.p[i]));
         let new = start + held;
         let front = new + out.t[new..].partition_point(|&t| t <= self.prev_end_us);
-        let mut head = std::mem::take(&mut self.pending);
-        head.extend((new..front).map(|i| (out.t[i], place(out, i))));
-        head.sort_unstable();
+        // Both runs are in (y, x) order with each pixel's events in time order: merge them, the
+        // held-back (earlier) events first where a pixel has events in both.
+        let held_back = std::mem::take(&mut self.pending);
+        let fresh: Vec<(i64, u64)> = (new..front).map(|i| (out.t[i], place(out, i))).collect();
+        let head = merge_by_pixel(&held_back, &fresh);
         write_places(out, start, &head, key);
         let cut = if end_us <= self.prev_end_us {
             start // an interval shorter than a microsecond: everything is still at the boundary
@@ -648,7 +650,6 @@ impl Simulator {
             front + out.t[front..].partition_point(|&t| t < end_us)
         };
         self.pending = (cut..out.len()).map(|i| (out.t[i], place(out, i))).collect();
-        self.pending.sort_unstable();
         out.t.truncate(cut);
         out.x.truncate(cut);
         out.y.truncate(cut);
@@ -663,6 +664,25 @@ impl Simulator {
         let pending = std::mem::take(&mut self.pending);
         push_places(out, &pending, self.key);
     }
+}
+
+/// Stable merge of two runs of (t, place) events sorted by (t, y, x): `a` first on ties.
+fn merge_by_pixel(a: &[(i64, u64)], b: &[(i64, u64)]) -> Vec<(i64, u64)> {
+    let order = |e: &(i64, u64)| (e.0, e.1 >> 1);
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if order(&b[j]) < order(&a[i]) {
+            out.push(b[j]);
+            j += 1;
+        } else {
+            out.push(a[i]);
+            i += 1;
+        }
+    }
+    out.extend_from_slice(&a[i..]);
+    out.extend_from_slice(&b[j..]);
+    out
 }
 
 /// Overwrites `out` from index `at` with (t, place) events.
@@ -802,21 +822,32 @@ impl Band<'_> {
         width: usize,
         keys: &mut Vec<u64>,
     ) {
+        // The ideal and general kernels are separate instances, so each hot loop is compiled alone.
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU supports AVX2, checked just above.
-                unsafe { self.run_avx2(ctx, photo, channels, hot, eps, key, general, width, keys) };
+                unsafe {
+                    if general {
+                        self.run_avx2::<true>(ctx, photo, channels, hot, eps, key, width, keys)
+                    } else {
+                        self.run_avx2::<false>(ctx, photo, channels, hot, eps, key, width, keys)
+                    }
+                };
                 return;
             }
         }
-        self.run_portable(ctx, photo, channels, hot, eps, key, general, width, keys);
+        if general {
+            self.run_portable::<true>(ctx, photo, channels, hot, eps, key, width, keys);
+        } else {
+            self.run_portable::<false>(ctx, photo, channels, hot, eps, key, width, keys);
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn run_avx2(
+    unsafe fn run_avx2<const GENERAL: bool>(
         self,
         ctx: &IntervalCtx<'_>,
         photo: &Photocurrent,
@@ -824,16 +855,15 @@ impl Band<'_> {
         hot: &[u32],
         eps: f32,
         key: KeyCodec,
-        general: bool,
         width: usize,
         keys: &mut Vec<u64>,
     ) {
-        self.run_portable(ctx, photo, channels, hot, eps, key, general, width, keys);
+        self.run_portable::<GENERAL>(ctx, photo, channels, hot, eps, key, width, keys);
     }
 
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn run_portable(
+    fn run_portable<const GENERAL: bool>(
         self,
         ctx: &IntervalCtx<'_>,
         photo: &Photocurrent,
@@ -841,7 +871,6 @@ impl Band<'_> {
         hot: &[u32],
         eps: f32,
         key: KeyCodec,
-        general: bool,
         width: usize,
         keys: &mut Vec<u64>,
     ) {
@@ -870,7 +899,7 @@ impl Band<'_> {
             let off = r * width;
             let reference = &mut self.reference[off..off + width];
             let signal = &mut self.signal[off..off + width];
-            if !general {
+            if !GENERAL {
                 // Ideal model: a vectorised test of 16 pixels at a time; only pixels that cross a
                 // threshold take the slow path.
                 let th = ctx.theta_rows;
