@@ -1,0 +1,243 @@
+//! Ordering one interval's events: packing them into sortable keys, a parallel stable counting sort
+//! by time that decodes straight into the output batch, and the hold-back of events at a frame
+//! boundary so that equal times stay in (y, x) order across intervals.
+
+use super::photocurrent::Photocurrent;
+use super::EventCounts;
+use crate::event::EventBatch;
+use rayon::prelude::*;
+
+/// Packs an event of one interval into a u64 whose order is (t, y, x, polarity):
+/// time since the interval's base in the high bits, then y, x and the polarity bit.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct KeyCodec {
+    xbits: u32,
+    ybits: u32,
+    /// Bits below the time field.
+    pub shift: u32,
+}
+
+impl KeyCodec {
+    pub fn new(width: usize, height: usize) -> KeyCodec {
+        let bits = |n: usize| 64 - (n.saturating_sub(1) as u64).leading_zeros();
+        let (xbits, ybits) = (bits(width), bits(height));
+        KeyCodec {
+            xbits,
+            ybits,
+            shift: xbits + ybits + 1,
+        }
+    }
+
+    #[inline(always)]
+    pub fn encode(&self, rel_us: u64, x: usize, y: usize, on: bool) -> u64 {
+        (rel_us << self.shift) | ((y as u64) << (self.xbits + 1)) | ((x as u64) << 1) | on as u64
+    }
+
+    #[inline(always)]
+    pub fn time(&self, k: u64) -> u64 {
+        k >> self.shift
+    }
+
+    /// The (y, x, polarity) part of a key, still in sort order.
+    #[inline(always)]
+    pub fn place(&self, k: u64) -> u64 {
+        k & ((1u64 << self.shift) - 1)
+    }
+
+    #[inline(always)]
+    pub fn unplace(&self, place: u64) -> (usize, usize, bool) {
+        let on = place & 1 == 1;
+        let x = ((place >> 1) & ((1u64 << self.xbits) - 1)) as usize;
+        let y = ((place >> (self.xbits + 1)) & ((1u64 << self.ybits) - 1)) as usize;
+        (x, y, on)
+    }
+}
+
+/// Orders the events of one interval, given per band in (y, x) order with times relative to
+/// `base_us`, into `out[at..]` (which the caller has sized) by (t, y, x): each task takes one slice
+/// of the time range, gathers its events from every band in band order, counts them per µs and
+/// scatters them, decoded, into its own disjoint part of `out`. Concatenating the slices gives the
+/// stable time order, identical for any number of tasks. Returns the counts per channel.
+pub(super) fn order_into(
+    band_keys: &[Vec<u64>],
+    key: KeyCodec,
+    base_us: i64,
+    span: usize,
+    photo: &Photocurrent,
+    out: &mut EventBatch,
+    at: usize,
+) -> EventCounts {
+    let tasks = if span < 64 {
+        1
+    } else {
+        rayon::current_num_threads().clamp(1, 16)
+    };
+    let step = span.div_ceil(tasks);
+    // Phase 1: gather each task's slice of the time range and count events per µs.
+    let gathered: Vec<(Vec<u64>, Vec<u32>)> = (0..tasks)
+        .into_par_iter()
+        .map(|j| {
+            let (lo, hi) = ((j * step) as u64, ((j + 1) * step) as u64);
+            let mut local: Vec<u64> = Vec::new();
+            for b in band_keys {
+                local.extend(b.iter().filter(|&&k| (lo..hi).contains(&key.time(k))));
+            }
+            let mut hist = vec![0u32; (hi - lo) as usize];
+            for &k in &local {
+                hist[(key.time(k) - lo) as usize] += 1;
+            }
+            (local, hist)
+        })
+        .collect();
+    let n: usize = gathered.iter().map(|g| g.0.len()).sum();
+    out.t.resize(at + n, 0);
+    out.x.resize(at + n, 0);
+    out.y.resize(at + n, 0);
+    out.p.resize(at + n, false);
+    // Phase 2: split `out[at..]` into one disjoint part per task and scatter.
+    let mut parts = Vec::with_capacity(tasks);
+    {
+        let (mut t, mut x, mut y, mut p) = (&mut out.t[at..], &mut out.x[at..], &mut out.y[at..], &mut out.p[at..]);
+        for (g, _) in &gathered {
+            let m = g.len();
+            let (t0, t1) = std::mem::take(&mut t).split_at_mut(m);
+            let (x0, x1) = std::mem::take(&mut x).split_at_mut(m);
+            let (y0, y1) = std::mem::take(&mut y).split_at_mut(m);
+            let (p0, p1) = std::mem::take(&mut p).split_at_mut(m);
+            parts.push((t0, x0, y0, p0));
+            (t, x, y, p) = (t1, x1, y1, p1);
+        }
+    }
+    let counts: Vec<EventCounts> = parts
+        .into_par_iter()
+        .zip(gathered.into_par_iter())
+        .enumerate()
+        .map(|(j, ((t, x, y, p), (local, mut hist)))| {
+            let lo = (j * step) as u64;
+            let mut sum = 0u32;
+            for c in hist.iter_mut() {
+                let n = *c;
+                *c = sum;
+                sum += n;
+            }
+            let mut counts = EventCounts::default();
+            for &k in &local {
+                let slot = &mut hist[(key.time(k) - lo) as usize];
+                let i = *slot as usize;
+                *slot += 1;
+                let (ex, ey, on) = key.unplace(key.place(k));
+                t[i] = base_us + key.time(k) as i64;
+                x[i] = ex as u16;
+                y[i] = ey as u16;
+                p[i] = on;
+                let c = photo.channels(ey)[ex] as usize;
+                if on {
+                    counts.on[c] += 1;
+                } else {
+                    counts.off[c] += 1;
+                }
+            }
+            counts
+        })
+        .collect();
+    let mut total = EventCounts::default();
+    for c in &counts {
+        for i in 0..4 {
+            total.on[i] += c.on[i];
+            total.off[i] += c.off[i];
+        }
+    }
+    total
+}
+
+/// Events exactly at an interval's last microsecond may tie with the next interval's first ones.
+/// They are held back and merged with the next interval's first events, so equal times are ordered
+/// by (y, x) across frame boundaries.
+#[derive(Debug)]
+pub(super) struct BoundaryHold {
+    /// Held-back events as (t, place).
+    pending: Vec<(i64, u64)>,
+    /// Rounded time of the last frame, µs.
+    prev_end_us: i64,
+}
+
+impl BoundaryHold {
+    pub fn new() -> BoundaryHold {
+        BoundaryHold {
+            pending: Vec::new(),
+            prev_end_us: i64::MIN,
+        }
+    }
+
+    /// Number of events held back.
+    pub fn held(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// `out[start..start + held()]` is room left for the held events and `out[start + held()..]`
+    /// holds this interval's ordered events, ending at `end_us`: merges the held events into the
+    /// front, then holds back (and removes from `out`) the events at `end_us`.
+    pub fn settle(&mut self, out: &mut EventBatch, start: usize, end_us: i64, key: KeyCodec) {
+        let place = |b: &EventBatch, i: usize| key.place(key.encode(0, b.x[i] as usize, b.y[i] as usize, b.p[i]));
+        let new = start + self.pending.len();
+        let front = new + out.t[new..].partition_point(|&t| t <= self.prev_end_us);
+        // Both runs are in (y, x) order with each pixel's events in time order: merge them, the
+        // held-back (earlier) events first where a pixel has events in both.
+        let held_back = std::mem::take(&mut self.pending);
+        let fresh: Vec<(i64, u64)> = (new..front).map(|i| (out.t[i], place(out, i))).collect();
+        let head = merge_by_pixel(&held_back, &fresh);
+        write_places(out, start, &head, key);
+        let cut = if end_us <= self.prev_end_us {
+            start // an interval shorter than a microsecond: everything is still at the boundary
+        } else {
+            front + out.t[front..].partition_point(|&t| t < end_us)
+        };
+        self.pending = (cut..out.len()).map(|i| (out.t[i], place(out, i))).collect();
+        out.t.truncate(cut);
+        out.x.truncate(cut);
+        out.y.truncate(cut);
+        out.p.truncate(cut);
+        self.prev_end_us = end_us;
+    }
+
+    /// Appends the held events to `out` (after the last frame).
+    pub fn flush(&mut self, out: &mut EventBatch, key: KeyCodec) {
+        for (t, place) in std::mem::take(&mut self.pending) {
+            let (x, y, on) = key.unplace(place);
+            out.t.push(t);
+            out.x.push(x as u16);
+            out.y.push(y as u16);
+            out.p.push(on);
+        }
+    }
+}
+
+/// Stable merge of two runs of (t, place) events sorted by (t, y, x): `a` first on ties.
+fn merge_by_pixel(a: &[(i64, u64)], b: &[(i64, u64)]) -> Vec<(i64, u64)> {
+    let order = |e: &(i64, u64)| (e.0, e.1 >> 1);
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if order(&b[j]) < order(&a[i]) {
+            out.push(b[j]);
+            j += 1;
+        } else {
+            out.push(a[i]);
+            i += 1;
+        }
+    }
+    out.extend_from_slice(&a[i..]);
+    out.extend_from_slice(&b[j..]);
+    out
+}
+
+/// Overwrites `out` from index `at` with (t, place) events.
+fn write_places(out: &mut EventBatch, at: usize, events: &[(i64, u64)], key: KeyCodec) {
+    for (i, &(t, place)) in events.iter().enumerate() {
+        let (x, y, on) = key.unplace(place);
+        out.t[at + i] = t;
+        out.x[at + i] = x as u16;
+        out.y[at + i] = y as u16;
+        out.p[at + i] = on;
+    }
+}
