@@ -7,6 +7,7 @@
 pub mod ffmpeg;
 pub mod folder;
 pub mod gif;
+pub mod limit;
 pub mod open;
 pub mod resize;
 pub mod stimulus;

@@ -18,8 +18,9 @@
 //!
 //! # Sensor size
 //!
-//! * Stimuli are rendered at the sensor's size, unless `size` (or `resize`) is given: then the sensor
-//!   is resized to that size ([`Sensor::with_size`]).
+//! * Stimuli are rendered at 32 × 32 ([`DEFAULT_STIMULUS_SIZE`], the paper's size) unless `size` or
+//!   `resize` is given (`resize = "sensor"` renders them at the sensor's own size); the sensor takes
+//!   the stimulus size ([`Sensor::with_size`]).
 //! * Files (image folders, GIFs, videos) are never resampled unless `resize` is given: without it the
 //!   sensor takes the input's size. `resize = "WxH"` resamples the input to W × H (and the sensor
 //!   takes that size); `resize = "sensor"` resamples the input to the sensor's size.
@@ -53,12 +54,16 @@
 use crate::error::{Error, Result};
 use crate::formats::{self, StreamInfo, SINK_FORMATS};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
-use crate::frames::{Frame, FrameSource};
+use crate::frames::FrameSource;
 use crate::sensor::{presets, Channel, InputGamma, PixelOverrides, PixelParams, QeCurves, Sensor};
 use crate::simulate::run::{self, ApsDirSink, Progress, RunSummary, TruthWriter};
 use crate::simulate::{ApsConfig, SimulationConfig, Simulator, DEFAULT_LOG_EPS};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+mod report;
+use crate::frames::limit::Limited;
+pub use report::{ChannelCounts, SimulationReport};
 
 /// The sensor used when none is named.
 pub const DEFAULT_SENSOR: &str = "sdavis192";
@@ -524,55 +529,6 @@ impl SimulateOptions {
     }
 }
 
-/// Stops a file input after `limit_s` seconds (`--duration` on a file).
-struct Limited {
-    inner: Box<dyn FrameSource>,
-    limit_s: f64,
-    t0: Option<f64>,
-    done: bool,
-}
-
-impl Limited {
-    fn new(inner: Box<dyn FrameSource>, limit_s: f64) -> Limited {
-        Limited {
-            inner,
-            limit_s,
-            t0: None,
-            done: false,
-        }
-    }
-}
-
-impl FrameSource for Limited {
-    fn size(&self) -> (usize, usize) {
-        self.inner.size()
-    }
-
-    fn len_hint(&self) -> Option<usize> {
-        None
-    }
-
-    fn next_frame(&mut self) -> Result<Option<Frame>> {
-        if self.done {
-            return Ok(None);
-        }
-        let Some(f) = self.inner.next_frame()? else {
-            self.done = true;
-            return Ok(None);
-        };
-        let t0 = *self.t0.get_or_insert(f.t_s);
-        if f.t_s - t0 > self.limit_s + 1e-9 {
-            self.done = true;
-            return Ok(None);
-        }
-        Ok(Some(f))
-    }
-
-    fn describe(&self) -> String {
-        format!("{}, first {} s", self.inner.describe(), self.limit_s)
-    }
-}
-
 /// A checked, ready-to-run simulation: the opened input, the final sensor and every setting.
 pub struct PreparedSimulation {
     /// The opened input.
@@ -728,137 +684,6 @@ impl PreparedSimulation {
         };
         Ok(SimulationReport::new(&self, summary))
     }
-}
-
-/// Events of one channel.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ChannelCounts {
-    /// Channel letter.
-    pub channel: String,
-    /// ON events.
-    pub on: u64,
-    /// OFF events.
-    pub off: u64,
-}
-
-/// What a finished simulation did, for the summary on stderr and `--summary-json`.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct SimulationReport {
-    /// Sensor name.
-    pub sensor: String,
-    /// Sensor width, pixels.
-    pub width: usize,
-    /// Sensor height, pixels.
-    pub height: usize,
-    /// CFA tile.
-    pub cfa: String,
-    /// Input description.
-    pub input: String,
-    /// Event file.
-    pub output: String,
-    /// Output format.
-    pub format: String,
-    /// Events per channel present in the CFA.
-    pub channels: Vec<ChannelCounts>,
-    /// All ON events.
-    pub events_on: u64,
-    /// All OFF events.
-    pub events_off: u64,
-    /// All events.
-    pub events_total: u64,
-    /// Simulated time from first to last frame, s.
-    pub simulated_s: f64,
-    /// Events per second of simulated time.
-    pub event_rate_hz: f64,
-    /// Throughput, Mpixel/s of wall time.
-    pub mpixels_per_s: f64,
-    /// Remarks (sensor resized, ...).
-    pub notes: Vec<String>,
-    /// The library's run summary.
-    pub run: RunSummary,
-}
-
-impl SimulationReport {
-    fn new(p: &PreparedSimulation, run: RunSummary) -> SimulationReport {
-        let channels: Vec<ChannelCounts> = p
-            .sensor
-            .cfa
-            .channels()
-            .into_iter()
-            .map(|c| ChannelCounts {
-                channel: c.to_string(),
-                on: run.counts.on[c.index()],
-                off: run.counts.off[c.index()],
-            })
-            .collect();
-        SimulationReport {
-            sensor: p.sensor.name.clone(),
-            width: p.sensor.width,
-            height: p.sensor.height,
-            cfa: p.sensor.cfa.to_string(),
-            input: p.input_description.clone(),
-            output: p.output.to_string_lossy().into_owned(),
-            format: p.format.clone(),
-            events_on: run.counts.on.iter().sum(),
-            events_off: run.counts.off.iter().sum(),
-            events_total: run.counts.total(),
-            channels,
-            simulated_s: run.t_last_s - run.t_first_s,
-            event_rate_hz: run.event_rate(),
-            mpixels_per_s: run.mpixels_per_s(),
-            notes: p.notes.clone(),
-            run,
-        }
-    }
-
-    /// The human-readable summary, several lines, each ending in a newline.
-    pub fn to_text(&self) -> String {
-        let mut s = String::new();
-        s.push_str(&format!("input:    {}\n", self.input));
-        s.push_str(&format!(
-            "sensor:   {} {}x{}, CFA {}\n",
-            self.sensor, self.width, self.height, self.cfa
-        ));
-        for n in &self.notes {
-            s.push_str(&format!("note:     {n}\n"));
-        }
-        s.push_str(&format!(
-            "frames:   {} ({} s simulated){}\n",
-            self.run.frames,
-            fmt_sig(self.simulated_s),
-            if self.run.aps_frames > 0 {
-                format!(", {} APS frames", self.run.aps_frames)
-            } else {
-                String::new()
-            }
-        ));
-        for c in &self.channels {
-            s.push_str(&format!("events {}: {} ON, {} OFF\n", c.channel, c.on, c.off));
-        }
-        s.push_str(&format!(
-            "total:    {} events ({} ON, {} OFF), {} events/s\n",
-            self.events_total,
-            self.events_on,
-            self.events_off,
-            fmt_sig(self.event_rate_hz)
-        ));
-        s.push_str(&format!(
-            "wall:     {:.3} s, {:.1} Mpixel/s\n",
-            self.run.wall_s, self.mpixels_per_s
-        ));
-        s.push_str(&format!("output:   {} ({})\n", self.output, self.format));
-        s
-    }
-}
-
-/// A number with about four significant digits, without exponent for ordinary magnitudes.
-fn fmt_sig(v: f64) -> String {
-    if v == 0.0 || !v.is_finite() {
-        return format!("{v}");
-    }
-    let mag = v.abs().log10().floor() as i32;
-    let decimals = (3 - mag).clamp(0, 9) as usize;
-    format!("{v:.decimals$}")
 }
 
 #[cfg(test)]
