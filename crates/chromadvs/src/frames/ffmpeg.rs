@@ -1,6 +1,7 @@
 //! Video files as a frame source, read through the system `ffprobe` and `ffmpeg` programs at run
 //! time: `ffprobe` gives the size, a frame-count hint and the per-frame container timestamps;
-//! `ffmpeg` decodes to raw 16-bit RGB (`rgb48le`) on a pipe, read one frame at a time.
+//! `ffmpeg` decodes to raw RGB on a pipe (8-bit `rgb24` for 8-bit video, 16-bit `rgb48le` for
+//! deeper video), read one frame at a time.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -19,8 +20,11 @@ const STDERR_KEEP: usize = 16 * 1024;
 
 /// A video file decoded by `ffmpeg`, one frame at a time.
 ///
-/// * Pixels: [`Pixels::Rgb16`] (ffmpeg's `rgb48le`), so 10- and 12-bit video keeps its precision;
-///   8-bit video arrives scaled to 16 bits by ffmpeg (v · 257).
+/// * Pixels: 8-bit video (the stream's `bits_per_raw_sample`, or its pixel format) is decoded to
+///   [`Pixels::Rgb8`] (ffmpeg's `rgb24`): the same values OpenCV, imageio, scikit-video and other
+///   tools see, so event counts compare with simulators that read the video through them (ffmpeg's
+///   `rgb48le` conversion of 8-bit video differs from `rgb24 · 257` by up to 2 levels). Deeper video
+///   (10, 12, 16 bits) is decoded to [`Pixels::Rgb16`] (`rgb48le`) and keeps its precision.
 /// * Times: the container's per-frame presentation timestamps (ffprobe's
 ///   `best_effort_timestamp` in the stream time base), made relative to the first frame, so the
 ///   first frame is at t = 0 s. They must strictly increase, otherwise reading fails at that frame.
@@ -32,6 +36,8 @@ const STDERR_KEEP: usize = 16 * 1024;
 /// Both programs run concurrently: `ffprobe` lists the timestamps while `ffmpeg` decodes pixels.
 pub struct VideoSource {
     path: PathBuf,
+    /// More than 8 bits per sample: decode to 16-bit RGB.
+    deep: bool,
     width: usize,
     height: usize,
     frames_hint: Option<usize>,
@@ -87,6 +93,26 @@ struct StreamInfo {
     nb_frames: Option<usize>,
     time_base: Option<(i64, i64)>,
     rotation: i64,
+    bits_per_raw_sample: Option<u32>,
+    pix_fmt: Option<String>,
+}
+
+impl StreamInfo {
+    /// True when the stream has more than 8 bits per sample.
+    fn is_deep(&self) -> bool {
+        match self.bits_per_raw_sample {
+            Some(b) if b > 0 => b > 8,
+            _ => self.pix_fmt.as_deref().is_some_and(|f| {
+                // Pixel format names carry the depth: yuv420p10le, gray16be, rgb48le, rgba64be,
+                // p010le, grayf32le...
+                let f = f.strip_suffix("le").or_else(|| f.strip_suffix("be")).unwrap_or(f);
+                ["9", "10", "12", "14", "16"].iter().any(|d| f.ends_with(d))
+                    || ["48", "64", "f16", "f32", "p01", "p21", "p41"]
+                        .iter()
+                        .any(|d| f.contains(d))
+            }),
+        }
+    }
 }
 
 fn parse_ratio(s: &str) -> Option<(i64, i64)> {
@@ -107,6 +133,8 @@ fn parse_stream_info(text: &str) -> StreamInfo {
             "height" => info.height = v.parse().ok(),
             "nb_frames" => info.nb_frames = v.parse().ok(),
             "time_base" => info.time_base = parse_ratio(v),
+            "bits_per_raw_sample" => info.bits_per_raw_sample = v.parse().ok(),
+            "pix_fmt" => info.pix_fmt = Some(v.to_string()),
             "rotation" | "TAG:rotate" | "rotate" => {
                 if let Ok(r) = v.parse::<f64>() {
                     info.rotation = r.round() as i64;
@@ -137,7 +165,7 @@ impl VideoSource {
         let out = spawn(
             Command::new(ffprobe)
                 .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-                .arg("stream=width,height,nb_frames,time_base:stream_side_data=rotation:stream_tags=rotate")
+                .arg("stream=width,height,nb_frames,time_base,pix_fmt,bits_per_raw_sample:stream_side_data=rotation:stream_tags=rotate")
                 .args(["-of", "default=noprint_wrappers=1"])
                 .arg(path)
                 .stdin(Stdio::null())
@@ -207,7 +235,9 @@ impl VideoSource {
         if let Some((w, h)) = resize {
             cmd.arg("-vf").arg(format!("scale={w}:{h}:flags=area"));
         }
-        cmd.args(["-f", "rawvideo", "-pix_fmt", "rgb48le", "-fps_mode", "passthrough", "-"]);
+        let deep = info.is_deep();
+        let pix_fmt = if deep { "rgb48le" } else { "rgb24" };
+        cmd.args(["-f", "rawvideo", "-pix_fmt", pix_fmt, "-fps_mode", "passthrough", "-"]);
         cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
         let mut child = match spawn(&mut cmd) {
             Ok(c) => c,
@@ -234,7 +264,8 @@ impl VideoSource {
             first_ts: None,
             prev_t: f64::NEG_INFINITY,
             done: false,
-            buf: vec![0u8; width * height * 6],
+            deep,
+            buf: vec![0u8; width * height * if deep { 6 } else { 3 }],
         })
     }
 
@@ -340,17 +371,22 @@ impl FrameSource for VideoSource {
             )));
         }
         self.prev_t = t_s;
-        let pixels: Vec<u16> = self
-            .buf
-            .chunks_exact(2)
-            .map(|b| u16::from_le_bytes([b[0], b[1]]))
-            .collect();
+        let pixels = if self.deep {
+            Pixels::Rgb16(
+                self.buf
+                    .chunks_exact(2)
+                    .map(|b| u16::from_le_bytes([b[0], b[1]]))
+                    .collect(),
+            )
+        } else {
+            Pixels::Rgb8(self.buf.clone())
+        };
         self.index += 1;
         Ok(Some(Frame {
             t_s,
             width: self.width,
             height: self.height,
-            pixels: Pixels::Rgb16(pixels),
+            pixels,
         }))
     }
 
@@ -386,6 +422,55 @@ mod tests {
             eprintln!("note: ffmpeg/ffprobe not on PATH; skipping video test");
             false
         }
+    }
+
+    /// Makes a 3-frame 32x24 test video with `ffmpeg` in pixel format `pix_fmt` (lossless FFV1).
+    fn make_video(dir: &Path, pix_fmt: &str) -> PathBuf {
+        let out = dir.join(format!("{pix_fmt}.mkv"));
+        let st = Command::new("ffmpeg")
+            .args([
+                "-v",
+                "error",
+                "-f",
+                "lavfi",
+                "-i",
+                "testsrc=size=32x24:rate=10",
+                "-frames:v",
+                "3",
+            ])
+            .args(["-pix_fmt", pix_fmt, "-c:v", "ffv1"])
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        out
+    }
+
+    #[test]
+    fn bit_depth_picks_8_or_16_bit_pixels() {
+        if !have_ffmpeg() {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut eight = VideoSource::open(&make_video(dir.path(), "yuv420p"), None).unwrap();
+        assert!(matches!(eight.next_frame().unwrap().unwrap().pixels, Pixels::Rgb8(_)));
+        let mut ten = VideoSource::open(&make_video(dir.path(), "yuv420p10le"), None).unwrap();
+        let f = ten.next_frame().unwrap().unwrap();
+        let Pixels::Rgb16(v) = &f.pixels else {
+            panic!("a 10-bit video must decode to Rgb16")
+        };
+        // Not just 8-bit values scaled by 257.
+        assert!(v.iter().any(|&x| x % 257 != 0));
+    }
+
+    #[test]
+    fn depth_from_stream_info() {
+        let deep = |text: &str| parse_stream_info(text).is_deep();
+        assert!(!deep("pix_fmt=yuv420p\nbits_per_raw_sample=8"));
+        assert!(deep("pix_fmt=yuv420p10le\nbits_per_raw_sample=10"));
+        assert!(deep("pix_fmt=yuv420p10le\nbits_per_raw_sample=N/A"));
+        assert!(!deep("pix_fmt=rgb24"));
+        assert!(deep("pix_fmt=rgb48be"));
     }
 
     fn carphone() -> Option<PathBuf> {
@@ -436,8 +521,8 @@ mod tests {
             let expect = n as f64 * 1001.0 / 30000.0;
             assert!((f.t_s - expect).abs() < 1e-6, "frame {n}: {} vs {expect}", f.t_s);
             assert_eq!((f.width, f.height), (176, 144));
-            let Pixels::Rgb16(v) = &f.pixels else {
-                panic!("expected Rgb16")
+            let Pixels::Rgb8(v) = &f.pixels else {
+                panic!("an 8-bit video must decode to Rgb8")
             };
             assert_eq!(v.len(), 176 * 144 * 3);
             last = Some(f);
@@ -446,9 +531,9 @@ mod tests {
         assert_eq!(n, 120);
         // Not a blank picture.
         let f = last.unwrap();
-        let Pixels::Rgb16(v) = &f.pixels else { unreachable!() };
+        let Pixels::Rgb8(v) = &f.pixels else { unreachable!() };
         let (mn, mx) = (v.iter().min().unwrap(), v.iter().max().unwrap());
-        assert!(mx - mn > 20000, "{mn}..{mx}");
+        assert!(mx - mn > 80, "{mn}..{mx}");
         assert!(src.next_frame().unwrap().is_none());
     }
 
