@@ -459,3 +459,55 @@ fn srgb_input_is_decoded_before_the_log() {
     let c = l(1.0) - l(crate::sensor::srgb_to_linear(0.5) as f64);
     assert_eq!(ev.len(), (c / 0.2).floor() as usize);
 }
+
+#[test]
+fn per_channel_overrides_change_only_their_channel() {
+    // A bright flash over an RGBW sensor: the W channel with θ_ON doubled gives about half the ON
+    // events of the same flash with the shared θ, while R, G and B are unchanged.
+    let run = |w_theta: Option<f64>| {
+        let mut s = preset("sdavis192").unwrap().with_size(8, 8);
+        s.pixel.theta_on = 0.2;
+        s.channel.w.theta_on = w_theta;
+        let mut sim = Simulator::new(s.clone(), linear()).unwrap();
+        let ev = simulate(&mut sim, &[grey(0.0, 8, 8, |_, _| 0.01), grey(0.01, 8, 8, |_, _| 0.9)]);
+        let count = |ch| {
+            ev.iter()
+                .filter(|e| s.channel_at(e.x as usize, e.y as usize) == ch)
+                .count()
+        };
+        (
+            count(Channel::R),
+            count(Channel::G),
+            count(Channel::B),
+            count(Channel::W),
+        )
+    };
+    let base = run(None);
+    let over = run(Some(0.4));
+    assert_eq!((base.0, base.1, base.2), (over.0, over.1, over.2));
+    // 16 W pixels, each floor(c/0.2) vs floor(c/0.4) events for the same contrast c.
+    assert!(over.3 * 2 <= base.3 && over.3 * 2 + 16 >= base.3, "{base:?} {over:?}");
+}
+
+#[test]
+fn crossings_are_not_on_a_shared_time_grid() {
+    // One interval, a horizontal ramp of contrasts: every pixel's crossing falls at its own time
+    // (v2e's sub-frame grid would put them on a few shared instants).
+    let w = 64;
+    let ev = {
+        let mut sim = Simulator::new(mono(w, 1), linear()).unwrap();
+        simulate(
+            &mut sim,
+            &[
+                grey(0.0, w, 1, |_, _| 0.1),
+                grey(0.01, w, 1, |x, _| (0.1 * (1.25 + x as f64 * 0.05).exp()) as f32),
+            ],
+        )
+    };
+    let first: Vec<i64> = (0..w as u16)
+        .filter_map(|x| ev.iter().find(|e| e.x == x).map(|e| e.t))
+        .collect();
+    let mut distinct = first.clone();
+    distinct.dedup();
+    assert!(first.len() > 50 && distinct.len() * 10 >= first.len() * 9, "{first:?}");
+}
