@@ -106,6 +106,12 @@ pub struct Simulator {
     boundary: BoundaryHold,
 }
 
+/// Number of distinct microsecond times, counted from floor(t0), that the rounded event times of
+/// the interval [t0, t0 + dt] (µs) can take: from floor(t0) to round(t0 + dt) inclusive.
+fn interval_span(t0_us: f64, dt_us: f64) -> usize {
+    (pixel::round_us(t0_us + dt_us) - t0_us.floor() as i64 + 1) as usize
+}
+
 /// Rows per band: small enough to balance two or more threads, large enough to amortise overhead.
 fn band_rows(width: usize, height: usize) -> usize {
     let target_pixels = 16 * 1024;
@@ -465,7 +471,7 @@ impl Simulator {
         // Order by time into `out`, after room for the events held back at the last boundary.
         let start = out.len();
         let at = start + self.boundary.held();
-        let span = (dt_us + 2.0) as usize;
+        let span = interval_span(t0_us, dt_us);
         let counts = order::order_into(&band_keys, self.key, base_us, span, &self.photo, out, at);
         self.band_keys = band_keys;
         for i in 0..4 {

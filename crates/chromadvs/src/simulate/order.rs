@@ -90,6 +90,12 @@ pub(super) fn order_into(
         })
         .collect();
     let n: usize = gathered.iter().map(|g| g.0.len()).sum();
+    // Every event must fall in one slice: an event outside 0..span would be lost silently.
+    assert_eq!(
+        n,
+        band_keys.iter().map(Vec::len).sum::<usize>(),
+        "event time outside the interval's span"
+    );
     out.t.resize(at + n, 0);
     out.x.resize(at + n, 0);
     out.y.resize(at + n, 0);

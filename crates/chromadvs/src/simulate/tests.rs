@@ -511,3 +511,18 @@ fn crossings_are_not_on_a_shared_time_grid() {
     distinct.dedup();
     assert!(first.len() > 50 && distinct.len() * 10 >= first.len() * 9, "{first:?}");
 }
+
+#[test]
+fn interval_span_covers_every_rounded_event_time() {
+    // The latest event of an interval is at round(t0 + dt); the earliest at round(t0) >= floor(t0).
+    for i in 0..10_000u64 {
+        let t0 = (i as f64 * 0.37) % 977.0 + (i % 10) as f64 * 0.1;
+        let dt = 999.0 + (i % 13) as f64 * 0.077;
+        let span = super::interval_span(t0, dt) as i64;
+        let base = t0.floor() as i64;
+        for s in [0.0, 0.5, 1.0] {
+            let rel = pixel::round_us(t0 + s * dt) - base;
+            assert!(rel >= 0 && rel < span, "t0 {t0} dt {dt} s {s}: rel {rel} span {span}");
+        }
+    }
+}
