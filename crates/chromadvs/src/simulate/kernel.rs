@@ -153,6 +153,21 @@ impl Band<'_> {
         // The ideal and general kernels are separate instances, so each hot loop is compiled alone.
         #[cfg(target_arch = "x86_64")]
         {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512bw")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
+                // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
+                unsafe {
+                    if ctx.general {
+                        self.run_avx512::<true>(ctx, keys)
+                    } else {
+                        self.run_avx512::<false>(ctx, keys)
+                    }
+                };
+                return;
+            }
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU supports AVX2, checked just above.
                 unsafe {
@@ -170,6 +185,12 @@ impl Band<'_> {
         } else {
             self.run_portable::<false>(ctx, keys);
         }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
+    unsafe fn run_avx512<const GENERAL: bool>(self, ctx: &IntervalCtx<'_>, keys: &mut Vec<u64>) {
+        self.run_portable::<GENERAL>(ctx, keys);
     }
 
     #[cfg(target_arch = "x86_64")]
