@@ -14,26 +14,39 @@ use crate::sensor::{Channel, Sensor};
 /// Per-channel constants of the pixel model.
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct ChannelModel {
+    /// Nominal ON threshold, log units.
     pub theta_on: f32,
+    /// Nominal OFF threshold, log units.
     pub theta_off: f32,
+    /// Refractory period, s.
     pub refractory_s: f64,
+    /// Photoreceptor cutoff at full scale, Hz (0 = none).
     pub cutoff_hz: f64,
+    /// Shot-noise rate in the dark, Hz.
     pub shot_hz: f64,
+    /// Event rate of a hot pixel, Hz (0 when the channel has no hot pixels).
     pub hot_hz: f64,
 }
 
 /// Everything one band needs about the current interval.
 pub(super) struct IntervalCtx<'a> {
+    /// Start and length of the interval, µs.
     pub iv: Interval,
+    /// Length of the interval, s.
     pub dt_s: f64,
+    /// floor(start), µs: event times are packed relative to it.
     pub base_us: i64,
+    /// The frame closing the interval.
     pub pixels: &'a Pixels,
     /// exp(−λ_max)·2⁶⁴ per channel: a shot-noise candidate exists when the pixel's draw is ≥ this.
     pub shot_threshold: [u64; 4],
+    /// Expected shot-noise candidates per pixel in this interval, per channel (λ_max).
     pub shot_lambda: [f64; 4],
+    /// Random streams of this frame: shot candidates, their times and polarities, hot-pixel events.
     pub shot_stream: u64,
     pub shot_detail: u64,
     pub hot_stream: u64,
+    /// Nominal thresholds per column (ideal kernel).
     pub theta_rows: &'a ThetaRows,
     /// 2π · cutoff_hz per column (a huge value where a channel has no low-pass, so a = 1).
     pub cutoff_rows: &'a ChannelTable,
