@@ -55,6 +55,22 @@ pub fn exp(x: f32) -> f32 {
     y * scale
 }
 
+/// The sRGB transfer curve (IEC 61966-2-1) decoded with [`ln`] and [`exp`] instead of libm's
+/// `powf`, branch-free so a row of float pixels vectorises; within a few ulp of
+/// [`crate::sensor::srgb_to_linear`]. Non-positive and NaN values give 0.
+#[inline(always)]
+pub fn srgb_to_linear(v: f32) -> f32 {
+    let linear = v * (1.0 / 12.92);
+    let power = exp(2.4 * ln((v + 0.055) * (1.0 / 1.055)));
+    if v.is_nan() || v <= 0.0 {
+        0.0
+    } else if v <= 0.04045 {
+        linear
+    } else {
+        power
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -71,6 +87,17 @@ mod tests {
             x *= 1.001_3;
         }
         assert_eq!(ln(1.0), 0.0);
+    }
+
+    #[test]
+    fn srgb_decode_matches_the_reference_curve() {
+        for i in 0..=20_000 {
+            let v = i as f32 / 10_000.0; // 0..2 (HDR values above 1 included)
+            let (a, b) = (srgb_to_linear(v), crate::sensor::srgb_to_linear(v));
+            assert!((a - b).abs() <= 8.0 * f32::EPSILON * b.max(1e-6), "{v}: {a} vs {b}");
+        }
+        assert_eq!(srgb_to_linear(-0.5), 0.0);
+        assert_eq!(srgb_to_linear(f32::NAN), 0.0);
     }
 
     #[test]

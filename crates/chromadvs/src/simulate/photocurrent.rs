@@ -87,9 +87,19 @@ impl Photocurrent {
             }
             Pixels::RgbF32(v) => {
                 let row = &v[start..start + 3 * w];
-                let g = self.gamma;
-                for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                    *o = wt[0] * g.decode(px[0]) + wt[1] * g.decode(px[1]) + wt[2] * g.decode(px[2]);
+                match self.gamma {
+                    InputGamma::Srgb => {
+                        let dec = super::fastmath::srgb_to_linear;
+                        for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
+                            *o = wt[0] * dec(px[0]) + wt[1] * dec(px[1]) + wt[2] * dec(px[2]);
+                        }
+                    }
+                    InputGamma::Linear => {
+                        let g = self.gamma;
+                        for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
+                            *o = wt[0] * g.decode(px[0]) + wt[1] * g.decode(px[1]) + wt[2] * g.decode(px[2]);
+                        }
+                    }
                 }
             }
         }

@@ -175,15 +175,28 @@ pub fn pixel(x: usize, y: usize, width: usize, height: usize, t_s: f64) -> [f32;
     let mut acc = [BACKGROUND * (1.0 - body); 3];
     let mut patches = 0.0;
     if body > 0.0 {
-        for i in 0..COLS * ROWS {
-            let (px0, py0, px1, py1) = l.patch(i);
-            let a = overlap(x0, x1, px0, px1) * overlap(y0, y1, py0, py1);
-            if a > 0.0 {
-                let c = patch_rgb(i);
-                for k in 0..3 {
-                    acc[k] += a * c[k] as f64;
+        // Only the patches whose cells the pixel touches can overlap it (at most 2 × 2 when a patch
+        // is wider than a pixel); the others contribute zero area.
+        let side = l.pitch - l.gap;
+        let cells = |a0: f64, a1: f64, origin: f64, n: usize| {
+            let lo = ((a0 - origin - l.gap - side) / l.pitch).floor().max(0.0) as usize;
+            let hi = ((a1 - origin - l.gap) / l.pitch).floor();
+            (lo, if hi < 0.0 { 0 } else { (hi as usize + 1).min(n) })
+        };
+        let (c_lo, c_hi) = cells(x0, x1, l.x0, COLS);
+        let (r_lo, r_hi) = cells(y0, y1, l.y0, ROWS);
+        for r in r_lo..r_hi {
+            for c in c_lo..c_hi {
+                let i = r * COLS + c;
+                let (px0, py0, px1, py1) = l.patch(i);
+                let a = overlap(x0, x1, px0, px1) * overlap(y0, y1, py0, py1);
+                if a > 0.0 {
+                    let c = patch_rgb(i);
+                    for k in 0..3 {
+                        acc[k] += a * c[k] as f64;
+                    }
+                    patches += a;
                 }
-                patches += a;
             }
         }
     }
