@@ -11,6 +11,42 @@ use super::rng;
 use crate::frames::Pixels;
 use crate::sensor::{Channel, Sensor};
 
+/// The instruction set the kernel is compiled for. Every choice gives identical results: Rust never
+/// fuses multiply-adds on its own, and the kernels have no floating-point reductions, so only the
+/// vector width changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum Isa {
+    Portable,
+    Avx2,
+    Avx512,
+}
+
+impl Isa {
+    /// The widest instruction set this CPU supports.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") && has!("avx512bw") && has!("avx512dq") && has!("avx512vl") {
+                return Isa::Avx512;
+            }
+            if has!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+
+    /// The instruction sets this CPU supports, narrowest first.
+    #[cfg(test)]
+    pub fn supported() -> Vec<Isa> {
+        [Isa::Portable, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|&i| i <= Isa::detect())
+            .collect()
+    }
+}
+
 /// Per-channel constants of the pixel model.
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct ChannelModel {
@@ -66,6 +102,8 @@ pub(super) struct IntervalCtx<'a> {
     pub width: usize,
     /// Run the general kernel (some non-ideality is on).
     pub general: bool,
+    /// Instruction set of the kernel.
+    pub isa: Isa,
 }
 
 /// The slow path of the ideal model for one pixel whose brightness went from `l0` to `l1` and
@@ -164,39 +202,18 @@ impl Band<'_> {
     /// the CPU has it (identical results: Rust never fuses multiply-adds on its own).
     pub fn run(self, ctx: &IntervalCtx<'_>, keys: &mut Vec<u64>) {
         // The ideal and general kernels are separate instances, so each hot loop is compiled alone.
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512bw")
-                && std::arch::is_x86_feature_detected!("avx512dq")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-            {
-                // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
-                unsafe {
-                    if ctx.general {
-                        self.run_avx512::<true>(ctx, keys)
-                    } else {
-                        self.run_avx512::<false>(ctx, keys)
-                    }
-                };
-                return;
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2, checked just above.
-                unsafe {
-                    if ctx.general {
-                        self.run_avx2::<true>(ctx, keys)
-                    } else {
-                        self.run_avx2::<false>(ctx, keys)
-                    }
-                };
-                return;
-            }
-        }
-        if ctx.general {
-            self.run_portable::<true>(ctx, keys);
-        } else {
-            self.run_portable::<false>(ctx, keys);
+        match (ctx.isa, ctx.general) {
+            // SAFETY: `Isa::detect` chose these only where the CPU supports them.
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx512, true) => unsafe { self.run_avx512::<true>(ctx, keys) },
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx512, false) => unsafe { self.run_avx512::<false>(ctx, keys) },
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx2, true) => unsafe { self.run_avx2::<true>(ctx, keys) },
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx2, false) => unsafe { self.run_avx2::<false>(ctx, keys) },
+            (_, true) => self.run_portable::<true>(ctx, keys),
+            (_, false) => self.run_portable::<false>(ctx, keys),
         }
     }
 

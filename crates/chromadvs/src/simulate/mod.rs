@@ -21,7 +21,7 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::frames::{Frame, Pixels};
 use crate::sensor::{Channel, InputGamma, PixelParams, Sensor};
-use kernel::{Band, ChannelModel, ChannelTable, IntervalCtx, ThetaRows};
+use kernel::{Band, ChannelModel, ChannelTable, IntervalCtx, Isa, ThetaRows};
 use order::{BoundaryHold, KeyCodec};
 use photocurrent::Photocurrent;
 use pixel::Interval;
@@ -104,6 +104,8 @@ pub struct Simulator {
     band_keys: Vec<Vec<u64>>,
     /// Events at the last frame time, held back to merge with the next interval's.
     boundary: BoundaryHold,
+    /// Instruction set of the pixel kernel (the widest the CPU has).
+    isa: Isa,
 }
 
 /// Number of distinct microsecond times, counted from floor(t0), that the rounded event times of
@@ -236,6 +238,7 @@ impl Simulator {
             counts: EventCounts::default(),
             aps,
             boundary: BoundaryHold::new(),
+            isa: Isa::detect(),
             band_keys: Vec::new(),
             sensor,
             config,
@@ -424,6 +427,7 @@ impl Simulator {
             key: self.key,
             width: w,
             general: self.general,
+            isa: self.isa,
         };
         for (c, m) in self.channels.iter().enumerate() {
             if m.shot_hz > 0.0 {

@@ -526,3 +526,55 @@ fn interval_span_covers_every_rounded_event_time() {
         }
     }
 }
+
+#[test]
+fn every_instruction_set_gives_identical_events() {
+    // The same run through the portable, AVX2 and AVX-512 kernels (those this CPU has), ideal and
+    // with every non-ideality on.
+    let (w, h) = (53, 17);
+    let frames: Vec<Frame> = (0..30)
+        .map(|k| {
+            let mut p = Vec::with_capacity(w * h * 3);
+            for y in 0..h {
+                for x in 0..w {
+                    let u = (x + k) as f32 * 0.3;
+                    p.push((128.0 + 120.0 * u.sin()) as u8);
+                    p.push((128.0 + 100.0 * (u + y as f32 * 0.2).cos()) as u8);
+                    p.push((100.0 + 90.0 * (y as f32 * 0.4 + k as f32 * 0.1).sin()) as u8);
+                }
+            }
+            Frame {
+                t_s: k as f64 / 300.0,
+                width: w,
+                height: h,
+                pixels: Pixels::Rgb8(p),
+            }
+        })
+        .collect();
+    for realistic in [false, true] {
+        let mut s = preset("sdavis192").unwrap().with_size(w, h);
+        if realistic {
+            s.pixel = s.pixel.with_typical_realism();
+            s.pixel.shot_hz = 50.0;
+        }
+        let runs: Vec<Vec<Event>> = kernel::Isa::supported()
+            .into_iter()
+            .map(|isa| {
+                let mut sim = Simulator::new(
+                    s.clone(),
+                    SimulationConfig {
+                        seed: 3,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                sim.isa = isa;
+                simulate(&mut sim, &frames)
+            })
+            .collect();
+        assert!(runs[0].len() > 100);
+        for r in &runs[1..] {
+            assert_eq!(r, &runs[0], "realistic {realistic}");
+        }
+    }
+}
