@@ -333,6 +333,24 @@ impl SimulateOptions {
             .map(Option::unwrap_or_default)
     }
 
+    /// The pixel-parameter flags as overrides of the sensor-wide values (`sigma_theta` sets both
+    /// mismatch values; `sigma_theta_on`/`_off` win over it).
+    pub fn pixel_overrides(&self) -> PixelOverrides {
+        PixelOverrides {
+            theta_on: self.theta_on,
+            theta_off: self.theta_off,
+            sigma_theta_on: self.sigma_theta_on.or(self.sigma_theta),
+            sigma_theta_off: self.sigma_theta_off.or(self.sigma_theta),
+            refractory_us: self.refractory_us,
+            cutoff_hz: self.cutoff_hz,
+            leak_hz: self.leak_hz,
+            leak_spread_decades: self.leak_spread_decades,
+            shot_hz: self.shot_hz,
+            hot_pixel_fraction: self.hot_pixel_fraction,
+            hot_pixel_hz: self.hot_pixel_hz,
+        }
+    }
+
     /// The sensor after the preset/file, QE, realism and pixel-parameter layers, before any size
     /// change for the input.
     pub fn resolve_sensor(&self) -> Result<Sensor> {
@@ -347,25 +365,7 @@ impl SimulateOptions {
         if self.realism()? == Realism::Typical {
             sensor.pixel = sensor.pixel.with_typical_realism();
         }
-        let px = &mut sensor.pixel;
-        let set = |slot: &mut f64, v: Option<f64>| {
-            if let Some(v) = v {
-                *slot = v;
-            }
-        };
-        set(&mut px.theta_on, self.theta_on);
-        set(&mut px.theta_off, self.theta_off);
-        set(&mut px.sigma_theta_on, self.sigma_theta);
-        set(&mut px.sigma_theta_off, self.sigma_theta);
-        set(&mut px.sigma_theta_on, self.sigma_theta_on);
-        set(&mut px.sigma_theta_off, self.sigma_theta_off);
-        set(&mut px.refractory_us, self.refractory_us);
-        set(&mut px.cutoff_hz, self.cutoff_hz);
-        set(&mut px.leak_hz, self.leak_hz);
-        set(&mut px.leak_spread_decades, self.leak_spread_decades);
-        set(&mut px.shot_hz, self.shot_hz);
-        set(&mut px.hot_pixel_fraction, self.hot_pixel_fraction);
-        set(&mut px.hot_pixel_hz, self.hot_pixel_hz);
+        sensor.pixel = self.pixel_overrides().apply(&sensor.pixel);
         // Name the flag in the message when a flag set the bad value.
         sensor.pixel.validate("pixel").map_err(|e| match e {
             Error::Parameter { name, problem } => {

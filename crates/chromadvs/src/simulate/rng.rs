@@ -61,8 +61,9 @@ pub fn poisson_inverse(lambda: f64, u: f64) -> u32 {
         p *= lambda / k as f64;
         cdf += p;
         if p == 0.0 && cdf <= u {
-            // Far tail underflowed (huge lambda): fall back to the normal approximation.
-            return (lambda + lambda.sqrt() * 0.0).round().max(0.0) as u32;
+            // exp(−λ) underflowed (λ beyond ~745, far above any per-interval rate here): the
+            // inversion cannot proceed, so return the mean.
+            return lambda.round().max(0.0) as u32;
         }
     }
     k
