@@ -47,7 +47,7 @@ pub struct SimulateArgs {
     #[arg(value_name = "INPUT")]
     input: Option<String>,
 
-    /// Event file to write; the extension picks the format (txt, null).
+    /// Event file to write; the extension picks the format (.txt .csv .aedat4 .raw .dat .h5 .npy .npz).
     #[arg(short = 'o', long = "output", value_name = "OUT")]
     output: Option<PathBuf>,
 
@@ -55,9 +55,14 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
 
-    /// Output format, overriding the extension of OUT (txt, null).
+    /// Output format, overriding the extension of OUT: txt, csv, aedat2, aedat3, aedat4, evt2, evt3, dat,
+    /// h5, h5-v2e, h5-dsec, npy, npz, null (count only).
     #[arg(long, value_name = "F")]
     format: Option<String>,
+
+    /// Compression where the format has a choice: aedat4 lz4|zstd|none; h5 gzip|none|blosc-zstd.
+    #[arg(long, value_name = "C")]
+    compression: Option<String>,
 
     /// Sensor preset (sdavis192, davis346-color, mono) or a sensor TOML file [default: sdavis192].
     #[arg(long, value_name = "NAME|FILE.toml")]
@@ -192,6 +197,7 @@ impl SimulateArgs {
             input: self.input.clone(),
             output: self.output.clone(),
             format: self.format.clone(),
+            compression: self.compression.clone(),
             sensor: self.sensor.clone(),
             qe: self.qe.clone(),
             realism: self.realism.clone(),

@@ -52,7 +52,7 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::formats::{self, StreamInfo, SINK_FORMATS};
+use crate::formats::{self, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::FrameSource;
 use crate::sensor::{presets, Channel, InputGamma, PixelOverrides, PixelParams, QeCurves, Sensor};
@@ -196,6 +196,8 @@ pub struct SimulateOptions {
     pub output: Option<PathBuf>,
     /// `--format F`: output format, overriding the extension of `output`.
     pub format: Option<String>,
+    /// `--compression C`: for AEDAT 4 (`lz4`, `zstd`, `none`) and HDF5 (`gzip`, `none`, `blosc-zstd`).
+    pub compression: Option<String>,
     /// `--sensor NAME|FILE.toml` (default [`DEFAULT_SENSOR`]).
     pub sensor: Option<String>,
     /// `--qe FILE`: QE curves CSV replacing the sensor's.
@@ -316,7 +318,7 @@ impl SimulateOptions {
     pub fn overlay(self, over: SimulateOptions) -> SimulateOptions {
         let base = self;
         overlay_fields!(base, over;
-            input, output, format, sensor, qe, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
+            input, output, format, compression, sensor, qe, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
             sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
             hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, size,
             duration, threads, save_frames, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
@@ -434,17 +436,7 @@ impl SimulateOptions {
             .output
             .clone()
             .ok_or_else(|| Error::param("-o/--output", "missing (the event file to write, e.g. -o events.txt)"))?;
-        let format = formats::sink_format(&output, self.format.as_deref())?;
-        if !SINK_FORMATS.contains(&format.as_str()) && format != "text" {
-            return Err(Error::param(
-                "output format",
-                format!(
-                    "'{format}' for {} (this build writes: {})",
-                    output.display(),
-                    SINK_FORMATS.join(", ")
-                ),
-            ));
-        }
+        let format = formats::sink_format(&output, self.format.as_deref())?.to_string();
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
         }
@@ -521,6 +513,7 @@ impl SimulateOptions {
             input,
             output,
             format,
+            compression: self.compression.clone(),
             save_frames: self.save_frames.clone(),
             aps_dir: self.aps_dir.clone(),
             threads: self.threads,
@@ -547,6 +540,8 @@ pub struct PreparedSimulation {
     pub output: PathBuf,
     /// The output format (`txt`, `null`, ...).
     pub format: String,
+    /// Output compression, where the format has a choice.
+    pub compression: Option<String>,
     /// `--save-frames` folder.
     pub save_frames: Option<PathBuf>,
     /// `--aps-dir` folder.
@@ -668,11 +663,15 @@ impl PreparedSimulation {
             None => None,
         };
         let source = &mut self.source;
-        let (output, format, save_frames, aps_dir) = (&self.output, &self.format, &self.save_frames, &self.aps_dir);
+        let sink_opts = SinkOptions {
+            format: Some(self.format.clone()),
+            compression: self.compression.clone(),
+        };
+        let (output, save_frames, aps_dir) = (&self.output, &self.save_frames, &self.aps_dir);
         let work = move || -> Result<RunSummary> {
             let mut sim = sim;
             let truth = save_frames.as_deref().map(TruthWriter::create).transpose()?;
-            let mut sink = formats::create_sink(output, Some(format), &info)?;
+            let mut sink = formats::create_sink(output, &sink_opts, &info)?;
             if let Some(dir) = aps_dir {
                 sink = Box::new(ApsDirSink::new(sink, dir)?);
             }

@@ -1,20 +1,44 @@
-//! Event sinks (and, later, sources) for every file format, behind one trait each.
+//! Event files: one reader ([`EventSource`]) and one writer ([`EventSink`]) per format, one module per
+//! format, chosen by [`open_source`] and [`create_sink`].
 //!
-//! A sink receives the stream's [`StreamInfo`] when it is created and then time-ordered
-//! [`EventBatch`]es. Sinks that write files write to `NAME.partial` and rename on
-//! [`EventSink::finish`], so a failed run never leaves a half-written file under the final name.
-//! A new format is one new file here implementing [`EventSink`] plus one line in [`create_sink`].
+//! A sink receives the stream's [`StreamInfo`] when it is created and then [`EventBatch`]es. Sinks that
+//! write files write to `NAME.partial` and rename on [`EventSink::finish`], so a failed run never leaves a
+//! half-written file under the final name. A source yields batches in file order, streaming in bounded
+//! memory; every length or size read from a file is checked against the bytes that remain and against a
+//! fixed bound before anything is allocated, and malformed content is an [`Error::Format`] naming the file,
+//! the byte offset and the problem.
+//!
+//! Adding a format: one new file here with an `open` function returning a `Box<dyn EventSource>` and/or a
+//! `create` function returning a `Box<dyn EventSink>`, plus one entry in [`FORMATS`] and the two `match`es
+//! below.
 
+pub mod aedat2;
+pub mod aedat3;
+pub mod aedat4;
+pub mod convert;
 pub mod counting;
+pub mod dat;
+pub mod evt2;
+pub mod evt3;
+pub mod hdf5;
+pub mod npy;
+pub mod prophesee;
+pub mod summary;
 pub mod text;
+
+#[cfg(test)]
+mod robustness_tests;
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::sensor::Cfa;
 use crate::simulate::ApsFrame;
-use std::path::Path;
+use std::io::{Read, Seek};
+use std::path::{Path, PathBuf};
 
+pub use convert::{convert, ConvertOptions, ConvertReport};
 pub use counting::CountingSink;
+pub use summary::{summarize, FileSummary};
 pub use text::TextSink;
 
 /// What travels with an event stream: sensor geometry, CFA, thresholds and every parameter used.
@@ -28,9 +52,9 @@ pub struct StreamInfo {
     pub cfa: Cfa,
     /// Sensor name.
     pub sensor_name: String,
-    /// Nominal ON threshold, log units.
+    /// Nominal ON threshold, log units (0 when unknown).
     pub theta_on: f64,
-    /// Nominal OFF threshold, log units.
+    /// Nominal OFF threshold, log units (0 when unknown).
     pub theta_off: f64,
     /// Every other parameter as (key, value) text, in order, for headers.
     pub params: Vec<(String, String)>,
@@ -52,11 +76,22 @@ impl StreamInfo {
             tool: format!("chromadvs {}", env!("CARGO_PKG_VERSION")),
         }
     }
+
+    /// A mono (all-W) sensor of the given size: what a reader reports for a file with no CFA metadata.
+    pub fn mono(width: usize, height: usize) -> StreamInfo {
+        StreamInfo::new(width, height, Cfa::mono())
+    }
+
+    /// True when (x, y) lies on the sensor.
+    pub fn contains(&self, x: u16, y: u16) -> bool {
+        (x as usize) < self.width && (y as usize) < self.height
+    }
 }
 
 /// Where events go.
 pub trait EventSink {
-    /// Writes a batch; batches arrive in time order.
+    /// Writes a batch. Batches normally arrive in time order; a format that needs order says so in an
+    /// error rather than writing a corrupt file.
     fn write_batch(&mut self, batch: &EventBatch) -> Result<()>;
 
     /// Writes an APS frame. Formats without room for frames return an error saying so; callers check
@@ -74,44 +109,411 @@ pub trait EventSink {
     fn finish(self: Box<Self>) -> Result<()>;
 }
 
-/// Output formats this build can write.
-pub const SINK_FORMATS: &[&str] = &["txt", "null"];
+/// Counts of what a file holds besides DVS events, as far as it has been read.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Extras {
+    /// APS / intensity frames.
+    pub frames: u64,
+    /// IMU samples.
+    pub imu: u64,
+    /// Trigger / external events.
+    pub triggers: u64,
+    /// Other records or packets that were skipped, by kind (e.g. `("aps samples", 1234)`).
+    pub skipped: Vec<(String, u64)>,
+}
 
-/// The format named by `format`, or else by the extension of `path`.
-pub fn sink_format(path: &Path, format: Option<&str>) -> Result<String> {
-    if let Some(f) = format {
-        return Ok(f.to_ascii_lowercase());
-    }
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-    {
-        Some(e) => Ok(e),
-        None => Err(Error::param(
-            "output",
-            format!(
-                "{}: no extension to tell the format from; add one or pass --format ({})",
-                path.display(),
-                SINK_FORMATS.join(", ")
-            ),
-        )),
+impl Extras {
+    /// Adds `n` to the skipped count of `kind`.
+    pub fn skip(&mut self, kind: &str, n: u64) {
+        match self.skipped.iter_mut().find(|(k, _)| k == kind) {
+            Some((_, c)) => *c += n,
+            None => self.skipped.push((kind.to_string(), n)),
+        }
     }
 }
 
-/// Creates the sink for `path` (format from `format` or the extension).
-pub fn create_sink(path: &Path, format: Option<&str>, info: &StreamInfo) -> Result<Box<dyn EventSink>> {
-    let f = sink_format(path, format)?;
-    match f.as_str() {
-        "txt" | "text" => Ok(Box::new(TextSink::create(path, info)?)),
-        "null" => Ok(Box::new(CountingSink::default())),
-        other => Err(Error::param(
-            "output format",
-            format!(
-                "'{other}' for {} (this build writes: {})",
-                path.display(),
-                SINK_FORMATS.join(", ")
-            ),
-        )),
+/// Where events come from: a decoder over one file.
+pub trait EventSource: Send {
+    /// Canonical format name, one of [`FORMATS`] (e.g. `"evt3"`).
+    fn format(&self) -> &'static str;
+
+    /// Geometry, CFA and whatever metadata the file holds. Files with no CFA metadata report a mono CFA.
+    fn info(&self) -> &StreamInfo;
+
+    /// Appends up to `max` events (at least one unless the stream has ended) to `out`, in file order, and
+    /// returns how many it appended; 0 means the end of the stream. Every event lies on the sensor.
+    fn read_batch(&mut self, out: &mut EventBatch, max: usize) -> Result<usize>;
+
+    /// APS frames decoded so far and not yet taken, in file order (formats without frames: none).
+    fn take_frames(&mut self) -> Vec<ApsFrame> {
+        Vec::new()
     }
+
+    /// What else the file holds, counted as far as it has been read.
+    fn extras(&self) -> Extras {
+        Extras::default()
+    }
+
+    /// Skips ahead so that the next batch starts at or before the first event with `t >= t_us`, using an
+    /// index when the format has one. The default does nothing (callers filter by time anyway).
+    fn seek_to_time(&mut self, _t_us: i64) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A byte stream a source decodes: a file, or bytes in memory (tests, fuzzing).
+pub trait ReadSeek: Read + Seek + Send {}
+impl<T: Read + Seek + Send> ReadSeek for T {}
+
+/// An opened input: its name for messages, its bytes and its length.
+pub struct Input {
+    /// File name used in every error message.
+    pub path: PathBuf,
+    /// The bytes.
+    pub reader: Box<dyn ReadSeek>,
+    /// Total length in bytes.
+    pub len: u64,
+}
+
+impl Input {
+    /// Opens a file, buffered.
+    pub fn open(path: &Path) -> Result<Input> {
+        let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let len = f.metadata().map_err(|e| Error::io(path, e))?.len();
+        Ok(Input {
+            path: path.to_path_buf(),
+            reader: Box::new(std::io::BufReader::with_capacity(1 << 20, f)),
+            len,
+        })
+    }
+
+    /// Bytes in memory, named `name` in messages.
+    pub fn from_bytes(name: &str, bytes: Vec<u8>) -> Input {
+        let len = bytes.len() as u64;
+        Input {
+            path: PathBuf::from(name),
+            reader: Box::new(std::io::Cursor::new(bytes)),
+            len,
+        }
+    }
+}
+
+/// Options for opening a source.
+#[derive(Clone, Debug, Default)]
+pub struct SourceOptions {
+    /// Format name overriding detection (`--format`).
+    pub format: Option<String>,
+    /// Sensor size (`--sensor-size WxH`) for files whose header has none, or to override it.
+    pub sensor_size: Option<(usize, usize)>,
+    /// CFA to assume when the file records none (e.g. from `--sensor`).
+    pub cfa: Option<Cfa>,
+}
+
+/// Options for creating a sink.
+#[derive(Clone, Debug, Default)]
+pub struct SinkOptions {
+    /// Format name overriding the extension (`--format`).
+    pub format: Option<String>,
+    /// Compression, for formats that have a choice: AEDAT 4 `lz4` (default), `zstd`, `none`; HDF5
+    /// `gzip` (default), `none` and, for the DSEC layout, `blosc-zstd` (its default).
+    pub compression: Option<String>,
+}
+
+/// Every format name, with what it is and whether this build reads and writes it.
+pub const FORMATS: &[FormatSpec] = &[
+    FormatSpec::new("txt", "text, `t x y p` per line (t in seconds), `#` header", true, true),
+    FormatSpec::new("csv", "CSV with a header row `t,x,y,p` (t in microseconds)", true, true),
+    FormatSpec::new("aedat2", "jAER AEDAT 2.0 (.aedat)", true, true),
+    FormatSpec::new("aedat3", "AEDAT 3.1 (.aedat)", true, true),
+    FormatSpec::new("aedat4", "DV AEDAT 4.0 (.aedat4)", true, true),
+    FormatSpec::new("evt2", "Prophesee EVT 2.0 (.raw)", true, true),
+    FormatSpec::new("evt3", "Prophesee EVT 3.0 (.raw)", true, true),
+    FormatSpec::new("dat", "Prophesee DAT, version 2 (.dat)", true, true),
+    FormatSpec::new(
+        "h5",
+        "HDF5, chromadvs layout: /events/{t,x,y,p} with sensor attributes",
+        true,
+        true,
+    ),
+    FormatSpec::new("h5-v2e", "HDF5, v2e layout: /events (N,4) uint32 [t,x,y,p]", true, true),
+    FormatSpec::new(
+        "h5-dsec",
+        "HDF5, DSEC layout: /events/{p,t,x,y}, /ms_to_idx, /t_offset",
+        true,
+        true,
+    ),
+    FormatSpec::new("npy", "NumPy structured array x, y, t, p (tonic's dtype)", true, true),
+    FormatSpec::new(
+        "npz",
+        "NumPy .npz archive holding the events array and sensor metadata",
+        true,
+        true,
+    ),
+    FormatSpec::new(
+        "null",
+        "nothing written: count only (benchmarks, dry runs)",
+        false,
+        true,
+    ),
+];
+
+/// One entry of [`FORMATS`].
+#[derive(Clone, Copy, Debug)]
+pub struct FormatSpec {
+    /// Canonical name, as given to `--format`.
+    pub name: &'static str,
+    /// One-line description.
+    pub description: &'static str,
+    /// Readable.
+    pub read: bool,
+    /// Writable.
+    pub write: bool,
+}
+
+impl FormatSpec {
+    const fn new(name: &'static str, description: &'static str, read: bool, write: bool) -> FormatSpec {
+        FormatSpec {
+            name,
+            description,
+            read,
+            write,
+        }
+    }
+}
+
+/// Names of the formats this build writes (for messages).
+pub fn sink_format_names() -> Vec<&'static str> {
+    FORMATS.iter().filter(|f| f.write).map(|f| f.name).collect()
+}
+
+/// Canonical name for a `--format` value (accepting a few aliases), or an error listing the choices.
+pub fn canonical_format(name: &str) -> Result<&'static str> {
+    let n = name.to_ascii_lowercase();
+    let alias = match n.as_str() {
+        "text" => "txt",
+        "hdf5" => "h5",
+        "v2e" => "h5-v2e",
+        "dsec" => "h5-dsec",
+        "evt2.0" => "evt2",
+        "evt3.0" => "evt3",
+        "aedat3.1" => "aedat3",
+        other => other,
+    };
+    FORMATS.iter().map(|f| f.name).find(|&f| f == alias).ok_or_else(|| {
+        Error::param(
+            "--format",
+            format!(
+                "'{name}' (known: {})",
+                FORMATS.iter().map(|f| f.name).collect::<Vec<_>>().join(", ")
+            ),
+        )
+    })
+}
+
+fn extension(path: &Path) -> Option<String> {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+}
+
+/// The format to write `path` in: `format` if given, else from the extension. `.aedat` is ambiguous
+/// (2.0 or 3.1) and needs `--format`; `.raw` means EVT 3.0, Metavision's current default.
+pub fn sink_format(path: &Path, format: Option<&str>) -> Result<&'static str> {
+    if let Some(f) = format {
+        let f = canonical_format(f)?;
+        if !FORMATS.iter().any(|s| s.name == f && s.write) {
+            return Err(Error::param("--format", format!("'{f}' cannot be written")));
+        }
+        return Ok(f);
+    }
+    let ext = extension(path);
+    let f = match ext.as_deref() {
+        Some("txt") => "txt",
+        Some("csv") => "csv",
+        Some("aedat") => {
+            return Err(Error::param(
+                "--format",
+                format!(
+                    "{}: .aedat is either AEDAT 2.0 or 3.1; pass --format aedat2 or --format aedat3",
+                    path.display()
+                ),
+            ))
+        }
+        Some("aedat4") => "aedat4",
+        Some("raw") => "evt3",
+        Some("dat") => "dat",
+        Some("h5") | Some("hdf5") => "h5",
+        Some("npy") => "npy",
+        Some("npz") => "npz",
+        _ => {
+            return Err(Error::param(
+                "output",
+                format!(
+                    "{}: cannot tell the format from the extension; use .txt, .csv, .aedat4, .raw, .dat, .h5, \
+                     .npy or .npz, or pass --format ({})",
+                    path.display(),
+                    sink_format_names().join(", ")
+                ),
+            ))
+        }
+    };
+    Ok(f)
+}
+
+/// Creates the sink for `path` (format from `opts.format` or the extension).
+pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result<Box<dyn EventSink>> {
+    let f = sink_format(path, opts.format.as_deref())?;
+    check_geometry(info)?;
+    Ok(match f {
+        "txt" => Box::new(TextSink::create(path, info)?),
+        "csv" => text::create_csv(path, info)?,
+        "aedat2" => aedat2::create(path, info, opts)?,
+        "aedat3" => aedat3::create(path, info, opts)?,
+        "aedat4" => aedat4::create(path, info, opts)?,
+        "evt2" => evt2::create(path, info, opts)?,
+        "evt3" => evt3::create(path, info, opts)?,
+        "dat" => dat::create(path, info, opts)?,
+        "h5" | "h5-v2e" | "h5-dsec" => hdf5::create(path, f, info, opts)?,
+        "npy" => npy::create_npy(path, info, opts)?,
+        "npz" => npy::create_npz(path, info, opts)?,
+        "null" => Box::new(CountingSink::default()),
+        other => unreachable!("format table and dispatch disagree on {other}"),
+    })
+}
+
+fn check_geometry(info: &StreamInfo) -> Result<()> {
+    if info.width == 0 || info.height == 0 || info.width > 65_536 || info.height > 65_536 {
+        return Err(Error::param(
+            "sensor size",
+            format!("{}x{} (each side must be 1 to 65536)", info.width, info.height),
+        ));
+    }
+    Ok(())
+}
+
+/// Tells the format of an input from its first bytes (and, for `.raw`/`.dat`, its `%` header).
+pub fn detect_format(path: &Path, head: &[u8]) -> Result<&'static str> {
+    let starts = |m: &[u8]| head.len() >= m.len() && &head[..m.len()] == m;
+    if starts(b"#!AER-DAT2") {
+        return Ok("aedat2");
+    }
+    if starts(b"#!AER-DAT3") {
+        return Ok("aedat3");
+    }
+    if starts(b"#!AER-DAT4") {
+        return Ok("aedat4");
+    }
+    if starts(b"\x89HDF\r\n\x1a\n") {
+        return Ok("h5");
+    }
+    if starts(b"\x93NUMPY") {
+        return Ok("npy");
+    }
+    if starts(b"PK\x03\x04") || starts(b"PK\x05\x06") {
+        return Ok("npz");
+    }
+    if starts(b"#!AER-DAT1") {
+        return Err(Error::format(
+            path,
+            "byte 0",
+            "AEDAT 1.0 is not supported (convert it with jAER)",
+        ));
+    }
+    if starts(b"%") {
+        return prophesee::detect(path, head, extension(path).as_deref());
+    }
+    match extension(path).as_deref() {
+        Some("csv") => Ok("csv"),
+        Some("txt") | None => Ok("txt"),
+        Some("raw") => Ok("evt3"), // a .raw without a header: Metavision's current default encoding
+        Some("dat") => Ok("dat"),
+        Some(_) => {
+            // Text if the start looks like text, else an honest error.
+            if head
+                .iter()
+                .take(4096)
+                .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (32..127).contains(&b))
+            {
+                Ok("txt")
+            } else {
+                Err(Error::format(path, "byte 0", "unknown file format (pass --format)"))
+            }
+        }
+    }
+}
+
+/// Bytes [`detect_format`] looks at.
+pub const DETECT_BYTES: usize = 1 << 16;
+
+/// Opens an event file, detecting its format from its content (or taking `opts.format`).
+pub fn open_source(path: &Path, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
+    open_input(Input::open(path)?, opts)
+}
+
+/// Opens an event source over an [`Input`] (a file or bytes in memory).
+pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
+    if let Some((w, h)) = opts.sensor_size {
+        check_geometry(&StreamInfo::mono(w, h))?;
+    }
+    let f = match &opts.format {
+        Some(f) => canonical_format(f)?,
+        None => {
+            let mut head = Vec::with_capacity(DETECT_BYTES);
+            (&mut input.reader)
+                .take(DETECT_BYTES as u64)
+                .read_to_end(&mut head)
+                .map_err(|e| Error::io(&input.path, e))?;
+            input
+                .reader
+                .seek(std::io::SeekFrom::Start(0))
+                .map_err(|e| Error::io(&input.path, e))?;
+            detect_format(&input.path, &head)?
+        }
+    };
+    match f {
+        "txt" => text::open_text(input, opts),
+        "csv" => text::open_csv(input, opts),
+        "aedat2" => aedat2::open(input, opts),
+        "aedat3" => aedat3::open(input, opts),
+        "aedat4" => aedat4::open(input, opts),
+        "evt2" => evt2::open(input, opts),
+        "evt3" => evt3::open(input, opts),
+        "dat" => dat::open(input, opts),
+        "h5" | "h5-v2e" | "h5-dsec" => hdf5::open(input, opts),
+        "npy" => npy::open_npy(input, opts),
+        "npz" => npy::open_npz(input, opts),
+        other => Err(Error::param("--format", format!("'{other}' cannot be read"))),
+    }
+}
+
+/// Reads a whole source into one batch (tests and small files; real work streams).
+pub fn read_all(source: &mut dyn EventSource) -> Result<EventBatch> {
+    let mut all = EventBatch::default();
+    while source.read_batch(&mut all, 1 << 16)? > 0 {}
+    Ok(all)
+}
+
+/// Applies `opts.sensor_size` and `opts.cfa` over what a file's header said. Readers call this once
+/// they have parsed their header.
+pub fn apply_overrides(mut info: StreamInfo, opts: &SourceOptions, header_has_cfa: bool) -> StreamInfo {
+    if let Some((w, h)) = opts.sensor_size {
+        info.width = w;
+        info.height = h;
+    }
+    if let (Some(cfa), false) = (&opts.cfa, header_has_cfa) {
+        info.cfa = cfa.clone();
+    }
+    info
+}
+
+/// The error for an event outside the sensor, at `place` in `path`.
+pub fn off_sensor(path: &Path, place: impl Into<String>, x: u64, y: u64, info: &StreamInfo) -> Error {
+    Error::format(
+        path,
+        place,
+        format!(
+            "event at x={x}, y={y} lies outside the {}x{} sensor (pass --sensor-size if the header is wrong)",
+            info.width, info.height
+        ),
+    )
 }

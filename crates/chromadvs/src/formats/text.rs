@@ -111,6 +111,24 @@ impl EventSink for TextSink {
     }
 }
 
+/// Opens a text reader. (Being written.)
+pub fn open_text(input: super::Input, _opts: &super::SourceOptions) -> Result<Box<dyn super::EventSource>> {
+    Err(Error::format(&input.path, "line 1", "text reader not implemented yet"))
+}
+
+/// Opens a CSV reader. (Being written.)
+pub fn open_csv(input: super::Input, _opts: &super::SourceOptions) -> Result<Box<dyn super::EventSource>> {
+    Err(Error::format(&input.path, "line 1", "CSV reader not implemented yet"))
+}
+
+/// Creates a CSV writer. (Being written.)
+pub fn create_csv(path: &Path, _info: &StreamInfo) -> Result<Box<dyn EventSink>> {
+    Err(Error::param(
+        "output format",
+        format!("{}: CSV writer not implemented yet", path.display()),
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,1 @@
+//! Truncation and corruption tests over every reader (filled in once readers exist).
