@@ -3,7 +3,7 @@
 //! truncated file under the final name.
 
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
@@ -81,6 +81,16 @@ impl Write for AtomicFile {
             .as_mut()
             .expect("AtomicFile writer present until commit")
             .flush()
+    }
+}
+
+impl Seek for AtomicFile {
+    /// Seeks the partial file (the buffer is flushed first), e.g. to patch a header's count at the end.
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        self.writer
+            .as_mut()
+            .expect("AtomicFile writer present until commit")
+            .seek(pos)
     }
 }
 
