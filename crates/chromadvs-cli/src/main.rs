@@ -4,6 +4,8 @@
 //! Errors are printed as one line `chromadvs: error: <message>` on stderr. Exit codes: 0 success,
 //! 2 usage or parameter error, 1 input, output or format error.
 
+mod convert;
+mod info;
 mod sensors;
 mod simulate;
 
@@ -16,6 +18,8 @@ Examples:
   chromadvs simulate stimulus:checker -o events.txt
   chromadvs simulate frames/ --fps 240 -o events.txt
   chromadvs simulate clip.mp4 --realism typical -o events.txt
+  chromadvs convert recording.raw events.h5
+  chromadvs info recording.aedat4 --json
   chromadvs sensors
   chromadvs sensors show sdavis192 > my_sensor.toml
 
@@ -26,7 +30,7 @@ Run 'chromadvs <COMMAND> --help' for the options of a command.";
 #[command(
     name = "chromadvs",
     version,
-    about = "chromadvs: colour event-camera (colour DVS) simulator",
+    about = "chromadvs: colour event-camera (colour DVS) simulator and event-file toolkit",
     after_help = AFTER_HELP
 )]
 struct Cli {
@@ -38,6 +42,10 @@ struct Cli {
 enum Command {
     /// Simulate a colour event camera watching INPUT; write its events to OUT.
     Simulate(Box<simulate::SimulateArgs>),
+    /// Convert an event file to another format (AEDAT 2/3.1/4, EVT 2/3, DAT, HDF5, NumPy, text).
+    Convert(convert::ConvertArgs),
+    /// Show what an event file holds: format, sensor, CFA, counts per channel, times, rates.
+    Info(info::InfoArgs),
     /// List the built-in sensor presets, or print one as TOML or its QE curves as CSV.
     Sensors(sensors::SensorsArgs),
 }
@@ -132,6 +140,8 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(*args),
+        Command::Convert(args) => convert::run(args),
+        Command::Info(args) => info::run(args),
         Command::Sensors(args) => sensors::run(args),
     };
     match result {

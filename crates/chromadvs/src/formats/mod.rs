@@ -20,6 +20,7 @@ pub mod counting;
 pub mod dat;
 pub mod evt2;
 pub mod evt3;
+pub mod fuzzing;
 pub mod hdf5;
 pub mod npy;
 pub mod prophesee;

@@ -1,0 +1,124 @@
+//! `chromadvs convert`: one event file to another format, optionally cut to a time window.
+
+use crate::{print_stderr, CliError};
+use chromadvs::config::{load_sensor, parse_size};
+use chromadvs::formats::{convert, ConvertOptions, SinkOptions, SourceOptions};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+const AFTER_HELP: &str = "\
+The input format is detected from the file's content; the output format comes from OUT's extension
+(.txt .csv .aedat4 .raw (EVT 3.0) .dat .h5 .npy .npz) or --format (txt, csv, aedat2, aedat3, aedat4, evt2,
+evt3, dat, h5, h5-v2e, h5-dsec, npy, npz). A .aedat output needs --format aedat2 or aedat3.
+
+Examples:
+  chromadvs convert recording.raw events.h5
+  chromadvs convert recording.aedat4 events.txt --start-us 1000000 --end-us 2000000
+  chromadvs convert gen3.raw out.aedat --format aedat2
+  chromadvs convert old.raw events.npy --sensor-size 640x480
+  chromadvs convert events.txt events.h5 --format h5-dsec
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
+
+#[derive(Args, Debug)]
+#[command(after_help = AFTER_HELP)]
+pub struct ConvertArgs {
+    /// Event file to read.
+    #[arg(value_name = "IN")]
+    input: PathBuf,
+    /// Event file to write.
+    #[arg(value_name = "OUT")]
+    output: PathBuf,
+    /// Keep events at or after this time, µs.
+    #[arg(long, value_name = "T", allow_hyphen_values = true)]
+    start_us: Option<i64>,
+    /// Keep events before this time, µs.
+    #[arg(long, value_name = "T", allow_hyphen_values = true)]
+    end_us: Option<i64>,
+    /// Output format, overriding OUT's extension.
+    #[arg(long, value_name = "F")]
+    format: Option<String>,
+    /// Input format, overriding detection.
+    #[arg(long, value_name = "F")]
+    input_format: Option<String>,
+    /// Sensor size WxH, for inputs whose header has none (or a wrong one).
+    #[arg(long, value_name = "WxH")]
+    sensor_size: Option<String>,
+    /// Sensor preset or TOML whose CFA to assume when the input records none.
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    sensor: Option<String>,
+    /// Compression where the output format has a choice: aedat4 lz4|zstd|none; h5 gzip|none|blosc-zstd.
+    #[arg(long, value_name = "C")]
+    compression: Option<String>,
+    /// No progress bar and no summary.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+pub fn run(args: ConvertArgs) -> Result<(), CliError> {
+    let sensor_size = args
+        .sensor_size
+        .as_deref()
+        .map(|s| parse_size(s, "--sensor-size"))
+        .transpose()?;
+    let cfa = args.sensor.as_deref().map(load_sensor).transpose()?.map(|s| s.cfa);
+    let opts = ConvertOptions {
+        source: SourceOptions {
+            format: args.input_format.clone(),
+            sensor_size,
+            cfa,
+        },
+        sink: SinkOptions {
+            format: args.format.clone(),
+            compression: args.compression.clone(),
+        },
+        start_us: args.start_us,
+        end_us: args.end_us,
+    };
+    let pb = if args.quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        let pb = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+        if let Ok(style) = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}") {
+            pb.set_style(style);
+        }
+        pb
+    };
+    let start = Instant::now();
+    let bar = pb.clone();
+    let result = convert(&args.input, &args.output, &opts, &mut |n| {
+        bar.set_message(format!("{n} events read"))
+    });
+    pb.finish_and_clear();
+    let r = result?;
+    if !args.quiet {
+        let wall = start.elapsed().as_secs_f64();
+        let mut msg = format!(
+            "{} ({}) -> {} ({}): {} of {} events written",
+            args.input.display(),
+            r.input_format,
+            args.output.display(),
+            r.output_format,
+            r.events_written,
+            r.events_read
+        );
+        if r.frames_written > 0 {
+            msg.push_str(&format!(", {} frames", r.frames_written));
+        }
+        if r.frames_dropped > 0 {
+            msg.push_str(&format!(
+                ", {} frames dropped ({} cannot hold frames)",
+                r.frames_dropped, r.output_format
+            ));
+        }
+        msg.push_str(&format!(
+            " in {wall:.2} s ({:.1} M events/s)\n",
+            r.events_read as f64 / wall.max(1e-9) / 1e6
+        ));
+        print_stderr(&msg);
+    }
+    Ok(())
+}
