@@ -5,7 +5,9 @@
 //! 2 usage or parameter error, 1 input, output or format error.
 
 mod convert;
+mod eval;
 mod info;
+mod reconstruct;
 mod sensors;
 mod simulate;
 
@@ -42,6 +44,12 @@ struct Cli {
 enum Command {
     /// Simulate a colour event camera watching INPUT; write its events to OUT.
     Simulate(Box<simulate::SimulateArgs>),
+    /// Reconstruct colour video from colour events (naive, poisson or complementary).
+    Reconstruct(Box<reconstruct::ReconstructArgs>),
+    /// Fit a 3x3 colour-correction matrix from a reconstruction of a ColorChecker.
+    CalibrateColor(reconstruct::CalibrateArgs),
+    /// Compare reconstructed frames with ground truth: MSE, PSNR, SSIM, CIEDE2000.
+    Eval(eval::EvalArgs),
     /// Convert an event file to another format (AEDAT 2/3.1/4, EVT 2/3, DAT, HDF5, NumPy, text).
     Convert(convert::ConvertArgs),
     /// Show what an event file holds: format, sensor, CFA, counts per channel, times, rates.
@@ -140,6 +148,9 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(*args),
+        Command::Reconstruct(args) => reconstruct::run_reconstruct(*args),
+        Command::CalibrateColor(args) => reconstruct::run_calibrate(args),
+        Command::Eval(args) => eval::run(args),
         Command::Convert(args) => convert::run(args),
         Command::Info(args) => info::run(args),
         Command::Sensors(args) => sensors::run(args),

@@ -7,10 +7,12 @@
 
 pub mod config;
 pub mod error;
+pub mod evaluate;
 pub mod event;
 pub mod formats;
 pub mod frames;
 pub mod io;
+pub mod reconstruct;
 pub mod sensor;
 pub mod simulate;
 

@@ -2,5 +2,6 @@
 //! success), `.npy` arrays and natural sorting of file names.
 
 pub mod atomic;
+pub mod frames_out;
 pub mod natsort;
 pub mod npy;

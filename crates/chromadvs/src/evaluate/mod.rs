@@ -1,0 +1,1 @@
+//! Reconstruction quality metrics (being written).

@@ -1,0 +1,1 @@
+//! Colour reconstruction from events (being written).
