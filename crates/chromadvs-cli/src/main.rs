@@ -7,6 +7,7 @@
 mod convert;
 mod eval;
 mod info;
+mod plot;
 mod reconstruct;
 mod sensors;
 mod simulate;
@@ -54,6 +55,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Show what an event file holds: format, sensor, CFA, counts per channel, times, rates.
     Info(info::InfoArgs),
+    /// Plot a sensor's QE curves or one pixel's events and brightness (SVG or PNG).
+    Plot(plot::PlotArgs),
     /// List the built-in sensor presets, or print one as TOML or its QE curves as CSV.
     Sensors(sensors::SensorsArgs),
 }
@@ -153,6 +156,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Convert(args) => convert::run(args),
         Command::Info(args) => info::run(args),
+        Command::Plot(args) => plot::run(args),
         Command::Sensors(args) => sensors::run(args),
     };
     match result {

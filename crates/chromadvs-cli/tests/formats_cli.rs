@@ -20,8 +20,18 @@ fn info_json(path: &Path, extra: &[&str]) -> serde_json::Value {
 }
 
 /// (file, events, ON, first t, width, height, x max, y max) from the README of the real recordings.
-const REAL: &[(&str, u64, u64, i64, u64, u64, u64, u64)] = &[
-    ("dvxplorer_sample.aedat4", 111_954, 55_023, 1_605_537_493_718_345, 320, 240, 319, 239),
+type Expected = (&'static str, u64, u64, i64, u64, u64, u64, u64);
+const REAL: &[Expected] = &[
+    (
+        "dvxplorer_sample.aedat4",
+        111_954,
+        55_023,
+        1_605_537_493_718_345,
+        320,
+        240,
+        319,
+        239,
+    ),
     ("gen3_evt2.raw", 521_252, 185_861, 913_716_224, 640, 480, 639, 479),
     ("gen41_evt3.raw", 219_596, 115_532, 11_718_656, 1280, 720, 1279, 719),
     ("ncars_sample.dat", 2_009, 1_350, 0, 0, 0, 77, 41),
@@ -39,7 +49,11 @@ fn info_reports_the_real_recordings_counts() {
         assert_eq!(j["x_max"], xmax, "{name} x max");
         assert_eq!(j["y_max"], ymax, "{name} y max");
         if w > 0 {
-            assert_eq!((j["width"].as_u64(), j["height"].as_u64()), (Some(w), Some(h)), "{name} size");
+            assert_eq!(
+                (j["width"].as_u64(), j["height"].as_u64()),
+                (Some(w), Some(h)),
+                "{name} size"
+            );
         }
         assert_eq!(j["cfa"], "W", "{name}: no CFA metadata means mono");
         assert_eq!(j["per_channel"]["W"]["events"], events);
@@ -60,7 +74,9 @@ fn info_reports_the_real_recordings_counts() {
 /// Converting a real recording through every format and back gives the same counts and times.
 #[test]
 fn conversions_through_every_format_keep_every_event() {
-    let Some(src) = real_sample("gen41_evt3.raw") else { return };
+    let Some(src) = real_sample("gen41_evt3.raw") else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let reference = info_json(&src, &[]);
     let targets: &[(&str, &[&str])] = &[
@@ -85,7 +101,16 @@ fn conversions_through_every_format_keep_every_event() {
         ok(&run(&args));
         // Some formats hold no geometry; give it back as a user would.
         let j = info_json(&out, &["--sensor-size", "1280x720"]);
-        for key in ["events", "on", "off", "t_first_us", "t_last_us", "x_max", "y_max", "backward_steps"] {
+        for key in [
+            "events",
+            "on",
+            "off",
+            "t_first_us",
+            "t_last_us",
+            "x_max",
+            "y_max",
+            "backward_steps",
+        ] {
             assert_eq!(j[key], reference[key], "{file}: {key}");
         }
     }
@@ -93,7 +118,9 @@ fn conversions_through_every_format_keep_every_event() {
 
 #[test]
 fn convert_cuts_a_time_window() {
-    let Some(src) = real_sample("gen3_evt2.raw") else { return };
+    let Some(src) = real_sample("gen3_evt2.raw") else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cut.npy");
     ok(&run(&[
@@ -130,7 +157,13 @@ fn bad_inputs_give_one_line_errors_and_exit_codes() {
 
     let o = run(&["convert", s(&garbage), s(&dir.path().join("x.aedat"))]);
     assert_eq!(o.status.code(), Some(2), "ambiguous .aedat output is a usage error");
-    let o = run(&["convert", s(&garbage), s(&dir.path().join("x.h5")), "--format", "nonsense"]);
+    let o = run(&[
+        "convert",
+        s(&garbage),
+        s(&dir.path().join("x.h5")),
+        "--format",
+        "nonsense",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     if let Some(src) = real_sample("ncars_sample.dat") {
         let out = dir.path().join("never.raw");
@@ -163,7 +196,15 @@ fn simulator_writes_every_format_with_its_cfa() {
         ("e.csv", vec![], false),
     ] {
         let out = dir.path().join(file);
-        let mut args = vec!["simulate", "stimulus:rainbow", "-o", s(&out), "--quiet", "--duration", "0.2"];
+        let mut args = vec![
+            "simulate",
+            "stimulus:rainbow",
+            "-o",
+            s(&out),
+            "--quiet",
+            "--duration",
+            "0.2",
+        ];
         args.extend(extra.iter().copied());
         ok(&run(&args));
         let j = info_json(&out, &["--sensor-size", "32x32"]);

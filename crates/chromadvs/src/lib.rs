@@ -13,6 +13,7 @@ pub mod formats;
 pub mod frames;
 pub mod io;
 pub mod reconstruct;
+pub mod rendering;
 pub mod sensor;
 pub mod simulate;
 

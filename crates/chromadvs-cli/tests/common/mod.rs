@@ -51,7 +51,10 @@ pub fn peer_python() -> Option<PathBuf> {
         return Some(candidate);
     }
     if std::env::var("CHROMADVS_REQUIRE_PEERS").as_deref() == Ok("1") {
-        panic!("CHROMADVS_REQUIRE_PEERS=1 but no peer Python at {}", candidate.display());
+        panic!(
+            "CHROMADVS_REQUIRE_PEERS=1 but no peer Python at {}",
+            candidate.display()
+        );
     }
     eprintln!("skipping peer test: no Python with the peer packages (run .ci/run or set CHROMADVS_PEER_PYTHON)");
     None
