@@ -9,6 +9,7 @@ mod eval;
 mod info;
 mod plot;
 mod reconstruct;
+mod render;
 mod sensors;
 mod simulate;
 
@@ -55,6 +56,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Show what an event file holds: format, sensor, CFA, counts per channel, times, rates.
     Info(info::InfoArgs),
+    /// Render events as frames: DVS histogram, colour events or time surface (PNG folder, GIF, mp4).
+    Render(render::RenderArgs),
     /// Plot a sensor's QE curves or one pixel's events and brightness (SVG or PNG).
     Plot(plot::PlotArgs),
     /// List the built-in sensor presets, or print one as TOML or its QE curves as CSV.
@@ -156,6 +159,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Convert(args) => convert::run(args),
         Command::Info(args) => info::run(args),
+        Command::Render(args) => render::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Sensors(args) => sensors::run(args),
     };
