@@ -97,13 +97,13 @@ pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
     let res = match &frame.pixels {
         Pixels::Rgb8(v) => enc.write_image(v, w, h, image::ExtendedColorType::Rgb8),
         Pixels::Rgb16(v) => {
-            let b: Vec<u8> = v.iter().flat_map(|x| x.to_be_bytes()).collect();
+            let b: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();
             enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
         }
         Pixels::RgbF32(v) => {
             let b: Vec<u8> = v
                 .iter()
-                .flat_map(|x| ((x.clamp(0.0, 1.0) * 65535.0).round() as u16).to_be_bytes())
+                .flat_map(|x| ((x.clamp(0.0, 1.0) * 65535.0).round() as u16).to_ne_bytes())
                 .collect();
             enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
         }
@@ -216,7 +216,7 @@ impl EventSink for ApsDirSink {
     fn write_aps_frame(&mut self, f: &ApsFrame) -> Result<()> {
         let path = self.dir.join(format!("{:06}.png", f.index));
         let shift = 16 - f.bits;
-        let bytes: Vec<u8> = f.values.iter().flat_map(|&v| (v << shift).to_be_bytes()).collect();
+        let bytes: Vec<u8> = f.values.iter().flat_map(|&v| (v << shift).to_ne_bytes()).collect();
         let mut png = Vec::new();
         use image::ImageEncoder;
         image::codecs::png::PngEncoder::new(&mut png)
@@ -235,5 +235,43 @@ impl EventSink for ApsDirSink {
         let this = *self;
         write_atomic(&this.dir.join("timestamps.txt"), &this.times)?;
         this.inner.finish()
+    }
+}
+
+#[cfg(test)]
+mod png_tests {
+    use super::*;
+
+    /// The `image` encoder takes 16-bit samples in native byte order; a PNG decoder must read back the
+    /// values written (a byte-swapped 0.25 would read as 0.001).
+    #[test]
+    fn sixteen_bit_pngs_hold_the_values_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.png");
+        let frame = Frame {
+            t_s: 0.0,
+            width: 2,
+            height: 1,
+            pixels: Pixels::RgbF32(vec![0.25, 0.5, 1.0, 0.0, 0.75, 0.125]),
+        };
+        write_png(&path, &frame).unwrap();
+        let img = image::open(&path).unwrap().to_rgb16();
+        let got: Vec<u16> = img.into_raw();
+        let want: Vec<u16> = [0.25f32, 0.5, 1.0, 0.0, 0.75, 0.125]
+            .iter()
+            .map(|v| (v * 65535.0).round() as u16)
+            .collect();
+        assert_eq!(got, want);
+        let frame16 = Frame {
+            t_s: 0.0,
+            width: 1,
+            height: 1,
+            pixels: Pixels::Rgb16(vec![0x1234, 0xABCD, 7]),
+        };
+        write_png(&path, &frame16).unwrap();
+        assert_eq!(
+            image::open(&path).unwrap().to_rgb16().into_raw(),
+            vec![0x1234, 0xABCD, 7]
+        );
     }
 }
