@@ -5,6 +5,7 @@
 //! 2 usage or parameter error, 1 input, output or format error.
 
 mod convert;
+mod demo;
 mod eval;
 mod info;
 mod plot;
@@ -19,6 +20,7 @@ use std::process::ExitCode;
 
 const AFTER_HELP: &str = "\
 Examples:
+  chromadvs demo                                   the HTML report: open chromadvs-demo/index.html
   chromadvs simulate stimulus:checker -o events.txt
   chromadvs simulate frames/ --fps 240 -o events.txt
   chromadvs simulate clip.mp4 --realism typical -o events.txt
@@ -46,6 +48,8 @@ struct Cli {
 enum Command {
     /// Simulate a colour event camera watching INPUT; write its events to OUT.
     Simulate(Box<simulate::SimulateArgs>),
+    /// Write the offline HTML report reproducing the paper's figures (default folder chromadvs-demo/).
+    Demo(demo::DemoArgs),
     /// Reconstruct colour video from colour events (naive, poisson or complementary).
     Reconstruct(Box<reconstruct::ReconstructArgs>),
     /// Fit a 3x3 colour-correction matrix from a reconstruction of a ColorChecker.
@@ -154,6 +158,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(*args),
+        Command::Demo(args) => demo::run(args),
         Command::Reconstruct(args) => reconstruct::run_reconstruct(*args),
         Command::CalibrateColor(args) => reconstruct::run_calibrate(args),
         Command::Eval(args) => eval::run(args),

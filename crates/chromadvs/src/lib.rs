@@ -6,6 +6,7 @@
 //! [`formats::EventSink`].
 
 pub mod config;
+pub mod demo;
 pub mod error;
 pub mod evaluate;
 pub mod event;

@@ -1,0 +1,63 @@
+//! `chromadvs demo`: the offline HTML report that reproduces the paper's figures.
+
+use crate::{print_stderr, CliError};
+use chromadvs::demo::{run_demo, DemoOptions};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+const AFTER_HELP: &str = "\
+Simulates the built-in stimuli on the SDAVIS192 model, reconstructs them with every method, scores the
+reconstructions and writes DIR/index.html (open it in a browser; it needs no network) with the paper's
+Fig. 2, 3 and 4, single-pixel traces and a table of the measured numbers. DIR/data holds the events,
+ground truth and reconstructions; DIR/results.json the numbers.
+
+Examples:
+  chromadvs demo
+  chromadvs demo -o /tmp/report && xdg-open /tmp/report/index.html";
+
+#[derive(Args, Debug)]
+#[command(after_help = AFTER_HELP)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(short = 'o', long = "output", value_name = "DIR", default_value = "chromadvs-demo")]
+    output: PathBuf,
+    /// No progress bar.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+pub fn run(args: DemoArgs) -> Result<(), CliError> {
+    let pb = if args.quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        let pb = ProgressBar::with_draw_target(Some(1), ProgressDrawTarget::stderr());
+        if let Ok(style) = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}") {
+            pb.set_style(style);
+        }
+        pb
+    };
+    let bar = pb.clone();
+    let result = run_demo(
+        &DemoOptions {
+            out: args.output.clone(),
+        },
+        &mut |done, total, what| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message(what.to_string());
+        },
+    );
+    pb.finish_and_clear();
+    let report = result?;
+    let index = std::fs::canonicalize(&report.index).unwrap_or(report.index.clone());
+    print_stderr(&format!(
+        "demo written in {:.1} s: {} pictures, {} scenes\nopen {}\n",
+        report.wall_s,
+        report.pictures.len(),
+        report.scenes.len(),
+        index.display()
+    ));
+    Ok(())
+}

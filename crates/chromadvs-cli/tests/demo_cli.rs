@@ -1,0 +1,162 @@
+//! End-to-end test of `chromadvs demo`: the report is valid HTML, every picture it references exists and
+//! decodes at the size the page declares, its numbers equal a fresh `chromadvs eval` of the same folders, and
+//! (where Debian's chromium is installed, always in CI) a headless browser loads every image and takes a
+//! screenshot.
+
+mod common;
+
+use common::{ok, run};
+use scraper::{Html, Selector};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+fn eval_json(root: &Path, truth: &str, recon: &str, checker: bool) -> serde_json::Value {
+    let (t, r) = (root.join(truth), root.join(recon));
+    let mut args = vec!["eval", "--truth", s(&t), "--recon", s(&r), "--json"];
+    if checker {
+        args.push("--checker");
+    }
+    let o = run(&args);
+    ok(&o);
+    serde_json::from_slice(&o.stdout).expect("eval --json prints JSON")
+}
+
+fn chromium() -> Option<PathBuf> {
+    for c in ["/usr/bin/chromium", "/usr/bin/chromium-browser"] {
+        if Path::new(c).exists() {
+            return Some(PathBuf::from(c));
+        }
+    }
+    if std::env::var("CHROMADVS_REQUIRE_BROWSER").as_deref() == Ok("1") {
+        panic!("CHROMADVS_REQUIRE_BROWSER=1 but chromium is not installed");
+    }
+    eprintln!("skipping the browser check: chromium not installed");
+    None
+}
+
+#[test]
+fn demo_report_is_complete_and_its_numbers_are_reproducible() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("report");
+    let started = std::time::Instant::now();
+    ok(&run(&["demo", "-o", s(&out), "--quiet"]));
+    eprintln!("demo took {:.1} s", started.elapsed().as_secs_f64());
+
+    let text = std::fs::read_to_string(out.join("index.html")).unwrap();
+    let doc = Html::parse_document(&text);
+    assert!(doc.errors.is_empty(), "HTML parse errors: {:?}", doc.errors);
+
+    // Every picture exists, decodes, and has the size the page declares.
+    let imgs = Selector::parse("img").unwrap();
+    let mut n = 0;
+    for img in doc.select(&imgs) {
+        let src = img.value().attr("src").expect("img has src");
+        assert!(
+            !src.contains("://") && !src.starts_with('/'),
+            "{src}: links must be relative"
+        );
+        let path = out.join(src);
+        let decoded = image::open(&path).unwrap_or_else(|e| panic!("{src}: {e}"));
+        let w: u32 = img.value().attr("width").unwrap().parse().unwrap();
+        let h: u32 = img.value().attr("height").unwrap().parse().unwrap();
+        assert_eq!((decoded.width(), decoded.height()), (w, h), "{src}");
+        n += 1;
+    }
+    assert!(n >= 29, "only {n} pictures");
+    for fig in [
+        "fig2_rainbow_C.gif",
+        "fig2_blobs_D.gif",
+        "fig3_qe.png",
+        "fig4_checker_B.png",
+        "trace_W.png",
+    ] {
+        assert!(text.contains(&format!("img/{fig}")), "missing {fig}");
+    }
+    let links = Selector::parse("a[href]").unwrap();
+    for a in doc.select(&links) {
+        let href = a.value().attr("href").unwrap();
+        assert!(out.join(href).exists(), "{href}");
+    }
+
+    // Each number in the table equals a fresh `chromadvs eval` of the folders the cell names.
+    let cells = Selector::parse("td.metric").unwrap();
+    let mut checked = 0;
+    let mut cache = std::collections::HashMap::new();
+    for td in doc.select(&cells) {
+        let v = td.value();
+        let (truth, recon, metric) = (
+            v.attr("data-truth").unwrap(),
+            v.attr("data-recon").unwrap(),
+            v.attr("data-metric").unwrap(),
+        );
+        let checker = truth.contains("checker");
+        let j = cache
+            .entry((truth.to_string(), recon.to_string()))
+            .or_insert_with(|| eval_json(&out, truth, recon, checker));
+        let fresh = &j["overall"][metric];
+        let shown: f64 = v.attr("data-value").unwrap().parse().unwrap();
+        match fresh.as_f64() {
+            Some(f) => assert!(
+                (shown - f).abs() <= 1e-9 * f.abs().max(1.0),
+                "{recon} {metric}: page {shown}, eval {f}"
+            ),
+            None => assert!(shown.is_infinite(), "{recon} {metric}: eval says {fresh}"),
+        }
+        checked += 1;
+    }
+    assert!(checked >= 40, "only {checked} numbers checked");
+
+    // A real browser loads every image.
+    let Some(chrome) = chromium() else { return };
+    let profile = dir.path().join("profile");
+    let url = format!("file://{}", s(&std::fs::canonicalize(out.join("index.html")).unwrap()));
+    let flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--virtual-time-budget=10000",
+    ];
+    let o = Command::new(&chrome)
+        .args(flags)
+        .arg(format!("--user-data-dir={}", s(&profile)))
+        .arg("--dump-dom")
+        .arg(&url)
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&o.stdout);
+    let attr = |name: &str| -> Option<usize> {
+        let i = dom.find(&format!("{name}=\""))? + name.len() + 2;
+        dom[i..].split('"').next()?.parse().ok()
+    };
+    let (loaded, total) = (attr("data-images-loaded"), attr("data-images-total"));
+    assert!(
+        total.is_some() && total == loaded,
+        "browser loaded {loaded:?} of {total:?} images; stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let shot = dir.path().join("screenshot.png");
+    let o = Command::new(&chrome)
+        .args(flags)
+        .arg(format!("--user-data-dir={}", s(&profile)))
+        .arg(format!("--screenshot={}", s(&shot)))
+        .arg("--window-size=1280,3000")
+        .arg(&url)
+        .output()
+        .unwrap();
+    let img =
+        image::open(&shot).unwrap_or_else(|e| panic!("no screenshot ({e}): {}", String::from_utf8_lossy(&o.stderr)));
+    assert_eq!((img.width(), img.height()), (1280, 3000));
+    if let Ok(keep) = std::env::var("CHROMADVS_SCREENSHOT_DIR") {
+        let _ = std::fs::create_dir_all(&keep);
+        let _ = std::fs::copy(&shot, Path::new(&keep).join("demo.png"));
+    }
+}

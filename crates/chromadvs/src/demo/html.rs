@@ -1,0 +1,238 @@
+//! The report page: `index.html` (relative links only, no network, a small inline script that reports whether
+//! every image loaded) and `results.json` with the same numbers.
+
+use super::scene::SceneResult;
+use super::{Picture, GIF_FPS, STILL_T_S};
+use crate::error::{Error, Result};
+use crate::io::atomic::write_atomic;
+use std::fmt::Write as _;
+use std::path::Path;
+
+fn rel(root: &Path, p: &Path) -> String {
+    p.strip_prefix(root).unwrap_or(p).to_string_lossy().replace('\\', "/")
+}
+
+fn img_tag(pictures: &[Picture], src: &str, alt: &str) -> String {
+    let (w, h) = pictures
+        .iter()
+        .find(|p| p.src == src)
+        .map(|p| (p.width, p.height))
+        .unwrap_or((0, 0));
+    format!(r#"<img src="{src}" width="{w}" height="{h}" alt="{alt}">"#)
+}
+
+/// A number with its exact value in `data-value`, so tests can compare it with `chromadvs eval`.
+fn metric_cell(root: &Path, r: &SceneResult, k: usize, metric: &str, value: Option<f64>, digits: usize) -> String {
+    let m = &r.methods[k];
+    let (shown, exact) = match value {
+        Some(v) => (format!("{v:.digits$}"), format!("{v:e}")),
+        None => ("∞".to_string(), "inf".to_string()),
+    };
+    format!(
+        r#"<td class="metric" data-truth="{}" data-recon="{}" data-metric="{metric}" data-value="{exact}">{shown}</td>"#,
+        rel(root, &r.dir.join("truth")),
+        rel(root, &m.dir)
+    )
+}
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+figure{display:inline-block;margin:0.5em;text-align:center;vertical-align:top}
+.row{display:flex;flex-wrap:wrap;gap:0.5em;align-items:flex-start}figcaption{font-size:0.85em}
+table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:0.25em 0.6em;text-align:right}
+th{background:#eee}td.l{text-align:left}img{image-rendering:pixelated;border:1px solid #ccc}
+.ok{color:#070}.bad{color:#b00}code{background:#f4f4f4;padding:0 0.2em}";
+
+/// Marks the page with the number of images that loaded (`data-images-loaded`, `data-images-total`), for the
+/// headless-browser check, and says it on the page.
+const CHECK_SCRIPT: &str = "window.addEventListener('load',function(){var im=document.images,ok=0;
+for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0)ok++;}
+document.body.setAttribute('data-images-loaded',ok);document.body.setAttribute('data-images-total',im.length);
+var s=document.getElementById('image-check');s.textContent=ok+' of '+im.length+' images loaded';
+s.className=(ok==im.length)?'ok':'bad';});";
+
+fn panels(out: &mut String, pictures: &[Picture], fig: &str, name: &str, captions: &[(&str, &str)], gif: bool) {
+    out.push_str("<div class=\"row\">");
+    for (letter, caption) in captions {
+        let src = format!("img/{fig}_{name}_{letter}.{}", if gif { "gif" } else { "png" });
+        let w = pictures.iter().find(|p| p.src == src).map_or(0, |p| p.width);
+        let _ = write!(
+            out,
+            "<figure style=\"width:{w}px\">{}<figcaption><b>{letter}</b> {caption}</figcaption></figure>\n",
+            img_tag(pictures, &src, &format!("{fig} {name} {letter}"))
+        );
+    }
+    out.push_str("</div>\n");
+}
+
+/// Writes `index` and `root/results.json`.
+pub fn write_report(
+    root: &Path,
+    index: &Path,
+    scenes: &[SceneResult],
+    pictures: &[Picture],
+    wall_s: f64,
+) -> Result<()> {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>chromadvs demo</title>\
+         <style>{STYLE}</style><script>{CHECK_SCRIPT}</script></head><body>\n\
+         <h1>chromadvs demo: colour events from a colour DVS</h1>\n\
+         <p>Everything on this page was computed by <code>chromadvs demo</code> ({}) in {wall_s:.1} s: the \
+         built-in stimuli were simulated on the SDAVIS192 model (RGBW <code>RG/BW</code> CFA, θ<sub>ON</sub> \
+         0.25, θ<sub>OFF</sub> 0.20, 200 frames/s for 1 s), reconstructed with every method and scored against \
+         the ground truth. Animations play at {GIF_FPS} frames/s (8× slow motion); stills are at t = \
+         {STILL_T_S} s. The events, ground truth and reconstructions are in <code>data/</code> and the numbers \
+         in <code>results.json</code>. <span id=\"image-check\">checking images…</span></p>\n",
+        crate::formats::StreamInfo::mono(1, 1).tool
+    );
+    let fig2 = [
+        ("A", "the stimulus"),
+        ("B", "as the silicon sees it: each pixel's photocurrent after its colour filter and QE, in its channel's colour (W grey), scaled so the brightest is full scale"),
+        ("C", "DVS 2D histogram of the events between two frames: ON white, OFF black, no event grey"),
+        ("D", "naive reconstruction (paper III.A) from the true first frame"),
+    ];
+    h.push_str("<h2>Fig. 2: colour events from the paper's stimuli</h2>\n");
+    for name in ["rainbow", "blobs"] {
+        let _ = writeln!(h, "<h3>stimulus:{name}, 32 × 32</h3>");
+        panels(&mut h, pictures, "fig2", name, &fig2, true);
+        panels(&mut h, pictures, "fig2", name, &fig2, false);
+    }
+    h.push_str(
+        "<h2>Fig. 3: spectral quantum efficiency of the SDAVIS192 channels</h2>\n<figure><a href=\"img/fig3_qe.svg\">",
+    );
+    h.push_str(&img_tag(pictures, "img/fig3_qe.png", "QE curves"));
+    h.push_str("</a><figcaption>R, G, B and W external QE against wavelength (the built-in model; SVG on click)</figcaption></figure>\n");
+    let fig4 = [
+        ("A", "the moving ColorChecker in front of a white background"),
+        (
+            "B",
+            "colour events: an ON event in its channel's colour (R, G, B, W white), every OFF event black",
+        ),
+        ("C", "naive reconstruction from a white start"),
+        ("D", "computational (Poisson) reconstruction"),
+    ];
+    h.push_str("<h2>Fig. 4: the moving ColorChecker, 120 × 80</h2>\n");
+    panels(&mut h, pictures, "fig4", "checker", &fig4, true);
+    panels(&mut h, pictures, "fig4", "checker", &fig4, false);
+    // Per-patch ΔE00.
+    h.push_str(
+        "<h3>ΔE<sub>00</sub> of each patch (mean colour over the patch, all frames)</h3>\n<table><tr><th>patch</th>",
+    );
+    let charts: Vec<&SceneResult> = scenes.iter().filter(|s| s.spec.checker).collect();
+    for c in &charts {
+        for m in &c.methods {
+            let _ = write!(h, "<th>{} {}</th>", m.method.name(), c.spec.realism);
+        }
+    }
+    h.push_str("</tr>\n");
+    if let Some(first) = charts.first() {
+        let n = first.methods[0].eval.overall.patches.as_ref().map_or(0, |p| p.len());
+        for i in 0..n {
+            let name = &first.methods[0].eval.overall.patches.as_ref().unwrap()[i].name;
+            let _ = write!(h, "<tr><td class=\"l\">{} {name}</td>", i + 1);
+            for c in &charts {
+                for m in &c.methods {
+                    let v = m
+                        .eval
+                        .overall
+                        .patches
+                        .as_ref()
+                        .and_then(|p| p.get(i))
+                        .and_then(|p| p.delta_e00);
+                    match v {
+                        Some(v) => {
+                            let _ = write!(h, "<td>{v:.2}</td>");
+                        }
+                        None => h.push_str("<td>–</td>"),
+                    }
+                }
+            }
+            h.push_str("</tr>\n");
+        }
+    }
+    h.push_str("</table>\n");
+    h.push_str("<h2>Single pixels: brightness, reference and events</h2>\n<p>The top-left RGBW tile of the rainbow stimulus: each pixel's true brightness L, the reference level its events imply (θ per event) and its ON and OFF events.</p>\n");
+    for ch in ["R", "G", "B", "W"] {
+        let src = format!("img/trace_{ch}.png");
+        let _ = writeln!(
+            h,
+            "<figure>{}<figcaption>channel {ch}</figcaption></figure>",
+            img_tag(pictures, &src, &format!("trace {ch}")).replace("<img ", "<img style=\"width:560px;height:auto\" ")
+        );
+    }
+    // What was measured.
+    h.push_str(
+        "<h2>What this run measured</h2>\n<h3>Events</h3>\n<table><tr><th>scene</th><th>pixels</th><th>realism</th>",
+    );
+    for ch in ["R", "G", "B", "W"] {
+        let _ = write!(h, "<th>{ch} ON</th><th>{ch} OFF</th>");
+    }
+    h.push_str("<th>ON share</th><th>simulation (s)</th></tr>\n");
+    for s in scenes {
+        let sim = &s.simulation;
+        let _ = write!(
+            h,
+            "<tr><td class=\"l\">{}</td><td>{}x{}</td><td class=\"l\">{}</td>",
+            s.spec.name, sim.width, sim.height, s.spec.realism
+        );
+        for ch in ["R", "G", "B", "W"] {
+            let c = sim.channels.iter().find(|c| c.channel == ch);
+            let _ = write!(
+                h,
+                "<td>{}</td><td>{}</td>",
+                c.map_or(0, |c| c.on),
+                c.map_or(0, |c| c.off)
+            );
+        }
+        let share = sim.events_on as f64 / (sim.events_total.max(1)) as f64;
+        let _ = writeln!(h, "<td>{:.1} %</td><td>{:.3}</td></tr>", 100.0 * share, sim.run.wall_s);
+    }
+    h.push_str("</table>\n<h3>Reconstruction quality</h3>\n<p>Against the ground truth, frames matched by time: PSNR (dB, data range 1), SSIM on luminance (Gaussian window σ 1.5, as EVREAL), mean CIEDE2000 over pixels and, for the chart, over the 24 patch means. The same numbers come out of <code>chromadvs eval --truth data/SCENE/truth --recon data/SCENE/METHOD --json</code>.</p>\n<table><tr><th>scene</th><th>method</th><th>frames</th><th>PSNR</th><th>SSIM</th><th>ΔE<sub>00</sub> mean</th><th>patch ΔE<sub>00</sub> mean</th><th>wall (s)</th></tr>\n");
+    for s in scenes {
+        for (k, m) in s.methods.iter().enumerate() {
+            let o = &m.eval.overall;
+            let _ = write!(
+                h,
+                "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td>",
+                s.spec.name,
+                m.method.name(),
+                o.frames_matched
+            );
+            h.push_str(&metric_cell(root, s, k, "psnr", o.psnr, 2));
+            h.push_str(&metric_cell(root, s, k, "ssim", Some(o.ssim), 4));
+            h.push_str(&metric_cell(root, s, k, "delta_e00_mean", Some(o.delta_e00_mean), 2));
+            match o.patches_delta_e00_mean {
+                Some(v) => h.push_str(&metric_cell(root, s, k, "patches_delta_e00_mean", Some(v), 2)),
+                None => h.push_str("<td>–</td>"),
+            }
+            let _ = writeln!(h, "<td>{:.3}</td></tr>", m.reconstruction.wall_s);
+        }
+    }
+    h.push_str("</table>\n</body></html>\n");
+    write_atomic(index, h.as_bytes())?;
+
+    let json = serde_json::json!({
+        "tool": crate::formats::StreamInfo::mono(1, 1).tool,
+        "wall_s": wall_s,
+        "pictures": pictures,
+        "scenes": scenes.iter().map(|s| serde_json::json!({
+            "name": s.spec.name,
+            "input": s.spec.input,
+            "size": s.spec.size,
+            "realism": s.spec.realism,
+            "events": s.simulation.events_total,
+            "on": s.simulation.events_on,
+            "off": s.simulation.events_off,
+            "channels": s.simulation.channels,
+            "methods": s.methods.iter().map(|m| serde_json::json!({
+                "method": m.method.name(),
+                "truth": rel(root, &s.dir.join("truth")),
+                "recon": rel(root, &m.dir),
+                "overall": m.eval.overall,
+            })).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
+    });
+    let text = serde_json::to_string_pretty(&json).map_err(|e| Error::External(format!("results.json: {e}")))?;
+    write_atomic(&root.join("results.json"), format!("{text}\n").as_bytes())
+}
