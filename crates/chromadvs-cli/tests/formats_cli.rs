@@ -74,7 +74,7 @@ fn info_reports_the_real_recordings_counts() {
 /// Converting a real recording through every format and back gives the same counts and times.
 #[test]
 fn conversions_through_every_format_keep_every_event() {
-    let Some(src) = real_sample("gen41_evt3.raw") else {
+    let Some(src) = real_sample("gen3_evt2.raw") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -100,7 +100,7 @@ fn conversions_through_every_format_keep_every_event() {
         args.extend_from_slice(extra);
         ok(&run(&args));
         // Some formats hold no geometry; give it back as a user would.
-        let j = info_json(&out, &["--sensor-size", "1280x720"]);
+        let j = info_json(&out, &["--sensor-size", "640x480"]);
         for key in [
             "events",
             "on",

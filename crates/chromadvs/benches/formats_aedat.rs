@@ -1,2 +1,105 @@
-//! (Being written.)
-fn main() {}
+//! AEDAT 2.0 and AEDAT 3.1 throughput: writing and reading 4 million events of a realistic stream
+//! (time-ordered, random pixels on a 346×260 colour DAVIS, 0–6 µs apart), through a file in a temporary
+//! folder (page cache, so this measures encoding and decoding, not the disk). Throughput is in events per
+//! second (criterion's "elements").
+
+use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::sensor::Cfa;
+use chromadvs::EventBatch;
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::path::Path;
+
+const EVENTS: usize = 4_000_000;
+const W: u16 = 346;
+const H: u16 = 260;
+
+/// The stream, from a fixed-seed generator.
+fn events() -> EventBatch {
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let mut b = EventBatch::with_capacity(EVENTS);
+    let mut t = 1_000_000i64;
+    for _ in 0..EVENTS {
+        let r = next();
+        t += (r % 7) as i64;
+        b.t.push(t);
+        b.x.push(((r >> 8) % W as u64) as u16);
+        b.y.push(((r >> 24) % H as u64) as u16);
+        b.p.push((r >> 40) & 1 == 1);
+    }
+    b
+}
+
+fn info() -> StreamInfo {
+    let mut i = StreamInfo::new(W as usize, H as usize, Cfa::parse("RG/GB").unwrap());
+    i.sensor_name = "davis346-color".into();
+    i
+}
+
+/// The stream cut into batches of 65536 events, as `convert` passes them.
+fn batches(ev: &EventBatch) -> Vec<EventBatch> {
+    (0..ev.len())
+        .step_by(1 << 16)
+        .map(|start| {
+            let end = ev.len().min(start + (1 << 16));
+            EventBatch {
+                t: ev.t[start..end].to_vec(),
+                x: ev.x[start..end].to_vec(),
+                y: ev.y[start..end].to_vec(),
+                p: ev.p[start..end].to_vec(),
+            }
+        })
+        .collect()
+}
+
+/// Writes the batches to `path` (through `NAME.partial` and a rename, as every sink does).
+fn write(path: &Path, format: &str, batches: &[EventBatch]) {
+    let opts = SinkOptions {
+        format: Some(format.into()),
+        compression: None,
+    };
+    let mut sink = create_sink(path, &opts, &info()).unwrap();
+    for b in batches {
+        sink.write_batch(b).unwrap();
+    }
+    sink.finish().unwrap();
+}
+
+/// Reads the whole file in batches of 65536 events; returns the count.
+fn read(path: &Path) -> usize {
+    let mut src = open_source(path, &SourceOptions::default()).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    let mut n = 0;
+    loop {
+        batch.clear();
+        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
+        if k == 0 {
+            return n;
+        }
+        n += k;
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let ev = batches(&events());
+    let dir = tempfile::tempdir().unwrap();
+    let mut g = c.benchmark_group("formats_aedat");
+    g.throughput(Throughput::Elements(EVENTS as u64));
+    g.sample_size(10);
+    for format in ["aedat2", "aedat3"] {
+        let path = dir.path().join(format!("bench_{format}.aedat"));
+        g.bench_function(format!("{format}_write"), |b| b.iter(|| write(&path, format, &ev)));
+        write(&path, format, &ev);
+        assert_eq!(read(&path), EVENTS);
+        g.bench_function(format!("{format}_read"), |b| b.iter(|| read(&path)));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,2 +1,103 @@
-//! (Being written.)
-fn main() {}
+//! HDF5 throughput: writing and reading a realistic stream (time-ordered, random pixels on a 1280×720
+//! sensor, 0–6 µs apart, 4 million events) in each layout and compression — `h5` uncompressed (target
+//! ≥ 100 M events/s both ways), `h5` with gzip (shuffle + deflate level 4), `h5` with Blosc-zstd,
+//! `h5-v2e` gzip and `h5-dsec` with its default Blosc-zstd — through a file in a temporary folder (page
+//! cache, so this measures encoding and decoding, not the disk). Throughput is in events per second
+//! (criterion's "elements").
+
+use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::sensor::Cfa;
+use chromadvs::EventBatch;
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::path::Path;
+
+const W: u16 = 1280;
+const H: u16 = 720;
+const N: usize = 4_000_000;
+
+/// The stream, from a fixed-seed generator; times start at 0 so that every layout can hold them.
+fn events(n: usize) -> EventBatch {
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let mut b = EventBatch::with_capacity(n);
+    let mut t = 0i64;
+    for _ in 0..n {
+        let r = next();
+        t += (r % 7) as i64;
+        b.t.push(t);
+        b.x.push(((r >> 8) % W as u64) as u16);
+        b.y.push(((r >> 24) % H as u64) as u16);
+        b.p.push((r >> 40) & 1 == 1);
+    }
+    b
+}
+
+fn info() -> StreamInfo {
+    let mut i = StreamInfo::new(W as usize, H as usize, Cfa::parse("RG/GB").unwrap());
+    i.sensor_name = "bench".into();
+    i
+}
+
+/// Writes the stream in batches of 65536 events, as `convert` does.
+fn write(path: &Path, opts: &SinkOptions, ev: &EventBatch) {
+    let mut sink = create_sink(path, opts, &info()).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    for start in (0..ev.len()).step_by(1 << 16) {
+        let end = ev.len().min(start + (1 << 16));
+        batch.clear();
+        batch.t.extend_from_slice(&ev.t[start..end]);
+        batch.x.extend_from_slice(&ev.x[start..end]);
+        batch.y.extend_from_slice(&ev.y[start..end]);
+        batch.p.extend_from_slice(&ev.p[start..end]);
+        sink.write_batch(&batch).unwrap();
+    }
+    sink.finish().unwrap();
+}
+
+/// Reads the whole file in batches of 65536 events; returns the count.
+fn read(path: &Path) -> usize {
+    let mut src = open_source(path, &SourceOptions::default()).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    let mut n = 0;
+    loop {
+        batch.clear();
+        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
+        if k == 0 {
+            return n;
+        }
+        n += k;
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let ev = events(N);
+    for (name, format, compression) in [
+        ("h5_none", "h5", "none"),
+        ("h5_gzip", "h5", "gzip"),
+        ("h5_blosc_zstd", "h5", "blosc-zstd"),
+        ("h5_v2e_gzip", "h5-v2e", "gzip"),
+        ("h5_dsec_blosc_zstd", "h5-dsec", "blosc-zstd"),
+    ] {
+        let opts = SinkOptions {
+            format: Some(format.into()),
+            compression: Some(compression.into()),
+        };
+        let path = dir.path().join(format!("{name}.h5"));
+        let mut g = c.benchmark_group(format!("formats_{name}"));
+        g.throughput(Throughput::Elements(N as u64));
+        g.sample_size(10);
+        g.bench_function("write", |b| b.iter(|| write(&path, &opts, &ev)));
+        write(&path, &opts, &ev);
+        g.bench_function("read", |b| b.iter(|| assert_eq!(read(&path), N)));
+        g.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,2 +1,105 @@
-//! (Being written.)
-fn main() {}
+//! Prophesee EVT 2.0, EVT 3.0 and DAT throughput: writing and reading 4 million events of a realistic
+//! stream (time-ordered, random pixels on a 1280×720 sensor, 0–4 µs apart), through a file in a temporary
+//! folder in memory (`/dev/shm` where there is one, so this measures encoding and decoding, not the disk;
+//! on ext4, replacing a file by rename also starts writing it back, which would dominate). Throughput is in
+//! events per second (criterion's "elements").
+
+use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::sensor::Cfa;
+use chromadvs::EventBatch;
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::path::Path;
+
+const EVENTS: usize = 4_000_000;
+const W: u16 = 1280;
+const H: u16 = 720;
+
+/// The stream, from a fixed-seed generator.
+fn events() -> EventBatch {
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let mut b = EventBatch::with_capacity(EVENTS);
+    let mut t = 1_000_000i64;
+    for _ in 0..EVENTS {
+        let r = next();
+        t += (r % 5) as i64;
+        b.t.push(t);
+        b.x.push(((r >> 8) % W as u64) as u16);
+        b.y.push(((r >> 24) % H as u64) as u16);
+        b.p.push((r >> 40) & 1 == 1);
+    }
+    b
+}
+
+fn info() -> StreamInfo {
+    let mut i = StreamInfo::new(W as usize, H as usize, Cfa::mono());
+    i.sensor_name = "prophesee-imx636".into();
+    i
+}
+
+/// Writes the stream in batches of 65536 events, as `convert` does.
+fn write(path: &Path, format: &str, ev: &EventBatch) {
+    let opts = SinkOptions {
+        format: Some(format.into()),
+        compression: None,
+    };
+    // A fresh file each time, as a conversion writes one.
+    let _ = std::fs::remove_file(path);
+    let mut sink = create_sink(path, &opts, &info()).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    for start in (0..ev.len()).step_by(1 << 16) {
+        let end = ev.len().min(start + (1 << 16));
+        batch.clear();
+        batch.t.extend_from_slice(&ev.t[start..end]);
+        batch.x.extend_from_slice(&ev.x[start..end]);
+        batch.y.extend_from_slice(&ev.y[start..end]);
+        batch.p.extend_from_slice(&ev.p[start..end]);
+        sink.write_batch(&batch).unwrap();
+    }
+    sink.finish().unwrap();
+}
+
+/// Reads the whole file in batches of 65536 events; returns the count.
+fn read(path: &Path) -> usize {
+    let mut src = open_source(path, &SourceOptions::default()).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    let mut n = 0;
+    loop {
+        batch.clear();
+        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
+        if k == 0 {
+            return n;
+        }
+        n += k;
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let ev = events();
+    let shm = Path::new("/dev/shm");
+    let dir = if shm.is_dir() {
+        tempfile::tempdir_in(shm)
+    } else {
+        tempfile::tempdir()
+    }
+    .unwrap();
+    let mut g = c.benchmark_group("formats_prophesee");
+    g.throughput(Throughput::Elements(EVENTS as u64));
+    g.sample_size(10);
+    for (format, ext) in [("evt2", "raw"), ("evt3", "raw"), ("dat", "dat")] {
+        let path = dir.path().join(format!("bench_{format}.{ext}"));
+        g.bench_function(format!("{format}_write"), |b| b.iter(|| write(&path, format, &ev)));
+        write(&path, format, &ev);
+        assert_eq!(read(&path), EVENTS);
+        g.bench_function(format!("{format}_read"), |b| b.iter(|| read(&path)));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,2 +1,114 @@
-//! (Being written.)
-fn main() {}
+//! Text, CSV, NumPy `.npy` and `.npz` throughput: writing and reading a realistic stream (time-ordered,
+//! random pixels on a 1280×720 sensor, 0–6 µs apart; 4 million events for `.npy`/`.npz`, 2 million for text
+//! and CSV), through a file in a temporary folder (page cache, so this measures encoding and decoding, not
+//! the disk: each write makes a new file, the old one being removed outside the timing). Throughput is in
+//! events per second (criterion's "elements").
+//!
+//! Reads pass the sensor size, so `.npy` and CSV (which record none) are read in one pass; without it their
+//! readers first scan the file for the largest x and y. `.npz` is written stored (numpy.savez's layout),
+//! which includes copying the spooled events into the archive at finish.
+
+use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::sensor::Cfa;
+use chromadvs::EventBatch;
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use std::path::Path;
+
+const W: u16 = 1280;
+const H: u16 = 720;
+
+/// The stream, from a fixed-seed generator.
+fn events(n: usize) -> EventBatch {
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let mut b = EventBatch::with_capacity(n);
+    let mut t = 1_700_000_000_000_000i64;
+    for _ in 0..n {
+        let r = next();
+        t += (r % 7) as i64;
+        b.t.push(t);
+        b.x.push(((r >> 8) % W as u64) as u16);
+        b.y.push(((r >> 24) % H as u64) as u16);
+        b.p.push((r >> 40) & 1 == 1);
+    }
+    b
+}
+
+fn info() -> StreamInfo {
+    let mut i = StreamInfo::new(W as usize, H as usize, Cfa::parse("RG/GB").unwrap());
+    i.sensor_name = "bench".into();
+    i
+}
+
+/// Writes the stream in batches of 65536 events, as `convert` does.
+fn write(path: &Path, ev: &EventBatch) {
+    let mut sink = create_sink(path, &SinkOptions::default(), &info()).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    for start in (0..ev.len()).step_by(1 << 16) {
+        let end = ev.len().min(start + (1 << 16));
+        batch.clear();
+        batch.t.extend_from_slice(&ev.t[start..end]);
+        batch.x.extend_from_slice(&ev.x[start..end]);
+        batch.y.extend_from_slice(&ev.y[start..end]);
+        batch.p.extend_from_slice(&ev.p[start..end]);
+        sink.write_batch(&batch).unwrap();
+    }
+    sink.finish().unwrap();
+}
+
+/// Reads the whole file in batches of 65536 events; returns the count.
+fn read(path: &Path) -> usize {
+    let opts = SourceOptions {
+        sensor_size: Some((W as usize, H as usize)),
+        ..Default::default()
+    };
+    let mut src = open_source(path, &opts).unwrap();
+    let mut batch = EventBatch::with_capacity(1 << 16);
+    let mut n = 0;
+    loop {
+        batch.clear();
+        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
+        if k == 0 {
+            return n;
+        }
+        n += k;
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, n) in [
+        ("npy", 4_000_000),
+        ("npz", 4_000_000),
+        ("txt", 2_000_000),
+        ("csv", 2_000_000),
+    ] {
+        let ev = events(n);
+        let path = dir.path().join(format!("bench.{name}"));
+        let mut g = c.benchmark_group(format!("formats_{name}"));
+        g.throughput(Throughput::Elements(n as u64));
+        g.sample_size(10);
+        // The previous iteration's file is removed outside the timing, so each write makes a new file
+        // (rather than also timing the file system freeing the old one when the rename replaces it).
+        g.bench_function("write", |b| {
+            b.iter_batched(
+                || {
+                    let _ = std::fs::remove_file(&path);
+                },
+                |()| write(&path, &ev),
+                BatchSize::PerIteration,
+            )
+        });
+        write(&path, &ev);
+        g.bench_function("read", |b| b.iter(|| assert_eq!(read(&path), n)));
+        g.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -51,9 +51,10 @@ pub fn convert(
             ));
         }
     }
+    // Usage errors (an unknown or ambiguous output format) come before reading anything.
+    let out_format = super::sink_format(output, opts.sink.format.as_deref())?;
     let mut src = open_source(input, &opts.source)?;
     let info = src.info().clone();
-    let out_format = super::sink_format(output, opts.sink.format.as_deref())?;
     let mut sink = create_sink(output, &opts.sink, &info)?;
     let mut report = ConvertReport {
         input_format: src.format().to_string(),

@@ -1,0 +1,183 @@
+//! Peer tests for AEDAT 2.0 and 3.1: files written by our library are decoded by tonic (1.7, the only
+//! maintained reader of these formats in the peer environment; there is no maintained writer of either on PyPI,
+//! so the other direction is covered by the hand-built byte vectors in the unit tests) and must give the same
+//! events, one by one. `scripts/peers/aedat_tonic.py` documents which parts tonic decodes itself.
+
+mod common;
+
+use chromadvs::formats::{create_sink, open_source, read_all, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::sensor::Cfa;
+use chromadvs::EventBatch;
+use std::path::Path;
+
+/// A time-ordered random stream (fixed seed) with pixels biased to the sensor's edges.
+fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
+    let mut s = seed;
+    let mut next = move || {
+        s = s
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (s >> 33) as u32
+    };
+    let mut b = EventBatch::with_capacity(n);
+    let mut t = t0;
+    for _ in 0..n {
+        t += (next() % 7) as i64;
+        let pick = |r: u32, side: u16| match r % 10 {
+            0 => 0,
+            1 => side - 1,
+            _ => (r / 10 % side as u32) as u16,
+        };
+        b.t.push(t);
+        b.x.push(pick(next(), w));
+        b.y.push(pick(next(), h));
+        b.p.push(next() % 2 == 0);
+    }
+    b
+}
+
+fn write(path: &Path, format: &str, info: &StreamInfo, events: &EventBatch) {
+    let opts = SinkOptions {
+        format: Some(format.into()),
+        compression: None,
+    };
+    let mut sink = create_sink(path, &opts, info).unwrap();
+    sink.write_batch(events).unwrap();
+    sink.finish().unwrap();
+}
+
+/// The columns the peer script wrote.
+fn columns(dir: &Path) -> EventBatch {
+    let bytes = |name: &str| std::fs::read(dir.join(name)).unwrap();
+    EventBatch {
+        t: bytes("t.i64")
+            .chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+            .collect(),
+        x: bytes("x.u16")
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect(),
+        y: bytes("y.u16")
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect(),
+        p: bytes("p.u8").iter().map(|&v| v != 0).collect(),
+    }
+}
+
+/// Asserts two streams are equal, naming the first differing event.
+fn assert_same(what: &str, got: &EventBatch, want: &EventBatch) {
+    assert_eq!(got.len(), want.len(), "{what}: event count");
+    for i in 0..want.len() {
+        assert_eq!(got.get(i), want.get(i), "{what}: event {i}");
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn tonic_reads_our_colour_davis346_aedat2_event_for_event() {
+    let Some(py) = common::peer_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c346.aedat");
+    let mut info = StreamInfo::new(346, 260, Cfa::parse("RG/GB").unwrap());
+    info.sensor_name = "davis346-color".into();
+    info.theta_on = 0.2;
+    let mut ev = stream(50_000, 346, 260, 1_000_000, 1);
+    ev.y[0] = 5; // a first record that needs no filler (see the next test)
+    write(&path, "aedat2", &info, &ev);
+    let out = dir.path().join("tonic");
+    let said = common::run_peer(&py, "aedat_tonic.py", &["davis346", s(&path), s(&out)]);
+    assert!(said.contains("events 50000"), "{said}");
+    assert_same("tonic read_davis_346", &columns(&out), &ev);
+    // And our reader agrees with what we wrote, metadata included.
+    let mut src = open_source(&path, &SourceOptions::default()).unwrap();
+    assert_eq!(src.info(), &info);
+    assert_same("our reader", &read_all(src.as_mut()).unwrap(), &ev);
+}
+
+#[test]
+fn tonic_sees_the_filler_record_as_one_extra_event() {
+    // A first event at raw y 140..143 would start the data with '#'; we write a filler record first, which our
+    // reader drops and tonic (which does not know about fillers) reports as an event at raw address 0x400.
+    let Some(py) = common::peer_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("hash.aedat");
+    let info = StreamInfo::mono(346, 260);
+    let mut ev = stream(1000, 346, 260, 10, 2);
+    ev.y[0] = 259 - 141;
+    write(&path, "aedat2", &info, &ev);
+    let out = dir.path().join("tonic");
+    common::run_peer(&py, "aedat_tonic.py", &["davis346", s(&path), s(&out)]);
+    let got = columns(&out);
+    assert_eq!(got.len(), ev.len() + 1);
+    assert_eq!((got.x[0], got.y[0], got.p[0], got.t[0]), (345, 259, false, ev.t[0]));
+    let rest = EventBatch {
+        t: got.t[1..].to_vec(),
+        x: got.x[1..].to_vec(),
+        y: got.y[1..].to_vec(),
+        p: got.p[1..].to_vec(),
+    };
+    assert_same("tonic after the filler", &rest, &ev);
+    assert_same(
+        "our reader",
+        &read_all(open_source(&path, &SourceOptions::default()).unwrap().as_mut()).unwrap(),
+        &ev,
+    );
+}
+
+#[test]
+fn tonic_parses_our_aedat2_for_every_layout() {
+    let Some(py) = common::peer_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let sensors = [
+        StreamInfo::mono(240, 180),
+        StreamInfo::new(640, 480, Cfa::parse("RG/GB").unwrap()),
+        StreamInfo::mono(128, 128),
+        StreamInfo::new(188, 192, Cfa::parse("RG/BW").unwrap()),
+        StreamInfo::mono(346, 260),
+    ];
+    for (k, info) in sensors.iter().enumerate() {
+        let (w, h) = (info.width, info.height);
+        let path = dir.path().join(format!("l{k}.aedat"));
+        let mut ev = stream(20_000, w as u16, h as u16, 3_000_000_000, 10 + k as u64);
+        ev.y[0] = 0;
+        write(&path, "aedat2", info, &ev);
+        let out = dir.path().join(format!("tonic{k}"));
+        let (ws, hs) = (w.to_string(), h.to_string());
+        let said = common::run_peer(&py, "aedat_tonic.py", &["aedat2", s(&path), s(&out), &ws, &hs]);
+        assert!(said.contains("version 2.0"), "{said}");
+        assert_same(&format!("tonic, {w}x{h}"), &columns(&out), &ev);
+    }
+}
+
+#[test]
+fn tonic_reads_our_aedat3_packets() {
+    let Some(py) = common::peer_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    for (k, (info, t0)) in [
+        (StreamInfo::new(346, 260, Cfa::parse("RG/GB").unwrap()), 0i64),
+        (StreamInfo::mono(128, 128), 2_000_000_000),
+        // Times past 2^31 µs: tonic ignores the packets' overflow counters, so only the low 31 bits compare.
+        (StreamInfo::mono(640, 480), (5i64 << 31) - 10_000),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let path = dir.path().join(format!("e{k}.aedat"));
+        let ev = stream(30_000, info.width as u16, info.height as u16, t0, 20 + k as u64);
+        write(&path, "aedat3", &info, &ev);
+        let out = dir.path().join(format!("tonic{k}"));
+        let said = common::run_peer(&py, "aedat_tonic.py", &["aedat3", s(&path), s(&out)]);
+        assert!(said.contains("version 3.1"), "{said}");
+        let mut low = ev.clone();
+        low.t.iter_mut().for_each(|t| *t &= 0x7FFF_FFFF);
+        assert_same(&format!("tonic, aedat3 case {k}"), &columns(&out), &low);
+        let mut src = open_source(&path, &SourceOptions::default()).unwrap();
+        assert_eq!(src.info(), &info);
+        assert_same("our reader", &read_all(src.as_mut()).unwrap(), &ev);
+    }
+}
