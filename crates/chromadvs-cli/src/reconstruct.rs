@@ -1,20 +1,387 @@
-//! `chromadvs reconstruct` and `chromadvs calibrate-color` (being written).
+//! `chromadvs reconstruct` and `chromadvs calibrate-color`: flags → the library's
+//! [`ReconstructOptions`] / [`CalibrateOptions`], then the library runs them.
 
-use crate::CliError;
+use crate::{print_stderr, print_stdout, CliError};
+use chromadvs::config::{load_sensor, parse_size};
+use chromadvs::formats::SourceOptions;
+use chromadvs::io::atomic::write_atomic;
+use chromadvs::reconstruct::calibrate::{read_ccm, write_ccm};
+use chromadvs::reconstruct::complementary::Anchor;
+use chromadvs::reconstruct::poisson::PoissonOptions;
+use chromadvs::reconstruct::{
+    calibrate, reconstruct, CalibrateOptions, Ccm, DemosaicMethod, InitSpec, Method, ReconSensor, ReconstructOptions,
+    SensorFallback, WhiteBalance,
+};
 use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+const AFTER_HELP: &str = "\
+OUT is a folder (frames/NNNNNN.png in sRGB, log/NNNNNN.npy with the reconstructed mosaic log
+brightness before demosaicking, timestamps.txt: the layout of simulate --save-frames), an animated
+.gif, or a video (.mp4, .mkv, .mov, .avi) written through the system ffmpeg.
+
+Methods:
+  naive          the paper's direct integration (Sec. III.A): bin, scale by the thresholds, integrate
+                 from --init, exponentiate, undo each channel's QE, demosaic, white balance
+  poisson        the paper's computational approach (Sec. III.B): events without a neighbour within
+                 --support-ms are dropped, then per CFA sub-lattice the gradient is cleaned (--shrink),
+                 integrated by a DCT Poisson solve (screened by --screen), re-derived and blended
+                 (--iterations, --blend)
+  complementary  per-pixel complementary filter (Scheerlinck et al. 2018): events high-passed at
+                 --cutoff-hz, relaxing towards --anchor (the spatial median of the estimate by default,
+                 the APS frames with --init aps)
+
+The CFA and thresholds come from the event file's header; --sensor fills in what it lacks, and
+--theta-on/--theta-off override it. Frames are at T0 + k * bin, T0 the multiple of the bin at or
+before the first event (or --start), so they line up with simulated ground truth.
+
+Colour: --white-balance paper applies grey world (Eq. 2) and, with W pixels, the W scaling (Eq. 3);
+--ccm FILE applies a matrix from calibrate-color after it; --ccm sensor inverts the sensor model's
+channel crosstalk exactly (use it with --white-balance none).
+
+Examples:
+  chromadvs reconstruct events.txt -o recon/
+  chromadvs reconstruct events.txt -o recon.gif --method poisson --auto-thresholds
+  chromadvs reconstruct events.txt -o recon/ --init truth/log/000000.npy --white-balance none --ccm sensor
+  chromadvs reconstruct rec.aedat4 -o rec.mp4 --method complementary --init aps --cutoff-hz 1
+  chromadvs reconstruct old.txt -o recon/ --sensor davis346-color --theta-on 0.2 --theta-off 0.2
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
 
 /// Options of `chromadvs reconstruct`.
 #[derive(Args, Debug)]
-pub struct ReconstructArgs {}
+#[command(after_help = AFTER_HELP, allow_negative_numbers = true)]
+pub struct ReconstructArgs {
+    /// Event file (any format chromadvs reads).
+    #[arg(value_name = "EVENTS")]
+    events: PathBuf,
+
+    /// Output: a folder, a .gif, or a video (.mp4 .mkv .mov .avi).
+    #[arg(short = 'o', long = "output", value_name = "OUT")]
+    output: PathBuf,
+
+    /// naive, poisson or complementary.
+    #[arg(long, value_name = "M", default_value = "naive")]
+    method: String,
+
+    /// Bin length, ms: one output frame per bin.
+    #[arg(long, value_name = "MS", default_value_t = 2.0)]
+    bin_ms: f64,
+
+    /// Time of the initial frame, s [default: the bin holding the first event; with --init aps the
+    /// middle of the first APS exposure].
+    #[arg(long, value_name = "S")]
+    start: Option<f64>,
+
+    /// Reconstruct up to this time, s [default: the last event].
+    #[arg(long, value_name = "S")]
+    end: Option<f64>,
+
+    /// Balance ON and OFF per pixel so that its net change over the recording is zero (a first pass
+    /// counts events).
+    #[arg(long)]
+    auto_thresholds: bool,
+
+    /// Manual correction factor on theta_off (after --auto-thresholds).
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    balance: f64,
+
+    /// Initial frame: white, gray, aps (the file's first APS frame), or FILE (a .npy log mosaic, e.g.
+    /// truth/log/000000.npy, or an image).
+    #[arg(long, value_name = "white|gray|FILE|aps", default_value = "white")]
+    init: String,
+
+    /// bilinear, malvar (Bayer) or rgbw (RGBW 2x2) [default: malvar for Bayer, rgbw for RGBW, else
+    /// bilinear].
+    #[arg(long, value_name = "D")]
+    demosaic: Option<String>,
+
+    /// paper (grey world, Eq. 2, then W scaling, Eq. 3), grey-world, or none.
+    #[arg(long, value_name = "WB", default_value = "paper")]
+    white_balance: String,
+
+    /// Colour-correction matrix: a TOML file from calibrate-color, or 'sensor' for the model's exact
+    /// crosstalk inverse.
+    #[arg(long, value_name = "FILE|sensor")]
+    ccm: Option<String>,
+
+    /// poisson: solve / re-derive / blend rounds.
+    #[arg(long, value_name = "N")]
+    iterations: Option<usize>,
+
+    /// poisson: weight of the re-derived gradient against the noisy one, 0..1.
+    #[arg(long, value_name = "B")]
+    blend: Option<f64>,
+
+    /// poisson: screening weight lambda of the screened Poisson equation (0: plain Poisson).
+    #[arg(long, value_name = "LAMBDA")]
+    screen: Option<f64>,
+
+    /// poisson: soft threshold of the gradient cleaning, in thresholds (0: none).
+    #[arg(long, value_name = "K")]
+    shrink: Option<f64>,
+
+    /// poisson: support window of the time-surface noise test, ms (0: keep every event).
+    #[arg(long, value_name = "MS")]
+    support_ms: Option<f64>,
+
+    /// complementary: cutoff frequency, Hz (0: no forgetting, the naive integrator).
+    #[arg(long, value_name = "HZ")]
+    cutoff_hz: Option<f64>,
+
+    /// complementary: what it relaxes towards: median, init or frames (APS frames, needs --init aps).
+    #[arg(long, value_name = "A")]
+    anchor: Option<String>,
+
+    /// Sensor preset or TOML for what the file does not record (CFA, thresholds, QE).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    sensor: Option<String>,
+
+    /// ON threshold, log units (overrides the file's).
+    #[arg(long, value_name = "LOG")]
+    theta_on: Option<f64>,
+
+    /// OFF threshold, log units (overrides the file's).
+    #[arg(long, value_name = "LOG")]
+    theta_off: Option<f64>,
+
+    /// Input format, overriding detection.
+    #[arg(long, value_name = "F")]
+    format: Option<String>,
+
+    /// Sensor size WxH, for inputs whose header has none.
+    #[arg(long, value_name = "WxH")]
+    sensor_size: Option<String>,
+
+    /// GIF / video playback rate, frames/s [default: real time, at most 50].
+    #[arg(long, value_name = "F")]
+    playback_fps: Option<f64>,
+
+    /// GIF / video magnification (nearest neighbour).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    scale: usize,
+
+    /// No progress bar and no summary (errors are still printed).
+    #[arg(short, long)]
+    quiet: bool,
+
+    /// Also write the run summary as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
+}
+
+impl ReconstructArgs {
+    fn options(&self) -> Result<ReconstructOptions, CliError> {
+        let sensor = self.sensor.as_deref().map(load_sensor).transpose()?;
+        let mut poisson = PoissonOptions::default();
+        if let Some(v) = self.iterations {
+            poisson.iterations = v;
+        }
+        if let Some(v) = self.blend {
+            poisson.blend = v;
+        }
+        if let Some(v) = self.screen {
+            poisson.screen = v;
+        }
+        if let Some(v) = self.shrink {
+            poisson.shrink = v;
+        }
+        if let Some(ms) = self.support_ms {
+            if !(ms >= 0.0 && ms.is_finite()) {
+                return Err(chromadvs::Error::param("--support-ms", format!("{ms} (must be >= 0)")).into());
+            }
+            poisson.support_us = (ms * 1000.0).round() as i64;
+        }
+        let method = Method::parse(&self.method)?;
+        let only = |set: bool, flag: &str, m: Method| -> Result<(), CliError> {
+            if set && method != m {
+                return Err(chromadvs::Error::param(flag, format!("applies to --method {} only", m.name())).into());
+            }
+            Ok(())
+        };
+        only(
+            self.iterations.is_some()
+                || self.blend.is_some()
+                || self.screen.is_some()
+                || self.shrink.is_some()
+                || self.support_ms.is_some(),
+            "--iterations/--blend/--screen/--shrink/--support-ms",
+            Method::Poisson,
+        )?;
+        only(
+            self.cutoff_hz.is_some() || self.anchor.is_some(),
+            "--cutoff-hz/--anchor",
+            Method::Complementary,
+        )?;
+        Ok(ReconstructOptions {
+            method,
+            bin_ms: self.bin_ms,
+            start_s: self.start,
+            end_s: self.end,
+            auto_thresholds: self.auto_thresholds,
+            balance: self.balance,
+            init: InitSpec::parse(&self.init)?,
+            demosaic: self.demosaic.as_deref().map(DemosaicMethod::parse).transpose()?,
+            white_balance: WhiteBalance::parse(&self.white_balance)?,
+            ccm: None,
+            poisson,
+            cutoff_hz: self
+                .cutoff_hz
+                .unwrap_or(chromadvs::reconstruct::complementary::DEFAULT_CUTOFF_HZ),
+            anchor: self.anchor.as_deref().map(Anchor::parse).transpose()?,
+            sensor: SensorFallback {
+                sensor: sensor.clone(),
+                theta_on: self.theta_on,
+                theta_off: self.theta_off,
+            },
+            source: SourceOptions {
+                format: self.format.clone(),
+                sensor_size: self
+                    .sensor_size
+                    .as_deref()
+                    .map(|s| parse_size(s, "--sensor-size"))
+                    .transpose()?,
+                cfa: sensor.map(|s| s.cfa),
+            },
+            playback_fps: self.playback_fps,
+            scale: self.scale,
+        })
+    }
+}
+
+fn spinner(hidden: bool) -> ProgressBar {
+    if hidden {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}") {
+        pb.set_style(style);
+    }
+    pb
+}
+
+/// Resolves `--ccm sensor` against the file's own sensor model (which needs the file opened).
+fn sensor_ccm(args: &ReconstructArgs, opts: &ReconstructOptions) -> Result<Ccm, CliError> {
+    let src = chromadvs::formats::open_source(&args.events, &opts.source)?;
+    let model = ReconSensor::resolve(src.info(), &opts.sensor)?;
+    Ok(Ccm::from_sensor(&model)?)
+}
+
+pub fn run_reconstruct(args: ReconstructArgs) -> Result<(), CliError> {
+    let mut opts = args.options()?;
+    opts.ccm = match args.ccm.as_deref() {
+        None => None,
+        Some(s) if s.eq_ignore_ascii_case("sensor") => Some(sensor_ccm(&args, &opts)?),
+        Some(path) => Some(read_ccm(std::path::Path::new(path))?),
+    };
+    let pb = spinner(args.quiet || !std::io::stderr().is_terminal());
+    let bar = pb.clone();
+    let result = reconstruct(&args.events, &args.output, &opts, &mut |p| {
+        if p.frames % 16 == 0 {
+            bar.set_message(format!("{} frames, {} events", p.frames, p.events));
+        }
+    });
+    pb.finish_and_clear();
+    let report = result?;
+    if let Some(path) = &args.summary_json {
+        let json = serde_json::to_string_pretty(&report)
+            .map_err(|e| chromadvs::Error::External(format!("summary as JSON: {e}")))?;
+        write_atomic(path, format!("{json}\n").as_bytes())?;
+    }
+    if !args.quiet {
+        print_stderr(&format!(
+            "{} -> {}\n{}",
+            args.events.display(),
+            args.output.display(),
+            report.to_text()
+        ));
+    }
+    Ok(())
+}
+
+const CALIBRATE_AFTER_HELP: &str = "\
+RECON_DIR is a reconstruction folder (frames/NNNNNN.png, timestamps.txt) of the ColorChecker:
+chromadvs simulate stimulus:checker ... then chromadvs reconstruct ... -o RECON_DIR. Each frame's 24
+patch rectangles follow the stimulus's moving layout at that frame's time, or are fixed by --patches
+FILE (24 lines 'x0 y0 x1 y1', end-exclusive pixels) for a recording of a real chart. The 3x3 matrix
+that maps the reconstructed linear RGB patch means to the chart's reference colours in least squares
+is written as TOML; apply it with reconstruct --ccm FILE and the same --white-balance.
+
+Examples:
+  chromadvs simulate stimulus:checker --size 128x96 --save-frames truth/ -o checker.txt
+  chromadvs reconstruct checker.txt -o recon/ --init truth/log/000000.npy
+  chromadvs calibrate-color recon/ -o ccm.toml
+  chromadvs reconstruct checker.txt -o corrected/ --init truth/log/000000.npy --ccm ccm.toml
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
 
 /// Options of `chromadvs calibrate-color`.
 #[derive(Args, Debug)]
-pub struct CalibrateArgs {}
+#[command(after_help = CALIBRATE_AFTER_HELP)]
+pub struct CalibrateArgs {
+    /// Reconstruction folder of the ColorChecker.
+    #[arg(value_name = "RECON_DIR")]
+    recon_dir: PathBuf,
 
-pub fn run_reconstruct(_args: ReconstructArgs) -> Result<(), CliError> {
-    Err(chromadvs::Error::External("reconstruct: not implemented yet".into()).into())
+    /// The matrix file to write (TOML).
+    #[arg(short = 'o', long = "output", value_name = "CCM.toml")]
+    output: PathBuf,
+
+    /// Ignore frames before this time, s.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    skip: f64,
+
+    /// Fixed patch rectangles: 24 lines 'x0 y0 x1 y1' (for a real chart).
+    #[arg(long, value_name = "FILE")]
+    patches: Option<PathBuf>,
+
+    /// Print the fit report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+
+    /// No summary.
+    #[arg(short, long)]
+    quiet: bool,
 }
 
-pub fn run_calibrate(_args: CalibrateArgs) -> Result<(), CliError> {
-    Err(chromadvs::Error::External("calibrate-color: not implemented yet".into()).into())
+pub fn run_calibrate(args: CalibrateArgs) -> Result<(), CliError> {
+    if !(args.skip.is_finite() && args.skip >= 0.0) {
+        return Err(chromadvs::Error::param("--skip", format!("{} (must be >= 0)", args.skip)).into());
+    }
+    let report = calibrate(
+        &args.recon_dir,
+        &CalibrateOptions {
+            skip_s: args.skip,
+            patches: args.patches.clone(),
+        },
+    )?;
+    write_ccm(
+        &args.output,
+        &report.ccm,
+        Some(&report),
+        Some(&args.recon_dir.display().to_string()),
+    )?;
+    if args.json {
+        let json = serde_json::to_string_pretty(&report)
+            .map_err(|e| chromadvs::Error::External(format!("report as JSON: {e}")))?;
+        print_stdout(&format!("{json}\n"))?;
+    }
+    if !args.quiet {
+        let m = report.ccm.0;
+        let mut s = format!(
+            "{}: {} patch samples from {} frames; RMS linear error {:.4} -> {:.4}\nmatrix (rows R, G, B):\n",
+            args.output.display(),
+            report.samples,
+            report.frames,
+            report.rms_before,
+            report.rms_after
+        );
+        for row in m {
+            s.push_str(&format!("  [{:9.5} {:9.5} {:9.5}]\n", row[0], row[1], row[2]));
+        }
+        print_stderr(&s);
+    }
+    Ok(())
 }

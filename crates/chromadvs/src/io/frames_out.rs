@@ -75,7 +75,10 @@ pub fn output_kind(path: &Path) -> Result<OutputKind> {
     if path.is_dir() {
         return Ok(OutputKind::Folder);
     }
-    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
     match ext.as_deref() {
         None => Ok(OutputKind::Folder),
         Some("gif") => Ok(OutputKind::Gif),
@@ -108,10 +111,16 @@ pub struct WriterOptions {
 /// Opens the writer for `path` (see the module docs for the choice).
 pub fn open_writer(path: &Path, opts: &WriterOptions) -> Result<Box<dyn FrameWriter>> {
     if opts.width == 0 || opts.height == 0 {
-        return Err(Error::param("frame size", format!("{}x{} has a zero side", opts.width, opts.height)));
+        return Err(Error::param(
+            "frame size",
+            format!("{}x{} has a zero side", opts.width, opts.height),
+        ));
     }
     if !(opts.playback_fps > 0.0 && opts.playback_fps.is_finite()) {
-        return Err(Error::param("--playback-fps", format!("{} (must be > 0)", opts.playback_fps)));
+        return Err(Error::param(
+            "--playback-fps",
+            format!("{} (must be > 0)", opts.playback_fps),
+        ));
     }
     if opts.scale == 0 || opts.scale > 64 {
         return Err(Error::param("--scale", format!("{} (must be 1 to 64)", opts.scale)));
@@ -142,12 +151,19 @@ fn check_frame(frame: &OutFrame, opts: &WriterOptions, path: &Path, index: u64) 
         if l.len() != n {
             return Err(Error::param(
                 "frame",
-                format!("{}: frame {index} log array has {} values, expected {n}", path.display(), l.len()),
+                format!(
+                    "{}: frame {index} log array has {} values, expected {n}",
+                    path.display(),
+                    l.len()
+                ),
             ));
         }
     }
     if !frame.t_s.is_finite() {
-        return Err(Error::param("frame time", format!("{}: frame {index} time is not finite", path.display())));
+        return Err(Error::param(
+            "frame time",
+            format!("{}: frame {index} time is not finite", path.display()),
+        ));
     }
     Ok(())
 }
@@ -196,7 +212,10 @@ impl FolderWriter {
     /// by an earlier run in those folders are removed, so the folder never mixes two runs.
     pub fn create(dir: &Path, opts: &WriterOptions) -> Result<FolderWriter> {
         if dir.exists() && !dir.is_dir() {
-            return Err(Error::param("output", format!("{} exists and is not a folder", dir.display())));
+            return Err(Error::param(
+                "output",
+                format!("{} exists and is not a folder", dir.display()),
+            ));
         }
         for (sub, ext) in [("frames", "png"), ("log", "npy")] {
             let d = dir.join(sub);
@@ -228,7 +247,12 @@ impl FrameWriter for FolderWriter {
         if frame.t_s <= self.last_t {
             return Err(Error::param(
                 "frame time",
-                format!("{}: frame {} at {} s does not come after the previous frame", self.dir.display(), self.index, frame.t_s),
+                format!(
+                    "{}: frame {} at {} s does not come after the previous frame",
+                    self.dir.display(),
+                    self.index,
+                    frame.t_s
+                ),
             ));
         }
         let name = format!("{:06}", self.index);
@@ -241,7 +265,12 @@ impl FrameWriter for FolderWriter {
                 image::codecs::png::CompressionType::Fast,
                 image::codecs::png::FilterType::Adaptive,
             )
-            .write_image(frame.rgb, self.opts.width as u32, self.opts.height as u32, image::ExtendedColorType::Rgb8)
+            .write_image(
+                frame.rgb,
+                self.opts.width as u32,
+                self.opts.height as u32,
+                image::ExtendedColorType::Rgb8,
+            )
             .map_err(|e| Error::format(&png_path, "png", e.to_string()))?;
         }
         write_atomic(&png_path, &png)?;
@@ -282,7 +311,10 @@ impl GifWriter {
     pub fn create(path: &Path, opts: &WriterOptions) -> Result<GifWriter> {
         let (w, h) = (opts.width * opts.scale, opts.height * opts.scale);
         if w > u16::MAX as usize || h > u16::MAX as usize {
-            return Err(Error::param("output", format!("{}: {w}x{h} is too large for a GIF", path.display())));
+            return Err(Error::param(
+                "output",
+                format!("{}: {w}x{h} is too large for a GIF", path.display()),
+            ));
         }
         let file = AtomicFile::create(path)?;
         let gif_err = |e: gif::EncodingError| Error::format(path, "gif", e.to_string());
@@ -306,12 +338,7 @@ impl FrameWriter for GifWriter {
         let s = self.opts.scale;
         let big = magnify(frame.rgb, self.opts.width, self.opts.height, s);
         // Speed 10 is the gif crate's recommended balance of NeuQuant quality and time.
-        let mut f = gif::Frame::from_rgb_speed(
-            (self.opts.width * s) as u16,
-            (self.opts.height * s) as u16,
-            &big,
-            10,
-        );
+        let mut f = gif::Frame::from_rgb_speed((self.opts.width * s) as u16, (self.opts.height * s) as u16, &big, 10);
         f.delay = self.delay_cs;
         self.encoder
             .write_frame(&f)
@@ -327,10 +354,7 @@ impl FrameWriter for GifWriter {
     fn finish(self: Box<Self>) -> Result<()> {
         let this = *self;
         let path = this.path.clone();
-        let file = this
-            .encoder
-            .into_inner()
-            .map_err(|e| Error::io(&path, e))?;
+        let file = this.encoder.into_inner().map_err(|e| Error::io(&path, e))?;
         file.commit()
     }
 }
@@ -374,7 +398,11 @@ impl VideoWriter {
     }
 
     fn create_with(path: &Path, opts: &WriterOptions, ffmpeg: &str) -> Result<VideoWriter> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
         let muxer = VIDEO_EXTENSIONS
             .iter()
             .find(|(e, _)| *e == ext)
@@ -388,20 +416,29 @@ impl VideoWriter {
         };
         let partial = partial_path(path);
         let mut cmd = Command::new(ffmpeg);
-        cmd.args(["-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24"])
-            .arg("-s")
-            .arg(format!("{w}x{h}"))
-            .arg("-r")
-            .arg(format!("{}", opts.playback_fps))
-            .args(["-i", "-"])
-            // 4:2:0 chroma needs even sides: pad by one black pixel where a side is odd.
-            .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
-            .args(codec)
-            .args(["-pix_fmt", "yuv420p", "-f", muxer])
-            .arg(&partial)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
+        cmd.args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-y",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+        ])
+        .arg("-s")
+        .arg(format!("{w}x{h}"))
+        .arg("-r")
+        .arg(format!("{}", opts.playback_fps))
+        .args(["-i", "-"])
+        // 4:2:0 chroma needs even sides: pad by one black pixel where a side is odd.
+        .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
+        .args(codec)
+        .args(["-pix_fmt", "yuv420p", "-f", muxer])
+        .arg(&partial)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
         let mut child = cmd.spawn().map_err(|e| missing(e, ffmpeg))?;
         let stdin = child.stdin.take();
         let stderr = child.stderr.take().map(|mut s| {
@@ -497,7 +534,9 @@ mod tests {
     }
 
     fn frame_rgb(w: usize, h: usize, k: u8) -> Vec<u8> {
-        (0..w * h * 3).map(|i| (i as u8).wrapping_mul(7).wrapping_add(k)).collect()
+        (0..w * h * 3)
+            .map(|i| (i as u8).wrapping_mul(7).wrapping_add(k))
+            .collect()
     }
 
     #[test]
@@ -531,7 +570,10 @@ mod tests {
         let (shape, v) = crate::io::npy::read_npy_f32(&out.join("log/000001.npy")).unwrap();
         assert_eq!((shape, v), (vec![3, 5], log));
         let t = std::fs::read_to_string(out.join("timestamps.txt")).unwrap();
-        assert_eq!(t.lines().collect::<Vec<_>>(), ["0.000000000", "0.002000000", "0.004000000"]);
+        assert_eq!(
+            t.lines().collect::<Vec<_>>(),
+            ["0.000000000", "0.002000000", "0.004000000"]
+        );
     }
 
     #[test]
@@ -560,8 +602,19 @@ mod tests {
             .unwrap_err();
         assert!(e.to_string().contains("12"), "{e}");
         let rgb = [0u8; 12];
-        w.write(&OutFrame { t_s: 1.0, rgb: &rgb, log: None }).unwrap();
-        assert!(w.write(&OutFrame { t_s: 1.0, rgb: &rgb, log: None }).is_err());
+        w.write(&OutFrame {
+            t_s: 1.0,
+            rgb: &rgb,
+            log: None,
+        })
+        .unwrap();
+        assert!(w
+            .write(&OutFrame {
+                t_s: 1.0,
+                rgb: &rgb,
+                log: None
+            })
+            .is_err());
     }
 
     #[test]
@@ -613,7 +666,12 @@ mod tests {
 
     #[test]
     fn video_through_ffmpeg_when_present() {
-        if Command::new("ffmpeg").arg("-version").stdout(Stdio::null()).status().is_err() {
+        if Command::new("ffmpeg")
+            .arg("-version")
+            .stdout(Stdio::null())
+            .status()
+            .is_err()
+        {
             eprintln!("note: ffmpeg not on PATH; skipping");
             return;
         }

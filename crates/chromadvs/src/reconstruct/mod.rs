@@ -1,1 +1,81 @@
-//! Colour reconstruction from events (being written).
+//! Colour reconstruction from colour events: the founding paper's naive method (Sec. III.A), its
+//! computational Poisson method (Sec. III.B), a per-pixel complementary filter (Scheerlinck et al.
+//! 2018), and colour calibration.
+//!
+//! Every method keeps per-pixel state only, so memory does not depend on the recording's length:
+//!
+//! | file | stage |
+//! |---|---|
+//! | [`model`] | what is known about the sensor: CFA, thresholds, spectral weights, ε |
+//! | [`binning`] | step 1: bins of `--bin-ms` on a fixed time grid |
+//! | [`thresholds`] | step 2: θ_ON/θ_OFF per pixel, given or balanced (`--auto-thresholds`, `--balance`) |
+//! | [`integrate`] | step 3: the initial frame (`--init`), log integration, exponentiation, attenuation |
+//! | [`demosaic`] | step 4: bilinear, Malvar–He–Cutler (Bayer), gradient-corrected RGBW |
+//! | [`colour`] | steps 5–7: monochromatic primaries, grey world Eq. (2), W scaling Eq. (3), CCM, sRGB |
+//! | [`timesurface`] | per-pixel event times and the spatio-temporal support of each event |
+//! | [`poisson`] | the computational method: DCT Poisson solves per CFA sub-lattice |
+//! | [`complementary`] | the per-pixel complementary (high-pass) filter |
+//! | [`calibrate`] | fitting and storing a 3 × 3 colour-correction matrix from a ColorChecker |
+//! | [`pipeline`] | streaming events from a source through a method to a frame writer |
+//!
+//! The command line is `chromadvs reconstruct` and `chromadvs calibrate-color`.
+
+pub mod binning;
+pub mod calibrate;
+pub mod colour;
+pub mod complementary;
+pub mod demosaic;
+pub mod integrate;
+pub mod model;
+pub mod pipeline;
+pub mod poisson;
+mod simd;
+pub mod thresholds;
+pub mod timesurface;
+
+#[cfg(test)]
+mod tests;
+
+pub use calibrate::{calibrate, CalibrateOptions, CalibrationReport};
+pub use colour::{Ccm, WhiteBalance};
+pub use demosaic::DemosaicMethod;
+pub use integrate::InitSpec;
+pub use model::{ReconSensor, SensorFallback};
+pub use pipeline::{reconstruct, MemorySource, Progress, ReconstructOptions, ReconstructReport};
+
+use crate::error::{Error, Result};
+
+/// A reconstruction method (`--method`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// The paper's direct integration (Sec. III.A).
+    Naive,
+    /// The paper's computational approach (Sec. III.B): gradient-domain Poisson reconstruction.
+    Poisson,
+    /// Scheerlinck et al.'s per-pixel complementary filter.
+    Complementary,
+}
+
+impl Method {
+    /// Parses `naive`, `poisson` or `complementary`.
+    pub fn parse(s: &str) -> Result<Method> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "naive" => Ok(Method::Naive),
+            "poisson" => Ok(Method::Poisson),
+            "complementary" | "cf" => Ok(Method::Complementary),
+            _ => Err(Error::param(
+                "--method",
+                format!("'{s}' (use naive, poisson or complementary)"),
+            )),
+        }
+    }
+
+    /// The name as written on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Naive => "naive",
+            Method::Poisson => "poisson",
+            Method::Complementary => "complementary",
+        }
+    }
+}

@@ -1,0 +1,260 @@
+//! End-to-end tests of `chromadvs reconstruct` and `chromadvs calibrate-color`: real processes on
+//! files the simulator writes, small sizes.
+
+mod common;
+
+use chromadvs::io::npy::read_npy_f32;
+use common::{ok, run};
+use std::path::Path;
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 temp path")
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Simulates `stimulus` (ideal sdavis192 unless `extra` says otherwise) with ground truth.
+fn simulate(dir: &Path, stimulus: &str, size: &str, duration: &str, extra: &[&str]) {
+    let ev = dir.join("events.txt");
+    let truth = dir.join("truth");
+    let mut args = vec![
+        "simulate",
+        stimulus,
+        "--size",
+        size,
+        "--duration",
+        duration,
+        "--save-frames",
+        s(&truth),
+        "-o",
+        s(&ev),
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    ok(&run(&args));
+}
+
+fn times(dir: &Path) -> Vec<f64> {
+    std::fs::read_to_string(dir.join("timestamps.txt"))
+        .unwrap()
+        .lines()
+        .map(|l| l.trim().parse().unwrap())
+        .collect()
+}
+
+/// The quantisation bound through the real binary and the text format: naive integration from the
+/// truth's first log frame stays within one threshold of the truth in every matched frame.
+#[test]
+fn naive_from_the_truth_stays_within_one_threshold_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "stimulus:blobs", "32x24", "0.3", &[]);
+    let out = d.join("recon");
+    let init = d.join("truth/log/000000.npy");
+    let o = run(&[
+        "reconstruct",
+        s(&d.join("events.txt")),
+        "-o",
+        s(&out),
+        "--method",
+        "naive",
+        "--init",
+        s(&init),
+    ]);
+    ok(&o);
+    assert!(stderr(&o).contains("naive:"), "{}", stderr(&o));
+    let truth_t = times(&d.join("truth"));
+    let rec_t = times(&out);
+    assert!(rec_t.len() > 100);
+    let (on, off) = (0.25f32, 0.2f32); // sdavis192
+    let mut matched = 0;
+    for (k, t) in rec_t.iter().enumerate() {
+        let Some(j) = truth_t.iter().position(|u| (u - t).abs() < 1e-6) else {
+            continue;
+        };
+        matched += 1;
+        let (_, a) = read_npy_f32(&out.join(format!("log/{k:06}.npy"))).unwrap();
+        let (_, b) = read_npy_f32(&d.join(format!("truth/log/{j:06}.npy"))).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            let e = y - x;
+            assert!(e < on + 1e-3 && e > -off - 1e-3, "frame {k} at {t} s: error {e}");
+        }
+    }
+    assert!(
+        matched + 1 >= rec_t.len(),
+        "{matched} of {} frames matched",
+        rec_t.len()
+    );
+    assert!(out.join("frames/000000.png").exists());
+}
+
+#[test]
+fn every_method_writes_folder_gif_and_video() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "stimulus:checker", "24x16", "0.1", &["--sensor", "davis346-color"]);
+    let ev = d.join("events.txt");
+    for (method, extra) in [
+        ("naive", vec!["--demosaic", "bilinear"]),
+        ("poisson", vec!["--iterations", "2", "--auto-thresholds"]),
+        ("complementary", vec!["--cutoff-hz", "1", "--anchor", "init"]),
+    ] {
+        let out = d.join(format!("{method}.gif"));
+        let mut args = vec![
+            "reconstruct",
+            s(&ev),
+            "-o",
+            s(&out),
+            "--method",
+            method,
+            "-q",
+            "--bin-ms",
+            "5",
+        ];
+        args.extend(extra);
+        ok(&run(&args));
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(bytes.starts_with(b"GIF89a"), "{method}");
+    }
+    let folder = d.join("rec");
+    let json = d.join("summary.json");
+    ok(&run(&[
+        "reconstruct",
+        s(&ev),
+        "-o",
+        s(&folder),
+        "--method",
+        "poisson",
+        "-q",
+        "--summary-json",
+        s(&json),
+    ]));
+    let summary = std::fs::read_to_string(&json).unwrap();
+    assert!(
+        summary.contains("\"method\": \"poisson\"") && summary.contains("\"cfa\": \"RG/GB\""),
+        "{summary}"
+    );
+    let n = times(&folder).len();
+    assert_eq!(std::fs::read_dir(folder.join("frames")).unwrap().count(), n);
+    assert_eq!(std::fs::read_dir(folder.join("log")).unwrap().count(), n);
+    let have_ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(std::process::Stdio::null())
+        .status()
+        .is_ok();
+    if have_ffmpeg {
+        let mp4 = d.join("v.mp4");
+        ok(&run(&["reconstruct", s(&ev), "-o", s(&mp4), "-q", "--scale", "3"]));
+        assert!(std::fs::metadata(&mp4).unwrap().len() > 100);
+    } else {
+        eprintln!("note: ffmpeg missing; video output not tested");
+    }
+}
+
+#[test]
+fn bad_input_gives_one_line_errors_and_exit_codes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "stimulus:blobs", "8x8", "0.02", &[]);
+    let ev = d.join("events.txt");
+    let cases: Vec<(Vec<&str>, i32, &str)> = vec![
+        (vec!["--method", "magic"], 2, "--method"),
+        (vec!["--bin-ms", "0"], 2, "--bin-ms"),
+        (vec!["--screen", "0.1"], 2, "poisson only"),
+        (vec!["--demosaic", "malvar"], 2, "Bayer"),
+        (vec!["--white-balance", "auto"], 2, "--white-balance"),
+        (vec!["--init", "/nonexistent/init.npy"], 1, "init.npy"),
+        (vec!["--ccm", "/nonexistent/ccm.toml"], 1, "ccm.toml"),
+        (vec!["--method", "complementary", "--anchor", "frames"], 2, "--init aps"),
+        (vec!["--init", "aps"], 2, "APS"),
+    ];
+    for (extra, code, needle) in cases {
+        let out = d.join("r");
+        let mut args = vec!["reconstruct", s(&ev), "-o", s(&out)];
+        args.extend(&extra);
+        let o = run(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(code), "{extra:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{extra:?}: {err}");
+        assert!(err.contains(needle), "{extra:?}: {err}");
+    }
+    let o = run(&["reconstruct", "/nonexistent/events.txt", "-o", s(&d.join("r"))]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let o = run(&["reconstruct", s(&ev), "-o", s(&d.join("out.png"))]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+/// calibrate-color fits a matrix whose application lowers the chart's colour error: recalibrating
+/// the corrected reconstruction finds it already close to the reference.
+#[test]
+fn calibration_round_trip_lowers_the_patch_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "stimulus:checker", "96x72", "0.2", &["--sensor", "davis346-color"]);
+    let ev = d.join("events.txt");
+    let init = d.join("truth/log/000000.npy");
+    let rec = d.join("rec");
+    ok(&run(&[
+        "reconstruct",
+        s(&ev),
+        "-o",
+        s(&rec),
+        "--init",
+        s(&init),
+        "-q",
+        "--bin-ms",
+        "10",
+    ]));
+    let ccm = d.join("ccm.toml");
+    let o = run(&["calibrate-color", s(&rec), "-o", s(&ccm), "--json", "-q"]);
+    ok(&o);
+    let first: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let before = first["rms_before"].as_f64().unwrap();
+    let after = first["rms_after"].as_f64().unwrap();
+    assert!(after < before, "fit did not help: {before} -> {after}");
+    assert_eq!(first["patches"].as_array().unwrap().len(), 24);
+    assert!(std::fs::read_to_string(&ccm).unwrap().contains("matrix"));
+    let rec2 = d.join("rec2");
+    ok(&run(&[
+        "reconstruct",
+        s(&ev),
+        "-o",
+        s(&rec2),
+        "--init",
+        s(&init),
+        "-q",
+        "--bin-ms",
+        "10",
+        "--ccm",
+        s(&ccm),
+    ]));
+    let o = run(&[
+        "calibrate-color",
+        s(&rec2),
+        "-o",
+        s(&d.join("ccm2.toml")),
+        "--json",
+        "-q",
+    ]);
+    ok(&o);
+    let second: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let corrected = second["rms_before"].as_f64().unwrap();
+    // Applying the matrix reproduces the fitted error up to 8-bit quantisation and clipping.
+    assert!(corrected < before, "corrected {corrected} vs uncorrected {before}");
+    assert!(
+        corrected < after * 1.5 + 0.005,
+        "corrected {corrected} vs fitted {after}"
+    );
+}
+
+#[test]
+fn help_shows_examples() {
+    for cmd in ["reconstruct", "calibrate-color"] {
+        let o = run(&[cmd, "--help"]);
+        ok(&o);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("Examples:") && text.contains(cmd), "{cmd}");
+    }
+}

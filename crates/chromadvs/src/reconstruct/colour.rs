@@ -1,0 +1,433 @@
+//! Steps 5–7 of the paper's naive method (Sec. III.A) and the output encoding: from a mosaic of log
+//! brightness to 8-bit sRGB.
+//!
+//! 1. Exponentiate and divide by each channel's attenuation ([`linear_mosaic`]): under the paper's
+//!    monochromatic assumption each of R, G, B then is the linear value of its own primary (step 5).
+//! 2. Demosaic ([`super::demosaic`]).
+//! 3. White balance (`--white-balance`):
+//!    * `paper`: grey world, Eq. (2), then the white-channel scaling of Eq. (3) where the CFA has W
+//!      pixels (without W, Eq. (3) has nothing to scale by and only Eq. (2) applies);
+//!    * `grey-world`: Eq. (2) only;
+//!    * `none`: the input-referred values as they are.
+//!
+//!    Channel means R_m, G_m, B_m, W_m are the means of each channel's own samples in the frame
+//!    (per frame, as the paper writes "of a reconstructed frame").
+//! 4. An optional 3 × 3 colour-correction matrix ([`Ccm`], `--ccm`) on linear RGB.
+//! 5. sRGB encoding (IEC 61966-2-1) to 8 bits, clipped to [0, 1].
+//!
+//! A mono sensor (W only) renders grey: R = G = B = W.
+
+use super::demosaic::{Demosaicker, Planes};
+use super::integrate::LinearMosaic;
+use super::model::ReconSensor;
+use super::simd::multiversion;
+use crate::error::{Error, Result};
+use crate::sensor::{linear_to_srgb, Channel};
+use rayon::prelude::*;
+
+/// The white-balance steps applied (`--white-balance`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WhiteBalance {
+    /// Eq. (2) then Eq. (3) (Eq. (3) only with W pixels).
+    Paper,
+    /// Eq. (2) only.
+    GreyWorld,
+    /// Neither.
+    None,
+}
+
+impl WhiteBalance {
+    /// Parses `paper`, `grey-world` (or `gray-world`) or `none`.
+    pub fn parse(s: &str) -> Result<WhiteBalance> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "paper" => Ok(WhiteBalance::Paper),
+            "grey-world" | "gray-world" | "greyworld" | "grayworld" => Ok(WhiteBalance::GreyWorld),
+            "none" => Ok(WhiteBalance::None),
+            _ => Err(Error::param(
+                "--white-balance",
+                format!("'{s}' (use paper, grey-world or none)"),
+            )),
+        }
+    }
+
+    /// The name as written on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            WhiteBalance::Paper => "paper",
+            WhiteBalance::GreyWorld => "grey-world",
+            WhiteBalance::None => "none",
+        }
+    }
+}
+
+/// Gains (g_R, g_G, g_B) of the white balance for channel means `m` (R, G, B, W; `None` where the
+/// CFA lacks the channel).
+///
+/// Eq. (2): g_c = max(R_m, G_m, B_m) / c_m. Eq. (3): every gain times W_m / mean(R_m, G_m, B_m),
+/// with the means taken before Eq. (2) as the paper writes them. A channel with a zero mean keeps
+/// gain 1 (there is nothing to balance).
+pub fn balance_gains(wb: WhiteBalance, m: [Option<f64>; 4]) -> [f64; 3] {
+    if wb == WhiteBalance::None {
+        return [1.0; 3];
+    }
+    let rgb: Vec<f64> = m[..3].iter().flatten().copied().collect();
+    if rgb.is_empty() {
+        return [1.0; 3];
+    }
+    let max = rgb.iter().copied().fold(0.0, f64::max);
+    let mut g = [1.0; 3];
+    for c in 0..3 {
+        if let Some(v) = m[c] {
+            if v > 0.0 && max > 0.0 {
+                g[c] = max / v;
+            }
+        }
+    }
+    if wb == WhiteBalance::Paper {
+        if let Some(wm) = m[3] {
+            let mean = rgb.iter().sum::<f64>() / rgb.len() as f64;
+            if mean > 0.0 && wm > 0.0 {
+                for v in &mut g {
+                    *v *= wm / mean;
+                }
+            }
+        }
+    }
+    g
+}
+
+/// A 3 × 3 colour-correction matrix on linear RGB: out = M · in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ccm(pub [[f64; 3]; 3]);
+
+impl Ccm {
+    /// The identity.
+    pub const IDENTITY: Ccm = Ccm([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+
+    /// The inverse of the sensor model's channel mixing: with the monochromatic assumption each of R,
+    /// G, B is its photocurrent divided by its own primary's weight, x_c = (Σ_k w_ck v_k) / w_cc, i.e.
+    /// x = D⁻¹ W v with W the 3 × 3 weight matrix of the R, G, B channels and D its diagonal; so
+    /// M = W⁻¹ D recovers the linear input v exactly (`--ccm sensor`). Use it with
+    /// `--white-balance none`: white balance changes x before the matrix sees it. An error when the
+    /// CFA lacks one of R, G, B or the weights are singular.
+    pub fn from_sensor(model: &ReconSensor) -> Result<Ccm> {
+        let chans = model.cfa.channels();
+        if ![Channel::R, Channel::G, Channel::B].iter().all(|c| chans.contains(c)) {
+            return Err(Error::param(
+                "--ccm sensor",
+                format!("needs R, G and B pixels; the CFA is {}", model.cfa),
+            ));
+        }
+        let w: [[f64; 3]; 3] = std::array::from_fn(|r| model.weights[r]);
+        let inv = super::calibrate::invert3(&w).ok_or_else(|| {
+            Error::param(
+                "--ccm sensor",
+                "the channels' QE at the primaries are linearly dependent",
+            )
+        })?;
+        Ok(Ccm(std::array::from_fn(|r| {
+            std::array::from_fn(|c| inv[r][c] * w[c][c])
+        })))
+    }
+
+    /// M · v.
+    #[inline]
+    pub fn apply(&self, v: [f32; 3]) -> [f32; 3] {
+        let m = &self.0;
+        std::array::from_fn(|r| (m[r][0] * v[0] as f64 + m[r][1] * v[1] as f64 + m[r][2] * v[2] as f64) as f32)
+    }
+}
+
+/// Bits of the smallest linear value the sRGB table resolves, 2⁻¹⁴ (its code is 0.2: below it every
+/// value encodes to 0).
+const MIN_BITS: i32 = 0x3880_0000;
+/// Bits of 1.0.
+const ONE_BITS: i32 = 0x3f80_0000;
+/// Float bits dropped to index the table: 11 mantissa bits remain, buckets 2⁻¹¹ wide in relative
+/// terms.
+const SHIFT: u32 = 12;
+/// Table entries: every bucket from 2⁻¹⁴ up to and including 1.0.
+const LUT_SIZE: usize = (((ONE_BITS - MIN_BITS) >> SHIFT) + 1) as usize;
+
+/// Linear [0, 1] → 8-bit sRGB, tabulated over the float's exponent and top 11 mantissa bits: buckets
+/// of constant relative width, which the sRGB curve (a power law above its linear toe) needs, so the
+/// table is within 0.03 of a code of the exact curve; 28 KiB, in L1 cache. Branch-free.
+#[derive(Clone, Debug)]
+pub struct SrgbEncoder {
+    lut: Vec<u8>,
+}
+
+impl Default for SrgbEncoder {
+    fn default() -> Self {
+        SrgbEncoder {
+            lut: (0..LUT_SIZE)
+                .map(|i| {
+                    if i == LUT_SIZE - 1 {
+                        return 255;
+                    }
+                    let centre = MIN_BITS + ((i as i32) << SHIFT) + (1 << (SHIFT - 1));
+                    (linear_to_srgb(f32::from_bits(centre as u32)) * 255.0).round() as u8
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Table index of linear value `v` (negative and NaN values give bucket 0, values above 1 the last).
+#[inline(always)]
+fn lut_index(v: f32) -> usize {
+    // max(NaN, 0) is 0; the bit patterns of non-negative floats order like the values.
+    let b = (v.max(0.0).to_bits() as i32).clamp(MIN_BITS, ONE_BITS);
+    ((b - MIN_BITS) >> SHIFT) as usize
+}
+
+impl SrgbEncoder {
+    /// The 8-bit code of linear value `v` (clipped to [0, 1]; NaN gives 0).
+    #[inline(always)]
+    pub fn encode(&self, v: f32) -> u8 {
+        self.lut[lut_index(v).min(LUT_SIZE - 1)]
+    }
+}
+
+multiversion! {
+    /// Interleaved sRGB codes of one row of planes `r`, `g`, `b` with gains `k`.
+    fn encode_row(lut: &[u8], r: &[f32], g: &[f32], b: &[f32], k: [f32; 3], out: &mut [u8]) {
+        let lut = &lut[..LUT_SIZE];
+        for (((px, &r), &g), &b) in out.chunks_exact_mut(3).zip(r).zip(g).zip(b) {
+            px[0] = lut[lut_index(r * k[0])];
+            px[1] = lut[lut_index(g * k[1])];
+            px[2] = lut[lut_index(b * k[2])];
+        }
+    }
+}
+
+/// What the colour stage did to one frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameColour {
+    /// Mean of each channel's samples after exponentiation and attenuation (R, G, B, W; 0 where
+    /// absent).
+    pub means: [f64; 4],
+    /// White-balance gains applied to R, G, B.
+    pub gains: [f64; 3],
+}
+
+/// The colour stage for one sensor: linear mosaic, demosaic, balance, CCM, sRGB.
+pub struct Renderer {
+    model: ReconSensor,
+    linear_pass: LinearMosaic,
+    counts: [usize; 4],
+    demosaic: Demosaicker,
+    white_balance: WhiteBalance,
+    ccm: Option<Ccm>,
+    encoder: SrgbEncoder,
+    linear: Vec<f32>,
+    planes: Planes,
+    zeros: Vec<f32>,
+}
+
+impl Renderer {
+    /// A renderer for `model` with the given demosaicker, white balance and optional CCM.
+    pub fn new(model: &ReconSensor, demosaic: Demosaicker, white_balance: WhiteBalance, ccm: Option<Ccm>) -> Renderer {
+        let mut counts = [0usize; 4];
+        for c in model.channel_map() {
+            counts[c as usize & 3] += 1;
+        }
+        Renderer {
+            linear_pass: LinearMosaic::new(model),
+            counts,
+            model: model.clone(),
+            demosaic,
+            white_balance,
+            ccm,
+            encoder: SrgbEncoder::default(),
+            linear: vec![0.0; model.pixels()],
+            planes: Planes::default(),
+            zeros: vec![0.0; model.width],
+        }
+    }
+
+    /// Steps 1–3 for `log`: the demosaicked planes and the balance gains.
+    fn prepare(&mut self, log: &[f32]) -> FrameColour {
+        let sums = self.linear_pass.run(log, &mut self.linear);
+        self.demosaic.run(&self.linear, &mut self.planes);
+        let means: [Option<f64>; 4] =
+            std::array::from_fn(|k| (self.counts[k] > 0).then(|| sums[k] / self.counts[k] as f64));
+        FrameColour {
+            means: means.map(|m| m.unwrap_or(0.0)),
+            gains: balance_gains(self.white_balance, means),
+        }
+    }
+
+    /// Runs `emit(y, r, g, b, gains)` over the planes' rows in parallel (W standing in for R, G, B on
+    /// a mono sensor, zeros for a channel the CFA lacks).
+    fn rows<T: Send>(
+        &self,
+        out: &mut [T],
+        gains: [f64; 3],
+        emit: impl Fn(&mut [T], [&[f32]; 3], [f32; 3]) + Sync + Send,
+    ) {
+        let w = self.model.width;
+        let p = &self.planes.planes;
+        let mono = p[0].is_empty() && p[1].is_empty() && p[2].is_empty();
+        let g = if mono { [1.0f32; 3] } else { gains.map(|v| v as f32) };
+        let zeros = &self.zeros;
+        out.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
+            let plane = |c: usize| {
+                let c = if mono { 3 } else { c };
+                if p[c].is_empty() {
+                    &zeros[..]
+                } else {
+                    &p[c][y * w..(y + 1) * w]
+                }
+            };
+            emit(row, [plane(0), plane(1), plane(2)], g);
+        });
+    }
+
+    /// Linear RGB (balanced and colour-corrected, not clipped) of the mosaic `log`, interleaved, into
+    /// `out`; returns what was done.
+    pub fn linear_rgb(&mut self, log: &[f32], out: &mut Vec<f32>) -> FrameColour {
+        let info = self.prepare(log);
+        out.resize(self.model.pixels() * 3, 0.0);
+        let ccm = self.ccm;
+        self.rows(out, info.gains, |row, [r, g, b], k| {
+            for (x, px) in row.chunks_exact_mut(3).enumerate() {
+                let mut v = [r[x] * k[0], g[x] * k[1], b[x] * k[2]];
+                if let Some(m) = &ccm {
+                    v = m.apply(v);
+                }
+                px.copy_from_slice(&v);
+            }
+        });
+        info
+    }
+
+    /// 8-bit sRGB of the mosaic `log`, interleaved, into `out`.
+    pub fn srgb(&mut self, log: &[f32], out: &mut Vec<u8>) -> FrameColour {
+        let info = self.prepare(log);
+        out.resize(self.model.pixels() * 3, 0);
+        let ccm = self.ccm.map(|m| m.0.map(|r| r.map(|v| v as f32)));
+        let enc = &self.encoder;
+        self.rows(out, info.gains, |row, [r, g, b], k| match &ccm {
+            None => encode_row(&enc.lut, r, g, b, k, row),
+            Some(m) => {
+                for (x, px) in row.chunks_exact_mut(3).enumerate() {
+                    let v = [r[x] * k[0], g[x] * k[1], b[x] * k[2]];
+                    for (c, o) in px.iter_mut().enumerate() {
+                        *o = enc.encode(m[c][0] * v[0] + m[c][1] * v[1] + m[c][2] * v[2]);
+                    }
+                }
+            }
+        });
+        info
+    }
+
+    /// The sensor model.
+    pub fn model(&self) -> &ReconSensor {
+        &self.model
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::demosaic::DemosaicMethod;
+    use super::*;
+    use crate::sensor::presets::preset;
+    use crate::sensor::srgb_to_linear;
+
+    #[test]
+    fn grey_world_equalises_means_to_the_largest_eq2() {
+        let g = balance_gains(WhiteBalance::GreyWorld, [Some(0.2), Some(0.4), Some(0.1), None]);
+        assert_eq!(g, [2.0, 1.0, 4.0]);
+        // Eq. (3): scaled by W_m / mean(R_m, G_m, B_m) = 0.35 / (0.7 / 3).
+        let g3 = balance_gains(WhiteBalance::Paper, [Some(0.2), Some(0.4), Some(0.1), Some(0.35)]);
+        let s = 0.35 / (0.7 / 3.0);
+        for (a, b) in g3.iter().zip([2.0 * s, s, 4.0 * s]) {
+            assert!((a - b).abs() < 1e-12);
+        }
+        // Without W the paper's method is Eq. (2) alone.
+        assert_eq!(
+            balance_gains(WhiteBalance::Paper, [Some(0.2), Some(0.4), Some(0.1), None]),
+            g
+        );
+        assert_eq!(
+            balance_gains(WhiteBalance::None, [Some(0.2), Some(0.4), Some(0.1), None]),
+            [1.0; 3]
+        );
+        assert_eq!(
+            balance_gains(WhiteBalance::GreyWorld, [Some(0.0), Some(0.4), Some(0.1), None])[0],
+            1.0
+        );
+    }
+
+    #[test]
+    fn srgb_table_matches_the_curve() {
+        let e = SrgbEncoder::default();
+        for i in 0..=1000 {
+            let code = i as f32 / 1000.0 * 255.0;
+            let lin = srgb_to_linear(code / 255.0);
+            let got = e.encode(lin) as f32;
+            assert!((got - code).abs() <= 0.6, "{code}: {got}");
+        }
+        assert_eq!(e.encode(-1.0), 0);
+        assert_eq!(e.encode(7.0), 255);
+        assert_eq!(e.encode(f32::NAN), 0);
+    }
+
+    /// A uniform grey scene through the sensor model comes back grey with grey world (whatever the
+    /// channel QEs), and white with white-channel scaling (Eq. 3 brings the level to W's).
+    #[test]
+    fn uniform_grey_scene_renders_neutral() {
+        let s = preset("sdavis192").unwrap().with_size(8, 8);
+        let m = ReconSensor::from_sensor(&s, 1e-3);
+        let v = 0.5f64;
+        let log = super::super::integrate::uniform_log(&m, v);
+        for wb in [WhiteBalance::GreyWorld, WhiteBalance::Paper] {
+            let d = Demosaicker::new(DemosaicMethod::Rgbw, &m.cfa, 8, 8).unwrap();
+            let mut r = Renderer::new(&m, d, wb, None);
+            let mut lin = Vec::new();
+            r.linear_rgb(&log, &mut lin);
+            let px = &lin[3 * 27..3 * 27 + 3];
+            assert!(
+                (px[0] - px[1]).abs() < 1e-3 * px[1] && (px[2] - px[1]).abs() < 1e-3 * px[1],
+                "{px:?}"
+            );
+            if wb == WhiteBalance::Paper {
+                // All gains scale to W_m / mean(R_m, G_m, B_m); the level is max/mean · W_m, close to v.
+                assert!(px[1] > 0.4 && px[1] < 0.7, "{px:?}");
+            }
+        }
+    }
+
+    /// The sensor CCM undoes the model's crosstalk: a saturated input colour comes back exactly.
+    #[test]
+    fn sensor_ccm_inverts_the_mixing() {
+        let s = preset("davis346-color").unwrap().with_size(2, 2);
+        let m = ReconSensor::from_sensor(&s, 1e-3);
+        let ccm = Ccm::from_sensor(&m).unwrap();
+        let v = [0.7f64, 0.2, 0.05];
+        // What each channel reports after dividing by its own primary's weight.
+        let x: [f32; 3] = std::array::from_fn(|c| {
+            let i: f64 = (0..3).map(|k| m.weights[c][k] * v[k]).sum();
+            (i / m.weights[c][c]) as f32
+        });
+        let back = ccm.apply(x);
+        for k in 0..3 {
+            assert!((back[k] as f64 - v[k]).abs() < 1e-5, "{back:?}");
+        }
+        assert!(Ccm::from_sensor(&ReconSensor::from_sensor(&preset("mono").unwrap(), 1e-3)).is_err());
+    }
+
+    #[test]
+    fn mono_renders_grey_and_ccm_applies_after_balance() {
+        let s = preset("mono").unwrap().with_size(4, 4);
+        let m = ReconSensor::from_sensor(&s, 1e-3);
+        let log = super::super::integrate::uniform_log(&m, 0.25);
+        let d = Demosaicker::new(DemosaicMethod::Bilinear, &m.cfa, 4, 4).unwrap();
+        let ccm = Ccm([[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.5]]);
+        let mut r = Renderer::new(&m, d, WhiteBalance::None, Some(ccm));
+        let mut lin = Vec::new();
+        r.linear_rgb(&log, &mut lin);
+        assert!((lin[0] - 0.5).abs() < 1e-4 && (lin[1] - 0.25).abs() < 1e-4 && (lin[2] - 0.125).abs() < 1e-4);
+    }
+}

@@ -1,0 +1,344 @@
+//! End-to-end tests of the reconstruction against simulated ground truth: the quantisation bound of
+//! the naive method (paper Sec. IV.A), and the noisy-data comparison of the methods.
+
+use super::pipeline::reconstruct_stream;
+use super::*;
+use crate::config::SimulateOptions;
+use crate::event::EventBatch;
+use crate::formats::{EventSource, StreamInfo};
+use crate::io::npy::{read_npy_f32, write_npy_f32};
+use crate::simulate::Simulator;
+use std::path::Path;
+
+/// A simulation held in memory: its events, the stream metadata and the true log frames.
+pub(crate) struct Sim {
+    pub info: StreamInfo,
+    pub events: EventBatch,
+    /// (time s, log mosaic L, sRGB input frame as 0..1 floats)
+    pub truth: Vec<(f64, Vec<f32>, Vec<f32>)>,
+    pub width: usize,
+    pub height: usize,
+    pub theta: (f64, f64),
+}
+
+pub(crate) fn simulate(stimulus: &str, sensor: &str, size: &str, duration: f64, realism: &str) -> Sim {
+    let opts = SimulateOptions {
+        input: Some(format!("stimulus:{stimulus}")),
+        output: Some("unused.txt".into()),
+        sensor: Some(sensor.into()),
+        size: Some(size.into()),
+        duration: Some(duration),
+        realism: Some(realism.into()),
+        ..Default::default()
+    };
+    let mut p = opts.prepare().unwrap();
+    let info = p.stream_info();
+    let theta = (p.sensor.pixel.theta_on, p.sensor.pixel.theta_off);
+    let (width, height) = (p.sensor.width, p.sensor.height);
+    let mut sim = Simulator::new(p.sensor.clone(), p.config.clone()).unwrap();
+    let mut events = EventBatch::default();
+    let mut aps = Vec::new();
+    let mut truth = Vec::new();
+    while let Some(f) = p.source.next_frame().unwrap() {
+        sim.process_frame(&f, &mut events, &mut aps).unwrap();
+        let l = sim.true_brightness(&f);
+        let rgb: Vec<f32> = (0..f.pixels.len()).map(|i| f.pixels.value(i)).collect();
+        truth.push((f.t_s, l, rgb));
+    }
+    sim.finish(&mut events);
+    Sim {
+        info,
+        events,
+        truth,
+        width,
+        height,
+        theta,
+    }
+}
+
+pub(crate) fn run(sim: &Sim, out: &Path, opts: &ReconstructOptions) -> ReconstructReport {
+    let mut open = || -> crate::Result<Box<dyn EventSource>> {
+        Ok(Box::new(MemorySource::new(
+            sim.info.clone(),
+            sim.events.clone(),
+            Vec::new(),
+        )))
+    };
+    reconstruct_stream(&mut open, out, opts, &mut |_| {}).unwrap()
+}
+
+/// The reconstructed frames of a folder: (time, log mosaic, sRGB 0..1).
+pub(crate) fn read_recon(dir: &Path) -> Vec<(f64, Vec<f32>, Vec<f32>)> {
+    let times: Vec<f64> = std::fs::read_to_string(dir.join("timestamps.txt"))
+        .unwrap()
+        .lines()
+        .map(|l| l.parse().unwrap())
+        .collect();
+    times
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| {
+            let (_, l) = read_npy_f32(&dir.join(format!("log/{k:06}.npy"))).unwrap();
+            let img = image::open(dir.join(format!("frames/{k:06}.png"))).unwrap().to_rgb8();
+            let rgb = img.as_raw().iter().map(|&v| v as f32 / 255.0).collect();
+            (t, l, rgb)
+        })
+        .collect()
+}
+
+/// The truth frame at time `t` (within 1 µs), if any.
+fn truth_at(sim: &Sim, t: f64) -> Option<&(f64, Vec<f32>, Vec<f32>)> {
+    sim.truth.iter().find(|f| (f.0 - t).abs() < 1e-6)
+}
+
+/// Paper Sec. IV.A: with a known initial frame and the ideal model the naive reconstruction "is
+/// limited only by the quantization from the threshold": the memorised brightness the events encode
+/// stays within (−θ_OFF, θ_ON) of the true brightness, so every reconstructed mosaic pixel in every
+/// frame is within one threshold of the truth.
+#[test]
+fn naive_from_the_true_initial_frame_is_within_one_threshold() {
+    let dir = tempfile::tempdir().unwrap();
+    for (stimulus, sensor) in [
+        ("rainbow", "sdavis192"),
+        ("blobs", "davis346-color"),
+        ("checker", "sdavis192"),
+        ("checker", "davis346-color"),
+    ] {
+        let sim = simulate(stimulus, sensor, "40x32", 0.4, "ideal");
+        assert!(sim.events.len() > 1000, "{stimulus}: {} events", sim.events.len());
+        let init = dir.path().join(format!("{stimulus}-{sensor}-init.npy"));
+        write_npy_f32(&init, &[sim.height, sim.width], &sim.truth[0].1).unwrap();
+        let out = dir.path().join(format!("{stimulus}-{sensor}"));
+        let r = run(
+            &sim,
+            &out,
+            &ReconstructOptions {
+                init: InitSpec::File(init),
+                ..Default::default()
+            },
+        );
+        let frames = read_recon(&out);
+        assert_eq!(frames.len() as u64, r.frames);
+        assert!(frames.len() > 150, "{} frames", frames.len());
+        let (on, off) = sim.theta;
+        // Slack: float rounding of the sums and the µs rounding of event times.
+        let tol = 1e-3;
+        let mut compared = 0;
+        let mut worst = 0.0f32;
+        for (t, log, _) in &frames {
+            let Some(truth) = truth_at(&sim, *t) else {
+                // The last frame may lie past the last truth frame.
+                assert!(*t > sim.truth.last().unwrap().0, "no truth frame at {t}");
+                continue;
+            };
+            compared += 1;
+            for (k, (&a, &b)) in log.iter().zip(&truth.1).enumerate() {
+                let e = b - a; // truth − reconstruction
+                worst = worst.max(e.abs());
+                assert!(
+                    e < on as f32 + tol && e > -(off as f32) - tol,
+                    "{stimulus}/{sensor}: frame at {t} s, pixel ({}, {}): truth {b}, reconstruction {a}",
+                    k % sim.width,
+                    k / sim.width
+                );
+            }
+        }
+        assert!(
+            compared + 1 >= frames.len(),
+            "{compared} of {} frames matched a truth frame",
+            frames.len()
+        );
+        // The bound is tight: quantisation really uses most of it.
+        assert!(
+            worst > 0.5 * on.min(off) as f32,
+            "{stimulus}: worst error {worst} suspiciously small"
+        );
+    }
+}
+
+/// Peak signal-to-noise ratio of `a` against `b` for signals in 0..1, dB.
+pub(crate) fn psnr(a: &[f32], b: &[f32]) -> f64 {
+    let mse: f64 = a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>() / a.len() as f64;
+    10.0 * (1.0 / mse.max(1e-12)).log10()
+}
+
+/// Mean PSNR over the frames that have a truth frame: of the sRGB frames, and of the linear mosaic
+/// (e^L − ε against the true e^L − ε, clipped to 0..1), so the reconstruction is judged both with and
+/// without the colour stage.
+pub(crate) fn scores(sim: &Sim, dir: &Path, eps: f32) -> (f64, f64) {
+    let frames = read_recon(dir);
+    let (mut s_rgb, mut s_lin, mut n) = (0.0, 0.0, 0);
+    let lin = |l: &[f32]| -> Vec<f32> { l.iter().map(|v| (v.exp() - eps).clamp(0.0, 1.0)).collect() };
+    for (t, log, rgb) in frames.iter().skip(1) {
+        if let Some(truth) = truth_at(sim, *t) {
+            s_rgb += psnr(rgb, &truth.2);
+            s_lin += psnr(&lin(log), &lin(&truth.1));
+            n += 1;
+        }
+    }
+    (s_rgb / n as f64, s_lin / n as f64)
+}
+
+/// Issue 4: the computational and complementary methods must beat naive on noisy (`--realism
+/// typical`) data. Measured on the moving ColorChecker and the blobs, from the true initial frame,
+/// every method with the same balanced thresholds, and with the model-exact colour inversion so the
+/// PSNR of the sRGB frames measures the reconstruction, not the white balance.
+#[test]
+fn poisson_and_complementary_beat_naive_on_noisy_data() {
+    let dir = tempfile::tempdir().unwrap();
+    for (stimulus, sensor) in [("checker", "davis346-color"), ("blobs", "sdavis192")] {
+        let sim = simulate(stimulus, sensor, "128x96", 1.0, "typical");
+        let init = dir.path().join(format!("{stimulus}-init.npy"));
+        write_npy_f32(&init, &[sim.height, sim.width], &sim.truth[0].1).unwrap();
+        let model = ReconSensor::resolve(&sim.info, &SensorFallback::default()).unwrap();
+        let base = ReconstructOptions {
+            init: InitSpec::File(init),
+            bin_ms: 10.0,
+            auto_thresholds: true,
+            white_balance: WhiteBalance::None,
+            ccm: Some(Ccm::from_sensor(&model).unwrap()),
+            ..Default::default()
+        };
+        let mut results = Vec::new();
+        for method in [Method::Naive, Method::Poisson, Method::Complementary] {
+            let out = dir.path().join(format!("{stimulus}-{}", method.name()));
+            run(&sim, &out, &ReconstructOptions { method, ..base.clone() });
+            let (rgb, lin) = scores(&sim, &out, model.log_eps as f32);
+            eprintln!(
+                "{stimulus}/{sensor} {}: PSNR sRGB {rgb:.2} dB, linear mosaic {lin:.2} dB",
+                method.name()
+            );
+            results.push((method, rgb, lin));
+        }
+        let naive = results[0];
+        for r in &results[1..] {
+            assert!(
+                r.1 > naive.1 && r.2 > naive.2,
+                "{stimulus}: {} ({:.2} / {:.2} dB) does not beat naive ({:.2} / {:.2} dB)",
+                r.0.name(),
+                r.1,
+                r.2,
+                naive.1,
+                naive.2
+            );
+        }
+    }
+}
+
+/// Not a check: prints PSNR for a sweep of settings (`cargo test --release --lib explore -- --ignored
+/// --nocapture`), to choose defaults.
+#[test]
+#[ignore]
+fn explore_quality() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = std::env::var("EXPLORE").unwrap_or_else(|_| "checker:davis346-color:64x48:typical".into());
+    let parts: Vec<&str> = spec.split(':').collect();
+    let sim = simulate(parts[0], parts[1], parts[2], 1.0, parts[3]);
+    eprintln!("{} events", sim.events.len());
+    let init = dir.path().join("init.npy");
+    write_npy_f32(&init, &[sim.height, sim.width], &sim.truth[0].1).unwrap();
+    let model = ReconSensor::resolve(&sim.info, &SensorFallback::default()).unwrap();
+    let base = ReconstructOptions {
+        init: InitSpec::File(init),
+        bin_ms: 10.0,
+        white_balance: WhiteBalance::None,
+        ccm: Some(Ccm::from_sensor(&model).unwrap()),
+        ..Default::default()
+    };
+    let mut cases: Vec<(String, ReconstructOptions)> = Vec::new();
+    for auto in [false, true] {
+        let b = ReconstructOptions {
+            auto_thresholds: auto,
+            ..base.clone()
+        };
+        cases.push((format!("naive auto={auto}"), b.clone()));
+        for fc in [0.1, 0.5, 2.0] {
+            for anchor in [complementary::Anchor::Median, complementary::Anchor::Init] {
+                cases.push((
+                    format!("cf {fc} {} auto={auto}", anchor.name()),
+                    ReconstructOptions {
+                        method: Method::Complementary,
+                        cutoff_hz: fc,
+                        anchor: Some(anchor),
+                        ..b.clone()
+                    },
+                ));
+            }
+        }
+        for (support, shrink, screen, it) in [
+            (0, 0.0, 0.0, 1),
+            (10_000, 0.0, 0.0, 1),
+            (10_000, 0.5, 0.05, 5),
+            (10_000, 0.3, 0.05, 5),
+            (10_000, 1.0, 0.05, 5),
+            (10_000, 0.5, 0.2, 5),
+            (3_000, 0.5, 0.05, 5),
+            (30_000, 0.5, 0.05, 5),
+        ] {
+            cases.push((
+                format!("poisson sup={support} shrink={shrink} screen={screen} it={it} auto={auto}"),
+                ReconstructOptions {
+                    method: Method::Poisson,
+                    poisson: poisson::PoissonOptions {
+                        support_us: support,
+                        shrink,
+                        screen,
+                        iterations: it,
+                        ..Default::default()
+                    },
+                    ..b.clone()
+                },
+            ));
+        }
+    }
+    for (k, (name, o)) in cases.iter().enumerate() {
+        let out = dir.path().join(format!("c{k}"));
+        run(&sim, &out, o);
+        let (rgb, lin) = scores(&sim, &out, model.log_eps as f32);
+        eprintln!("{spec} {name}: sRGB {rgb:.2} dB, linear {lin:.2} dB");
+    }
+}
+
+/// Not a check: times the rendering stages at 346 × 260.
+#[test]
+#[ignore]
+fn time_stages() {
+    use std::time::Instant;
+    let s = crate::sensor::presets::preset("davis346-color").unwrap();
+    let m = ReconSensor::from_sensor(&s, 1e-3);
+    let log: Vec<f32> = (0..m.pixels()).map(|k| -(((k * 7919) % 100) as f32) * 0.02).collect();
+    let lm = integrate::LinearMosaic::new(&m);
+    let mut lin = vec![0.0f32; m.pixels()];
+    let n = 500;
+    let t = Instant::now();
+    for _ in 0..n {
+        lm.run(&log, &mut lin);
+    }
+    eprintln!("linear: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+    for method in [DemosaicMethod::Malvar, DemosaicMethod::Bilinear] {
+        let mut d = demosaic::Demosaicker::new(method, &m.cfa, m.width, m.height).unwrap();
+        let mut planes = demosaic::Planes::default();
+        let t = Instant::now();
+        for _ in 0..n {
+            d.run(&lin, &mut planes);
+        }
+        eprintln!("{method:?}: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+    }
+    let d = demosaic::Demosaicker::new(DemosaicMethod::Malvar, &m.cfa, m.width, m.height).unwrap();
+    let mut r = colour::Renderer::new(&m, d, WhiteBalance::Paper, None);
+    let mut rgb = Vec::new();
+    let t = Instant::now();
+    for _ in 0..n {
+        r.srgb(&log, &mut rgb);
+    }
+    eprintln!("srgb total: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+    let s4 = crate::sensor::presets::preset("sdavis192").unwrap().with_size(346, 260);
+    let m4 = ReconSensor::from_sensor(&s4, 1e-3);
+    let mut d = demosaic::Demosaicker::new(DemosaicMethod::Rgbw, &m4.cfa, m4.width, m4.height).unwrap();
+    let mut planes = demosaic::Planes::default();
+    let t = Instant::now();
+    for _ in 0..n {
+        d.run(&lin, &mut planes);
+    }
+    eprintln!("rgbw: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+}
