@@ -1,12 +1,124 @@
-//! `chromadvs eval` (being written).
+//! `chromadvs eval --truth DIR --recon DIR [--json] [--checker] [--raw]`: flags → [`EvalOptions`],
+//! then the library scores the reconstruction and this file prints the table or the JSON.
 
-use crate::CliError;
+use crate::{print_stderr, print_stdout, CliError};
+use chromadvs::evaluate::{evaluate, render_table, EvalOptions};
+use chromadvs::io::atomic::write_atomic;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+const AFTER_HELP: &str = "\
+Both folders have the layout of `simulate --save-frames DIR` (and `reconstruct -o DIR`):
+DIR/frames/NNNNNN.png (sRGB), DIR/log/NNNNNN.npy (float32 HxW mosaic log brightness
+L = ln(I + eps)) and DIR/timestamps.txt (one time in seconds per line). Each reconstruction frame
+is paired with the truth frame nearest in time if within --tolerance-ms (default 1 ms, as in
+EVREAL); the others are not scored.
+
+Metrics, per frame and overall (overall: mean over the frames; PSNR: that of the mean MSE):
+  mse, psnr       of the BT.601 luma 0.299 R' + 0.587 G' + 0.114 B' of the sRGB frames (EVREAL's
+                  grey frames); PSNR in dB for a data range of 1.0, null in JSON when infinite
+  ssim            of the same luma, as EVREAL: skimage structural_similarity with a Gaussian
+                  window of sigma 1.5, population covariance, data range 1.0
+  delta_e00_mean  mean per-pixel CIEDE2000, CIELAB relative to the D65 white of sRGB
+  --checker       patches: CIEDE2000 of the 24 ColorChecker patches of stimulus:checker, from the
+                  mean colour (linear light) inside each patch, shrunk by a margin, at the time
+                  of the truth frame
+  --raw           max_abs_log_error, mean_abs_log_error: |L_recon - L_truth| of log/NNNNNN.npy,
+                  log units
+
+Examples:
+  chromadvs simulate stimulus:checker --size 64x64 --save-frames truth/ -o events.txt
+  chromadvs reconstruct events.txt -o recon/ --method naive --init truth/frames/000000.png
+  chromadvs eval --truth truth/ --recon recon/ --checker --raw
+  chromadvs eval --truth truth/ --recon recon/ --json > scores.json
+  chromadvs eval --truth truth/ --recon recon/ --per-frame --json-out scores.json
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
 
 /// Options of `chromadvs eval`.
 #[derive(Args, Debug)]
-pub struct EvalArgs {}
+#[command(after_help = AFTER_HELP, allow_negative_numbers = true)]
+pub struct EvalArgs {
+    /// Ground-truth folder (written by `simulate --save-frames`).
+    #[arg(long, value_name = "DIR")]
+    truth: PathBuf,
+    /// Reconstruction folder, same layout.
+    #[arg(long, value_name = "DIR")]
+    recon: PathBuf,
+    /// Print the results as JSON on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Also write the JSON results to FILE.
+    #[arg(long, value_name = "FILE")]
+    json_out: Option<PathBuf>,
+    /// Score the 24 ColorChecker patches (truth from stimulus:checker).
+    #[arg(long)]
+    checker: bool,
+    /// Compare the mosaic log brightness log/NNNNNN.npy before demosaicing.
+    #[arg(long)]
+    raw: bool,
+    /// Largest time difference between paired frames, milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 1.0)]
+    tolerance_ms: f64,
+    /// Pixels to leave out at each patch edge with --checker [default: 15% of the patch].
+    #[arg(long, value_name = "PX")]
+    checker_margin: Option<usize>,
+    /// Add one table row per frame (the JSON always has every frame).
+    #[arg(long)]
+    per_frame: bool,
+    /// No progress bar and no closing summary on stderr.
+    #[arg(short, long)]
+    quiet: bool,
+}
 
-pub fn run(_args: EvalArgs) -> Result<(), CliError> {
-    Err(chromadvs::Error::External("eval: not implemented yet".into()).into())
+pub fn run(args: EvalArgs) -> Result<(), CliError> {
+    let opts = EvalOptions {
+        checker: args.checker,
+        raw: args.raw,
+        tolerance_s: args.tolerance_ms * 1e-3,
+        checker_margin: args.checker_margin,
+        ..EvalOptions::new(&args.truth, &args.recon)
+    };
+    let pb = if args.quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        let pb = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
+        if let Ok(style) = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames") {
+            pb.set_style(style);
+        }
+        pb
+    };
+    let start = Instant::now();
+    let bar = pb.clone();
+    let result = evaluate(&opts, &move |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    pb.finish_and_clear();
+    let report = result?;
+    let json = || {
+        serde_json::to_string_pretty(&report)
+            .map(|s| format!("{s}\n"))
+            .map_err(|e| chromadvs::Error::External(format!("eval results as JSON: {e}")))
+    };
+    if let Some(path) = &args.json_out {
+        write_atomic(path, json()?.as_bytes())?;
+    }
+    if args.json {
+        print_stdout(&json()?)?;
+    } else {
+        print_stdout(&render_table(&report, args.per_frame))?;
+    }
+    if !args.quiet {
+        let wall = start.elapsed().as_secs_f64();
+        let n = report.overall.frames_matched;
+        print_stderr(&format!(
+            "scored {n} frame pairs in {wall:.2} s ({:.1} pairs/s)\n",
+            n as f64 / wall.max(1e-9)
+        ));
+    }
+    Ok(())
 }
