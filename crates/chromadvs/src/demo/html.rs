@@ -55,9 +55,9 @@ fn panels(out: &mut String, pictures: &[Picture], fig: &str, name: &str, caption
     for (letter, caption) in captions {
         let src = format!("img/{fig}_{name}_{letter}.{}", if gif { "gif" } else { "png" });
         let w = pictures.iter().find(|p| p.src == src).map_or(0, |p| p.width);
-        let _ = write!(
+        let _ = writeln!(
             out,
-            "<figure style=\"width:{w}px\">{}<figcaption><b>{letter}</b> {caption}</figcaption></figure>\n",
+            "<figure style=\"width:{w}px\">{}<figcaption><b>{letter}</b> {caption}</figcaption></figure>",
             img_tag(pictures, &src, &format!("{fig} {name} {letter}"))
         );
     }
