@@ -12,7 +12,8 @@
 //!   sample); otherwise bit 10 = 1 is an external-input (special) event, else a DVS event with y in bits 30–22,
 //!   x in bits 21–12 and polarity in bit 11 (1 = ON).
 //! * DVS128 (`DVS128`, `Tmpdiff128`): bit 15 = 1 is a sync/special event, else y in bits 14–8, x in bits 7–1
-//!   and polarity in bit 0, where **raw 0 is ON** (jAER's `setFliptype(true)`).
+//!   and polarity in bit 0, where **raw 0 is ON** (jAER's `setFliptype(true)`, "the ON events have raw
+//!   polarity 0"; iniVation's AEDAT 1.0 page says 1 = ON, but jAER wrote these files).
 //!
 //! In both, jAER keeps `x_jaer = W-1-raw_x`, `y_jaer = raw_y` with y up; in our top-left image coordinates
 //! (x right, y down) that is `x = W-1-raw_x`, `y = H-1-raw_y`, exactly what tonic's `read_davis_346` and v2e's
@@ -238,13 +239,21 @@ pub(super) fn meta_lines(info: &StreamInfo) -> Vec<String> {
 /// What the `chromadvs-*` lines of a header said.
 #[derive(Clone, Debug, Default)]
 pub(super) struct Meta {
+    /// `chromadvs-tool`: the program that wrote the stream.
     pub tool: Option<String>,
+    /// `chromadvs-sensor`: the sensor name.
     pub sensor: Option<String>,
+    /// `chromadvs-width`, pixels.
     pub width: Option<usize>,
+    /// `chromadvs-height`, pixels.
     pub height: Option<usize>,
+    /// `chromadvs-cfa`, e.g. `RG/BW`.
     pub cfa: Option<Cfa>,
+    /// `chromadvs-theta-on`, log units.
     pub theta_on: Option<f64>,
+    /// `chromadvs-theta-off`, log units.
     pub theta_off: Option<f64>,
+    /// `chromadvs-param` pairs, in order.
     pub params: Vec<(String, String)>,
     /// Format-specific keys (e.g. `time-base-us`), key without the `chromadvs-` prefix.
     pub other: Vec<(String, String)>,
@@ -814,7 +823,7 @@ impl EventSource for Aedat2Source {
             if !self.st.started {
                 // The first record sets the absolute time: base + its 32-bit timestamp.
                 self.st.ts = u32::from_be_bytes([data[4], data[5], data[6], data[7]]);
-                self.st.t = self.st.base + self.st.ts as i64;
+                self.st.t = self.st.base.wrapping_add(self.st.ts as i64);
                 self.st.started = true;
             }
             let run = (max - made).min(whole / RECORD).min(RUN);

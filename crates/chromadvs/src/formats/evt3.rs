@@ -735,8 +735,29 @@ impl Enc {
             let e = t.wrapping_sub(self.t0);
             let hi = e >> 12;
             let lo = (e & 0xFFF) as u16;
-            if hi != self.high || lo != self.low {
-                self.g.flush(buf);
+            let same_time = hi == self.high && lo == self.low;
+            let g = &mut self.g;
+            if same_time && y == self.y && g.n > 0 && p == g.p && x > g.last && x - g.base < 32 {
+                // Joins the pending group.
+                g.mask |= 1 << (x - g.base);
+                g.last = x;
+                g.n += 1;
+                continue;
+            }
+            // The pending group ends here (one event: a single EVT_ADDR_X, the common case).
+            if g.n == 1 {
+                push16(buf, 0x2000 | ((g.p as u16) << 11) | g.base);
+            } else if g.n > 1 {
+                g.flush(buf);
+            }
+            *g = Group {
+                n: 1,
+                base: x,
+                last: x,
+                p,
+                mask: 1,
+            };
+            if !same_time {
                 if hi != self.high {
                     self.move_high(hi, t, buf, path)?;
                 }
@@ -744,24 +765,8 @@ impl Enc {
                 self.low = lo;
             }
             if y != self.y {
-                self.g.flush(buf);
                 push16(buf, y);
                 self.y = y;
-            }
-            let g = &mut self.g;
-            if g.n > 0 && p == g.p && x > g.last && x - g.base < 32 {
-                g.mask |= 1 << (x - g.base);
-                g.last = x;
-                g.n += 1;
-            } else {
-                g.flush(buf);
-                *g = Group {
-                    n: 1,
-                    base: x,
-                    last: x,
-                    p,
-                    mask: 1,
-                };
             }
         }
         Ok(())
@@ -1058,7 +1063,7 @@ mod tests {
             let r = m.next_u64();
             if sensor_like && vec_left > 0 {
                 vec_left -= 1;
-                w.push(if r % 2 == 0 {
+                w.push(if r.is_multiple_of(2) {
                     0x4000 | (r >> 8) as u16 & 0xFFF
                 } else {
                     0x5000 | (r >> 8) as u16 & 0xFF
@@ -1079,7 +1084,7 @@ mod tests {
                     0x4000 | (r >> 8) as u16 & 0xFFF
                 }
                 75..=77 => [0xA101, 0x7003, 0xE000, 0xF000, 0xD000, 0x1000][(r >> 8) as usize % 6],
-                _ if (r >> 20) % th_every == 0 => {
+                _ if (r >> 20).is_multiple_of(th_every) => {
                     // Mostly forward by 0–3, sometimes back by 1–2, through 4095 → 0 naturally.
                     let step = [0i32, 1, 1, 2, 3, -1, -2][(r >> 30) as usize % 7];
                     high = (high as i32 + step).rem_euclid(4096) as u16;
@@ -1181,7 +1186,7 @@ mod tests {
                     *w &= !0x400;
                 }
                 if *w >> 12 == 0x3 {
-                    *w = (*w & !0x7FF) | (*w & 0x7FF) % 1800;
+                    *w = (*w & !0x7FF) | ((*w & 0x7FF) % 1800);
                 }
             }
             let bad = 200_000 + (seed as usize * 7919) % 150_000;
@@ -1299,8 +1304,9 @@ mod tmp_timing {
                 );
             }
             let bytes = std::fs::read(&path).unwrap();
+            let copy = bytes.clone();
             let st = Instant::now();
-            let mut src = open_input(Input::from_bytes("a.raw", bytes.clone()), &SourceOptions::default()).unwrap();
+            let mut src = open_input(Input::from_bytes("a.raw", copy), &SourceOptions::default()).unwrap();
             let mut out = EventBatch::with_capacity(1 << 16);
             let mut k = 0;
             loop {

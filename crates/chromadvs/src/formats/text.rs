@@ -1355,4 +1355,38 @@ mod tests {
             prop_assert_eq!(parse_scaled(&b, &mut i, 6), Ok(us));
         }
     }
+
+    #[test]
+    #[ignore]
+    fn tmp_text_timing() {
+        let n = 2_000_000usize;
+        let mut buf = Vec::new();
+        let mut t = 1_700_000_000_000_000i64;
+        for i in 0..n {
+            t += (i % 7) as i64;
+            push_seconds(&mut buf, t);
+            buf.extend_from_slice(format!(" {} {} {}\n", i * 7 % 1280, i * 13 % 720, i % 2).as_bytes());
+        }
+        let opts = SourceOptions {
+            sensor_size: Some((1280, 720)),
+            format: Some("txt".into()),
+            ..Default::default()
+        };
+        for _ in 0..3 {
+            let t0 = std::time::Instant::now();
+            let mut s = open_input(Input::from_bytes("x.txt", buf.clone()), &opts).unwrap();
+            let mut out = EventBatch::with_capacity(1 << 16);
+            let mut tot = 0;
+            loop {
+                out.clear();
+                let k = s.read_batch(&mut out, 1 << 16).unwrap();
+                if k == 0 {
+                    break;
+                }
+                tot += k;
+            }
+            assert_eq!(tot, n);
+            eprintln!("text parse {:.1} M/s", n as f64 / t0.elapsed().as_secs_f64() / 1e6);
+        }
+    }
 }

@@ -647,7 +647,7 @@ mod tests {
             let px = &f.buffer[..4];
             let want = if n == 0 { [255, 0, 0, 255] } else { [0, 0, 255, 255] };
             for (a, b) in px.iter().zip(want) {
-                assert!((*a as i32 - b as i32).abs() <= 8, "{px:?}");
+                assert!((*a as i32 - b).abs() <= 8, "{px:?}");
             }
             n += 1;
         }

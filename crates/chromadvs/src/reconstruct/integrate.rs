@@ -261,9 +261,29 @@ impl LinearMosaic {
             .map(|(y, (o, l))| {
                 exp_row(l, &self.inv_rows[y % th], eps, o);
                 let mut sums = [0.0f64; 4];
-                for (cx, &c) in self.phase_channels[y % th].iter().enumerate() {
-                    let s: f32 = o.iter().skip(cx).step_by(tw).sum();
-                    sums[c as usize & 3] += s as f64;
+                let phases = &self.phase_channels[y % th];
+                if 8 % tw == 0 {
+                    // Eight independent lanes (lane k holds column phase k mod tw) vectorise.
+                    let mut lanes = [0.0f32; 8];
+                    let chunks = o.chunks_exact(8);
+                    let rest = chunks.remainder();
+                    for c in chunks {
+                        for k in 0..8 {
+                            lanes[k] += c[k];
+                        }
+                    }
+                    for (k, &v) in lanes.iter().enumerate() {
+                        sums[phases[k % tw] as usize & 3] += v as f64;
+                    }
+                    let base = o.len() - rest.len();
+                    for (k, &v) in rest.iter().enumerate() {
+                        sums[phases[(base + k) % tw] as usize & 3] += v as f64;
+                    }
+                } else {
+                    for (cx, &c) in phases.iter().enumerate() {
+                        let s: f32 = o.iter().skip(cx).step_by(tw).sum();
+                        sums[c as usize & 3] += s as f64;
+                    }
                 }
                 sums
             })

@@ -123,7 +123,7 @@ impl<'a> Table<'a> {
         let vtable = vtable as usize;
         let vtable_len = read_u16(buf, vtable, "vtable")? as usize;
         let table_len = read_u16(buf, vtable + 2, "vtable")? as usize;
-        if vtable_len < 4 || vtable_len % 2 != 0 || vtable + vtable_len > buf.len() {
+        if vtable_len < 4 || !vtable_len.is_multiple_of(2) || vtable + vtable_len > buf.len() {
             return err(vtable, format!("vtable length {vtable_len} is invalid"));
         }
         if table_len < 4 || pos + table_len > buf.len() {

@@ -424,7 +424,7 @@ impl Aedat4Source {
         })?;
         let mut found: Option<schema::TableEntry> = None;
         let streams = &self.streams;
-        schema::visit_data_table(&buf, &mut |e| {
+        schema::visit_data_table(buf, &mut |e| {
             let wanted = streams
                 .iter()
                 .any(|&(id, k)| id == e.stream && matches!(k, Kind::Events | Kind::Frames));
@@ -601,21 +601,21 @@ fn decode_raw(ctx: &Ctx<'_>, raw: &Raw, limit: usize, scratch: &mut Vec<u8>) -> 
     let what = |ident: &str| format!("packet of stream {} ({ident})", p.stream);
     match p.kind {
         Kind::Events => {
-            let el = schema::event_elements(&payload).map_err(|e| fmt(format!("{}: {e}", what("events"))))?;
+            let el = schema::event_elements(payload).map_err(|e| fmt(format!("{}: {e}", what("events"))))?;
             decode_events(ctx, p.offset, el).map(Item::Events).map_err(Fail::Error)
         }
         Kind::Frames => {
-            let f = schema::parse_frame(&payload).map_err(|e| fmt(format!("{}: {e}", what("frame"))))?;
+            let f = schema::parse_frame(payload).map_err(|e| fmt(format!("{}: {e}", what("frame"))))?;
             match frame_to_aps(&f) {
                 Ok(Some(a)) => Ok(Item::Frame(a)),
                 Ok(None) => Ok(Item::UnsupportedFrame),
                 Err(m) => Err(fmt(format!("{}: {m}", what("frame")))),
             }
         }
-        Kind::Imu => schema::count_table_elements(&payload, schema::IMU_ID)
+        Kind::Imu => schema::count_table_elements(payload, schema::IMU_ID)
             .map(|n| Item::Imu(n as u64))
             .map_err(|e| fmt(format!("{}: {e}", what("IMU")))),
-        Kind::Triggers => schema::count_table_elements(&payload, schema::TRIGGER_ID)
+        Kind::Triggers => schema::count_table_elements(payload, schema::TRIGGER_ID)
             .map(|n| Item::Triggers(n as u64))
             .map_err(|e| fmt(format!("{}: {e}", what("triggers")))),
         Kind::Skipped(_) => unreachable!("handled above"),

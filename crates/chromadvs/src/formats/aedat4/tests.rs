@@ -420,7 +420,7 @@ fn writer_layout_packets_table_and_metadata() {
         let raw =
             super::codec::decompress(Compression::Lz4, &bytes[pos + 8..pos + 8 + size], 1 << 20, &mut scratch).unwrap();
         assert_eq!(&raw[8..12], b"EVTS");
-        let k = schema::event_elements(&raw).unwrap().len() / 16;
+        let k = schema::event_elements(raw).unwrap().len() / 16;
         assert!(k <= PACKET_EVENTS);
         walked.push((pos as i64 + 8, stream, size as i32, k as i64));
         count += k;
@@ -431,7 +431,7 @@ fn writer_layout_packets_table_and_metadata() {
     let mut scratch = Vec::new();
     let table = super::codec::decompress(Compression::Lz4, &bytes[fdp..], 1 << 20, &mut scratch).unwrap();
     let mut entries = Vec::new();
-    schema::visit_data_table(&table, &mut |e| {
+    schema::visit_data_table(table, &mut |e| {
         entries.push(e);
         true
     })
@@ -943,6 +943,14 @@ fn perf_probe() {
             }
             sink.finish().unwrap();
             let (c1, w1) = (cpu_s(), w0.elapsed().as_secs_f64());
+            if std::env::var("PROBE_WRITE_ONLY").is_ok() {
+                eprintln!(
+                    "{codec}: write {:.1} M/s wall, {:.1} M/s per CPU-s",
+                    n as f64 / w1 / 1e6,
+                    n as f64 / (c1 - c0) / 1e6
+                );
+                continue;
+            }
             let mut src = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
             let mut b = EventBatch::with_capacity(1 << 16);
             let mut k = 0;

@@ -1,8 +1,9 @@
 //! The AEDAT 4 writer: events in packets of at most [`PACKET_EVENTS`] events or [`PACKET_SPAN_US`] µs,
 //! 8-bit grey frames, the file data table, and the IOHeader patched at the end.
 //!
-//! Packets are collected ([`JOBS_IN_FLIGHT`] at a time), built and compressed in parallel on the rayon
-//! pool while the previous group is written, and written in order, so the file is the same as a
+//! Packets are collected in groups of [`JOBS_IN_FLIGHT`]; each group is built and compressed in parallel
+//! on the rayon pool while the caller goes on producing events, and written (by the caller's thread, when
+//! more than [`GROUPS_IN_FLIGHT`] groups are out, and at the end) in order, so the file is the same as a
 //! sequential writer's. The IOHeader is
 //! written first with a description that declares both the event and the frame stream and a table
 //! position of −1; [`EventSink::finish`] writes the table and rewrites the header in place with the
@@ -21,8 +22,10 @@ use crate::io::atomic::AtomicFile;
 use crate::simulate::ApsFrame;
 use flatbuffers::FlatBufferBuilder;
 use rayon::prelude::*;
+use std::collections::VecDeque;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver};
 
 /// Most events in one packet (faery's choice; DV's packets hold a few hundred to a few thousand).
 pub(crate) const PACKET_EVENTS: usize = 4096;
@@ -31,6 +34,9 @@ pub(crate) const PACKET_EVENTS: usize = 4096;
 pub(crate) const PACKET_SPAN_US: i64 = 10_000;
 /// Packets built and compressed together.
 pub(crate) const JOBS_IN_FLIGHT: usize = 32;
+/// Groups of packets being compressed while the caller goes on (bounds the memory held: about
+/// 2 × 32 packets).
+const GROUPS_IN_FLIGHT: usize = 2;
 /// Largest sensor side: coordinates are stored as `int16`.
 pub(crate) const MAX_SIDE: usize = 32_768;
 
@@ -86,8 +92,8 @@ pub(crate) struct Aedat4Sink {
     cur_y: Vec<u16>,
     cur_p: Vec<bool>,
     jobs: Vec<Job>,
-    /// Packets compressed and not yet written (written while the next jobs are compressed).
-    pending: Vec<Encoded>,
+    /// Groups of jobs being compressed on the rayon pool, oldest first (at most [`GROUPS_IN_FLIGHT`]).
+    in_flight: VecDeque<Receiver<Compressed>>,
     table: Vec<TableEntry>,
     frames: u64,
     last_t: Option<i64>,
@@ -129,7 +135,7 @@ impl Aedat4Sink {
             cur_y: Vec::with_capacity(PACKET_EVENTS),
             cur_p: Vec::with_capacity(PACKET_EVENTS),
             jobs: Vec::with_capacity(JOBS_IN_FLIGHT),
-            pending: Vec::new(),
+            in_flight: VecDeque::new(),
             table: Vec::new(),
             frames: 0,
             last_t: None,
@@ -203,25 +209,41 @@ impl Aedat4Sink {
         Ok(())
     }
 
-    /// Compresses the waiting jobs on the rayon pool while the packets compressed last time are written,
-    /// so compression and writing overlap; packets reach the file in job order.
+    /// Hands the waiting jobs to the rayon pool to be built and compressed while the caller goes on; once
+    /// [`GROUPS_IN_FLIGHT`] groups are out, writes the oldest first. Packets reach the file in job order.
     fn flush_jobs(&mut self) -> Result<()> {
         if self.jobs.is_empty() {
-            return self.write_pending();
+            return Ok(());
         }
-        let jobs = std::mem::take(&mut self.jobs);
+        let jobs = std::mem::replace(&mut self.jobs, Vec::with_capacity(JOBS_IN_FLIGHT));
         let codec = self.codec;
-        let (written, encoded) = rayon::join(|| self.write_pending(), || encode_all(&jobs, codec));
-        written?;
-        self.pending = encoded;
-        self.jobs = jobs;
-        self.jobs.clear();
+        let (tx, rx) = sync_channel(1);
+        if rayon::current_thread_index().is_some() {
+            // Called from inside the pool: blocking on a task queued behind us could deadlock a
+            // one-thread pool, so compress here (still in parallel).
+            let _ = tx.send(catch(|| encode_all(&jobs, codec)));
+        } else {
+            rayon::spawn(move || {
+                let _ = tx.send(catch(|| encode_all(&jobs, codec)));
+            });
+        }
+        self.in_flight.push_back(rx);
+        while self.in_flight.len() > GROUPS_IN_FLIGHT {
+            self.write_oldest()?;
+        }
         Ok(())
     }
 
-    /// Writes the compressed packets in `pending` and records them in the table.
-    fn write_pending(&mut self) -> Result<()> {
-        for e in self.pending.drain(..) {
+    /// Waits for the oldest group in flight and writes its packets.
+    fn write_oldest(&mut self) -> Result<()> {
+        let Some(rx) = self.in_flight.pop_front() else {
+            return Ok(());
+        };
+        let packets = match rx.recv().expect("the compression task always answers") {
+            Ok(p) => p,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        for e in packets {
             let size = e.bytes.len();
             if size > i32::MAX as usize {
                 return Err(Error::param("frame", "a packet over 2 GiB cannot be stored in AEDAT 4"));
@@ -244,6 +266,13 @@ impl Aedat4Sink {
         }
         Ok(())
     }
+}
+
+/// The packets of one group, or the panic that stopped compressing them (re-raised in the caller).
+type Compressed = std::thread::Result<Vec<Encoded>>;
+
+fn catch(f: impl FnOnce() -> Vec<Encoded>) -> Compressed {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
 }
 
 /// A compressed packet waiting to be written.
@@ -389,7 +418,9 @@ impl EventSink for Aedat4Sink {
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.close_packet()?;
         self.flush_jobs()?;
-        self.write_pending()?;
+        while !self.in_flight.is_empty() {
+            self.write_oldest()?;
+        }
         let table_at = self.pos;
         let table = compress(self.codec, &schema::build_data_table(&self.table));
         self.file.write_all(&table).map_err(|e| Error::io(&self.path, e))?;

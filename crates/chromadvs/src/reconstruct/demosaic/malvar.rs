@@ -116,18 +116,26 @@ pub fn run(padded: &[f32], w: usize, h: usize, phase: BayerPhase, out: &mut Plan
                 f.compute(padded, w, y);
                 let centre = &padded[(y + PAD) * pw + PAD..(y + PAD) * pw + PAD + w];
                 let r_row = (y % 2) == phase.ry;
-                for x in 0..w {
-                    let r_col = (x % 2) == phase.rx;
-                    let c = centre[x];
-                    let (r, g, b) = match (r_row, r_col) {
-                        (true, true) => (c, f.g_at_rb[x], f.diag[x]),         // R pixel
-                        (false, false) => (f.diag[x], f.g_at_rb[x], c),       // B pixel
-                        (true, false) => (f.along_row[x], c, f.along_col[x]), // G in an R row: R left/right
-                        (false, true) => (f.along_col[x], c, f.along_row[x]), // G in a B row: B left/right
-                    };
-                    ro[x] = r;
-                    go[x] = g;
-                    bo[x] = b;
+                // The role of even and odd columns in this row: which filter gives R, G and B.
+                // 0 = the sample itself, 1 = G at R/B, 2 = diagonal, 3 = along the row, 4 = along
+                // the column.
+                let role = |x: usize| -> [u8; 3] {
+                    match (r_row, (x % 2) == phase.rx) {
+                        (true, true) => [0, 1, 2],   // R pixel
+                        (false, false) => [2, 1, 0], // B pixel
+                        (true, false) => [3, 0, 4],  // G in an R row: R left/right
+                        (false, true) => [4, 0, 3],  // G in a B row: B left/right
+                    }
+                };
+                let src: [&[f32]; 5] = [centre, &f.g_at_rb, &f.diag, &f.along_row, &f.along_col];
+                for (parity, x0) in [(0usize, 0usize), (1, 1)] {
+                    let [ri, gi, bi] = role(parity).map(|r| r as usize);
+                    let (rs, gs, bs) = (src[ri], src[gi], src[bi]);
+                    for x in (x0..w).step_by(2) {
+                        ro[x] = rs[x];
+                        go[x] = gs[x];
+                        bo[x] = bs[x];
+                    }
                 }
             },
         );
