@@ -14,9 +14,11 @@ MODE
             libcaer polarity layout (valid bit 0, polarity bit 1, y bits 2-16, x bits 17-31); tonic keeps only the
             32-bit timestamps and ignores each packet's overflow counter, so t is the low 31 bits.
 
-Writes OUTDIR/t.i64, x.u16, y.u16, p.u8 (little-endian) and prints "events N version V".
+Writes OUTDIR/t.i64, x.u16, y.u16, p.u8 (little-endian) and prints "events N version V", then one line
+"sha3 T X Y ON" with faery's SHA3-224 digests of the columns (t as u64, x and y as u16, on as u8, little-endian).
 """
 
+import hashlib
 import os
 import sys
 
@@ -24,12 +26,20 @@ import numpy as np
 import tonic.io as tio
 
 
+DIGESTS = []
+
+
 def write(outdir, t, x, y, p):
     os.makedirs(outdir, exist_ok=True)
-    np.asarray(t).astype("<i8").tofile(os.path.join(outdir, "t.i64"))
-    np.asarray(x).astype("<u2").tofile(os.path.join(outdir, "x.u16"))
-    np.asarray(y).astype("<u2").tofile(os.path.join(outdir, "y.u16"))
-    np.asarray(p).astype("u1").tofile(os.path.join(outdir, "p.u8"))
+    cols = [
+        ("t.i64", np.asarray(t).astype("<i8"), "<u8"),
+        ("x.u16", np.asarray(x).astype("<u2"), "<u2"),
+        ("y.u16", np.asarray(y).astype("<u2"), "<u2"),
+        ("p.u8", np.asarray(p).astype("u1"), "u1"),
+    ]
+    for name, a, digest_type in cols:
+        a.tofile(os.path.join(outdir, name))
+        DIGESTS.append(hashlib.sha3_224(a.astype(digest_type).tobytes()).hexdigest())
 
 
 def chip_class(path):
@@ -51,6 +61,7 @@ def main():
         assert shape == (346, 260), shape
         write(outdir, ev["t"], ev["x"], ev["y"], ev["p"])
         print(f"events {len(ev)} version 2.0")
+        print("sha3 " + " ".join(DIGESTS))
         return
     version, data_start, _start = tio.read_aedat_header_from_file(path)
     raw = tio.get_aer_events_from_file(path, version, data_start)
@@ -73,6 +84,7 @@ def main():
     else:
         raise SystemExit(f"unknown mode {mode}")
     print(f"events {int(keep.sum())} version {version}")
+    print("sha3 " + " ".join(DIGESTS))
 
 
 if __name__ == "__main__":

@@ -181,3 +181,38 @@ fn tonic_reads_our_aedat3_packets() {
         assert_same("our reader", &read_all(src.as_mut()).unwrap(), &ev);
     }
 }
+
+#[test]
+fn real_evt2_recording_through_our_aedat_files_keeps_faerys_digests() {
+    // gen3_evt2.raw decoded by our EVT 2.0 reader, written by our AEDAT writers and decoded by tonic must give
+    // the SHA3-224 column digests that faery computed from the original (../shared/data/real/README.md).
+    let Some(py) = common::peer_python() else { return };
+    let Some(real) = common::real_sample("gen3_evt2.raw") else {
+        return;
+    };
+    let want = "sha3 9855ba39c1baea316ae623b72466e420df60a7510248391856eb4eaf \
+                93fc6cff19b483fd48ca53345c6c1cf05123681d7b7272a1717e9303 \
+                07cfaef58e5fa71ce9910ed5b88fb7e9fcf71e4a8654cc2c4666f1ae \
+                d2b5e9c4047f4c431937b24cd46c8b504e055372b0ded1df77f0ffa1";
+    let mut src = open_source(&real, &SourceOptions::default()).unwrap();
+    let info = src.info().clone();
+    let ev = read_all(src.as_mut()).unwrap();
+    assert_eq!((ev.len(), info.width, info.height), (521_252, 640, 480));
+    let dir = tempfile::tempdir().unwrap();
+    for format in ["aedat2", "aedat3"] {
+        let path = dir.path().join(format!("gen3.{format}"));
+        write(&path, format, &info, &ev);
+        let out = dir.path().join(format!("tonic_{format}"));
+        let said = match format {
+            "aedat2" => common::run_peer(&py, "aedat_tonic.py", &["aedat2", s(&path), s(&out), "640", "480"]),
+            _ => common::run_peer(&py, "aedat_tonic.py", &["aedat3", s(&path), s(&out)]),
+        };
+        assert!(said.contains("events 521252"), "{format}: {said}");
+        assert!(
+            said.contains(want),
+            "{format}: tonic's digests differ from faery's:\n{said}"
+        );
+        let back = read_all(open_source(&path, &SourceOptions::default()).unwrap().as_mut()).unwrap();
+        assert_same(&format!("our {format} reader"), &back, &ev);
+    }
+}

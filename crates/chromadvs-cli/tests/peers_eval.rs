@@ -3,7 +3,8 @@
 //! `scripts/peers/eval_skimage.py`, and the per-frame values must agree.
 //!
 //! The Python comes from `$CHROMADVS_EVAL_PEER_PYTHON`, else the common peer Python. The test skips
-//! (with a note) when that Python lacks scikit-image or colour-science (the script exits 3).
+//! (with a note) when that Python lacks scikit-image or colour-science (the script exits 3), and fails
+//! then under `CHROMADVS_REQUIRE_PEERS=1` (CI).
 
 mod common;
 
@@ -77,6 +78,12 @@ fn eval_agrees_with_skimage_and_colour_science() {
     let script = repo_root().join("scripts/peers/eval_skimage.py");
     let peer = Command::new(&py).arg(&script).arg(&truth).arg(&recon).output().unwrap();
     if peer.status.code() == Some(3) {
+        assert!(
+            std::env::var("CHROMADVS_REQUIRE_PEERS").as_deref() != Ok("1"),
+            "CHROMADVS_REQUIRE_PEERS=1 but {} lacks scikit-image or colour-science: {}",
+            py.display(),
+            String::from_utf8_lossy(&peer.stderr).trim()
+        );
         eprintln!(
             "skipping: {} lacks the eval peers (scikit-image, colour-science): {}",
             py.display(),

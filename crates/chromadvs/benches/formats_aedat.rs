@@ -1,12 +1,12 @@
 //! AEDAT 2.0 and AEDAT 3.1 throughput: writing and reading 4 million events of a realistic stream
-//! (time-ordered, random pixels on a 346×260 colour DAVIS, 0–6 µs apart), through a file in a temporary
-//! folder (page cache, so this measures encoding and decoding, not the disk). Throughput is in events per
-//! second (criterion's "elements").
+//! (time-ordered, random pixels on a 346×260 colour DAVIS, 0–6 µs apart, in batches of 65536), through a
+//! 32 MB file in a temporary folder (the page cache, so this measures encoding, decoding and the kernel's
+//! copies, not the disk). Throughput is in events per second (criterion's "elements").
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use std::path::Path;
 
 const EVENTS: usize = 4_000_000;
@@ -93,7 +93,21 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for format in ["aedat2", "aedat3"] {
         let path = dir.path().join(format!("bench_{format}.aedat"));
-        g.bench_function(format!("{format}_write"), |b| b.iter(|| write(&path, format, &ev)));
+        // Each iteration writes a new file, as a conversion does; removing the previous one is set-up, not
+        // timed (replacing an existing file makes ext4 flush it to disk during the rename).
+        let mut k = 0u64;
+        g.bench_function(format!("{format}_write"), |b| {
+            b.iter_batched(
+                || {
+                    let _ = std::fs::remove_file(dir.path().join(format!("w{format}{k}.aedat")));
+                    k += 1;
+                    dir.path().join(format!("w{format}{k}.aedat"))
+                },
+                |out| write(&out, format, &ev),
+                BatchSize::PerIteration,
+            )
+        });
+        let _ = std::fs::remove_file(dir.path().join(format!("w{format}{k}.aedat")));
         write(&path, format, &ev);
         assert_eq!(read(&path), EVENTS);
         g.bench_function(format!("{format}_read"), |b| b.iter(|| read(&path)));

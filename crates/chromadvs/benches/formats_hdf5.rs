@@ -2,13 +2,13 @@
 //! sensor, 0–6 µs apart, 4 million events) in each layout and compression — `h5` uncompressed (target
 //! ≥ 100 M events/s both ways), `h5` with gzip (shuffle + deflate level 4), `h5` with Blosc-zstd,
 //! `h5-v2e` gzip and `h5-dsec` with its default Blosc-zstd — through a file in a temporary folder (page
-//! cache, so this measures encoding and decoding, not the disk). Throughput is in events per second
-//! (criterion's "elements").
+//! cache, so this measures encoding and decoding, not the disk; the previous output is deleted before
+//! each timed write). Throughput is in events per second (criterion's "elements").
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use std::path::Path;
 
 const W: u16 = 1280;
@@ -92,7 +92,17 @@ fn bench(c: &mut Criterion) {
         let mut g = c.benchmark_group(format!("formats_{name}"));
         g.throughput(Throughput::Elements(N as u64));
         g.sample_size(10);
-        g.bench_function("write", |b| b.iter(|| write(&path, &opts, &ev)));
+        // The previous file is removed outside the timing: replacing an existing file by rename makes
+        // ext4 flush the new one to disk (auto_da_alloc), which would measure the disk, not the writer.
+        g.bench_function("write", |b| {
+            b.iter_batched(
+                || {
+                    let _ = std::fs::remove_file(&path);
+                },
+                |()| write(&path, &opts, &ev),
+                BatchSize::PerIteration,
+            )
+        });
         write(&path, &opts, &ev);
         g.bench_function("read", |b| b.iter(|| assert_eq!(read(&path), N)));
         g.finish();

@@ -32,7 +32,7 @@
 //! encoded faithfully; a longer one is an error.
 
 use super::evt2::bad_event;
-use super::prophesee::{raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
+use super::prophesee::{raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding, ThreadChoice};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -74,6 +74,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         spare: EventBatch::default(),
         speculated: (0, 0),
         per_word: 0.5,
+        threads: ThreadChoice::default(),
     }))
 }
 
@@ -106,6 +107,7 @@ pub struct Evt3Source {
     speculated: (u64, u64),
     /// Events per word in the last two-thread piece, to size its buffers.
     per_word: f64,
+    threads: ThreadChoice,
 }
 
 /// The decoder state carried from word to word.
@@ -516,13 +518,21 @@ impl EventSource for Evt3Source {
                 if !self.data.fill(&mut self.input)? {
                     break;
                 }
-                // A large piece: two threads into the queue; the last few events of a call, or a small
-                // piece, straight into `out` on this thread.
+                // A large piece: two threads into the queue, when that is faster here; the last few events
+                // of a call, or a small piece, straight into `out` on this thread.
                 let words = self.data.available().len() / 2;
-                if std::env::var_os("EVT3_SEQ").is_none() && words >= 2 * PARALLEL_MIN_WORDS && cap - k >= 4096 {
+                let eligible = words >= 2 * PARALLEL_MIN_WORDS && cap - k >= 4096;
+                let clock = std::time::Instant::now();
+                let start = self.data.offset();
+                let two = eligible && self.threads.two();
+                if two {
                     self.refill_parallel()?;
                 } else {
                     k += self.decode_direct(out, cap - k)?;
+                }
+                if eligible {
+                    let used = ((self.data.offset() - start) / 2) as usize;
+                    self.threads.record(two, used, clock.elapsed());
                 }
                 continue;
             }
@@ -560,6 +570,11 @@ impl EventSource for Evt3Source {
 
 /// Creates a writer.
 pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
+    create_with(path, info, ThreadChoice::default())
+}
+
+/// Creates a writer choosing threads with `threads`.
+fn create_with(path: &Path, info: &StreamInfo, threads: ThreadChoice) -> Result<Box<dyn EventSink>> {
     if info.width > MAX_SIDE || info.height > MAX_SIDE {
         return Err(Error::param(
             "sensor size",
@@ -585,6 +600,7 @@ pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box
             y: NONE,
             g: Group::default(),
         },
+        threads,
     }))
 }
 
@@ -603,6 +619,7 @@ pub struct Evt3Sink {
     buf2: Vec<u8>,
     started: bool,
     enc: Enc,
+    threads: ThreadChoice,
 }
 
 /// The encoder state: what the words written so far have told a decoder.
@@ -797,11 +814,13 @@ impl EventSink for Evt3Sink {
         // Two halves on two threads, split where the time changes: there the sequential encoder flushes its
         // group and starts from (time, y) of the event before, so the second half can start from that state
         // and the words are the same as one thread would write.
+        let two = n >= PARALLEL_MIN && self.threads.two();
         let mut split = n / 2;
-        while n >= PARALLEL_MIN && split < n && b.t[split] == b.t[split - 1] {
+        while two && split < n && b.t[split] == b.t[split - 1] {
             split += 1;
         }
-        if n >= PARALLEL_MIN && split < n {
+        let clock = std::time::Instant::now();
+        if two && split < n {
             let mut second = self.enc.after(b.t[split - 1], b.y[split - 1]);
             let mut buf2 = std::mem::take(&mut self.buf2);
             buf2.clear();
@@ -829,6 +848,9 @@ impl EventSink for Evt3Sink {
         } else {
             self.enc
                 .encode(&b.t[..n], &b.x[..n], &b.y[..n], &b.p[..n], &mut self.buf, &self.path)?;
+        }
+        if n >= PARALLEL_MIN {
+            self.threads.record(two, n, clock.elapsed());
         }
         if self.buf.len() >= 1 << 20 {
             self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
@@ -1097,6 +1119,7 @@ mod tests {
     }
 
     impl Evt3Source {
+        /// A reader that always splits large pieces over two threads.
         fn open_for_test(bytes: Vec<u8>) -> Evt3Source {
             let mut input = Input::from_bytes("t.raw", bytes);
             let header = read_header(&mut input).unwrap();
@@ -1112,6 +1135,7 @@ mod tests {
                 spare: EventBatch::default(),
                 speculated: (0, 0),
                 per_word: 0.5,
+                threads: ThreadChoice::fixed(true),
             }
         }
     }
@@ -1194,8 +1218,8 @@ mod tests {
             let (_, r, _) = reference(&words, &info);
             let (i, stop) = r.unwrap_err();
             assert!(i <= bad && matches!(stop, Stop::OffSensor(..)));
-            let mut s = open(Input::from_bytes("t.raw", file(hdr, &words)), &SourceOptions::default()).unwrap();
-            let e = read_all(s.as_mut()).unwrap_err().to_string();
+            let mut s = Evt3Source::open_for_test(file(hdr, &words));
+            let e = read_all(&mut s).unwrap_err().to_string();
             assert!(e.contains(&format!("byte {}", hdr.len() + 2 * i)), "seed {seed}: {e}");
         }
     }
@@ -1218,9 +1242,9 @@ mod tests {
             .collect();
         let ev = stream((1 << 24) - 100, &steps, 1280, 720);
         let mut files = Vec::new();
-        for (name, chunk) in [("one.raw", ev.len()), ("many.raw", PARALLEL_MIN - 1)] {
+        for (name, chunk, two) in [("one.raw", ev.len(), true), ("many.raw", PARALLEL_MIN - 1, false)] {
             let path = dir.path().join(name);
-            let mut s = create(&path, &info, &SinkOptions::default()).unwrap();
+            let mut s = create_with(&path, &info, ThreadChoice::fixed(two)).unwrap();
             for c in (0..ev.len()).step_by(chunk) {
                 let r = c..(c + chunk).min(ev.len());
                 s.write_batch(&EventBatch {
@@ -1258,8 +1282,27 @@ mod tests {
 #[cfg(test)]
 mod tmp_timing {
     use super::*;
-    use crate::formats::{create_sink, open_input, read_all};
+    use crate::formats::{create_sink, open_input};
     use std::time::Instant;
+
+    /// CPU time of every thread of this process, ns (from /proc/self/task/*/schedstat).
+    fn cpu_ns() -> u64 {
+        std::fs::read_dir("/proc/self/task")
+            .unwrap()
+            .filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("schedstat")).ok())
+            .map(|s| s.split_whitespace().next().unwrap().parse::<u64>().unwrap())
+            .sum()
+    }
+
+    fn report(what: &str, n: usize, st: Instant, c0: u64) {
+        let wall = st.elapsed().as_secs_f64();
+        let cpu = (cpu_ns() - c0) as f64 * 1e-9;
+        eprintln!(
+            "{what}: {:.1} M/s wall, {:.1} M/s per CPU-second",
+            n as f64 / wall / 1e6,
+            n as f64 / cpu / 1e6
+        );
+    }
 
     #[test]
     #[ignore]
@@ -1282,9 +1325,8 @@ mod tmp_timing {
         let dir = tempfile::tempdir_in("/dev/shm").unwrap();
         let path = dir.path().join("a.raw");
         for round in 0..4 {
-            // write: batches of 65536 (two threads) vs 16383 (one thread)
             for chunk in [65536usize, PARALLEL_MIN - 1] {
-                let st = Instant::now();
+                let (st, c0) = (Instant::now(), cpu_ns());
                 let _ = std::fs::remove_file(&path);
                 let mut sink = create_sink(&path, &SinkOptions::default(), &info).unwrap();
                 for c in (0..n).step_by(chunk) {
@@ -1298,14 +1340,11 @@ mod tmp_timing {
                     .unwrap();
                 }
                 sink.finish().unwrap();
-                eprintln!(
-                    "round {round} write chunk {chunk}: {:.1} M/s",
-                    n as f64 / st.elapsed().as_secs_f64() / 1e6
-                );
+                report(&format!("round {round} write, batches of {chunk}"), n, st, c0);
             }
             let bytes = std::fs::read(&path).unwrap();
             let copy = bytes.clone();
-            let st = Instant::now();
+            let (st, c0) = (Instant::now(), cpu_ns());
             let mut src = open_input(Input::from_bytes("a.raw", copy), &SourceOptions::default()).unwrap();
             let mut out = EventBatch::with_capacity(1 << 16);
             let mut k = 0;
@@ -1318,12 +1357,9 @@ mod tmp_timing {
                 k += m;
             }
             assert_eq!(k, n);
-            eprintln!(
-                "round {round} read two threads: {:.1} M/s",
-                n as f64 / st.elapsed().as_secs_f64() / 1e6
-            );
+            report(&format!("round {round} read, source"), n, st, c0);
             let h = crate::formats::prophesee::parse_header(&bytes);
-            let st = Instant::now();
+            let (st, c0) = (Instant::now(), cpu_ns());
             let mut stt = State::new(0, &info);
             let data = &bytes[h.data_offset as usize..];
             let mut k = 0;
@@ -1333,11 +1369,7 @@ mod tmp_timing {
                 k += out.len();
             }
             assert_eq!(k, n);
-            eprintln!(
-                "round {round} read one thread (no copy): {:.1} M/s",
-                n as f64 / st.elapsed().as_secs_f64() / 1e6
-            );
-            let _ = read_all;
+            report(&format!("round {round} read, bare decode_all"), n, st, c0);
         }
     }
 }

@@ -361,9 +361,30 @@ fn div_pow10(m: u64, k: usize) -> u64 {
     }
 }
 
+/// The run of ASCII digits at the start of `s[j..j + 8]`: its length (0 to 8) and value, found with a few
+/// word operations instead of a multiply per digit; None when fewer than 8 bytes remain.
+#[inline(always)]
+fn digit_chunk(s: &[u8], j: usize) -> Option<(usize, u64)> {
+    let b: [u8; 8] = s.get(j..j + 8)?.try_into().ok()?;
+    // Digit values in each byte, the first character in the lowest byte.
+    let t = u64::from_le_bytes(b) ^ 0x3030_3030_3030_3030;
+    // A byte that is not 0..=9 gets its top bit set (a carry out of it only disturbs later bytes).
+    let non_digit = (t | t.wrapping_add(0x7676_7676_7676_7676)) & 0x8080_8080_8080_8080;
+    let k = (non_digit.trailing_zeros() / 8) as usize;
+    if k == 0 {
+        return Some((0, 0));
+    }
+    // Move the k digits to the top (shifting the rest out), zeros below as leading zeros, and combine
+    // pairs, then pairs of pairs, then halves.
+    let v = if k == 8 { t } else { t << (8 * (8 - k)) };
+    let v = (v.wrapping_mul(10 * 256 + 1) >> 8) & 0x00FF_00FF_00FF_00FF;
+    let v = (v.wrapping_mul(100 * 65_536 + 1) >> 16) & 0x0000_FFFF_0000_FFFF;
+    Some((k, v.wrapping_mul(10_000 * (1 << 32) + 1) >> 32))
+}
+
 /// Parses a decimal number (`-12`, `0.000011001`, `1e-06`, `.5`) at `s[*i..]` and returns it times
 /// 10^`shift`, rounded to the nearest integer (ties away from zero), exactly: the digits are kept as an
-/// integer (up to 19 significant digits), never as a binary float.
+/// integer (up to 19 significant digits; later ones only decide the rounding), never as a binary float.
 #[inline]
 fn parse_scaled(s: &[u8], i: &mut usize, shift: i32) -> std::result::Result<i64, &'static str> {
     const OUT_OF_RANGE: &str = "time out of range (more than 2^63 µs)";
@@ -382,21 +403,48 @@ fn parse_scaled(s: &[u8], i: &mut usize, shift: i32) -> std::result::Result<i64,
     let mut m: u64 = 0;
     let mut exp: i32 = 0;
     let mut digits = 0usize;
+    // The first digit not kept (10: none), for rounding when the kept digits end exactly at the µs.
+    let mut first_dropped = 10u8;
+    // Eight bytes at a time while the digits kept stay below 10^18 (the byte loop's rule), then byte by byte.
+    while m < POW10[10] {
+        let Some((k, v)) = digit_chunk(s, j) else { break };
+        m = m * POW10[k] + v;
+        j += k;
+        digits += k;
+        if k < 8 {
+            break;
+        }
+    }
     while let d @ b'0'..=b'9' = at(s, j) {
         if m < POW10[18] {
             m = m * 10 + (d - b'0') as u64;
         } else {
             exp += 1; // beyond the digits kept: only the magnitude counts
+            if first_dropped == 10 {
+                first_dropped = d - b'0';
+            }
         }
         digits += 1;
         j += 1;
     }
     if at(s, j) == b'.' {
         j += 1;
+        while m < POW10[10] {
+            let Some((k, v)) = digit_chunk(s, j) else { break };
+            m = m * POW10[k] + v;
+            exp -= k as i32;
+            j += k;
+            digits += k;
+            if k < 8 {
+                break;
+            }
+        }
         while let d @ b'0'..=b'9' = at(s, j) {
             if m < POW10[18] {
                 m = m * 10 + (d - b'0') as u64;
                 exp -= 1;
+            } else if first_dropped == 10 {
+                first_dropped = d - b'0';
             }
             digits += 1;
             j += 1;
@@ -441,7 +489,12 @@ fn parse_scaled(s: &[u8], i: &mut usize, shift: i32) -> std::result::Result<i64,
         if k > 19 {
             return Err(OUT_OF_RANGE);
         }
-        m.checked_mul(POW10[k as usize]).ok_or(OUT_OF_RANGE)?
+        // Digits dropped past the 19th significant one only matter here when the kept ones end at the µs
+        // (k = 0); for k > 0 the value is beyond 2^63 anyway.
+        let up = (k == 0 && (5..10).contains(&first_dropped)) as u64;
+        m.checked_mul(POW10[k as usize])
+            .and_then(|v| v.checked_add(up))
+            .ok_or(OUT_OF_RANGE)?
     } else {
         div_pow10(m, (-k) as usize)
     };
@@ -465,6 +518,13 @@ fn parse_scaled(s: &[u8], i: &mut usize, shift: i32) -> std::result::Result<i64,
 fn parse_coord(s: &[u8], i: &mut usize, what: &'static str) -> std::result::Result<u16, &'static str> {
     let mut j = *i;
     let mut v: u32 = 0;
+    if let Some((k, c)) = digit_chunk(s, j).filter(|&(k, _)| k < 8) {
+        if c > u16::MAX as u64 {
+            return Err("pixel coordinate larger than 65535");
+        }
+        v = c as u32;
+        j += k;
+    }
     while let d @ b'0'..=b'9' = at(s, j) {
         v = v * 10 + (d - b'0') as u32;
         if v > u16::MAX as u32 {
@@ -1356,37 +1416,61 @@ mod tests {
         }
     }
 
-    #[test]
-    #[ignore]
-    fn tmp_text_timing() {
-        let n = 2_000_000usize;
-        let mut buf = Vec::new();
-        let mut t = 1_700_000_000_000_000i64;
-        for i in 0..n {
-            t += (i % 7) as i64;
-            push_seconds(&mut buf, t);
-            buf.extend_from_slice(format!(" {} {} {}\n", i * 7 % 1280, i * 13 % 720, i % 2).as_bytes());
-        }
-        let opts = SourceOptions {
-            sensor_size: Some((1280, 720)),
-            format: Some("txt".into()),
-            ..Default::default()
-        };
-        for _ in 0..3 {
-            let t0 = std::time::Instant::now();
-            let mut s = open_input(Input::from_bytes("x.txt", buf.clone()), &opts).unwrap();
-            let mut out = EventBatch::with_capacity(1 << 16);
-            let mut tot = 0;
-            loop {
-                out.clear();
-                let k = s.read_batch(&mut out, 1 << 16).unwrap();
-                if k == 0 {
-                    break;
-                }
-                tot += k;
+    /// Digit by digit with u128 arithmetic: the reference for [`parse_scaled`]'s word-at-a-time digits.
+    fn reference(int: &str, frac: &str, shift: i32) -> Option<i64> {
+        let digits = format!("{int}{frac}");
+        let m: u128 = digits.parse().ok()?;
+        let k = shift - frac.len() as i32;
+        let v = if k >= 0 {
+            m.checked_mul(10u128.checked_pow(k as u32)?)?
+        } else {
+            let p = 10u128.pow((-k) as u32);
+            let (q, r) = (m / p, m % p);
+            if r >= p - r {
+                q + 1
+            } else {
+                q
             }
-            assert_eq!(tot, n);
-            eprintln!("text parse {:.1} M/s", n as f64 / t0.elapsed().as_secs_f64() / 1e6);
+        };
+        i64::try_from(v).ok()
+    }
+
+    proptest! {
+        #[test]
+        fn long_numbers_round_like_exact_ones(int in "[1-9][0-9]{11,12}", frac in "[0-9]{6,12}") {
+            let text = format!("{int}.{frac} ");
+            let mut i = 0;
+            prop_assert_eq!(parse_scaled(text.as_bytes(), &mut i, 6).ok(), reference(&int, &frac, 6), "{:?}", text);
         }
+
+        #[test]
+        fn word_digits_match_digit_by_digit(int in "[0-9]{0,13}", frac in "[0-9]{0,9}", tail in "[ ,\n]{0,9}", csv in any::<bool>()) {
+            prop_assume!(!int.is_empty() || !frac.is_empty());
+            let shift = if csv { 0 } else { 6 };
+            let text = if frac.is_empty() { format!("{int}{tail}") } else { format!("{int}.{frac}{tail}") };
+            let mut i = 0;
+            let got = parse_scaled(text.as_bytes(), &mut i, shift).ok();
+            prop_assert_eq!(got, reference(&int, &frac, shift), "{:?}", text);
+            let mut i = 0;
+            let coord = parse_coord(format!("{int}{tail}").as_bytes(), &mut i, "x").ok();
+            let want = int.parse::<u64>().ok().filter(|&v| v <= 65_535).map(|v| v as u16);
+            prop_assert_eq!(coord, want, "{:?}", int);
+        }
+    }
+
+    #[test]
+    fn digit_chunks() {
+        assert_eq!(digit_chunk(b"12345678", 0), Some((8, 12_345_678)));
+        assert_eq!(digit_chunk(b"1700000000.1", 0), Some((8, 17_000_000)));
+        assert_eq!(digit_chunk(b"00.12345 1", 0), Some((2, 0)));
+        assert_eq!(digit_chunk(b"123456 1 2 3", 0), Some((6, 123_456)));
+        assert_eq!(digit_chunk(b"9\xff9999999", 0), Some((1, 9)));
+        assert_eq!(digit_chunk(b"/:123456", 0), Some((0, 0)));
+        assert_eq!(digit_chunk(b"1234567", 0), None);
+        let mut i = 0;
+        assert_eq!(
+            parse_scaled(b"1234567890123.4567895 ", &mut i, 6),
+            Ok(1_234_567_890_123_456_790)
+        );
     }
 }

@@ -20,6 +20,9 @@
 //! File format (TOML): `matrix = [[m00, m01, m02], [m10, m11, m12], [m20, m21, m22]]`, rows
 //! producing R, G, B, plus informational keys written by [`write_ccm`].
 
+// 3 × 3 matrix algebra reads best with explicit row and column indices.
+#![allow(clippy::needless_range_loop)]
+
 use super::colour::Ccm;
 use crate::error::{Error, Result};
 use crate::frames::folder::{decode_image, parse_timestamps};
@@ -136,7 +139,8 @@ pub(crate) fn invert3(a: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     let det = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1]) - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
         + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
     let scale = a.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-    if !(det.abs() > 1e-12 * scale.powi(3)) {
+    // Also rejects a NaN determinant.
+    if det.is_nan() || det.abs() <= 1e-12 * scale.powi(3) {
         return None;
     }
     let mut inv = [[0.0; 3]; 3];

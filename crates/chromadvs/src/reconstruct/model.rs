@@ -307,8 +307,8 @@ mod tests {
         let r = ReconSensor::resolve(&info_of(&s), &SensorFallback::default()).unwrap();
         for ch in Channel::ALL {
             let w = s.channel_weights(ch);
-            for k in 0..3 {
-                assert!((r.weights[ch.index()][k] - w[k]).abs() < 1e-12);
+            for (got, want) in r.weights[ch.index()].iter().zip(w) {
+                assert!((got - want).abs() < 1e-12);
             }
         }
         assert_eq!(r.theta_on, [0.25; 4]);

@@ -14,6 +14,7 @@ use std::path::Path;
 pub(crate) struct Sim {
     pub info: StreamInfo,
     pub events: EventBatch,
+    pub aps: Vec<crate::simulate::ApsFrame>,
     /// (time s, log mosaic L, sRGB input frame as 0..1 floats)
     pub truth: Vec<(f64, Vec<f32>, Vec<f32>)>,
     pub width: usize,
@@ -22,7 +23,19 @@ pub(crate) struct Sim {
 }
 
 pub(crate) fn simulate(stimulus: &str, sensor: &str, size: &str, duration: f64, realism: &str) -> Sim {
+    simulate_with(stimulus, sensor, size, duration, realism, None)
+}
+
+pub(crate) fn simulate_with(
+    stimulus: &str,
+    sensor: &str,
+    size: &str,
+    duration: f64,
+    realism: &str,
+    aps_fps: Option<f64>,
+) -> Sim {
     let opts = SimulateOptions {
+        aps_fps,
         input: Some(format!("stimulus:{stimulus}")),
         output: Some("unused.txt".into()),
         sensor: Some(sensor.into()),
@@ -49,6 +62,7 @@ pub(crate) fn simulate(stimulus: &str, sensor: &str, size: &str, duration: f64, 
     Sim {
         info,
         events,
+        aps,
         truth,
         width,
         height,
@@ -61,7 +75,7 @@ pub(crate) fn run(sim: &Sim, out: &Path, opts: &ReconstructOptions) -> Reconstru
         Ok(Box::new(MemorySource::new(
             sim.info.clone(),
             sim.events.clone(),
-            Vec::new(),
+            sim.aps.clone(),
         )))
     };
     reconstruct_stream(&mut open, out, opts, &mut |_| {}).unwrap()
@@ -299,46 +313,46 @@ fn explore_quality() {
     }
 }
 
-/// Not a check: times the rendering stages at 346 × 260.
+/// `--init aps`: the first APS frame starts the reconstruction at the middle of its exposure, and
+/// the complementary filter anchored to every APS frame (Scheerlinck's filter proper) beats naive
+/// integration from the same first frame on noisy data.
 #[test]
-#[ignore]
-fn time_stages() {
-    use std::time::Instant;
-    let s = crate::sensor::presets::preset("davis346-color").unwrap();
-    let m = ReconSensor::from_sensor(&s, 1e-3);
-    let log: Vec<f32> = (0..m.pixels()).map(|k| -(((k * 7919) % 100) as f32) * 0.02).collect();
-    let lm = integrate::LinearMosaic::new(&m);
-    let mut lin = vec![0.0f32; m.pixels()];
-    let n = 500;
-    let t = Instant::now();
-    for _ in 0..n {
-        lm.run(&log, &mut lin);
-    }
-    eprintln!("linear: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
-    for method in [DemosaicMethod::Malvar, DemosaicMethod::Bilinear] {
-        let mut d = demosaic::Demosaicker::new(method, &m.cfa, m.width, m.height).unwrap();
-        let mut planes = demosaic::Planes::default();
-        let t = Instant::now();
-        for _ in 0..n {
-            d.run(&lin, &mut planes);
+fn aps_frames_start_and_anchor_the_reconstruction() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate_with("checker", "davis346-color", "64x48", 1.0, "typical", Some(25.0));
+    assert!(sim.aps.len() >= 20, "{} APS frames", sim.aps.len());
+    let model = ReconSensor::resolve(&sim.info, &SensorFallback::default()).unwrap();
+    let mut psnrs = Vec::new();
+    for method in [Method::Naive, Method::Complementary] {
+        let out = dir.path().join(method.name());
+        let r = run(
+            &sim,
+            &out,
+            &ReconstructOptions {
+                method,
+                init: InitSpec::Aps,
+                bin_ms: 10.0,
+                white_balance: WhiteBalance::None,
+                ccm: Some(Ccm::from_sensor(&model).unwrap()),
+                ..Default::default()
+            },
+        );
+        let f0 = &sim.aps[0];
+        assert_eq!(r.t_first_s, ((f0.t_start_us + f0.t_end_us) / 2) as f64 * 1e-6);
+        let frames = read_recon(&out);
+        // Frame 0 is the APS frame itself: L = ln(DN / full scale + ε).
+        let full = ((1u32 << f0.bits) - 1) as f32;
+        for (a, &dn) in frames[0].1.iter().zip(&f0.values) {
+            assert!((a - (dn as f32 / full + 1e-3).ln()).abs() < 1e-5);
         }
-        eprintln!("{method:?}: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+        psnrs.push(scores(&sim, &out, model.log_eps as f32));
     }
-    let d = demosaic::Demosaicker::new(DemosaicMethod::Malvar, &m.cfa, m.width, m.height).unwrap();
-    let mut r = colour::Renderer::new(&m, d, WhiteBalance::Paper, None);
-    let mut rgb = Vec::new();
-    let t = Instant::now();
-    for _ in 0..n {
-        r.srgb(&log, &mut rgb);
-    }
-    eprintln!("srgb total: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
-    let s4 = crate::sensor::presets::preset("sdavis192").unwrap().with_size(346, 260);
-    let m4 = ReconSensor::from_sensor(&s4, 1e-3);
-    let mut d = demosaic::Demosaicker::new(DemosaicMethod::Rgbw, &m4.cfa, m4.width, m4.height).unwrap();
-    let mut planes = demosaic::Planes::default();
-    let t = Instant::now();
-    for _ in 0..n {
-        d.run(&lin, &mut planes);
-    }
-    eprintln!("rgbw: {:.1} us", t.elapsed().as_secs_f64() / n as f64 * 1e6);
+    eprintln!(
+        "APS start: naive {:?}, complementary with APS anchors {:?}",
+        psnrs[0], psnrs[1]
+    );
+    assert!(
+        psnrs[1].0 > psnrs[0].0 + 1.0 && psnrs[1].1 > psnrs[0].1 + 1.0,
+        "{psnrs:?}"
+    );
 }

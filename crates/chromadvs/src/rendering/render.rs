@@ -90,7 +90,7 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
         Window::Time { bin_us } if bin_us <= 0 => {
             return Err(Error::param("--bin-ms", "must be > 0"));
         }
-        Window::Events { count } if count == 0 => {
+        Window::Events { count: 0 } => {
             return Err(Error::param("--events-per-frame", "must be at least 1"));
         }
         _ => {}

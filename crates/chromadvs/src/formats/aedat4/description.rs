@@ -306,6 +306,19 @@ mod tests {
     }
 
     #[test]
+    fn only_attribute_types_faery_accepts() {
+        let x = write(&[Declared::Events, Declared::Frames], &StreamInfo::mono(2, 2), "NONE");
+        let doc = roxmltree::Document::parse(&x).unwrap();
+        for n in doc.descendants().filter(|n| n.has_tag_name("attr")) {
+            assert!(
+                matches!(n.attribute("type"), Some("string" | "int")),
+                "{:?}",
+                n.attribute("key")
+            );
+        }
+    }
+
+    #[test]
     fn bad_descriptions_are_errors() {
         for bad in [
             "not xml",

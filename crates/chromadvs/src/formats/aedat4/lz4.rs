@@ -243,7 +243,24 @@ fn block_bound(n: usize) -> usize {
 /// block that does not shrink is stored uncompressed.
 pub(crate) fn compress_event_frame(src: &[u8], records: usize) -> Vec<u8> {
     assert!(src.len() <= OUR_BLOCK_MAX, "one block per frame");
-    let mut out = vec![0u8; 7 + 4 + block_bound(src.len()) + 4];
+    // Encode into a per-thread buffer of the worst-case size (zeroed once), then copy out exactly what
+    // was produced: cheaper than zeroing a worst-case buffer per packet.
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    SCRATCH.with(|cell| {
+        let mut out = cell.borrow_mut();
+        let need = 7 + 4 + block_bound(src.len()) + 4;
+        if out.len() < need {
+            out.resize(need, 0);
+        }
+        let n = frame_into(src, records, &mut out);
+        out[..n].to_vec()
+    })
+}
+
+/// Writes the frame of [`compress_event_frame`] into `out` (long enough) and returns its length.
+fn frame_into(src: &[u8], records: usize, out: &mut [u8]) -> usize {
     out[0..4].copy_from_slice(&MAGIC.to_le_bytes());
     out[4..7].copy_from_slice(&OUR_DESCRIPTOR);
     let end = if src.is_empty() {
@@ -261,8 +278,7 @@ pub(crate) fn compress_event_frame(src: &[u8], records: usize) -> Vec<u8> {
         }
     };
     out[end..end + 4].copy_from_slice(&0u32.to_le_bytes());
-    out.truncate(end + 4);
-    out
+    end + 4
 }
 
 /// Appends an LZ4 length continuation (the part of a length at or over 15).

@@ -8,19 +8,16 @@
 //! top-left, `on` true for ON.
 //!
 //! Reading returns the first event stream's events, the first frame stream's frames (grey, colour
-//! converted to grey), and counts IMU samples and triggers; see [`reader`]. Writing produces one event
+//! converted to grey), and counts IMU samples and triggers (`reader.rs`). Writing produces one event
 //! stream (id 0) and, when frames are written, one 8-bit grey frame stream (id 1), LZ4-compressed by
-//! default (`zstd` and `none` on request); see [`writer`]. The sensor's CFA and our metadata go into
-//! extra attributes of the description that DV tools ignore; see [`description`].
+//! default (`zstd` and `none` on request) (`writer.rs`). The sensor's CFA and our metadata go into extra
+//! attributes of the description that DV tools ignore (`description.rs`).
 //!
-//! Files:
-//! - [`flatbuf`]: checked flatbuffer reading and the inline structs;
-//! - [`schema`]: the AEDAT 4 tables (read and build);
-//! - [`codec`]: compression, and [`lz4`]: the LZ4 frame decoder and event-packet encoder;
-//! - [`description`]: the XML description;
-//! - [`reader`] and [`writer`].
+//! Files: `flatbuf.rs` (checked flatbuffer reading, the inline structs), `schema.rs` (the AEDAT 4 tables,
+//! read and built), `codec.rs` (compression) with `lz4.rs` (the LZ4 frame decoder and event-packet
+//! encoder), `description.rs` (the XML description), `reader.rs`, `writer.rs`, `tests.rs`.
 
-pub mod codec;
+mod codec;
 mod description;
 mod flatbuf;
 mod lz4;

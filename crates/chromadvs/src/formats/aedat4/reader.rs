@@ -1,12 +1,13 @@
 //! The AEDAT 4 reader: header and description at open, then packets streamed in file order.
 //!
-//! Packets are read sequentially (a bounded read-ahead of at most [`BATCH_PACKETS`] packets or
-//! [`BATCH_BYTES`] compressed bytes) and decompressed and decoded in parallel on the rayon pool; the
-//! decoded packets are then handed out in file order, so events, frames and counts come out exactly as
-//! a sequential decoder would give them, and an error in packet k is reported after the events of
-//! packets before k. Inside a batch each packet may inflate to at most [`BATCH_PACKET_LIMIT`] bytes;
-//! one that needs more is decoded on its own with the hard limit [`MAX_PACKET_BYTES`], so at most
-//! about 128 MiB of decoded data is held at a time.
+//! Packets are read sequentially in batches (at most [`BATCH_PACKETS`] packets or [`BATCH_BYTES`]
+//! compressed bytes) and each batch is decompressed and decoded in parallel on the rayon pool while the
+//! caller takes the events of the batch before it. Decoded packets are handed out in file order, so
+//! events, frames and counts come out exactly as a sequential decoder would give them, and an error in
+//! packet k is reported after the events of the packets before k. Inside a batch each packet may inflate
+//! to at most [`BATCH_PACKET_LIMIT`] bytes; one that needs more is decoded on its own with the hard
+//! limit [`MAX_PACKET_BYTES`]. So at most two batches of decoded data (about 128 MiB in the worst case,
+//! a few MiB for DV's packets) or one large packet are held at a time.
 //!
 //! The file data table is not needed to read: packets run from the end of the IOHeader to the table's
 //! position, or to the end of the file when the header has none (a recording cut before its table).
@@ -24,7 +25,9 @@ use crate::simulate::ApsFrame;
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::io::{Read, Seek, SeekFrom};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{sync_channel, Receiver};
+use std::sync::Arc;
 
 /// Largest IOHeader accepted, bytes (DV's are a few KiB).
 pub(crate) const MAX_HEADER_BYTES: u64 = 16 << 20;
@@ -37,7 +40,7 @@ pub(crate) const BATCH_PACKETS: usize = 32;
 /// Compressed bytes read ahead (at least one packet is read whatever its size).
 pub(crate) const BATCH_BYTES: u64 = 8 << 20;
 /// Most bytes one packet of a parallel batch may inflate to.
-pub(crate) const BATCH_PACKET_LIMIT: usize = 4 << 20;
+pub(crate) const BATCH_PACKET_LIMIT: usize = 2 << 20;
 
 /// What a stream's packets hold, as far as this reader cares.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -113,16 +116,28 @@ enum Fail {
     Error(Error),
 }
 
-/// What decoding needs, shared by the worker threads.
-struct Ctx<'a> {
-    path: &'a Path,
+/// What decoding needs, shared with the decoding tasks.
+struct Ctx {
+    path: PathBuf,
     codec: Compression,
-    info: &'a StreamInfo,
+    info: StreamInfo,
 }
+
+/// A batch of packets being decoded on the rayon pool.
+struct InFlight {
+    /// File offset of its first packet.
+    offset: u64,
+    rx: Receiver<Decoded>,
+}
+
+/// The packets of a batch with their decoding results, or the panic that stopped decoding them
+/// (re-raised in the caller).
+type Decoded = std::thread::Result<(Vec<Raw>, Vec<std::result::Result<Item, Fail>>)>;
 
 /// Reads DV AEDAT 4.0 files.
 pub(crate) struct Aedat4Source {
-    path: std::path::PathBuf,
+    path: PathBuf,
+    ctx: Arc<Ctx>,
     reader: Box<dyn crate::formats::ReadSeek>,
     len: u64,
     /// Where the underlying reader is positioned.
@@ -138,6 +153,8 @@ pub(crate) struct Aedat4Source {
     /// File offset of the next packet to read.
     next_pos: u64,
     raw: VecDeque<Raw>,
+    /// The batch after `ready`, being decoded while the caller takes `ready`.
+    in_flight: Option<InFlight>,
     ready: VecDeque<Ready>,
     /// Events of `ready.front()` already handed out.
     cursor: usize,
@@ -207,8 +224,14 @@ impl Aedat4Source {
         };
 
         let (info, streams, labels) = stream_info(&path, &descs, opts)?;
+        let ctx = Arc::new(Ctx {
+            path: path.clone(),
+            codec,
+            info: info.clone(),
+        });
         Ok(Aedat4Source {
             path,
+            ctx,
             reader,
             len,
             reader_pos: data_start,
@@ -221,6 +244,7 @@ impl Aedat4Source {
             table_at,
             next_pos: data_start,
             raw: VecDeque::new(),
+            in_flight: None,
             ready: VecDeque::new(),
             cursor: 0,
             frames: Vec::new(),
@@ -244,9 +268,16 @@ impl Aedat4Source {
         Ok(())
     }
 
-    /// Reads the next packets (bounded read-ahead) into `raw`. A malformed packet header ends reading
-    /// with a [`Raw::Failed`] entry at its offset.
-    fn read_ahead(&mut self) -> Result<()> {
+    /// Reads the next packets (bounded read-ahead) into `raw`. A malformed packet header or an I/O
+    /// error ends reading with a [`Raw::Failed`] entry, reported after the packets before it.
+    fn read_ahead(&mut self) {
+        if let Err(e) = self.try_read_ahead() {
+            self.raw.push_back(Raw::Failed(self.next_pos, e));
+            self.next_pos = self.data_end;
+        }
+    }
+
+    fn try_read_ahead(&mut self) -> Result<()> {
         let mut budget = BATCH_BYTES;
         let mut count = 0;
         while count < BATCH_PACKETS && budget > 0 && self.next_pos < self.data_end {
@@ -327,39 +358,61 @@ impl Aedat4Source {
         self.next_pos = self.data_end;
     }
 
-    /// Decodes the read-ahead queue in parallel into `ready`. Returns false when there is nothing left.
+    /// Moves the next decoded batch into `ready` (waiting for it if needed) and starts decoding the one
+    /// after it, so decoding overlaps with the caller's use of the events. Returns false at the end.
     fn fill(&mut self) -> Result<bool> {
+        if self.in_flight.is_none() {
+            self.launch();
+        }
+        let Some(f) = self.in_flight.take() else {
+            return Ok(false);
+        };
+        let (items, results) = match f.rx.recv().expect("the decoding task always answers") {
+            Ok(v) => v,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        self.accept(items, results);
+        self.launch();
+        Ok(true)
+    }
+
+    /// Reads the next batch of packets if none is waiting and hands it to the rayon pool.
+    fn launch(&mut self) {
         if self.raw.is_empty() {
-            self.read_ahead()?;
+            self.read_ahead();
         }
         if self.raw.is_empty() {
-            return Ok(false);
+            return;
         }
         let items: Vec<Raw> = self.raw.drain(..).collect();
-        let ctx = Ctx {
-            path: &self.path,
-            codec: self.codec,
-            info: &self.info,
+        let offset = items[0].offset();
+        let ctx = Arc::clone(&self.ctx);
+        let (tx, rx) = sync_channel(1);
+        let work = move || {
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                let results = decode_batch(&ctx, &items);
+                (items, results)
+            }));
+            let _ = tx.send(r);
         };
-        let mut results: Vec<std::result::Result<Item, Fail>> = if items.len() == 1 {
-            let mut scratch = Vec::new();
-            vec![decode_raw(&ctx, &items[0], BATCH_PACKET_LIMIT, &mut scratch)]
+        if rayon::current_thread_index().is_some() {
+            // Inside the pool: waiting for a task queued behind us could deadlock a one-thread pool.
+            work();
         } else {
-            items
-                .par_iter()
-                .map_init(Vec::new, |scratch, r| decode_raw(&ctx, r, BATCH_PACKET_LIMIT, scratch))
-                .collect()
-        };
-        let mut keep = items.len();
-        for (i, r) in results.iter().enumerate() {
-            if matches!(r, Err(Fail::TooBig)) {
-                keep = i;
-                break;
-            }
+            rayon::spawn(work);
         }
+        self.in_flight = Some(InFlight { offset, rx });
+    }
+
+    /// Puts a decoded batch into `ready`, up to its first packet that needed more than the batch limit:
+    /// that one is decoded again alone with the hard limit, and those after it go back to `raw`.
+    fn accept(&mut self, items: Vec<Raw>, mut results: Vec<std::result::Result<Item, Fail>>) {
+        let mut keep = results
+            .iter()
+            .position(|r| matches!(r, Err(Fail::TooBig)))
+            .unwrap_or(items.len());
         if keep == 0 {
-            // The first packet is large: decode it alone with the hard limit.
-            results[0] = decode_raw(&ctx, &items[0], MAX_PACKET_BYTES, &mut Vec::new());
+            results[0] = decode_raw(&self.ctx, &items[0], MAX_PACKET_BYTES, &mut Vec::new());
             keep = 1;
         }
         results.truncate(keep);
@@ -379,11 +432,9 @@ impl Aedat4Source {
             };
             self.ready.push_back(Ready { offset, item });
         }
-        // Packets after a large one are decoded again in the next round.
         for r in items.rev() {
             self.raw.push_front(r);
         }
-        Ok(true)
     }
 
     /// File offset of the first packet not yet fully handed out.
@@ -391,6 +442,7 @@ impl Aedat4Source {
         self.ready
             .front()
             .map(|r| r.offset)
+            .or_else(|| self.in_flight.as_ref().map(|f| f.offset))
             .or_else(|| self.raw.front().map(Raw::offset))
             .unwrap_or(self.next_pos)
     }
@@ -398,6 +450,8 @@ impl Aedat4Source {
     /// Drops everything read ahead and continues reading at `to`.
     fn jump(&mut self, to: u64) {
         self.raw.clear();
+        // A batch still being decoded finishes on its own; its result is dropped with the receiver.
+        self.in_flight = None;
         self.ready.clear();
         self.cursor = 0;
         self.next_pos = to;
@@ -510,12 +564,14 @@ fn read_up_to(r: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
     Ok(n)
 }
 
+/// Names of the kinds of skipped packets, indexed by [`Kind::Skipped`].
+type Labels = Vec<String>;
+
+/// Each stream's id and what it carries.
+type StreamTable = Vec<(i32, Kind)>;
+
 /// The sensor description and the stream table from the parsed description.
-fn stream_info(
-    path: &Path,
-    descs: &[StreamDesc],
-    opts: &SourceOptions,
-) -> Result<(StreamInfo, Vec<(i32, Kind)>, Vec<String>)> {
+fn stream_info(path: &Path, descs: &[StreamDesc], opts: &SourceOptions) -> Result<(StreamInfo, StreamTable, Labels)> {
     let fmt = |problem: String| Error::format(path, place(14), problem);
     let events = descs.iter().find(|d| d.type_id == "EVTS");
     let frames = descs.iter().find(|d| d.type_id == "FRME");
@@ -579,9 +635,20 @@ fn stream_info(
     Ok((apply_overrides(info, opts, has_cfa), streams, labels))
 }
 
+/// Decodes a batch of read-ahead entries in parallel, each allowed to inflate to [`BATCH_PACKET_LIMIT`].
+fn decode_batch(ctx: &Ctx, items: &[Raw]) -> Vec<std::result::Result<Item, Fail>> {
+    if items.len() == 1 {
+        return vec![decode_raw(ctx, &items[0], BATCH_PACKET_LIMIT, &mut Vec::new())];
+    }
+    items
+        .par_iter()
+        .map_init(Vec::new, |scratch, r| decode_raw(ctx, r, BATCH_PACKET_LIMIT, scratch))
+        .collect()
+}
+
 /// Decodes one read-ahead entry, allowing it to inflate to `limit` bytes; `scratch` holds the
 /// decompressed payload (reused between packets of one worker).
-fn decode_raw(ctx: &Ctx<'_>, raw: &Raw, limit: usize, scratch: &mut Vec<u8>) -> std::result::Result<Item, Fail> {
+fn decode_raw(ctx: &Ctx, raw: &Raw, limit: usize, scratch: &mut Vec<u8>) -> std::result::Result<Item, Fail> {
     let Raw::Packet(p) = raw else {
         // Reported by the caller in order.
         return Ok(Item::Skipped(0, 0));
@@ -589,7 +656,7 @@ fn decode_raw(ctx: &Ctx<'_>, raw: &Raw, limit: usize, scratch: &mut Vec<u8>) -> 
     if let Kind::Skipped(i) = p.kind {
         return Ok(Item::Skipped(i, 1));
     }
-    let fmt = |problem: String| Fail::Error(Error::format(ctx.path, place(p.offset), problem));
+    let fmt = |problem: String| Fail::Error(Error::format(&ctx.path, place(p.offset), problem));
     let payload = decompress(ctx.codec, &p.bytes, limit, scratch).map_err(|e| match e {
         Inflate::TooBig => Fail::TooBig,
         Inflate::Corrupt(m) => fmt(format!(
@@ -623,7 +690,7 @@ fn decode_raw(ctx: &Ctx<'_>, raw: &Raw, limit: usize, scratch: &mut Vec<u8>) -> 
 }
 
 /// Unpacks 16-byte wire events into columns, checking that every event lies on the sensor.
-fn decode_events(ctx: &Ctx<'_>, offset: u64, el: &[u8]) -> Result<Columns> {
+fn decode_events(ctx: &Ctx, offset: u64, el: &[u8]) -> Result<Columns> {
     let n = el.len() / EVENT_BYTES;
     let ev = || el.chunks_exact(EVENT_BYTES);
     // One pass per column: each is a tight loop over an exact-size iterator (no capacity checks).
@@ -649,12 +716,12 @@ fn decode_events(ctx: &Ctx<'_>, offset: u64, el: &[u8]) -> Result<Columns> {
         let (x, y) = (c.x[i] as i16, c.y[i] as i16);
         if x < 0 || y < 0 {
             return Err(Error::format(
-                ctx.path,
+                &ctx.path,
                 at,
                 format!("event at x={x}, y={y} has a negative coordinate"),
             ));
         }
-        return Err(off_sensor(ctx.path, at, x as u64, y as u64, ctx.info));
+        return Err(off_sensor(&ctx.path, at, x as u64, y as u64, &ctx.info));
     }
     Ok(c)
 }

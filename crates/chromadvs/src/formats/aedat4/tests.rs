@@ -61,15 +61,13 @@ fn desc(streams: &[(i32, &str)], w: usize, h: usize) -> String {
     x
 }
 
+/// A packet for [`file`]: stream id, compressed payload, (elements, first time, last time).
+type Packet = (i32, Vec<u8>, (i64, i64, i64));
+
 /// A whole file: magic, IOHeader, the packets (stream id, already compressed payload) and, when
 /// `with_table`, a file data table (entries computed from the packets, `times` giving each packet's
 /// (elements, first, last)).
-fn file(
-    codec: Compression,
-    description: &str,
-    packets: &[(i32, Vec<u8>, (i64, i64, i64))],
-    with_table: bool,
-) -> Vec<u8> {
+fn file(codec: Compression, description: &str, packets: &[Packet], with_table: bool) -> Vec<u8> {
     let header_len = schema::build_io_header(&IoHeader {
         compression: codec.code(),
         data_table_position: 0,
@@ -251,8 +249,8 @@ fn real_dvxplorer_sample_matches_readme() {
     assert_eq!(*ev.t.iter().min().unwrap(), 1_605_537_493_718_345);
     assert_eq!((*ev.x.iter().max().unwrap(), *ev.y.iter().max().unwrap()), (319, 239));
     let x = src.extras();
-    assert!(x.imu > 0, "the sample has IMU packets");
-    assert_eq!(x.frames, 0);
+    // dv-processing counts 475 IMU samples and no triggers in this recording.
+    assert_eq!((x.imu, x.triggers, x.frames), (475, 0, 0));
 
     // Small batches give the same stream.
     let mut src = crate::formats::open_source(&p, &SourceOptions::default()).unwrap();
@@ -907,6 +905,88 @@ proptest! {
     }
 }
 
+/// A frame packet (grey, `w`×`h`, value `v`) with its pixel format byte set to `format`.
+fn frame_packet(t: i64, w: i16, h: i16, v: u8, format: i8) -> Vec<u8> {
+    let mut fb = schema::build_grey_frame(t, t + 100, w, h, &vec![v; (w as usize) * (h as usize)]);
+    let root = 4 + u32::from_le_bytes(fb[4..8].try_into().unwrap()) as usize;
+    let vt = (root as i64 - i32::from_le_bytes(fb[root..root + 4].try_into().unwrap()) as i64) as usize;
+    let off = u16::from_le_bytes(fb[vt + 14..vt + 16].try_into().unwrap()) as usize;
+    fb[root + off] = format as u8;
+    fb
+}
+
+#[test]
+fn frame_only_files_and_unsupported_pixel_formats() {
+    let c = Compression::Lz4;
+    let bytes = file(
+        c,
+        &desc(&[(3, "FRME")], 4, 2),
+        &[
+            (3, compress(c, &frame_packet(10, 4, 2, 9, 0)), (1, 10, 10)),
+            // 5 = OpenCV 32F, one channel: counted as skipped, not an error.
+            (3, compress(c, &frame_packet(20, 4, 2, 9, 5)), (1, 20, 20)),
+            (3, compress(c, &frame_packet(30, 4, 2, 200, 0)), (1, 30, 30)),
+        ],
+        true,
+    );
+    let mut src = open_bytes(bytes).unwrap();
+    assert_eq!(
+        (src.info().width, src.info().height),
+        (4, 2),
+        "size from the frame stream"
+    );
+    assert!(read_all(src.as_mut()).unwrap().is_empty());
+    let f = src.take_frames();
+    assert_eq!(
+        f.iter()
+            .map(|f| (f.t_start_us, f.index, f.values[0]))
+            .collect::<Vec<_>>(),
+        vec![(10, 0, 9), (30, 1, 200)]
+    );
+    let x = src.extras();
+    assert_eq!(x.frames, 2);
+    assert_eq!(x.skipped.len(), 1);
+    assert_eq!(x.skipped[0].1, 1);
+    // A frame whose pixel vector does not fit its size is an error naming the packet.
+    let mut bad = frame_packet(10, 4, 2, 9, 0);
+    let root = 4 + u32::from_le_bytes(bad[4..8].try_into().unwrap()) as usize;
+    let vt = (root as i64 - i32::from_le_bytes(bad[root..root + 4].try_into().unwrap()) as i64) as usize;
+    let w_off = u16::from_le_bytes(bad[vt + 16..vt + 18].try_into().unwrap()) as usize;
+    bad[root + w_off] = 5; // width 5: 10 pixels needed, 8 stored
+    let bytes = file(
+        c,
+        &desc(&[(3, "FRME")], 4, 2),
+        &[(3, compress(c, &bad), (1, 10, 10))],
+        false,
+    );
+    let e = decode(bytes).unwrap_err().to_string();
+    assert!(e.contains("needs 10 bytes") && e.contains("holds 8"), "{e}");
+}
+
+#[test]
+fn seeking_mid_stream_only_moves_forward() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("seek.aedat4");
+    let info = StreamInfo::mono(64, 48);
+    let ev = stream(200_000, 64, 48, 5_000_000, 21);
+    write_file(&path, &info, "lz4", std::slice::from_ref(&ev), &[]).unwrap();
+    let mut src = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
+    let mut got = EventBatch::default();
+    src.read_batch(&mut got, 50_000).unwrap();
+    assert_eq!(got.len(), 50_000);
+    // Backwards: nothing changes, the stream goes on where it was.
+    src.seek_to_time(ev.t[0]).unwrap();
+    src.read_batch(&mut got, 10).unwrap();
+    assert_eq!(got.t[..], ev.t[..50_010]);
+    // Forwards: the next events start at or before the first event at the target time.
+    let target = ev.t[150_000];
+    src.seek_to_time(target).unwrap();
+    let rest = read_all(src.as_mut()).unwrap();
+    let skipped = ev.len() - rest.len();
+    assert!(skipped > 50_010 && skipped <= 150_000, "skipped {skipped}");
+    assert_eq!(rest.t[..], ev.t[skipped..]);
+}
+
 // TEMPORARY: CPU-time probe (removed before hand-off).
 fn cpu_s() -> f64 {
     let s = std::fs::read_to_string("/proc/self/stat").unwrap();
@@ -1001,9 +1081,15 @@ fn perf_probe_parts() {
         for p in &packets {
             let c = super::lz4::compress_event_frame(p, p.len() - 16 * ((p.len() - 28) / 16));
             tot += c.len();
-            comp.push(c);
+            std::hint::black_box(c);
         }
         let d = t0.elapsed().as_secs_f64();
+        for p in &packets {
+            comp.push(super::lz4::compress_event_frame(
+                p,
+                p.len() - 16 * ((p.len() - 28) / 16),
+            ));
+        }
         eprintln!(
             "encode: {:.1} ns/event, {:.2} B/event",
             d * 1e9 / n as f64,

@@ -85,9 +85,12 @@ impl Bilinear {
                 // Tap offset d = t − rx: hr[x] += k · mask[x + d] · src[x + d].
                 let d = t as isize - rx as isize;
                 let (lo, hi) = ((-d).max(0) as usize, (w as isize - d.max(0)).max(0) as usize);
-                for x in lo..hi.max(lo) {
-                    let s = (x as isize + d) as usize;
-                    hr[x] += k * mask[s] * src[s];
+                if hi <= lo {
+                    continue;
+                }
+                let (so, eo) = ((lo as isize + d) as usize, (hi as isize + d) as usize);
+                for ((h, &m), &v) in hr[lo..hi].iter_mut().zip(&mask[so..eo]).zip(&src[so..eo]) {
+                    *h += k * m * v;
                 }
             }
         });
