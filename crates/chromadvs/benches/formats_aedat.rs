@@ -1,7 +1,10 @@
 //! AEDAT 2.0 and AEDAT 3.1 throughput: writing and reading 4 million events of a realistic stream
 //! (time-ordered, random pixels on a 346×260 colour DAVIS, 0–6 µs apart, in batches of 65536), through a
-//! 32 MB file in a temporary folder (the page cache, so this measures encoding, decoding and the kernel's
-//! copies, not the disk). Throughput is in events per second (criterion's "elements").
+//! 32 MB file in an in-memory temporary folder (`/dev/shm`, see `common/tmp.rs`: this measures encoding,
+//! decoding and the kernel's copies, not the disk). Throughput is in events per second (criterion's "elements").
+
+#[path = "common/tmp.rs"]
+mod tmp;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -87,7 +90,7 @@ fn read(path: &Path) -> usize {
 
 fn bench(c: &mut Criterion) {
     let ev = batches(&events());
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tmp::bench_dir();
     let mut g = c.benchmark_group("formats_aedat");
     g.throughput(Throughput::Elements(EVENTS as u64));
     g.sample_size(10);

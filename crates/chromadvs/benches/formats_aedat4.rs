@@ -1,8 +1,11 @@
 //! DV AEDAT 4.0 throughput: writing and reading 4 million events of a realistic stream (time-ordered,
 //! random pixels on a 1280×720 sensor, 0–6 µs apart, Unix-time timestamps) with each compression the
-//! writer offers (LZ4, the default; Zstandard; none), through a file in a temporary folder (page cache, so
-//! this measures encoding, compression and decoding, not the disk). Packets are compressed and decompressed
+//! writer offers (LZ4, the default; Zstandard; none), through a file in an in-memory temporary folder (`/dev/shm`, see
+//! `common/tmp.rs`: this measures encoding, compression and decoding, not the disk). Packets are compressed and decompressed
 //! on the rayon pool. Throughput is in events per second (criterion's "elements").
+
+#[path = "common/tmp.rs"]
+mod tmp;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -79,7 +82,7 @@ fn read(path: &Path) -> usize {
 
 fn bench(c: &mut Criterion) {
     let ev = events();
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tmp::bench_dir();
     let mut g = c.benchmark_group("formats_aedat4");
     g.throughput(Throughput::Elements(EVENTS as u64));
     g.sample_size(10);

@@ -1,9 +1,12 @@
 //! HDF5 throughput: writing and reading a realistic stream (time-ordered, random pixels on a 1280×720
 //! sensor, 0–6 µs apart, 4 million events) in each layout and compression — `h5` uncompressed (target
 //! ≥ 100 M events/s both ways), `h5` with gzip (shuffle + deflate level 4), `h5` with Blosc-zstd,
-//! `h5-v2e` gzip and `h5-dsec` with its default Blosc-zstd — through a file in a temporary folder (page
-//! cache, so this measures encoding and decoding, not the disk; the previous output is deleted before
+//! `h5-v2e` gzip and `h5-dsec` with its default Blosc-zstd — through a file in an in-memory temporary folder
+//! (`/dev/shm`, see `common/tmp.rs`: this measures encoding and decoding, not the disk; the previous output is deleted before
 //! each timed write). Throughput is in events per second (criterion's "elements").
+
+#[path = "common/tmp.rs"]
+mod tmp;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -75,7 +78,7 @@ fn read(path: &Path) -> usize {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tmp::bench_dir();
     let ev = events(N);
     for (name, format, compression) in [
         ("h5_none", "h5", "none"),

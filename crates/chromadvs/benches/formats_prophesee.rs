@@ -1,10 +1,18 @@
-//! Prophesee EVT 2.0, EVT 3.0 and DAT throughput: writing and reading 4 million events of a realistic
-//! stream (time-ordered, random pixels on a 1280×720 sensor, 0–4 µs apart), through a file in a temporary
-//! folder in memory (`/dev/shm` where there is one, so this measures encoding and decoding, not the disk;
-//! on ext4, replacing a file by rename also starts writing it back, which would dominate). Throughput is in
-//! events per second (criterion's "elements").
+//! Prophesee EVT 2.0, EVT 3.0 and DAT throughput, through a file in an in-memory temporary folder
+//! (`/dev/shm`, see `common/tmp.rs`: this measures encoding and decoding, not the disk). Two streams:
+//!
+//! * `*_write`, `*_read`: 4 million events, time-ordered, uniformly random pixels on a 1280×720 sensor,
+//!   0–4 µs apart: the worst case for EVT 3.0, whose vectors and shared row and time words never apply;
+//! * `real_*`: the real Gen4.1 recording `../shared/data/real/gen41_evt3.raw` (335,128 events) decoded,
+//!   then repeated 12 times end to end (4.0 million events) and written and read in each format: the
+//!   spatial and temporal locality of a real sensor's output.
+//!
+//! Throughput is in events per second (criterion's "elements").
 
-use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+#[path = "common/tmp.rs"]
+mod tmp;
+
+use chromadvs::formats::{create_sink, open_source, read_all, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -81,13 +89,7 @@ fn read(path: &Path) -> usize {
 
 fn bench(c: &mut Criterion) {
     let ev = events();
-    let shm = Path::new("/dev/shm");
-    let dir = if shm.is_dir() {
-        tempfile::tempdir_in(shm)
-    } else {
-        tempfile::tempdir()
-    }
-    .unwrap();
+    let dir = tmp::bench_dir();
     let mut g = c.benchmark_group("formats_prophesee");
     g.throughput(Throughput::Elements(EVENTS as u64));
     g.sample_size(10);
@@ -97,6 +99,36 @@ fn bench(c: &mut Criterion) {
         write(&path, format, &ev);
         assert_eq!(read(&path), EVENTS);
         g.bench_function(format!("{format}_read"), |b| b.iter(|| read(&path)));
+    }
+    // The real recording, repeated: each copy shifted by the recording's span plus 1 µs.
+    let real = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/real/gen41_evt3.raw"
+    ));
+    if real.exists() {
+        let opts = SourceOptions {
+            sensor_size: Some((W as usize, H as usize)),
+            ..SourceOptions::default()
+        };
+        let one = read_all(open_source(real, &opts).unwrap().as_mut()).unwrap();
+        let span = one.t[one.len() - 1] - one.t[0] + 1;
+        let mut ev = EventBatch::with_capacity(12 * one.len());
+        for k in 0..12 {
+            ev.t.extend(one.t.iter().map(|&t| t + k * span));
+            ev.x.extend_from_slice(&one.x);
+            ev.y.extend_from_slice(&one.y);
+            ev.p.extend_from_slice(&one.p);
+        }
+        g.throughput(Throughput::Elements(ev.len() as u64));
+        for (format, ext) in [("evt2", "raw"), ("evt3", "raw"), ("dat", "dat")] {
+            let path = dir.path().join(format!("real_{format}.{ext}"));
+            g.bench_function(format!("real_{format}_write"), |b| b.iter(|| write(&path, format, &ev)));
+            write(&path, format, &ev);
+            assert_eq!(read(&path), ev.len());
+            g.bench_function(format!("real_{format}_read"), |b| b.iter(|| read(&path)));
+        }
+    } else {
+        eprintln!("{} not found: the real-stream cases are skipped", real.display());
     }
     g.finish();
 }

@@ -1,12 +1,15 @@
 //! Text, CSV, NumPy `.npy` and `.npz` throughput: writing and reading a realistic stream (time-ordered,
 //! random pixels on a 1280×720 sensor, 0–6 µs apart; 4 million events for `.npy`/`.npz`, 2 million for text
-//! and CSV), through a file in a temporary folder (page cache, so this measures encoding and decoding, not
+//! and CSV), through a file in an in-memory temporary folder (`/dev/shm`, see `common/tmp.rs`: this measures encoding and decoding, not
 //! the disk: each write makes a new file, the old one being removed outside the timing). Throughput is in
 //! events per second (criterion's "elements").
 //!
 //! Reads pass the sensor size, so `.npy` and CSV (which record none) are read in one pass; without it their
 //! readers first scan the file for the largest x and y. `.npz` is written stored (numpy.savez's layout),
 //! which includes copying the spooled events into the archive at finish.
+
+#[path = "common/tmp.rs"]
+mod tmp;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -81,7 +84,7 @@ fn read(path: &Path) -> usize {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tmp::bench_dir();
     for (name, n) in [
         ("npy", 4_000_000),
         ("npz", 4_000_000),

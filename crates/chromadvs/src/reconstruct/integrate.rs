@@ -287,7 +287,11 @@ impl LinearMosaic {
                 }
                 sums
             })
-            .reduce(|| [0.0; 4], |a, b| std::array::from_fn(|k| a[k] + b[k]))
+            .collect::<Vec<[f64; 4]>>()
+            // Summed in row order on one thread: a parallel reduce would add in an order that depends
+            // on how the work was split, and the white-balance gains, so the output, must not.
+            .iter()
+            .fold([0.0; 4], |a, b| std::array::from_fn(|k| a[k] + b[k]))
     }
 }
 

@@ -356,3 +356,50 @@ fn aps_frames_start_and_anchor_the_reconstruction() {
         "{psnrs:?}"
     );
 }
+
+/// Every file a reconstruction wrote, by relative path, with its bytes.
+fn folder_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = Vec::new();
+    for sub in ["frames", "log"] {
+        let mut names: Vec<_> = std::fs::read_dir(dir.join(sub))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        for n in names {
+            let rel = format!("{sub}/{n}");
+            files.push((rel.clone(), std::fs::read(dir.join(&rel)).unwrap()));
+        }
+    }
+    files.push(("timestamps.txt".into(), std::fs::read(dir.join("timestamps.txt")).unwrap()));
+    files
+}
+
+#[test]
+fn output_is_identical_on_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate("checker", "davis346-color", "64x48", 0.1, "typical");
+    for method in [Method::Naive, Method::Poisson, Method::Complementary] {
+        let mut outputs = Vec::new();
+        for threads in [1, 2] {
+            let out = dir.path().join(format!("{method:?}-{threads}"));
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                run(
+                    &sim,
+                    &out,
+                    &ReconstructOptions {
+                        method,
+                        ..Default::default()
+                    },
+                )
+            });
+            outputs.push(folder_bytes(&out));
+        }
+        assert!(outputs[0].len() > 40, "{method:?}: {} files", outputs[0].len());
+        for (a, b) in outputs[0].iter().zip(&outputs[1]) {
+            assert!(a == b, "{method:?}: {} differs between 1 and 2 threads", a.0);
+        }
+        assert_eq!(outputs[0].len(), outputs[1].len());
+    }
+}

@@ -128,17 +128,26 @@ pub fn run(padded: &[f32], w: usize, h: usize, phase: BayerPhase, out: &mut Plan
                     }
                 };
                 let src: [&[f32]; 5] = [centre, &f.g_at_rb, &f.diag, &f.along_row, &f.along_col];
-                for (parity, x0) in [(0usize, 0usize), (1, 1)] {
-                    let [ri, gi, bi] = role(parity).map(|r| r as usize);
-                    let (rs, gs, bs) = (src[ri], src[gi], src[bi]);
-                    for x in (x0..w).step_by(2) {
-                        ro[x] = rs[x];
-                        go[x] = gs[x];
-                        bo[x] = bs[x];
-                    }
+                let (even, odd) = (role(0), role(1));
+                for (c, o) in [ro, go, bo].into_iter().enumerate() {
+                    interleave(o, src[even[c] as usize], src[odd[c] as usize]);
                 }
             },
         );
+}
+
+/// `out[x] = even[x]` at even x and `odd[x]` at odd x (pairs at a time, so the loop has no stride-2
+/// indexing and no bounds checks).
+#[inline]
+fn interleave(out: &mut [f32], even: &[f32], odd: &[f32]) {
+    let n = out.len();
+    for ((o, e), d) in out.chunks_exact_mut(2).zip(even.chunks_exact(2)).zip(odd.chunks_exact(2)) {
+        o[0] = e[0];
+        o[1] = d[1];
+    }
+    if n % 2 == 1 {
+        out[n - 1] = even[n - 1];
+    }
 }
 
 #[cfg(test)]
