@@ -37,7 +37,8 @@ use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, Sour
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
-use std::io::Write;
+use crate::io::background::BackgroundFile;
+use std::mem::MaybeUninit;
 use std::path::{Path, PathBuf};
 
 /// Largest sensor side EVT 3.0 can address (11-bit coordinates).
@@ -74,7 +75,11 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         spare: EventBatch::default(),
         speculated: (0, 0),
         per_word: 0.5,
-        threads: ThreadChoice::default(),
+        // One thread: with the branch-free decoder the speculative two-thread split costs more in copies
+        // than it saves (`cargo bench --bench formats_prophesee -- evt3_read`: 112 M events/s on one
+        // thread against 94 with the split, on this project's 2-core machine). The split stays, tested,
+        // for machines where it pays.
+        threads: ThreadChoice::fixed(false),
     }))
 }
 
@@ -109,6 +114,17 @@ pub struct Evt3Source {
     per_word: f64,
     threads: ThreadChoice,
 }
+
+/// For the decoder's fast path, per word type: the bits of the word that become y and time-low (the
+/// rest of each is kept), all ones for a type other than EVT_ADDR_X (whose x and y are then never off the
+/// sensor), and the events the word adds.
+const FAST: [[u32; 4]; 16] = {
+    let mut f = [[0, 0, u32::MAX, 0]; 16];
+    f[0x0] = [0x7FF, 0, u32::MAX, 0];
+    f[0x2] = [0, 0, 0, 1];
+    f[0x6] = [0, 0xFFF, u32::MAX, 0];
+    f
+};
 
 /// The decoder state carried from word to word.
 #[derive(Clone, Debug)]
@@ -187,20 +203,30 @@ impl State {
 
     /// Decodes `words` (little-endian pairs) into the slices from index 0 until `room` events are
     /// written (the slices hold `room + 11`, since one word gives up to 12). Returns (words used, events
-    /// written) and why it stopped early, if it did (the word it stopped at is not used).
+    /// written) and why it stopped early, if it did (the word it stopped at is not used). The first
+    /// `events written` slots of each slice are initialised; slots after them may be written too.
+    ///
+    /// EVT_ADDR_Y, EVT_ADDR_X and EVT_TIME_LOW (nearly every word of a real stream) take one path without
+    /// data-dependent branches: y and time-low are updated by selects, and the event is always written at
+    /// the next slot, which only an EVT_ADDR_X keeps.
     #[inline(never)]
     fn decode(
         &mut self,
         words: &[u8],
         room: usize,
-        ts: &mut [i64],
-        xs: &mut [u16],
-        ys: &mut [u16],
-        ps: &mut [bool],
+        ts: &mut [MaybeUninit<i64>],
+        xs: &mut [MaybeUninit<u16>],
+        ys: &mut [MaybeUninit<u16>],
+        ps: &mut [MaybeUninit<bool>],
     ) -> (usize, usize, Option<Stop>) {
+        let slots = room + 11;
+        let (ts, xs, ys, ps) = (&mut ts[..slots], &mut xs[..slots], &mut ys[..slots], &mut ps[..slots]);
         let (w, h) = (self.width, self.height);
         let mut y = self.y;
-        let mut t = self.high_t + self.low;
+        let mut low = self.low as u32;
+        let mut high_t = self.high_t;
+        // Opaque to the optimiser, so that it cannot turn the masks back into branches.
+        let fast = std::hint::black_box(&FAST);
         let mut j = 0usize;
         let mut used = 0usize;
         let mut stop = None;
@@ -209,24 +235,30 @@ impl State {
                 break;
             }
             let word = u16::from_le_bytes([c[0], c[1]]);
-            match word >> 12 {
-                0x2 => {
-                    let x = (word & 0x7FF) as u32;
-                    if x >= w || y >= h {
-                        stop = Some(Stop::OffSensor(x, y));
-                        break;
-                    }
-                    ts[j] = t;
-                    xs[j] = x as u16;
-                    ys[j] = y as u16;
-                    ps[j] = word & 0x800 != 0;
-                    j += 1;
+            let ty = word >> 12;
+            // Types 0x0 (y), 0x2 (x) and 0x6 (time-low): bits 0, 2 and 6.
+            if (0x45u32 >> ty) & 1 != 0 {
+                // Masks from a table, not selects on the type (which become unpredictable branches).
+                let [ym, lm, xm, inc] = fast[ty as usize];
+                let v = (word & 0xFFF) as u32;
+                let a = v & 0x7FF;
+                y = (y & !ym) | (a & ym);
+                low = (low & !lm) | (v & lm);
+                // Never true unless the word is an EVT_ADDR_X (`xm` all ones; a and y are 11-bit).
+                if (a >= (w | xm)) | (y >= (h | xm)) {
+                    stop = Some(Stop::OffSensor(a, y));
+                    break;
                 }
-                0x0 => y = (word & 0x7FF) as u32,
-                0x6 => {
-                    self.low = (word & 0xFFF) as i64;
-                    t = self.high_t + self.low;
-                }
+                let k = j.min(slots - 1);
+                ts[k].write(high_t + low as i64);
+                xs[k].write(a as u16);
+                ys[k].write(y as u16);
+                ps[k].write(word & 0x800 != 0);
+                j += inc as usize;
+                used += 1;
+                continue;
+            }
+            match ty {
                 0x3 => {
                     self.base_x = (word & 0x7FF) as u32;
                     self.vpol = word & 0x800 != 0;
@@ -237,7 +269,7 @@ impl State {
                         stop = Some(Stop::UnknownBase);
                         break;
                     }
-                    let (mut m, step) = if word >> 12 == 0x4 {
+                    let (mut m, step) = if ty == 0x4 {
                         ((word & 0xFFF) as u32, 12)
                     } else {
                         ((word & 0xFF) as u32, 8)
@@ -248,11 +280,12 @@ impl State {
                             stop = Some(Stop::OffSensor(top, y));
                             break;
                         }
+                        let t = high_t + low as i64;
                         while m != 0 {
-                            ts[j] = t;
-                            xs[j] = (self.base_x + m.trailing_zeros()) as u16;
-                            ys[j] = y as u16;
-                            ps[j] = self.vpol;
+                            ts[j].write(t);
+                            xs[j].write((self.base_x + m.trailing_zeros()) as u16);
+                            ys[j].write(y as u16);
+                            ps[j].write(self.vpol);
                             j += 1;
                             m &= m - 1;
                         }
@@ -262,18 +295,19 @@ impl State {
                 }
                 _ => {
                     self.rare(word);
-                    t = self.high_t + self.low;
+                    high_t = self.high_t;
                 }
             }
             used += 1;
         }
         self.y = y;
+        self.low = low as i64;
         (used, j, stop)
     }
 
     /// Decodes all of `words`, appending to `out`, expecting about `per_word` events per word (the room
-    /// made, and zeroed, per round; a denser stream takes more rounds). On a stop, returns the index of
-    /// the word it stopped at.
+    /// reserved per round; a denser stream takes more rounds). On a stop, returns the index of the word it
+    /// stopped at.
     fn decode_all(
         &mut self,
         words: &[u8],
@@ -282,30 +316,46 @@ impl State {
     ) -> std::result::Result<(), (usize, Stop)> {
         let mut pos = 0usize;
         while pos < words.len() {
-            let n0 = out.len();
             let room = (((words.len() - pos) / 2) as f64 * per_word * 1.25) as usize + 256;
-            out.t.resize(n0 + room + 11, 0);
-            out.x.resize(n0 + room + 11, 0);
-            out.y.resize(n0 + room + 11, 0);
-            out.p.resize(n0 + room + 11, false);
-            let (used, j, stop) = self.decode(
-                &words[pos..],
-                room,
-                &mut out.t[n0..],
-                &mut out.x[n0..],
-                &mut out.y[n0..],
-                &mut out.p[n0..],
-            );
-            out.t.truncate(n0 + j);
-            out.x.truncate(n0 + j);
-            out.y.truncate(n0 + j);
-            out.p.truncate(n0 + j);
+            let (used, _, stop) = self.decode_into(&words[pos..], room, out);
             pos += used * 2;
             if let Some(s) = stop {
                 return Err((pos / 2, s));
             }
         }
         Ok(())
+    }
+
+    /// [`State::decode`] appending to `out`'s spare capacity (reserved, not zeroed).
+    fn decode_into(&mut self, words: &[u8], room: usize, out: &mut EventBatch) -> (usize, usize, Option<Stop>) {
+        let n0 = out.len();
+        let slots = room + 11;
+        // The columns all at `n0` (no-ops unless a caller left them uneven).
+        out.x.resize(n0, 0);
+        out.y.resize(n0, 0);
+        out.p.resize(n0, false);
+        out.t.reserve(slots);
+        out.x.reserve(slots);
+        out.y.reserve(slots);
+        out.p.reserve(slots);
+        let r = self.decode(
+            words,
+            room,
+            out.t.spare_capacity_mut(),
+            out.x.spare_capacity_mut(),
+            out.y.spare_capacity_mut(),
+            out.p.spare_capacity_mut(),
+        );
+        let j = r.1;
+        // SAFETY: `decode` initialised the first `j` (≤ `slots`) spare slots of each column, and each column had
+        // length `n0` and room for `slots` more.
+        unsafe {
+            out.t.set_len(n0 + j);
+            out.x.set_len(n0 + j);
+            out.y.set_len(n0 + j);
+            out.p.set_len(n0 + j);
+        }
+        r
     }
 
     fn add_counts(&mut self, o: &State) {
@@ -465,20 +515,8 @@ impl Evt3Source {
     /// leaves its last events in `pending`. Returns the events appended to `out`.
     fn decode_direct(&mut self, out: &mut EventBatch, room: usize) -> Result<usize> {
         let n0 = out.len();
-        let slots = room + 11;
-        out.t.resize(n0 + slots, 0);
-        out.x.resize(n0 + slots, 0);
-        out.y.resize(n0 + slots, 0);
-        out.p.resize(n0 + slots, false);
         let at = self.data.offset();
-        let (used, j, stop) = self.st.decode(
-            self.data.available(),
-            room,
-            &mut out.t[n0..],
-            &mut out.x[n0..],
-            &mut out.y[n0..],
-            &mut out.p[n0..],
-        );
+        let (used, j, stop) = self.st.decode_into(self.data.available(), room, out);
         self.data.consume(used * 2);
         if j > room {
             let r = n0 + room..n0 + j;
@@ -570,7 +608,10 @@ impl EventSource for Evt3Source {
 
 /// Creates a writer.
 pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
-    create_with(path, info, ThreadChoice::default())
+    // One encoding thread, the file written by a second ([`BackgroundFile`]): on this project's 2-core
+    // machine that beats splitting each batch over two encoders (`cargo bench --bench formats_prophesee --
+    // evt3_write`: 110 M events/s against 103 with the split).
+    create_with(path, info, ThreadChoice::fixed(false))
 }
 
 /// Creates a writer choosing threads with `threads`.
@@ -585,10 +626,10 @@ fn create_with(path: &Path, info: &StreamInfo, threads: ThreadChoice) -> Result<
         ));
     }
     Ok(Box::new(Evt3Sink {
-        file: AtomicFile::create(path)?,
+        file: BackgroundFile::new(AtomicFile::create(path)?)?,
         path: path.to_path_buf(),
         info: info.clone(),
-        buf: Vec::with_capacity(1 << 20),
+        buf: Vec::with_capacity(2 << 20),
         buf2: Vec::new(),
         started: false,
         enc: Enc {
@@ -611,7 +652,8 @@ const PARALLEL_MIN: usize = 16_384;
 
 /// Writes EVT 3.0.
 pub struct Evt3Sink {
-    file: AtomicFile,
+    /// Written on a background thread while the next words are encoded.
+    file: BackgroundFile,
     path: PathBuf,
     info: StreamInfo,
     buf: Vec<u8>,
@@ -742,51 +784,157 @@ impl Enc {
     }
 
     /// Appends the words for the events to `buf`; the last group stays pending.
+    ///
+    /// The state lives in locals during the loop and the words go straight into `buf`'s spare capacity
+    /// (see [`Words`]); the common case (a new group after a single-event one) writes its 1–3 words
+    /// unconditionally and advances over those it needs, without data-dependent branches.
     fn encode(&mut self, t: &[i64], xs: &[u16], ys: &[u16], ps: &[bool], buf: &mut Vec<u8>, path: &Path) -> Result<()> {
         let (w, h) = (self.width, self.height);
-        buf.reserve(t.len() * 6 + 64);
-        for (((&t, &x), &y), &p) in t.iter().zip(xs).zip(ys).zip(ps) {
-            if t < 0 || (x as usize) >= w || (y as usize) >= h {
-                return Err(bad_event(path, t, x, y, &StreamInfo::mono(w, h)));
+        let n = t.len().min(xs.len()).min(ys.len()).min(ps.len());
+        let t0 = self.t0;
+        let mut high = self.high;
+        // The encoded time last sent, high · 4096 + low; i64::MIN (no event time is that) before any TIME_LOW.
+        let mut cur = if self.low == NONE {
+            i64::MIN
+        } else {
+            high.wrapping_mul(4096).wrapping_add(self.low as i64)
+        };
+        let mut y_sent = self.y;
+        let Group {
+            n: mut gn,
+            base: mut gbase,
+            last: mut glast,
+            p: mut gp,
+            mask: mut gmask,
+        } = self.g;
+        let mut out = Words::new(buf, n * 6 + 128);
+        let mut result = Ok(());
+        for i in 0..n {
+            let (t, x, y, p) = (t[i], xs[i], ys[i], ps[i]);
+            if (t < 0) | (x as usize >= w) | (y as usize >= h) {
+                result = Err(bad_event(path, t, x, y, &StreamInfo::mono(w, h)));
+                break;
             }
-            let e = t.wrapping_sub(self.t0);
+            let e = t.wrapping_sub(t0);
             let hi = e >> 12;
             let lo = (e & 0xFFF) as u16;
-            let same_time = hi == self.high && lo == self.low;
-            let g = &mut self.g;
-            if same_time && y == self.y && g.n > 0 && p == g.p && x > g.last && x - g.base < 32 {
+            let same_time = e == cur;
+            // Zero when time, y and polarity are unchanged and glast < x ≤ gbase + 31 (the sign bit of the last
+            // term): one test, since separate ones become unpredictable branches.
+            let (xi, li, bi) = (x as i64, glast as i64, gbase as i64);
+            let miss = (e ^ cur) | (y ^ y_sent) as i64 | (p ^ gp) as i64 | (((xi - li - 1) | (bi + 31 - xi)) >> 63);
+            if miss == 0 && gn > 0 {
                 // Joins the pending group.
-                g.mask |= 1 << (x - g.base);
-                g.last = x;
-                g.n += 1;
+                gmask |= 1 << (x - gbase);
+                glast = x;
+                gn += 1;
                 continue;
             }
             // The pending group ends here (one event: a single EVT_ADDR_X, the common case).
-            if g.n == 1 {
-                push16(buf, 0x2000 | ((g.p as u16) << 11) | g.base);
-            } else if g.n > 1 {
-                g.flush(buf);
+            if gn > 1 {
+                let mut g = Group {
+                    n: gn,
+                    base: gbase,
+                    last: glast,
+                    p: gp,
+                    mask: gmask,
+                };
+                out.with_vec(6 * (n - i) + 128, |b| g.flush(b));
+                gn = 0;
             }
-            *g = Group {
-                n: 1,
-                base: x,
-                last: x,
-                p,
-                mask: 1,
-            };
-            if !same_time {
-                if hi != self.high {
-                    self.move_high(hi, t, buf, path)?;
+            out.room(6 * (n - i) + 128);
+            out.put_if(0x2000 | ((gp as u16) << 11) | gbase, gn == 1);
+            (gn, gbase, glast, gp, gmask) = (1, x, x, p, 1);
+            if hi != high {
+                let mut r = Ok(());
+                out.with_vec(6 * (n - i) + 128, |b| {
+                    let mut enc = Enc { high, ..*self };
+                    r = enc.move_high(hi, t, b, path);
+                    high = enc.high;
+                });
+                if r.is_err() {
+                    result = r;
+                    break;
                 }
-                push16(buf, 0x6000 | lo);
-                self.low = lo;
             }
-            if y != self.y {
-                push16(buf, y);
-                self.y = y;
-            }
+            out.put_if(0x6000 | lo, !same_time);
+            cur = e;
+            out.put_if(y, y != y_sent);
+            y_sent = y;
         }
-        Ok(())
+        out.finish();
+        self.high = high;
+        self.low = if cur == i64::MIN { NONE } else { (cur & 0xFFF) as u16 };
+        self.y = y_sent;
+        self.g = Group {
+            n: gn,
+            base: gbase,
+            last: glast,
+            p: gp,
+            mask: gmask,
+        };
+        result
+    }
+}
+
+/// Appends 16-bit words to a byte vector through a raw pointer into its spare capacity: no zeroing and no
+/// capacity check per word. [`Words::room`] checks the capacity for the next three words.
+struct Words<'a> {
+    buf: &'a mut Vec<u8>,
+    ptr: *mut u8,
+    len: usize,
+    cap: usize,
+}
+
+impl<'a> Words<'a> {
+    /// Starts appending, with room for at least `extra` bytes.
+    fn new(buf: &'a mut Vec<u8>, extra: usize) -> Words<'a> {
+        buf.reserve(extra);
+        Words {
+            ptr: buf.as_mut_ptr(),
+            len: buf.len(),
+            cap: buf.capacity(),
+            buf,
+        }
+    }
+
+    /// Makes sure the next three [`Words::put_if`] calls fit, growing by at least `extra` bytes if not.
+    #[inline(always)]
+    fn room(&mut self, extra: usize) {
+        if self.cap - self.len < 6 {
+            self.with_vec(extra, |_| {});
+        }
+    }
+
+    /// Writes `w` (little-endian) after the words kept so far, and keeps it if `keep`.
+    #[inline(always)]
+    fn put_if(&mut self, w: u16, keep: bool) {
+        debug_assert!(self.len + 2 <= self.cap);
+        // SAFETY: `room` checked that `len + 6 <= cap` before at most three calls, each of which moves `len` on
+        // by at most 2, so the two bytes at `len` lie in the vector's allocation (`cap` is its capacity and
+        // `ptr` its buffer, both re-read whenever the vector is touched). `[u8; 2]` has alignment 1.
+        unsafe { self.ptr.add(self.len).cast::<[u8; 2]>().write(w.to_le_bytes()) };
+        self.len += 2 * keep as usize;
+    }
+
+    /// Runs `f` on the vector holding the words kept so far, then reserves `extra` bytes more.
+    #[cold]
+    #[inline(never)]
+    fn with_vec(&mut self, extra: usize, f: impl FnOnce(&mut Vec<u8>)) {
+        self.finish();
+        f(self.buf);
+        self.buf.reserve(extra);
+        self.ptr = self.buf.as_mut_ptr();
+        self.len = self.buf.len();
+        self.cap = self.buf.capacity();
+    }
+
+    /// Sets the vector's length to the words kept.
+    fn finish(&mut self) {
+        debug_assert!(self.len <= self.buf.capacity());
+        // SAFETY: `len` starts at the vector's length and moves on only over bytes `put_if` wrote, all below
+        // the capacity (see there); nothing else touched the vector since `ptr`, `len`, `cap` were read.
+        unsafe { self.buf.set_len(self.len) };
     }
 }
 
@@ -853,8 +1001,7 @@ impl EventSink for Evt3Sink {
             self.threads.record(two, n, clock.elapsed());
         }
         if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
-            self.buf.clear();
+            self.file.write(&mut self.buf)?;
         }
         Ok(())
     }
@@ -864,8 +1011,8 @@ impl EventSink for Evt3Sink {
             self.start(0);
         }
         self.enc.g.flush(&mut self.buf);
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
-        self.file.commit()
+        self.file.write(&mut self.buf)?;
+        self.file.finish()?.commit()
     }
 }
 

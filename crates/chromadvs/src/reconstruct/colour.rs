@@ -250,6 +250,11 @@ impl Renderer {
     fn prepare(&mut self, log: &[f32]) -> FrameColour {
         let sums = self.linear_pass.run(log, &mut self.linear);
         self.demosaic.run(&self.linear, &mut self.planes);
+        self.colour_of(sums)
+    }
+
+    /// The channel means and balance gains from the linear mosaic's per-channel sums.
+    fn colour_of(&self, sums: [f64; 4]) -> FrameColour {
         let means: [Option<f64>; 4] =
             std::array::from_fn(|k| (self.counts[k] > 0).then(|| sums[k] / self.counts[k] as f64));
         FrameColour {
@@ -304,11 +309,10 @@ impl Renderer {
 
     /// 8-bit sRGB of the mosaic `log`, interleaved, into `out`.
     pub fn srgb(&mut self, log: &[f32], out: &mut Vec<u8>) -> FrameColour {
-        let info = self.prepare(log);
         out.resize(self.model.pixels() * 3, 0);
         let ccm = self.ccm.map(|m| m.0.map(|r| r.map(|v| v as f32)));
         let enc = &self.encoder;
-        self.rows(out, info.gains, |row, [r, g, b], k| match &ccm {
+        let encode = |row: &mut [u8], [r, g, b]: [&[f32]; 3], k: [f32; 3]| match &ccm {
             None => encode_row(&enc.lut, r, g, b, k, row),
             Some(m) => {
                 for (x, px) in row.chunks_exact_mut(3).enumerate() {
@@ -318,7 +322,23 @@ impl Renderer {
                     }
                 }
             }
-        });
+        };
+        let sums = self.linear_pass.run(log, &mut self.linear);
+        let info = self.colour_of(sums);
+        // Malvar on Bayer: each row is encoded as soon as it is demosaicked, in the same pass (the gains
+        // come from the linear mosaic, so they are known before). Same values as the two-pass path.
+        let k = info.gains.map(|v| v as f32);
+        let row_len = 3 * self.model.width;
+        if self
+            .demosaic
+            .run_and_emit(&self.linear, &mut self.planes, out, row_len, |row, rgb| {
+                encode(row, rgb, k)
+            })
+        {
+            return info;
+        }
+        self.demosaic.run(&self.linear, &mut self.planes);
+        self.rows(out, info.gains, encode);
         info
     }
 
@@ -396,6 +416,31 @@ mod tests {
                 // All gains scale to W_m / mean(R_m, G_m, B_m); the level is max/mean · W_m, close to v.
                 assert!(px[1] > 0.4 && px[1] < 0.7, "{px:?}");
             }
+        }
+    }
+
+    /// The one-pass Malvar path of `srgb` gives exactly the codes of the two-pass path (`linear_rgb`,
+    /// demosaicking the whole frame first, then encoding each value).
+    #[test]
+    fn fused_malvar_encoding_matches_the_two_pass_path() {
+        let (w, h) = (37, 22);
+        let s = preset("davis346-color").unwrap().with_size(w, h);
+        let m = ReconSensor::from_sensor(&s, 1e-3);
+        // A textured log mosaic.
+        let log: Vec<f32> = (0..w * h)
+            .map(|k| -3.0 + 2.5 * (((k * 7919) % 101) as f32 / 101.0) + (k % w) as f32 * 0.01)
+            .collect();
+        for wb in [WhiteBalance::None, WhiteBalance::GreyWorld] {
+            let d = Demosaicker::new(DemosaicMethod::Malvar, &m.cfa, w, h).unwrap();
+            let mut r = Renderer::new(&m, d, wb, None);
+            let mut fused = Vec::new();
+            let a = r.srgb(&log, &mut fused);
+            let mut lin = Vec::new();
+            let b = r.linear_rgb(&log, &mut lin);
+            assert_eq!(a, b);
+            let e = SrgbEncoder::default();
+            let two_pass: Vec<u8> = lin.iter().map(|&v| e.encode(v)).collect();
+            assert_eq!(fused, two_pass, "{wb:?}");
         }
     }
 

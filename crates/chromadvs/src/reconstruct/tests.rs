@@ -371,7 +371,10 @@ fn folder_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
             files.push((rel.clone(), std::fs::read(dir.join(&rel)).unwrap()));
         }
     }
-    files.push(("timestamps.txt".into(), std::fs::read(dir.join("timestamps.txt")).unwrap()));
+    files.push((
+        "timestamps.txt".into(),
+        std::fs::read(dir.join("timestamps.txt")).unwrap(),
+    ));
     files
 }
 

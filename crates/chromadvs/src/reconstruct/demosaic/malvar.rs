@@ -112,28 +112,74 @@ pub fn run(padded: &[f32], w: usize, h: usize, phase: BayerPhase, out: &mut Plan
         .enumerate()
         .for_each_init(
             || RowFilters::new(w),
-            |f, (y, ((ro, go), bo))| {
-                f.compute(padded, w, y);
-                let centre = &padded[(y + PAD) * pw + PAD..(y + PAD) * pw + PAD + w];
-                let r_row = (y % 2) == phase.ry;
-                // The role of even and odd columns in this row: which filter gives R, G and B.
-                // 0 = the sample itself, 1 = G at R/B, 2 = diagonal, 3 = along the row, 4 = along
-                // the column.
-                let role = |x: usize| -> [u8; 3] {
-                    match (r_row, (x % 2) == phase.rx) {
-                        (true, true) => [0, 1, 2],   // R pixel
-                        (false, false) => [2, 1, 0], // B pixel
-                        (true, false) => [3, 0, 4],  // G in an R row: R left/right
-                        (false, true) => [4, 0, 3],  // G in a B row: B left/right
-                    }
-                };
-                let src: [&[f32]; 5] = [centre, &f.g_at_rb, &f.diag, &f.along_row, &f.along_col];
-                let (even, odd) = (role(0), role(1));
-                for (c, o) in [ro, go, bo].into_iter().enumerate() {
-                    interleave(o, src[even[c] as usize], src[odd[c] as usize]);
-                }
+            |f, (y, ((ro, go), bo))| demosaic_row(f, padded, w, y, phase, ro, go, bo),
+        );
+}
+
+/// As [`run`], and then `emit(y, row_out, [r, g, b])` on each row just demosaicked, with `row_out` the
+/// `row_len` items of row `y` of `emit_out`: one parallel pass instead of two, while the row is in cache.
+#[allow(clippy::too_many_arguments)]
+pub fn run_and_emit<T: Send>(
+    padded: &[f32],
+    w: usize,
+    h: usize,
+    phase: BayerPhase,
+    out: &mut Planes,
+    emit_out: &mut [T],
+    row_len: usize,
+    emit: impl Fn(&mut [T], [&[f32]; 3]) + Sync + Send,
+) {
+    let [r_out, g_out, b_out, _] = &mut out.planes;
+    debug_assert_eq!(padded.len(), (w + 2 * PAD) * (h + 2 * PAD));
+    debug_assert_eq!(emit_out.len(), row_len * h);
+    r_out
+        .par_chunks_mut(w)
+        .zip(g_out.par_chunks_mut(w))
+        .zip(b_out.par_chunks_mut(w))
+        .zip(emit_out.par_chunks_mut(row_len))
+        .enumerate()
+        .for_each_init(
+            || RowFilters::new(w),
+            |f, (y, (((ro, go), bo), eo))| {
+                demosaic_row(f, padded, w, y, phase, ro, go, bo);
+                emit(eo, [ro, go, bo]);
             },
         );
+}
+
+/// Row `y` of the demosaicked planes.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn demosaic_row(
+    f: &mut RowFilters,
+    padded: &[f32],
+    w: usize,
+    y: usize,
+    phase: BayerPhase,
+    ro: &mut [f32],
+    go: &mut [f32],
+    bo: &mut [f32],
+) {
+    let pw = w + 2 * PAD;
+    f.compute(padded, w, y);
+    let centre = &padded[(y + PAD) * pw + PAD..(y + PAD) * pw + PAD + w];
+    let r_row = (y % 2) == phase.ry;
+    // The role of even and odd columns in this row: which filter gives R, G and B.
+    // 0 = the sample itself, 1 = G at R/B, 2 = diagonal, 3 = along the row, 4 = along
+    // the column.
+    let role = |x: usize| -> [u8; 3] {
+        match (r_row, (x % 2) == phase.rx) {
+            (true, true) => [0, 1, 2],   // R pixel
+            (false, false) => [2, 1, 0], // B pixel
+            (true, false) => [3, 0, 4],  // G in an R row: R left/right
+            (false, true) => [4, 0, 3],  // G in a B row: B left/right
+        }
+    };
+    let src: [&[f32]; 5] = [centre, &f.g_at_rb, &f.diag, &f.along_row, &f.along_col];
+    let (even, odd) = (role(0), role(1));
+    for (c, o) in [ro, go, bo].into_iter().enumerate() {
+        interleave(o, src[even[c] as usize], src[odd[c] as usize]);
+    }
 }
 
 /// `out[x] = even[x]` at even x and `odd[x]` at odd x (pairs at a time, so the loop has no stride-2
@@ -141,7 +187,11 @@ pub fn run(padded: &[f32], w: usize, h: usize, phase: BayerPhase, out: &mut Plan
 #[inline]
 fn interleave(out: &mut [f32], even: &[f32], odd: &[f32]) {
     let n = out.len();
-    for ((o, e), d) in out.chunks_exact_mut(2).zip(even.chunks_exact(2)).zip(odd.chunks_exact(2)) {
+    for ((o, e), d) in out
+        .chunks_exact_mut(2)
+        .zip(even.chunks_exact(2))
+        .zip(odd.chunks_exact(2))
+    {
         o[0] = e[0];
         o[1] = d[1];
     }

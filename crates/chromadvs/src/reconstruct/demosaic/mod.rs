@@ -171,10 +171,38 @@ impl Demosaicker {
         self.method
     }
 
-    /// Demosaics the linear `mosaic` (one value per pixel) into `out`.
-    pub fn run(&mut self, mosaic: &[f32], out: &mut Planes) {
+    /// For the Malvar method on a Bayer CFA: demosaics `mosaic` into `out` as [`Demosaicker::run`] does
+    /// and calls `emit(row_out, [r, g, b])` on each row of the result as soon as it is made, in the same
+    /// parallel pass ([`malvar::run_and_emit`]); returns false, doing nothing, for other methods.
+    pub fn run_and_emit<T: Send>(
+        &mut self,
+        mosaic: &[f32],
+        out: &mut Planes,
+        emit_out: &mut [T],
+        row_len: usize,
+        emit: impl Fn(&mut [T], [&[f32]; 3]) + Sync + Send,
+    ) -> bool {
+        let (DemosaicMethod::Malvar, Some(phase)) = (self.method, self.bayer) else {
+            return false;
+        };
+        self.size_planes(out);
+        pad2(mosaic, self.width, self.height, &mut self.padded);
+        malvar::run_and_emit(
+            &self.padded,
+            self.width,
+            self.height,
+            phase,
+            out,
+            emit_out,
+            row_len,
+            emit,
+        );
+        true
+    }
+
+    /// Sizes `out`'s planes: full for the CFA's channels, empty for the others.
+    fn size_planes(&self, out: &mut Planes) {
         let n = self.width * self.height;
-        debug_assert_eq!(mosaic.len(), n);
         out.width = self.width;
         out.height = self.height;
         let present = self.cfa.channels();
@@ -186,6 +214,14 @@ impl Demosaicker {
                 p.clear();
             }
         }
+    }
+
+    /// Demosaics the linear `mosaic` (one value per pixel) into `out`.
+    pub fn run(&mut self, mosaic: &[f32], out: &mut Planes) {
+        let n = self.width * self.height;
+        debug_assert_eq!(mosaic.len(), n);
+        self.size_planes(out);
+        let present = self.cfa.channels();
         match (self.method, self.bayer) {
             (DemosaicMethod::Malvar, Some(phase)) => {
                 pad2(mosaic, self.width, self.height, &mut self.padded);
