@@ -8,36 +8,12 @@
 
 mod common;
 
+use common::{assert_same, columns, s, stream};
+
 use chromadvs::formats::{create_sink, open_source, read_all, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
 use std::path::Path;
-
-/// A time-ordered random stream (fixed seed) with pixels biased to the sensor's edges.
-fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
-    let mut s = seed;
-    let mut next = move || {
-        s = s
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (s >> 33) as u32
-    };
-    let mut b = EventBatch::with_capacity(n);
-    let mut t = t0;
-    for _ in 0..n {
-        t += (next() % 7) as i64;
-        let pick = |r: u32, side: u16| match r % 10 {
-            0 => 0,
-            1 => side - 1,
-            _ => (r / 10 % side as u32) as u16,
-        };
-        b.t.push(t);
-        b.x.push(pick(next(), w));
-        b.y.push(pick(next(), h));
-        b.p.push(next() % 2 == 0);
-    }
-    b
-}
 
 fn colour_info(w: usize, h: usize) -> StreamInfo {
     let mut i = StreamInfo::new(w, h, Cfa::parse("RG/BW").unwrap());
@@ -69,38 +45,6 @@ fn write(path: &Path, format: &str, compression: Option<&str>, info: &StreamInfo
         sink.write_batch(&b).unwrap();
     }
     sink.finish().unwrap();
-}
-
-/// The columns a peer script wrote.
-fn columns(dir: &Path) -> EventBatch {
-    let bytes = |name: &str| std::fs::read(dir.join(name)).unwrap();
-    EventBatch {
-        t: bytes("t.i64")
-            .chunks_exact(8)
-            .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
-            .collect(),
-        x: bytes("x.u16")
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes([c[0], c[1]]))
-            .collect(),
-        y: bytes("y.u16")
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes([c[0], c[1]]))
-            .collect(),
-        p: bytes("p.u8").iter().map(|&v| v != 0).collect(),
-    }
-}
-
-/// Asserts two streams are equal, naming the first differing event.
-fn assert_same(what: &str, got: &EventBatch, want: &EventBatch) {
-    assert_eq!(got.len(), want.len(), "{what}: event count");
-    for i in 0..want.len() {
-        assert_eq!(got.get(i), want.get(i), "{what}: event {i}");
-    }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// Runs the peer's reader on `file` and checks the events and the attributes against ours.

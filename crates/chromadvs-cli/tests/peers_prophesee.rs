@@ -11,6 +11,8 @@
 
 mod common;
 
+use common::assert_same;
+
 use chromadvs::formats::{create_sink, open_source, read_all, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
@@ -91,14 +93,6 @@ fn unpack(bytes: &[u8]) -> EventBatch {
         b.p.push(c[12] != 0);
     }
     b
-}
-
-/// The first index where two streams differ, for a readable failure.
-fn assert_same(what: &str, got: &EventBatch, want: &EventBatch) {
-    assert_eq!(got.len(), want.len(), "{what}: event count");
-    if let Some(i) = (0..got.len()).find(|&i| got.get(i) != want.get(i)) {
-        panic!("{what}: event {i} is {:?}, expected {:?}", got.get(i), want.get(i));
-    }
 }
 
 fn faery_read(py: &Path, file: &Path, dir: &Path) -> EventBatch {

@@ -1,10 +1,10 @@
 //! AEDAT 2.0 and AEDAT 3.1 throughput: writing and reading 4 million events of a realistic stream
 //! (time-ordered, random pixels on a 346×260 colour DAVIS, 0–6 µs apart, in batches of 65536), through a
-//! 32 MB file in an in-memory temporary folder (`/dev/shm`, see `common/tmp.rs`: this measures encoding,
+//! 32 MB file in an in-memory temporary folder (`/dev/shm`, see `common/formats.rs`: this measures encoding,
 //! decoding and the kernel's copies, not the disk). Throughput is in events per second (criterion's "elements").
 
-#[path = "common/tmp.rs"]
-mod tmp;
+#[path = "common/formats.rs"]
+mod shared;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -18,24 +18,7 @@ const H: u16 = 260;
 
 /// The stream, from a fixed-seed generator.
 fn events() -> EventBatch {
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        s
-    };
-    let mut b = EventBatch::with_capacity(EVENTS);
-    let mut t = 1_000_000i64;
-    for _ in 0..EVENTS {
-        let r = next();
-        t += (r % 7) as i64;
-        b.t.push(t);
-        b.x.push(((r >> 8) % W as u64) as u16);
-        b.y.push(((r >> 24) % H as u64) as u16);
-        b.p.push((r >> 40) & 1 == 1);
-    }
-    b
+    shared::random_stream(EVENTS, W, H, 1_000_000, 6)
 }
 
 fn info() -> StreamInfo {
@@ -90,7 +73,7 @@ fn read(path: &Path) -> usize {
 
 fn bench(c: &mut Criterion) {
     let ev = batches(&events());
-    let dir = tmp::bench_dir();
+    let dir = shared::bench_dir();
     let mut g = c.benchmark_group("formats_aedat");
     g.throughput(Throughput::Elements(EVENTS as u64));
     g.sample_size(10);

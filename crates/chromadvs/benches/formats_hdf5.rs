@@ -2,11 +2,11 @@
 //! sensor, 0–6 µs apart, 4 million events) in each layout and compression — `h5` uncompressed (target
 //! ≥ 100 M events/s both ways), `h5` with gzip (shuffle + deflate level 4), `h5` with Blosc-zstd,
 //! `h5-v2e` gzip and `h5-dsec` with its default Blosc-zstd — through a file in an in-memory temporary folder
-//! (`/dev/shm`, see `common/tmp.rs`: this measures encoding and decoding, not the disk; the previous output is deleted before
+//! (`/dev/shm`, see `common/formats.rs`: this measures encoding and decoding, not the disk; the previous output is deleted before
 //! each timed write). Throughput is in events per second (criterion's "elements").
 
-#[path = "common/tmp.rs"]
-mod tmp;
+#[path = "common/formats.rs"]
+mod shared;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -20,24 +20,7 @@ const N: usize = 4_000_000;
 
 /// The stream, from a fixed-seed generator; times start at 0 so that every layout can hold them.
 fn events(n: usize) -> EventBatch {
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        s
-    };
-    let mut b = EventBatch::with_capacity(n);
-    let mut t = 0i64;
-    for _ in 0..n {
-        let r = next();
-        t += (r % 7) as i64;
-        b.t.push(t);
-        b.x.push(((r >> 8) % W as u64) as u16);
-        b.y.push(((r >> 24) % H as u64) as u16);
-        b.p.push((r >> 40) & 1 == 1);
-    }
-    b
+    shared::random_stream(n, W, H, 0, 6)
 }
 
 fn info() -> StreamInfo {
@@ -78,7 +61,7 @@ fn read(path: &Path) -> usize {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = tmp::bench_dir();
+    let dir = shared::bench_dir();
     let ev = events(N);
     for (name, format, compression) in [
         ("h5_none", "h5", "none"),

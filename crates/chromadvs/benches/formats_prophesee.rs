@@ -1,5 +1,5 @@
 //! Prophesee EVT 2.0, EVT 3.0 and DAT throughput, through a file in an in-memory temporary folder
-//! (`/dev/shm`, see `common/tmp.rs`: this measures encoding and decoding, not the disk). Two streams:
+//! (`/dev/shm`, see `common/formats.rs`: this measures encoding and decoding, not the disk). Two streams:
 //!
 //! * `*_write`, `*_read`: 4 million events, time-ordered, uniformly random pixels on a 1280×720 sensor,
 //!   0–4 µs apart: the worst case for EVT 3.0, whose vectors and shared row and time words never apply;
@@ -9,8 +9,8 @@
 //!
 //! Throughput is in events per second (criterion's "elements").
 
-#[path = "common/tmp.rs"]
-mod tmp;
+#[path = "common/formats.rs"]
+mod shared;
 
 use chromadvs::formats::{create_sink, open_source, read_all, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -24,24 +24,7 @@ const H: u16 = 720;
 
 /// The stream, from a fixed-seed generator.
 fn events() -> EventBatch {
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        s
-    };
-    let mut b = EventBatch::with_capacity(EVENTS);
-    let mut t = 1_000_000i64;
-    for _ in 0..EVENTS {
-        let r = next();
-        t += (r % 5) as i64;
-        b.t.push(t);
-        b.x.push(((r >> 8) % W as u64) as u16);
-        b.y.push(((r >> 24) % H as u64) as u16);
-        b.p.push((r >> 40) & 1 == 1);
-    }
-    b
+    shared::random_stream(EVENTS, W, H, 1_000_000, 4)
 }
 
 fn info() -> StreamInfo {
@@ -89,7 +72,7 @@ fn read(path: &Path) -> usize {
 
 fn bench(c: &mut Criterion) {
     let ev = events();
-    let dir = tmp::bench_dir();
+    let dir = shared::bench_dir();
     let mut g = c.benchmark_group("formats_prophesee");
     g.throughput(Throughput::Elements(EVENTS as u64));
     g.sample_size(10);

@@ -1,6 +1,6 @@
 //! Text, CSV, NumPy `.npy` and `.npz` throughput: writing and reading a realistic stream (time-ordered,
 //! random pixels on a 1280×720 sensor, 0–6 µs apart; 4 million events for `.npy`/`.npz`, 2 million for text
-//! and CSV), through a file in an in-memory temporary folder (`/dev/shm`, see `common/tmp.rs`: this measures encoding and decoding, not
+//! and CSV), through a file in an in-memory temporary folder (`/dev/shm`, see `common/formats.rs`: this measures encoding and decoding, not
 //! the disk: each write makes a new file, the old one being removed outside the timing). Throughput is in
 //! events per second (criterion's "elements").
 //!
@@ -8,8 +8,8 @@
 //! readers first scan the file for the largest x and y. `.npz` is written stored (numpy.savez's layout),
 //! which includes copying the spooled events into the archive at finish.
 
-#[path = "common/tmp.rs"]
-mod tmp;
+#[path = "common/formats.rs"]
+mod shared;
 
 use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
@@ -22,24 +22,7 @@ const H: u16 = 720;
 
 /// The stream, from a fixed-seed generator.
 fn events(n: usize) -> EventBatch {
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        s
-    };
-    let mut b = EventBatch::with_capacity(n);
-    let mut t = 1_700_000_000_000_000i64;
-    for _ in 0..n {
-        let r = next();
-        t += (r % 7) as i64;
-        b.t.push(t);
-        b.x.push(((r >> 8) % W as u64) as u16);
-        b.y.push(((r >> 24) % H as u64) as u16);
-        b.p.push((r >> 40) & 1 == 1);
-    }
-    b
+    shared::random_stream(n, W, H, 1_700_000_000_000_000, 6)
 }
 
 fn info() -> StreamInfo {
@@ -84,7 +67,7 @@ fn read(path: &Path) -> usize {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = tmp::bench_dir();
+    let dir = shared::bench_dir();
     for (name, n) in [
         ("npy", 4_000_000),
         ("npz", 4_000_000),

@@ -1,6 +1,7 @@
 //! Shared helpers for the end-to-end and peer tests.
 #![allow(dead_code)]
 
+use chromadvs::EventBatch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -77,4 +78,63 @@ pub fn run_peer(python: &Path, script: &str, args: &[&str]) -> String {
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// A time-ordered random stream (fixed seed) with pixels biased to the sensor's edges.
+pub fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
+    let mut s = seed;
+    let mut next = move || {
+        s = s
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (s >> 33) as u32
+    };
+    let mut b = EventBatch::with_capacity(n);
+    let mut t = t0;
+    for _ in 0..n {
+        t += (next() % 7) as i64;
+        let pick = |r: u32, side: u16| match r % 10 {
+            0 => 0,
+            1 => side - 1,
+            _ => (r / 10 % side as u32) as u16,
+        };
+        b.t.push(t);
+        b.x.push(pick(next(), w));
+        b.y.push(pick(next(), h));
+        b.p.push(next() % 2 == 0);
+    }
+    b
+}
+
+/// The columns the peer script wrote.
+pub fn columns(dir: &Path) -> EventBatch {
+    let bytes = |name: &str| std::fs::read(dir.join(name)).unwrap();
+    EventBatch {
+        t: bytes("t.i64")
+            .chunks_exact(8)
+            .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+            .collect(),
+        x: bytes("x.u16")
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect(),
+        y: bytes("y.u16")
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect(),
+        p: bytes("p.u8").iter().map(|&v| v != 0).collect(),
+    }
+}
+
+/// The first index where two streams differ, for a readable failure.
+pub fn assert_same(what: &str, got: &EventBatch, want: &EventBatch) {
+    assert_eq!(got.len(), want.len(), "{what}: event count");
+    if let Some(i) = (0..got.len()).find(|&i| got.get(i) != want.get(i)) {
+        panic!("{what}: event {i} is {:?}, expected {:?}", got.get(i), want.get(i));
+    }
+}
+
+/// A path as `&str`, for argument lists.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
 }

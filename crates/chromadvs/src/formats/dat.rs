@@ -16,7 +16,7 @@
 //! [`super::prophesee`]).
 
 use super::evt2::bad_event;
-use super::prophesee::{dat_header, read_header, writer_t0, DataReader};
+use super::prophesee::{check_sensor_side, dat_header, read_header, writer_t0, DataReader};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -230,15 +230,7 @@ impl EventSource for DatSource {
 
 /// Creates a writer.
 pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
-    if info.width > MAX_SIDE || info.height > MAX_SIDE {
-        return Err(Error::param(
-            "sensor size",
-            format!(
-                "{}x{}: DAT addresses at most {MAX_SIDE}x{MAX_SIDE} pixels (use another format)",
-                info.width, info.height
-            ),
-        ));
-    }
+    check_sensor_side(info, MAX_SIDE, "DAT")?;
     Ok(Box::new(DatSink {
         file: AtomicFile::create(path)?,
         path: path.to_path_buf(),

@@ -12,7 +12,7 @@
 //! step back of up to 2^27 time-highs faithfully; a longer step back is an error. Times must be ≥ 0; a
 //! first time of 2^34 µs or more is stored as `t0` (see [`super::prophesee`]).
 
-use super::prophesee::{raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
+use super::prophesee::{check_sensor_side, raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -209,15 +209,7 @@ impl EventSource for Evt2Source {
 
 /// Creates a writer.
 pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
-    if info.width > MAX_SIDE || info.height > MAX_SIDE {
-        return Err(Error::param(
-            "sensor size",
-            format!(
-                "{}x{}: EVT 2.0 addresses at most {MAX_SIDE}x{MAX_SIDE} pixels (use another format)",
-                info.width, info.height
-            ),
-        ));
-    }
+    check_sensor_side(info, MAX_SIDE, "EVT 2.0")?;
     Ok(Box::new(Evt2Sink {
         file: AtomicFile::create(path)?,
         path: path.to_path_buf(),

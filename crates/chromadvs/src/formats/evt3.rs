@@ -32,7 +32,7 @@
 //! encoded faithfully; a longer one is an error.
 
 use super::evt2::bad_event;
-use super::prophesee::{raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding, ThreadChoice};
+use super::prophesee::{check_sensor_side, raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -79,7 +79,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         // than it saves (`cargo bench --bench formats_prophesee -- evt3_read`: 112 M events/s on one
         // thread against 94 with the split, on this project's 2-core machine). The split stays, tested,
         // for machines where it pays.
-        threads: ThreadChoice::fixed(false),
+        two_threads: false,
     }))
 }
 
@@ -112,7 +112,8 @@ pub struct Evt3Source {
     speculated: (u64, u64),
     /// Events per word in the last two-thread piece, to size its buffers.
     per_word: f64,
-    threads: ThreadChoice,
+    /// Decode large pieces in two halves on two threads (off in production, see [`open`]; tests).
+    two_threads: bool,
 }
 
 /// For the decoder's fast path, per word type: the bits of the word that become y and time-low (the
@@ -556,21 +557,13 @@ impl EventSource for Evt3Source {
                 if !self.data.fill(&mut self.input)? {
                     break;
                 }
-                // A large piece: two threads into the queue, when that is faster here; the last few events
-                // of a call, or a small piece, straight into `out` on this thread.
+                // A large piece: two threads into the queue, when enabled; the last few events of a call, or
+                // a small piece, straight into `out` on this thread.
                 let words = self.data.available().len() / 2;
-                let eligible = words >= 2 * PARALLEL_MIN_WORDS && cap - k >= 4096;
-                let clock = std::time::Instant::now();
-                let start = self.data.offset();
-                let two = eligible && self.threads.two();
-                if two {
+                if self.two_threads && words >= 2 * PARALLEL_MIN_WORDS && cap - k >= 4096 {
                     self.refill_parallel()?;
                 } else {
                     k += self.decode_direct(out, cap - k)?;
-                }
-                if eligible {
-                    let used = ((self.data.offset() - start) / 2) as usize;
-                    self.threads.record(two, used, clock.elapsed());
                 }
                 continue;
             }
@@ -611,20 +604,12 @@ pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box
     // One encoding thread, the file written by a second ([`BackgroundFile`]): on this project's 2-core
     // machine that beats splitting each batch over two encoders (`cargo bench --bench formats_prophesee --
     // evt3_write`: 110 M events/s against 103 with the split).
-    create_with(path, info, ThreadChoice::fixed(false))
+    create_with(path, info, false)
 }
 
-/// Creates a writer choosing threads with `threads`.
-fn create_with(path: &Path, info: &StreamInfo, threads: ThreadChoice) -> Result<Box<dyn EventSink>> {
-    if info.width > MAX_SIDE || info.height > MAX_SIDE {
-        return Err(Error::param(
-            "sensor size",
-            format!(
-                "{}x{}: EVT 3.0 addresses at most {MAX_SIDE}x{MAX_SIDE} pixels (use another format)",
-                info.width, info.height
-            ),
-        ));
-    }
+/// Creates a writer that splits large batches over two encoding threads when `two_threads` (tests).
+fn create_with(path: &Path, info: &StreamInfo, two_threads: bool) -> Result<Box<dyn EventSink>> {
+    check_sensor_side(info, MAX_SIDE, "EVT 3.0")?;
     Ok(Box::new(Evt3Sink {
         file: BackgroundFile::new(AtomicFile::create(path)?)?,
         path: path.to_path_buf(),
@@ -641,7 +626,7 @@ fn create_with(path: &Path, info: &StreamInfo, threads: ThreadChoice) -> Result<
             y: NONE,
             g: Group::default(),
         },
-        threads,
+        two_threads,
     }))
 }
 
@@ -661,7 +646,8 @@ pub struct Evt3Sink {
     buf2: Vec<u8>,
     started: bool,
     enc: Enc,
-    threads: ThreadChoice,
+    /// Encode large batches in two halves on two threads (off in production, see [`create`]; tests).
+    two_threads: bool,
 }
 
 /// The encoder state: what the words written so far have told a decoder.
@@ -962,12 +948,11 @@ impl EventSink for Evt3Sink {
         // Two halves on two threads, split where the time changes: there the sequential encoder flushes its
         // group and starts from (time, y) of the event before, so the second half can start from that state
         // and the words are the same as one thread would write.
-        let two = n >= PARALLEL_MIN && self.threads.two();
+        let two = n >= PARALLEL_MIN && self.two_threads;
         let mut split = n / 2;
         while two && split < n && b.t[split] == b.t[split - 1] {
             split += 1;
         }
-        let clock = std::time::Instant::now();
         if two && split < n {
             let mut second = self.enc.after(b.t[split - 1], b.y[split - 1]);
             let mut buf2 = std::mem::take(&mut self.buf2);
@@ -996,9 +981,6 @@ impl EventSink for Evt3Sink {
         } else {
             self.enc
                 .encode(&b.t[..n], &b.x[..n], &b.y[..n], &b.p[..n], &mut self.buf, &self.path)?;
-        }
-        if n >= PARALLEL_MIN {
-            self.threads.record(two, n, clock.elapsed());
         }
         if self.buf.len() >= 1 << 20 {
             self.file.write(&mut self.buf)?;
@@ -1282,7 +1264,7 @@ mod tests {
                 spare: EventBatch::default(),
                 speculated: (0, 0),
                 per_word: 0.5,
-                threads: ThreadChoice::fixed(true),
+                two_threads: true,
             }
         }
     }
@@ -1391,7 +1373,7 @@ mod tests {
         let mut files = Vec::new();
         for (name, chunk, two) in [("one.raw", ev.len(), true), ("many.raw", PARALLEL_MIN - 1, false)] {
             let path = dir.path().join(name);
-            let mut s = create_with(&path, &info, ThreadChoice::fixed(two)).unwrap();
+            let mut s = create_with(&path, &info, two).unwrap();
             for c in (0..ev.len()).step_by(chunk) {
                 let r = c..(c + chunk).min(ev.len());
                 s.write_batch(&EventBatch {

@@ -596,71 +596,19 @@ pub fn detect(path: &Path, head: &[u8], ext: Option<&str>) -> Result<&'static st
     }
 }
 
-/// Chooses one or two threads for each unit of work (a batch to encode, a piece of data to decode) by
-/// timing both, wall clock: on an idle machine two threads win; on a busy one, where the second thread
-/// only competes for the same core, one does. The choice never changes the output, only the speed.
-#[derive(Clone, Debug)]
-pub struct ThreadChoice {
-    /// Smoothed ns per item with one and two threads (NaN: not measured yet).
-    cost: [f64; 2],
-    units: u64,
-    /// A fixed choice (tests).
-    fixed: Option<bool>,
-}
-
-impl Default for ThreadChoice {
-    fn default() -> Self {
-        ThreadChoice {
-            cost: [f64::NAN; 2],
-            units: 0,
-            fixed: None,
-        }
+/// A parameter error unless both sides of `info`'s sensor are at most `max` pixels, which is what
+/// `format`'s addresses can hold.
+pub fn check_sensor_side(info: &StreamInfo, max: usize, format: &str) -> Result<()> {
+    if info.width > max || info.height > max {
+        return Err(Error::param(
+            "sensor size",
+            format!(
+                "{}x{}: {format} addresses at most {max}x{max} pixels (use another format)",
+                info.width, info.height
+            ),
+        ));
     }
-}
-
-impl ThreadChoice {
-    /// Always two threads (`true`) or always one (tests of the two-thread code).
-    pub fn fixed(two: bool) -> ThreadChoice {
-        ThreadChoice {
-            fixed: Some(two),
-            ..ThreadChoice::default()
-        }
-    }
-
-    /// True to use two threads for the next unit.
-    pub fn two(&mut self) -> bool {
-        self.units += 1;
-        if let Some(f) = self.fixed {
-            return f;
-        }
-        if rayon::current_num_threads() < 2 {
-            return false;
-        }
-        if self.cost[1].is_nan() {
-            return true;
-        }
-        if self.cost[0].is_nan() {
-            return false;
-        }
-        let best = self.cost[1] <= self.cost[0];
-        // Re-measure the other choice now and then: the machine's load changes.
-        if self.units.is_multiple_of(16) {
-            !best
-        } else {
-            best
-        }
-    }
-
-    /// Records that a unit of `items` took `elapsed` with two threads (`two`) or one.
-    pub fn record(&mut self, two: bool, items: usize, elapsed: std::time::Duration) {
-        let c = elapsed.as_nanos() as f64 / items.max(1) as f64;
-        let k = two as usize;
-        self.cost[k] = if self.cost[k].is_nan() {
-            c
-        } else {
-            0.7 * self.cost[k] + 0.3 * c
-        };
-    }
+    Ok(())
 }
 
 /// Reads the data after a header in chunks of whole `word`-byte units, tracking the file offset, and
