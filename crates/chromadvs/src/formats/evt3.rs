@@ -1408,8 +1408,11 @@ mod tests {
     }
 }
 
+/// A profiling aid, not a check (ignored; the benchmark is `cargo bench --bench formats_prophesee`):
+/// wall-clock and per-CPU-second throughput of the writer, the reader and the bare decoder, e.g.
+/// `cargo test --release -p chromadvs --lib evt3_write_and_read_throughput -- --ignored --nocapture`.
 #[cfg(test)]
-mod tmp_timing {
+mod timing {
     use super::*;
     use crate::formats::{create_sink, open_input};
     use std::time::Instant;
@@ -1435,7 +1438,7 @@ mod tmp_timing {
 
     #[test]
     #[ignore]
-    fn tmp_timing_evt3() {
+    fn evt3_write_and_read_throughput() {
         let n = 4_000_000;
         let mut s = 0x2545_F491_4F6C_DD1Du64;
         let mut b = EventBatch::with_capacity(n);
