@@ -42,10 +42,20 @@ fn bench(c: &mut Criterion) {
     let order = ping_pong();
     g.throughput(Throughput::Elements((order.len() * W * H) as u64));
     g.sample_size(10);
-    for (name, typical) in [("ideal", false), ("typical_realism", true)] {
+    // `ideal_no_events`: thresholds of 5 log units, which the scene never crosses, so only the
+    // per-pixel pass (photocurrent, brightness, threshold test) is timed.
+    for (name, typical, quiet) in [
+        ("ideal", false, false),
+        ("typical_realism", true, false),
+        ("ideal_no_events", false, true),
+    ] {
         let mut sensor = preset("davis346-color").unwrap().with_size(W, H);
         if typical {
             sensor.pixel = sensor.pixel.with_typical_realism();
+        }
+        if quiet {
+            sensor.pixel.theta_on = 5.0;
+            sensor.pixel.theta_off = 5.0;
         }
         let cfg = SimulationConfig {
             input_gamma: InputGamma::Srgb,

@@ -21,8 +21,8 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::frames::{Frame, Pixels};
 use crate::sensor::{Channel, InputGamma, PixelParams, Sensor};
-use kernel::{Band, ChannelModel, ChannelTable, IntervalCtx, Isa, ThetaRows};
-use order::{BoundaryHold, KeyCodec};
+use kernel::{Band, BandBuffers, ChannelModel, ChannelTable, IntervalCtx, Isa, ThetaRows};
+use order::{BoundaryHold, KeyCodec, Orderer};
 use photocurrent::Photocurrent;
 use pixel::Interval;
 use rayon::prelude::*;
@@ -84,7 +84,13 @@ pub struct Simulator {
     general: bool,
     // Pixel state, row-major.
     reference: Vec<f32>,
+    /// General kernel: the brightness L at the last frame, after the low-pass. Ideal kernel: the
+    /// photocurrent plus ε at the last frame, I + ε (linear), whose log is taken only where a
+    /// pixel fires.
     signal: Vec<f32>,
+    /// Ideal kernel only: e^reference of every pixel, or 0 where that is out of range, for the
+    /// linear-domain pre-test (see [`kernel`]); empty for the general kernel.
+    exp_reference: Vec<f32>,
     theta_on: Vec<f32>,
     theta_off: Vec<f32>,
     /// Leak slope of the reference, log units per second (empty when there is no leak).
@@ -100,10 +106,12 @@ pub struct Simulator {
     t_prev_s: Option<f64>,
     counts: EventCounts,
     aps: Option<aps::ApsState>,
-    /// Per-band event buffers, reused between frames.
-    band_keys: Vec<Vec<u64>>,
+    /// Per-band event buffers and working memory, reused between frames.
+    bands: Vec<BandBuffers>,
     /// Events at the last frame time, held back to merge with the next interval's.
     boundary: BoundaryHold,
+    /// Time-ordering of each interval's events.
+    orderer: Orderer,
     /// Instruction set of the pixel kernel (the widest the CPU has).
     isa: Isa,
 }
@@ -123,6 +131,12 @@ fn band_rows(width: usize, height: usize) -> usize {
 impl Simulator {
     /// A simulator for `sensor` with `config`. Validates both.
     pub fn new(sensor: Sensor, config: SimulationConfig) -> Result<Simulator> {
+        Simulator::with_kernel(sensor, config, false)
+    }
+
+    /// [`Simulator::new`], with the general kernel even for an ideal pixel when `force_general`
+    /// (the tests compare the two kernels).
+    fn with_kernel(sensor: Sensor, config: SimulationConfig, force_general: bool) -> Result<Simulator> {
         sensor.validate()?;
         if !(config.log_eps > 0.0 && config.log_eps.is_finite()) {
             return Err(Error::param("--log-eps", format!("{} (must be > 0)", config.log_eps)));
@@ -150,7 +164,7 @@ impl Simulator {
             params[ch.index()] = p;
         }
         let used = sensor.cfa.channels();
-        let general = used.iter().any(|c| !params[c.index()].is_ideal());
+        let general = force_general || used.iter().any(|c| !params[c.index()].is_ideal());
         let seed = config.seed;
         let chan_of = |i: usize| sensor.channel_at(i % sensor.width, i / sensor.width).index();
         let mismatch = used
@@ -218,6 +232,7 @@ impl Simulator {
             general,
             reference: vec![0.0; n],
             signal: vec![0.0; n],
+            exp_reference: if general { Vec::new() } else { vec![0.0; n] },
             theta_on,
             theta_off,
             leak,
@@ -238,8 +253,9 @@ impl Simulator {
             counts: EventCounts::default(),
             aps,
             boundary: BoundaryHold::new(),
+            orderer: Orderer::default(),
             isa: Isa::detect(),
-            band_keys: Vec::new(),
+            bands: Vec::new(),
             sensor,
             config,
         })
@@ -277,8 +293,12 @@ impl Simulator {
 
     /// Current brightness L (after low-pass, if on) of every pixel, row-major: the log frame the
     /// sensor saw at the last frame.
-    pub fn brightness(&self) -> &[f32] {
-        &self.signal
+    pub fn brightness(&self) -> Vec<f32> {
+        if self.general {
+            self.signal.clone()
+        } else {
+            self.signal.iter().map(|&v| fastmath::ln(v)).collect()
+        }
     }
 
     /// Memorised reference brightness of every pixel, log units.
@@ -379,13 +399,21 @@ impl Simulator {
         let w = self.sensor.width;
         let eps = self.config.log_eps as f32;
         let photo = &self.photo;
+        let general = self.general;
         self.signal.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
             photo.row(&frame.pixels, y, row);
             for v in row.iter_mut() {
-                *v = fastmath::ln(*v + eps);
+                *v = if general { fastmath::ln(*v + eps) } else { *v + eps };
             }
         });
-        self.reference.copy_from_slice(&self.signal);
+        if general {
+            self.reference.copy_from_slice(&self.signal);
+        } else {
+            for ((r, e), &v) in self.reference.iter_mut().zip(&mut self.exp_reference).zip(&self.signal) {
+                *r = fastmath::ln(v);
+                *e = kernel::exp_for_pretest(*r);
+            }
+        }
     }
 
     fn interval(&mut self, t_prev: f64, frame: &Frame, out: &mut EventBatch) -> Result<()> {
@@ -447,12 +475,14 @@ impl Simulator {
             .zip(split_ref(&self.theta_off, chunk, n_bands))
             .zip(split_ref(&self.leak, chunk, n_bands))
             .zip(split(&mut self.blind_until, chunk, n_bands))
+            .zip(split(&mut self.exp_reference, chunk, n_bands))
             .enumerate()
             .map(
-                |(b, (((((reference, signal), theta_on), theta_off), leak), blind_until))| Band {
+                |(b, ((((((reference, signal), theta_on), theta_off), leak), blind_until), exp_reference))| Band {
                     y0: b * rows,
                     reference,
                     signal,
+                    exp_reference,
                     theta_on,
                     theta_off,
                     leak,
@@ -461,27 +491,26 @@ impl Simulator {
             )
             .collect::<Vec<_>>();
 
-        // Each band appends its events to its own buffer, kept between frames to avoid regrowing.
-        let mut band_keys = std::mem::take(&mut self.band_keys);
-        band_keys.resize_with(n_bands, Vec::new);
+        // Each band writes its events into its own buffers, kept between frames to avoid regrowing.
+        let mut buffers = std::mem::take(&mut self.bands);
+        buffers.resize_with(n_bands, BandBuffers::default);
         bands
             .into_par_iter()
-            .zip(band_keys.par_iter_mut())
-            .for_each(|(band, keys)| {
-                keys.clear();
-                band.run(&ctx, keys);
-            });
+            .zip(buffers.par_iter_mut())
+            .for_each(|(band, buf)| band.run(&ctx, buf));
 
         // Order by time into `out`, after room for the events held back at the last boundary.
         let start = out.len();
         let at = start + self.boundary.held();
         let span = interval_span(t0_us, dt_us);
-        let counts = order::order_into(&band_keys, self.key, base_us, span, &self.photo, out, at);
-        self.band_keys = band_keys;
-        for i in 0..4 {
-            self.counts.on[i] += counts.on[i];
-            self.counts.off[i] += counts.off[i];
+        self.orderer.order_into(&buffers, self.key, base_us, span, out, at);
+        for b in &buffers {
+            for i in 0..4 {
+                self.counts.on[i] += b.counts.on[i];
+                self.counts.off[i] += b.counts.off[i];
+            }
         }
+        self.bands = buffers;
         self.boundary
             .settle(out, start, pixel::round_us(t0_us + dt_us), self.key);
         Ok(())

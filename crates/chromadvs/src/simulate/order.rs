@@ -2,8 +2,7 @@
 //! by time that decodes straight into the output batch, and the hold-back of events at a frame
 //! boundary so that equal times stay in (y, x) order across intervals.
 
-use super::photocurrent::Photocurrent;
-use super::EventCounts;
+use super::kernel::BandBuffers;
 use crate::event::EventBatch;
 use rayon::prelude::*;
 
@@ -53,107 +52,114 @@ impl KeyCodec {
     }
 }
 
-/// Orders the events of one interval, given per band in (y, x) order with times relative to
-/// `base_us`, into `out[at..]` (which the caller has sized) by (t, y, x): each task takes one slice
-/// of the time range, gathers its events from every band in band order, counts them per µs and
-/// scatters them, decoded, into its own disjoint part of `out`. Concatenating the slices gives the
-/// stable time order, identical for any number of tasks. Returns the counts per channel.
-pub(super) fn order_into(
-    band_keys: &[Vec<u64>],
-    key: KeyCodec,
-    base_us: i64,
-    span: usize,
-    photo: &Photocurrent,
-    out: &mut EventBatch,
-    at: usize,
-) -> EventCounts {
-    let tasks = if span < 64 {
-        1
-    } else {
-        rayon::current_num_threads().clamp(1, 16)
-    };
-    let step = span.div_ceil(tasks);
-    // Phase 1: gather each task's slice of the time range and count events per µs.
-    let gathered: Vec<(Vec<u64>, Vec<u32>)> = (0..tasks)
-        .into_par_iter()
-        .map(|j| {
+/// Working memory of [`Orderer::order_into`] for one task, kept between intervals.
+#[derive(Debug, Default)]
+struct TaskBuffers {
+    /// The task's keys; longer than needed, its first `len` entries valid.
+    keys: Vec<u64>,
+    len: usize,
+    /// Events per µs of the task's slice, then each µs's first output index.
+    hist: Vec<u32>,
+}
+
+/// Orders the events of each interval by time, reusing its buffers between intervals.
+#[derive(Debug, Default)]
+pub(super) struct Orderer {
+    tasks: Vec<TaskBuffers>,
+}
+
+impl Orderer {
+    /// Orders the events of one interval, given per band in (y, x) order with times relative to
+    /// `base_us`, into `out[at..]` (which this sizes) by (t, y, x): each task takes one slice of
+    /// the time range, gathers its events from every band in band order, counts them per µs and
+    /// scatters them, decoded, into its own disjoint part of `out`. Concatenating the slices gives
+    /// the stable time order, identical for any number of tasks.
+    pub fn order_into(
+        &mut self,
+        bands: &[BandBuffers],
+        key: KeyCodec,
+        base_us: i64,
+        span: usize,
+        out: &mut EventBatch,
+        at: usize,
+    ) {
+        let n_in: usize = bands.iter().map(|b| b.keys.len()).sum();
+        let n_tasks = if span < 64 || n_in < 4096 {
+            1
+        } else {
+            rayon::current_num_threads().clamp(1, 16)
+        };
+        let step = span.div_ceil(n_tasks);
+        self.tasks.resize_with(n_tasks, TaskBuffers::default);
+        let tasks = &mut self.tasks[..n_tasks];
+        // Phase 1: gather each task's slice of the time range (branch-free: every key is written,
+        // and the end moves on only for keys in the slice) and count its events per µs.
+        tasks.par_iter_mut().enumerate().for_each(|(j, task)| {
             let (lo, hi) = ((j * step) as u64, ((j + 1) * step) as u64);
-            let mut local: Vec<u64> = Vec::new();
-            for b in band_keys {
-                local.extend(b.iter().filter(|&&k| (lo..hi).contains(&key.time(k))));
+            if task.keys.len() <= n_in {
+                task.keys.resize(n_in + 1, 0);
             }
-            let mut hist = vec![0u32; (hi - lo) as usize];
-            for &k in &local {
-                hist[(key.time(k) - lo) as usize] += 1;
-            }
-            (local, hist)
-        })
-        .collect();
-    let n: usize = gathered.iter().map(|g| g.0.len()).sum();
-    // Every event must fall in one slice: an event outside 0..span would be lost silently.
-    assert_eq!(
-        n,
-        band_keys.iter().map(Vec::len).sum::<usize>(),
-        "event time outside the interval's span"
-    );
-    out.t.resize(at + n, 0);
-    out.x.resize(at + n, 0);
-    out.y.resize(at + n, 0);
-    out.p.resize(at + n, false);
-    // Phase 2: split `out[at..]` into one disjoint part per task and scatter.
-    let mut parts = Vec::with_capacity(tasks);
-    {
-        let (mut t, mut x, mut y, mut p) = (&mut out.t[at..], &mut out.x[at..], &mut out.y[at..], &mut out.p[at..]);
-        for (g, _) in &gathered {
-            let m = g.len();
-            let (t0, t1) = std::mem::take(&mut t).split_at_mut(m);
-            let (x0, x1) = std::mem::take(&mut x).split_at_mut(m);
-            let (y0, y1) = std::mem::take(&mut y).split_at_mut(m);
-            let (p0, p1) = std::mem::take(&mut p).split_at_mut(m);
-            parts.push((t0, x0, y0, p0));
-            (t, x, y, p) = (t1, x1, y1, p1);
-        }
-    }
-    let counts: Vec<EventCounts> = parts
-        .into_par_iter()
-        .zip(gathered.into_par_iter())
-        .enumerate()
-        .map(|(j, ((t, x, y, p), (local, mut hist)))| {
-            let lo = (j * step) as u64;
-            let mut sum = 0u32;
-            for c in hist.iter_mut() {
-                let n = *c;
-                *c = sum;
-                sum += n;
-            }
-            let mut counts = EventCounts::default();
-            for &k in &local {
-                let slot = &mut hist[(key.time(k) - lo) as usize];
-                let i = *slot as usize;
-                *slot += 1;
-                let (ex, ey, on) = key.unplace(key.place(k));
-                t[i] = base_us + key.time(k) as i64;
-                x[i] = ex as u16;
-                y[i] = ey as u16;
-                p[i] = on;
-                let c = photo.channels(ey)[ex] as usize;
-                if on {
-                    counts.on[c] += 1;
-                } else {
-                    counts.off[c] += 1;
+            let local = &mut task.keys[..=n_in];
+            let mut m = 0;
+            for b in bands {
+                for &k in &b.keys {
+                    local[m] = k;
+                    let t = key.time(k);
+                    m += ((t >= lo) & (t < hi)) as usize;
                 }
             }
-            counts
-        })
-        .collect();
-    let mut total = EventCounts::default();
-    for c in &counts {
-        for i in 0..4 {
-            total.on[i] += c.on[i];
-            total.off[i] += c.off[i];
+            task.len = m;
+            task.hist.clear();
+            task.hist.resize((hi - lo) as usize, 0);
+            for &k in &local[..m] {
+                task.hist[(key.time(k) - lo) as usize] += 1;
+            }
+        });
+        let n: usize = tasks.iter().map(|t| t.len).sum();
+        // Every event must fall in one slice: an event outside 0..span would be lost silently.
+        assert_eq!(n, n_in, "event time outside the interval's span");
+        out.t.resize(at + n, 0);
+        out.x.resize(at + n, 0);
+        out.y.resize(at + n, 0);
+        out.p.resize(at + n, false);
+        // Phase 2: split `out[at..]` into one disjoint part per task and scatter.
+        let mut parts = Vec::with_capacity(n_tasks);
+        {
+            let (mut t, mut x, mut y, mut p) = (&mut out.t[at..], &mut out.x[at..], &mut out.y[at..], &mut out.p[at..]);
+            for task in tasks.iter() {
+                let m = task.len;
+                let (t0, t1) = std::mem::take(&mut t).split_at_mut(m);
+                let (x0, x1) = std::mem::take(&mut x).split_at_mut(m);
+                let (y0, y1) = std::mem::take(&mut y).split_at_mut(m);
+                let (p0, p1) = std::mem::take(&mut p).split_at_mut(m);
+                parts.push((t0, x0, y0, p0));
+                (t, x, y, p) = (t1, x1, y1, p1);
+            }
         }
+        parts
+            .into_par_iter()
+            .zip(tasks.par_iter_mut())
+            .enumerate()
+            .for_each(|(j, ((t, x, y, p), task))| {
+                let lo = (j * step) as u64;
+                let mut sum = 0u32;
+                for c in task.hist.iter_mut() {
+                    let n = *c;
+                    *c = sum;
+                    sum += n;
+                }
+                for &k in &task.keys[..task.len] {
+                    let slot = &mut task.hist[(key.time(k) - lo) as usize];
+                    let i = *slot as usize;
+                    *slot += 1;
+                    let (ex, ey, on) = key.unplace(key.place(k));
+                    t[i] = base_us + key.time(k) as i64;
+                    x[i] = ex as u16;
+                    y[i] = ey as u16;
+                    p[i] = on;
+                }
+            });
     }
-    total
 }
 
 /// Events exactly at an interval's last microsecond may tie with the next interval's first ones.

@@ -12,6 +12,9 @@ pub(crate) struct Photocurrent {
     channel_rows: Vec<Vec<u8>>,
     /// For each row of the CFA tile: the (w_R, w_G, w_B) of every column.
     weight_rows: Vec<Vec<[f32; 3]>>,
+    /// The same, as three planes (w_R of every column, then w_G, then w_B), which the 8-bit path
+    /// loads as plain vectors.
+    weight_planes: Vec<[Vec<f32>; 3]>,
     /// 8-bit value → linear light.
     lut8: Vec<f32>,
     /// 16-bit value → linear light, built on first use.
@@ -35,9 +38,13 @@ impl Photocurrent {
                     .collect()
             })
             .collect();
-        let weight_rows = channel_rows
+        let weight_rows: Vec<Vec<[f32; 3]>> = channel_rows
             .iter()
             .map(|row| row.iter().map(|&c| weights[c as usize]).collect())
+            .collect();
+        let weight_planes = weight_rows
+            .iter()
+            .map(|row| [0, 1, 2].map(|k| row.iter().map(|w| w[k]).collect()))
             .collect();
         let lut8 = (0..256).map(|v| gamma.decode(v as f32 / 255.0)).collect();
         Photocurrent {
@@ -45,6 +52,7 @@ impl Photocurrent {
             gamma,
             channel_rows,
             weight_rows,
+            weight_planes,
             lut8,
             lut16: Vec::new(),
         }
@@ -73,9 +81,29 @@ impl Photocurrent {
         match pixels {
             Pixels::Rgb8(v) => {
                 let row = &v[start..start + 3 * w];
-                let lut = &self.lut8[..256];
-                for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                    *o = wt[0] * lut[px[0] as usize] + wt[1] * lut[px[1] as usize] + wt[2] * lut[px[2] as usize];
+                let lut: &[f32; 256] = self.lut8[..256].try_into().unwrap();
+                let [wr, wg, wb] = &self.weight_planes[y % self.weight_planes.len()];
+                let (wr, wg, wb) = (&wr[..w], &wg[..w], &wb[..w]);
+                // Blocks of 16 into a local array, so the compiler sees that the output cannot
+                // alias the tables and vectorises the lookups (u8 indices need no bounds checks).
+                const B: usize = 16;
+                let blocks = w / B;
+                for i in 0..blocks {
+                    let o = i * B;
+                    let px: &[u8; 3 * B] = row[3 * o..3 * (o + B)].try_into().unwrap();
+                    let wr: &[f32; B] = wr[o..o + B].try_into().unwrap();
+                    let wg: &[f32; B] = wg[o..o + B].try_into().unwrap();
+                    let wb: &[f32; B] = wb[o..o + B].try_into().unwrap();
+                    let mut block = [0.0f32; B];
+                    for j in 0..B {
+                        let (r, g, b) = (px[3 * j], px[3 * j + 1], px[3 * j + 2]);
+                        block[j] = wr[j] * lut[r as usize] + wg[j] * lut[g as usize] + wb[j] * lut[b as usize];
+                    }
+                    out[o..o + B].copy_from_slice(&block);
+                }
+                for x in blocks * B..w {
+                    let px = &row[3 * x..3 * x + 3];
+                    out[x] = wr[x] * lut[px[0] as usize] + wg[x] * lut[px[1] as usize] + wb[x] * lut[px[2] as usize];
                 }
             }
             Pixels::Rgb16(v) => {

@@ -578,3 +578,61 @@ fn every_instruction_set_gives_identical_events() {
         }
     }
 }
+
+#[test]
+fn ideal_kernel_matches_the_general_kernel_with_every_non_ideality_off() {
+    // The ideal kernel's linear-domain pre-test skips the log of most pixels; the general kernel
+    // takes the log of every pixel and runs `pixel::step`. With every non-ideality off both are
+    // Eq. (1): the same events per pixel and polarity, times within a microsecond (their
+    // arithmetic differs in the last bits). Random HDR frames from 10⁻⁶ to 300, with a tiny and
+    // the default ε, test the pre-test's margin far from the usual range.
+    let (w, h) = (67, 9);
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut rand = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut base: Vec<f32> = (0..w * h * 3).map(|_| 10f32.powf(-6.0 + 8.5 * rand())).collect();
+    let frames: Vec<Frame> = (0..40)
+        .map(|k| {
+            for v in base.iter_mut() {
+                // Mostly small steps, sometimes a jump of several thresholds.
+                let step = if rand() < 0.1 {
+                    3.0 * (rand() - 0.5)
+                } else {
+                    0.3 * (rand() - 0.5)
+                };
+                *v = (*v * step.exp()).clamp(1e-6, 300.0);
+            }
+            Frame {
+                t_s: k as f64 / 500.0,
+                width: w,
+                height: h,
+                pixels: Pixels::RgbF32(base.clone()),
+            }
+        })
+        .collect();
+    for eps in [1e-7, DEFAULT_LOG_EPS] {
+        let cfg = SimulationConfig {
+            log_eps: eps,
+            ..linear()
+        };
+        let sensor = preset("sdavis192").unwrap().with_size(w, h);
+        let per_pixel = |general: bool| {
+            let mut sim = Simulator::with_kernel(sensor.clone(), cfg.clone(), general).unwrap();
+            assert_eq!(sim.is_general(), general);
+            let mut events = simulate(&mut sim, &frames);
+            events.sort_by_key(|e| (e.y, e.x, e.t));
+            events
+        };
+        let (ideal, general) = (per_pixel(false), per_pixel(true));
+        assert!(ideal.len() > 5_000, "{} events", ideal.len());
+        assert_eq!(ideal.len(), general.len(), "ε {eps}");
+        for (a, b) in ideal.iter().zip(&general) {
+            assert_eq!((a.x, a.y, a.p), (b.x, b.y, b.p), "ε {eps}");
+            assert!((a.t - b.t).abs() <= 1, "ε {eps}: {a:?} vs {b:?}");
+        }
+    }
+}

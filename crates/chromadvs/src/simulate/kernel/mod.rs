@@ -1,0 +1,342 @@
+//! The per-row pixel kernels: for one band of rows and one frame interval, turn the new frame into
+//! photocurrents and brightness, test every pixel against its thresholds, and time the crossings of
+//! the pixels that fire. Two kernels, each compiled alone: [`ideal`] (the paper's Eq. (1) only) and
+//! [`general`] (every non-ideality, through [`super::pixel::step`]).
+
+mod general;
+mod ideal;
+
+use super::order::KeyCodec;
+use super::photocurrent::Photocurrent;
+use super::pixel::{Interval, NoiseReset};
+use super::EventCounts;
+use crate::frames::Pixels;
+use crate::sensor::{Channel, Sensor};
+
+/// The instruction set the kernel is compiled for. Every choice gives identical results: Rust never
+/// fuses multiply-adds on its own, and the kernels have no floating-point reductions, so only the
+/// vector width changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum Isa {
+    Portable,
+    Avx2,
+    Avx512,
+}
+
+impl Isa {
+    /// The widest instruction set this CPU supports.
+    pub fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") && has!("avx512bw") && has!("avx512dq") && has!("avx512vl") {
+                return Isa::Avx512;
+            }
+            if has!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Portable
+    }
+
+    /// The instruction sets this CPU supports, narrowest first.
+    #[cfg(test)]
+    pub fn supported() -> Vec<Isa> {
+        [Isa::Portable, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|&i| i <= Isa::detect())
+            .collect()
+    }
+}
+
+/// Per-channel constants of the pixel model.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct ChannelModel {
+    /// Nominal ON threshold, log units.
+    pub theta_on: f32,
+    /// Nominal OFF threshold, log units.
+    pub theta_off: f32,
+    /// Refractory period, s.
+    pub refractory_s: f64,
+    /// Photoreceptor cutoff at full scale, Hz (0 = none).
+    pub cutoff_hz: f64,
+    /// Shot-noise rate in the dark, Hz.
+    pub shot_hz: f64,
+    /// Event rate of a hot pixel, Hz (0 when the channel has no hot pixels).
+    pub hot_hz: f64,
+}
+
+/// Everything one band needs about the current interval.
+pub(super) struct IntervalCtx<'a> {
+    /// Start and length of the interval, µs.
+    pub iv: Interval,
+    /// Length of the interval, s.
+    pub dt_s: f64,
+    /// floor(start), µs: event times are packed relative to it.
+    pub base_us: i64,
+    /// The frame closing the interval.
+    pub pixels: &'a Pixels,
+    /// exp(−λ_max)·2⁶⁴ per channel: a shot-noise candidate exists when the pixel's draw is ≥ this.
+    pub shot_threshold: [u64; 4],
+    /// Expected shot-noise candidates per pixel in this interval, per channel (λ_max).
+    pub shot_lambda: [f64; 4],
+    /// Random streams of this frame: shot candidates, their times and polarities, hot-pixel events.
+    pub shot_stream: u64,
+    pub shot_detail: u64,
+    pub hot_stream: u64,
+    /// Nominal thresholds per column (ideal kernel).
+    pub theta_rows: &'a ThetaRows,
+    /// 2π · cutoff_hz per column (a huge value where a channel has no low-pass, so a = 1).
+    pub cutoff_rows: &'a ChannelTable,
+    /// Some channel has a photoreceptor low-pass.
+    pub lowpass: bool,
+    /// Input pixels to photocurrent, and the channel of every column.
+    pub photo: &'a Photocurrent,
+    /// Per-channel model constants, indexed by channel.
+    pub channels: &'a [ChannelModel; 4],
+    /// Indices of the hot pixels, increasing.
+    pub hot: &'a [u32],
+    /// ε of L = ln(I + ε).
+    pub eps: f32,
+    /// Event key packing.
+    pub key: KeyCodec,
+    /// Sensor width, pixels.
+    pub width: usize,
+    /// Run the general kernel (some non-ideality is on).
+    pub general: bool,
+    /// Instruction set of the kernel.
+    pub isa: Isa,
+}
+
+pub(super) use ideal::exp_for_pretest;
+
+/// A per-channel constant laid out per column, for each row of the CFA tile, so row loops read it
+/// as a plain slice (and vectorise).
+pub(super) struct ChannelTable {
+    rows: Vec<Vec<f32>>,
+}
+
+impl ChannelTable {
+    pub fn new(sensor: &Sensor, value: impl Fn(Channel) -> f32) -> ChannelTable {
+        ChannelTable {
+            rows: (0..sensor.cfa.tile_height())
+                .map(|y| (0..sensor.width).map(|x| value(sensor.channel_at(x, y))).collect())
+                .collect(),
+        }
+    }
+
+    #[inline]
+    pub fn row(&self, y: usize) -> &[f32] {
+        &self.rows[y % self.rows.len()]
+    }
+}
+
+/// Nominal thresholds of every column (the ideal model has no per-pixel mismatch), and the factors
+/// of the ideal kernel's linear-domain pre-test.
+pub(super) struct ThetaRows {
+    on: ChannelTable,
+    off: ChannelTable,
+    pretest_on: ChannelTable,
+    pretest_off: ChannelTable,
+}
+
+impl ThetaRows {
+    pub fn new(sensor: &Sensor, channels: &[ChannelModel; 4]) -> ThetaRows {
+        let margin = ideal::PRETEST_MARGIN;
+        ThetaRows {
+            on: ChannelTable::new(sensor, |c| channels[c.index()].theta_on),
+            off: ChannelTable::new(sensor, |c| channels[c.index()].theta_off),
+            pretest_on: ChannelTable::new(sensor, |c| {
+                ((channels[c.index()].theta_on as f64).exp() * (1.0 - margin)) as f32
+            }),
+            pretest_off: ChannelTable::new(sensor, |c| {
+                ((-channels[c.index()].theta_off as f64).exp() * (1.0 + margin)) as f32
+            }),
+        }
+    }
+
+    #[inline]
+    pub fn on(&self, y: usize) -> &[f32] {
+        self.on.row(y)
+    }
+
+    #[inline]
+    pub fn off(&self, y: usize) -> &[f32] {
+        self.off.row(y)
+    }
+
+    /// e^θ_ON · (1 − margin) per column of row `y`.
+    #[inline]
+    pub fn pretest_on(&self, y: usize) -> &[f32] {
+        self.pretest_on.row(y)
+    }
+
+    /// e^−θ_OFF · (1 + margin) per column of row `y`.
+    #[inline]
+    pub fn pretest_off(&self, y: usize) -> &[f32] {
+        self.pretest_off.row(y)
+    }
+}
+
+/// A horizontal band of the pixel array: rows y0.. with their state.
+pub(super) struct Band<'a> {
+    pub y0: usize,
+    pub reference: &'a mut [f32],
+    pub signal: &'a mut [f32],
+    pub exp_reference: &'a mut [f32],
+    pub theta_on: &'a [f32],
+    pub theta_off: &'a [f32],
+    pub leak: &'a [f32],
+    pub blind_until: &'a mut [f64],
+}
+
+/// A band's output and working memory, kept between frames so nothing is reallocated per frame.
+#[derive(Default)]
+pub(super) struct BandBuffers {
+    /// The band's events of this interval as sort keys, in (y, x) order, each pixel's in time order.
+    pub keys: Vec<u64>,
+    /// Events of this interval per channel and polarity.
+    pub counts: EventCounts,
+    pub(super) scratch: Scratch,
+}
+
+/// Per-row working arrays of the kernels (length: the sensor width, or more).
+#[derive(Default)]
+pub(super) struct Scratch {
+    /// Photocurrent of each pixel of the row.
+    current: Vec<f32>,
+    /// Brightness L of each pixel of the row.
+    bright: Vec<f32>,
+    /// The row's I + ε at the previous frame and its references (ideal kernel).
+    prev: Vec<f32>,
+    refs: Vec<f32>,
+    /// 1 where a pixel needs its slow path (general kernel).
+    flag: Vec<u8>,
+    /// Bit j of word i set where pixel 64·i + j may fire (ideal kernel).
+    masks: Vec<u64>,
+    /// Columns of the pixels that cross a threshold (ideal kernel).
+    cand: Vec<u32>,
+    /// Their crossings (ideal kernel).
+    cross: Vec<ideal::Crossing>,
+    /// Brightness after the low-pass, reference drop from leak (general kernel).
+    sig: Vec<f32>,
+    drop: Vec<f32>,
+    /// Shot-noise resets of one pixel (general kernel).
+    noise: Vec<NoiseReset>,
+}
+
+impl Scratch {
+    fn fit(&mut self, width: usize) {
+        self.current.resize(width, 0.0);
+        self.bright.resize(width, 0.0);
+        self.prev.resize(width, 0.0);
+        self.refs.resize(width, 0.0);
+        self.flag.resize(width, 0);
+        self.cand.resize(width, 0);
+        self.sig.resize(width, 0.0);
+        self.drop.resize(width, 0.0);
+    }
+}
+
+/// Adds one pixel's `n` events of polarity `on` in channel `ci` to a count.
+#[inline(always)]
+fn count(counts: &mut EventCounts, ci: usize, on: bool, n: u64) {
+    if on {
+        counts.on[ci] += n;
+    } else {
+        counts.off[ci] += n;
+    }
+}
+
+impl Band<'_> {
+    /// Processes the band's rows into `out` (keys in (y, x) order, counts), with the widest
+    /// instruction set the CPU has (identical results: Rust never fuses multiply-adds on its own).
+    pub fn run(self, ctx: &IntervalCtx<'_>, out: &mut BandBuffers) {
+        out.keys.clear();
+        out.counts = EventCounts::default();
+        out.scratch.fit(ctx.width);
+        match (ctx.isa, ctx.general) {
+            // SAFETY: `Isa::detect` chose these only where the CPU supports them.
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx512, true) => unsafe { self.run_avx512::<true>(ctx, out) },
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx512, false) => unsafe { self.run_avx512::<false>(ctx, out) },
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx2, true) => unsafe { self.run_avx2::<true>(ctx, out) },
+            #[cfg(target_arch = "x86_64")]
+            (Isa::Avx2, false) => unsafe { self.run_avx2::<false>(ctx, out) },
+            (_, true) => self.run_portable::<true>(ctx, out),
+            (_, false) => self.run_portable::<false>(ctx, out),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
+    unsafe fn run_avx512<const GENERAL: bool>(self, ctx: &IntervalCtx<'_>, out: &mut BandBuffers) {
+        self.run_portable::<GENERAL>(ctx, out);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2<const GENERAL: bool>(self, ctx: &IntervalCtx<'_>, out: &mut BandBuffers) {
+        self.run_portable::<GENERAL>(ctx, out);
+    }
+
+    #[inline(always)]
+    fn run_portable<const GENERAL: bool>(mut self, ctx: &IntervalCtx<'_>, out: &mut BandBuffers) {
+        let width = ctx.width;
+        let n_rows = self.reference.len() / width;
+        for r in 0..n_rows {
+            let y = self.y0 + r;
+            let row = r * width..(r + 1) * width;
+            if GENERAL {
+                general::row(ctx, y, &mut self.row(row), out);
+            } else {
+                ideal::row(
+                    ctx,
+                    y,
+                    ideal::RowState {
+                        reference: &mut self.reference[row.clone()],
+                        exp_reference: &mut self.exp_reference[row.clone()],
+                        linear: &mut self.signal[row],
+                    },
+                    out,
+                );
+            }
+        }
+    }
+
+    /// The state of one row of the band (`range` within the band's slices).
+    #[inline(always)]
+    fn row(&mut self, range: std::ops::Range<usize>) -> RowState<'_> {
+        fn part<'a>(v: &'a [f32], range: &std::ops::Range<usize>) -> &'a [f32] {
+            if v.is_empty() {
+                &[]
+            } else {
+                &v[range.clone()]
+            }
+        }
+        RowState {
+            reference: &mut self.reference[range.clone()],
+            signal: &mut self.signal[range.clone()],
+            theta_on: part(self.theta_on, &range),
+            theta_off: part(self.theta_off, &range),
+            leak: part(self.leak, &range),
+            blind_until: if self.blind_until.is_empty() {
+                &mut []
+            } else {
+                &mut self.blind_until[range]
+            },
+        }
+    }
+}
+
+/// One row of pixel state; the optional per-pixel arrays are empty when the model lacks them.
+pub(super) struct RowState<'a> {
+    pub reference: &'a mut [f32],
+    pub signal: &'a mut [f32],
+    pub theta_on: &'a [f32],
+    pub theta_off: &'a [f32],
+    pub leak: &'a [f32],
+    pub blind_until: &'a mut [f64],
+}
