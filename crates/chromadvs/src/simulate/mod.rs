@@ -106,8 +106,11 @@ pub struct Simulator {
     t_prev_s: Option<f64>,
     counts: EventCounts,
     aps: Option<aps::ApsState>,
-    /// Per-band event buffers and working memory, reused between frames.
-    bands: Vec<BandBuffers>,
+    /// The last interval's events, made but not yet ordered into the output (see
+    /// [`Simulator::process_frame`]).
+    queued: Option<QueuedInterval>,
+    /// Per-band event buffers and working memory of the interval before, reused.
+    spare_bands: Vec<BandBuffers>,
     /// Events at the last frame time, held back to merge with the next interval's.
     boundary: BoundaryHold,
     /// Time-ordering of each interval's events.
@@ -255,7 +258,8 @@ impl Simulator {
             boundary: BoundaryHold::new(),
             orderer: Orderer::default(),
             isa: Isa::detect(),
-            bands: Vec::new(),
+            queued: None,
+            spare_bands: Vec::new(),
             sensor,
             config,
         })
@@ -306,9 +310,11 @@ impl Simulator {
         &self.reference
     }
 
-    /// Consumes one frame and appends the events of the interval since the previous frame to `out`
-    /// (nothing for the first frame, which sets every pixel's reference). APS frames completed by
-    /// this frame are appended to `aps_out`.
+    /// Consumes one frame. The first frame sets every pixel's reference; each later one makes the
+    /// events of the interval since the frame before. Events are appended to `out` one frame
+    /// late, so that their time-ordering overlaps the next frame's pixel work: this call appends
+    /// the events of the interval before the previous frame, and [`Simulator::finish`] the rest.
+    /// APS frames completed by this frame are appended to `aps_out`.
     pub fn process_frame(&mut self, frame: &Frame, out: &mut EventBatch, aps_out: &mut Vec<ApsFrame>) -> Result<()> {
         let (w, h) = (self.sensor.width, self.sensor.height);
         if frame.width != w || frame.height != h {
@@ -435,6 +441,9 @@ impl Simulator {
         }
         let seed = self.config.seed;
         let f = self.frame_index;
+        // Coarse time slices for ordering: at most 32, so the ordering tasks can be balanced.
+        let span = interval_span(t0_us, dt_us);
+        let slice_shift = (usize::BITS - (span - 1).leading_zeros()).saturating_sub(5);
         let mut ctx = IntervalCtx {
             iv: Interval { t0_us, dt_us },
             dt_s,
@@ -453,6 +462,8 @@ impl Simulator {
             hot: &self.hot,
             eps: self.config.log_eps as f32,
             key: self.key,
+            slice_shift,
+            n_slices: ((span - 1) >> slice_shift) + 1,
             width: w,
             general: self.general,
             isa: self.isa,
@@ -492,34 +503,74 @@ impl Simulator {
             .collect::<Vec<_>>();
 
         // Each band writes its events into its own buffers, kept between frames to avoid regrowing.
-        let mut buffers = std::mem::take(&mut self.bands);
+        // Meanwhile the previous interval's events are ordered into `out`: the two share the
+        // threads, so the ordering costs little wall time.
+        let mut buffers = std::mem::take(&mut self.spare_bands);
         buffers.resize_with(n_bands, BandBuffers::default);
-        bands
-            .into_par_iter()
-            .zip(buffers.par_iter_mut())
-            .for_each(|(band, buf)| band.run(&ctx, buf));
-
-        // Order by time into `out`, after room for the events held back at the last boundary.
-        let start = out.len();
-        let at = start + self.boundary.held();
-        let span = interval_span(t0_us, dt_us);
-        self.orderer.order_into(&buffers, self.key, base_us, span, out, at);
+        let queued = self.queued.take();
+        let (orderer, boundary, key) = (&mut self.orderer, &mut self.boundary, self.key);
+        rayon::join(
+            || {
+                if let Some(q) = &queued {
+                    q.emit(orderer, boundary, key, out);
+                }
+            },
+            || {
+                bands
+                    .into_par_iter()
+                    .zip(buffers.par_iter_mut())
+                    .for_each(|(band, buf)| band.run(&ctx, buf));
+            },
+        );
         for b in &buffers {
             for i in 0..4 {
                 self.counts.on[i] += b.counts.on[i];
                 self.counts.off[i] += b.counts.off[i];
             }
         }
-        self.bands = buffers;
-        self.boundary
-            .settle(out, start, pixel::round_us(t0_us + dt_us), self.key);
+        self.queued = Some(QueuedInterval {
+            bands: buffers,
+            base_us,
+            slice_shift,
+            end_us: pixel::round_us(t0_us + dt_us),
+        });
+        if let Some(q) = queued {
+            self.spare_bands = q.bands;
+        }
         Ok(())
     }
 
-    /// Flushes events held back at the last frame boundary (already counted); call once after the
-    /// last frame.
+    /// Appends the events not yet emitted: the last interval's, and those held back at its end
+    /// (already counted). Call once after the last frame.
     pub fn finish(&mut self, out: &mut EventBatch) {
+        if let Some(q) = self.queued.take() {
+            q.emit(&mut self.orderer, &mut self.boundary, self.key, out);
+            self.spare_bands = q.bands;
+        }
         self.boundary.flush(out, self.key);
+    }
+}
+
+/// An interval whose events are made but not yet ordered into the output.
+struct QueuedInterval {
+    /// The events, per band.
+    bands: Vec<BandBuffers>,
+    /// Event times are relative to this, µs.
+    base_us: i64,
+    /// Time-slice width of the band buffers, log2 µs.
+    slice_shift: u32,
+    /// Rounded time of the frame closing the interval, µs.
+    end_us: i64,
+}
+
+impl QueuedInterval {
+    /// Orders the events into `out` after the events held back at the last boundary, and holds
+    /// back those at this interval's end.
+    fn emit(&self, orderer: &mut Orderer, boundary: &mut BoundaryHold, key: KeyCodec, out: &mut EventBatch) {
+        let start = out.len();
+        let at = start + boundary.held();
+        orderer.order_into(&self.bands, key, self.base_us, self.slice_shift, out, at);
+        boundary.settle(out, start, self.end_us, key);
     }
 }
 

@@ -52,111 +52,103 @@ impl KeyCodec {
     }
 }
 
-/// Working memory of [`Orderer::order_into`] for one task, kept between intervals.
-#[derive(Debug, Default)]
-struct TaskBuffers {
-    /// The task's keys; longer than needed, its first `len` entries valid.
-    keys: Vec<u64>,
-    len: usize,
-    /// Events per µs of the task's slice, then each µs's first output index.
-    hist: Vec<u32>,
-}
-
 /// Orders the events of each interval by time, reusing its buffers between intervals.
 #[derive(Debug, Default)]
 pub(super) struct Orderer {
-    tasks: Vec<TaskBuffers>,
+    /// Per task: events per µs of the task's time range, then each µs's first output index.
+    hist: Vec<Vec<u32>>,
 }
 
 impl Orderer {
-    /// Orders the events of one interval, given per band in (y, x) order with times relative to
-    /// `base_us`, into `out[at..]` (which this sizes) by (t, y, x): each task takes one slice of
-    /// the time range, gathers its events from every band in band order, counts them per µs and
-    /// scatters them, decoded, into its own disjoint part of `out`. Concatenating the slices gives
-    /// the stable time order, identical for any number of tasks.
+    /// Orders the events of one interval, filed per band by coarse time slice (slice j holds
+    /// relative times j·2^shift .. (j + 1)·2^shift − 1) with times relative to `base_us`, into
+    /// `out[at..]` (which this sizes) by (t, y, x). The slices are shared out among the tasks in
+    /// runs of about equal event counts; each task counts its events per µs and scatters them,
+    /// decoded, into its own disjoint part of `out`, reading the bands in order, so events of the
+    /// same µs keep their (y, x) order. The result is identical for any number of tasks.
     pub fn order_into(
         &mut self,
         bands: &[BandBuffers],
         key: KeyCodec,
         base_us: i64,
-        span: usize,
+        shift: u32,
         out: &mut EventBatch,
         at: usize,
     ) {
-        let n_in: usize = bands.iter().map(|b| b.keys.len()).sum();
-        let n_tasks = if span < 64 || n_in < 4096 {
+        let n_slices = bands.first().map_or(0, |b| b.slices.len());
+        let per_slice: Vec<usize> = (0..n_slices)
+            .map(|s| bands.iter().map(|b| b.slices[s].len()).sum())
+            .collect();
+        let n: usize = per_slice.iter().sum();
+        let n_tasks = if n < 4096 {
             1
         } else {
-            rayon::current_num_threads().clamp(1, 16)
+            rayon::current_num_threads().clamp(1, 16).min(n_slices)
         };
-        let step = span.div_ceil(n_tasks);
-        self.tasks.resize_with(n_tasks, TaskBuffers::default);
-        let tasks = &mut self.tasks[..n_tasks];
-        // Phase 1: gather each task's slice of the time range (branch-free: every key is written,
-        // and the end moves on only for keys in the slice) and count its events per µs.
-        tasks.par_iter_mut().enumerate().for_each(|(j, task)| {
-            let (lo, hi) = ((j * step) as u64, ((j + 1) * step) as u64);
-            if task.keys.len() <= n_in {
-                task.keys.resize(n_in + 1, 0);
+        // Runs of slices [first, end) with about n / n_tasks events each.
+        let mut runs = Vec::with_capacity(n_tasks);
+        let (mut first, mut acc) = (0, 0);
+        for (s, &c) in per_slice.iter().enumerate() {
+            acc += c;
+            let done = runs.len() + 1;
+            if done < n_tasks && acc * n_tasks >= done * n {
+                runs.push((first, s + 1));
+                first = s + 1;
             }
-            let local = &mut task.keys[..=n_in];
-            let mut m = 0;
-            for b in bands {
-                for &k in &b.keys {
-                    local[m] = k;
-                    let t = key.time(k);
-                    m += ((t >= lo) & (t < hi)) as usize;
-                }
-            }
-            task.len = m;
-            task.hist.clear();
-            task.hist.resize((hi - lo) as usize, 0);
-            for &k in &local[..m] {
-                task.hist[(key.time(k) - lo) as usize] += 1;
-            }
-        });
-        let n: usize = tasks.iter().map(|t| t.len).sum();
-        // Every event must fall in one slice: an event outside 0..span would be lost silently.
-        assert_eq!(n, n_in, "event time outside the interval's span");
+        }
+        runs.push((first, n_slices));
         out.t.resize(at + n, 0);
         out.x.resize(at + n, 0);
         out.y.resize(at + n, 0);
         out.p.resize(at + n, false);
-        // Phase 2: split `out[at..]` into one disjoint part per task and scatter.
-        let mut parts = Vec::with_capacity(n_tasks);
+        // Split `out[at..]` into one disjoint part per run.
+        let mut parts = Vec::with_capacity(runs.len());
         {
             let (mut t, mut x, mut y, mut p) = (&mut out.t[at..], &mut out.x[at..], &mut out.y[at..], &mut out.p[at..]);
-            for task in tasks.iter() {
-                let m = task.len;
+            for &(a, b) in &runs {
+                let m: usize = per_slice[a..b].iter().sum();
                 let (t0, t1) = std::mem::take(&mut t).split_at_mut(m);
                 let (x0, x1) = std::mem::take(&mut x).split_at_mut(m);
                 let (y0, y1) = std::mem::take(&mut y).split_at_mut(m);
                 let (p0, p1) = std::mem::take(&mut p).split_at_mut(m);
-                parts.push((t0, x0, y0, p0));
+                parts.push(((a, b), (t0, x0, y0, p0)));
                 (t, x, y, p) = (t1, x1, y1, p1);
             }
         }
+        self.hist.resize_with(runs.len(), Vec::new);
         parts
             .into_par_iter()
-            .zip(tasks.par_iter_mut())
-            .enumerate()
-            .for_each(|(j, ((t, x, y, p), task))| {
-                let lo = (j * step) as u64;
+            .zip(self.hist.par_iter_mut())
+            .for_each(|(((a, b), (t, x, y, p)), hist)| {
+                let lo = (a as u64) << shift;
+                hist.clear();
+                hist.resize((b - a) << shift, 0);
+                for band in bands {
+                    for slice in &band.slices[a..b] {
+                        for &k in slice {
+                            hist[(key.time(k) - lo) as usize] += 1;
+                        }
+                    }
+                }
                 let mut sum = 0u32;
-                for c in task.hist.iter_mut() {
+                for c in hist.iter_mut() {
                     let n = *c;
                     *c = sum;
                     sum += n;
                 }
-                for &k in &task.keys[..task.len] {
-                    let slot = &mut task.hist[(key.time(k) - lo) as usize];
-                    let i = *slot as usize;
-                    *slot += 1;
-                    let (ex, ey, on) = key.unplace(key.place(k));
-                    t[i] = base_us + key.time(k) as i64;
-                    x[i] = ex as u16;
-                    y[i] = ey as u16;
-                    p[i] = on;
+                for band in bands {
+                    for slice in &band.slices[a..b] {
+                        for &k in slice {
+                            let slot = &mut hist[(key.time(k) - lo) as usize];
+                            let i = *slot as usize;
+                            *slot += 1;
+                            let (ex, ey, on) = key.unplace(key.place(k));
+                            t[i] = base_us + key.time(k) as i64;
+                            x[i] = ex as u16;
+                            y[i] = ey as u16;
+                            p[i] = on;
+                        }
+                    }
                 }
             });
     }

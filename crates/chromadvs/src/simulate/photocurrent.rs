@@ -74,6 +74,13 @@ impl Photocurrent {
     /// Photocurrent of every pixel of row `y` into `out` (length = width).
     #[inline(always)]
     pub fn row(&self, pixels: &Pixels, y: usize, out: &mut [f32]) {
+        self.row_plus(pixels, y, out, 0.0);
+    }
+
+    /// Photocurrent plus `offset`, I + offset, of every pixel of row `y` into `out` (adding 0 changes
+    /// nothing, so [`Photocurrent::row`] is this with 0).
+    #[inline(always)]
+    pub fn row_plus(&self, pixels: &Pixels, y: usize, out: &mut [f32], offset: f32) {
         let w = self.width;
         let weights = &self.weight_rows[y % self.weight_rows.len()][..w];
         let out = &mut out[..w];
@@ -97,20 +104,26 @@ impl Photocurrent {
                     let mut block = [0.0f32; B];
                     for j in 0..B {
                         let (r, g, b) = (px[3 * j], px[3 * j + 1], px[3 * j + 2]);
-                        block[j] = wr[j] * lut[r as usize] + wg[j] * lut[g as usize] + wb[j] * lut[b as usize];
+                        block[j] = wr[j] * lut[r as usize] + wg[j] * lut[g as usize] + wb[j] * lut[b as usize] + offset;
                     }
                     out[o..o + B].copy_from_slice(&block);
                 }
                 for x in blocks * B..w {
                     let px = &row[3 * x..3 * x + 3];
-                    out[x] = wr[x] * lut[px[0] as usize] + wg[x] * lut[px[1] as usize] + wb[x] * lut[px[2] as usize];
+                    out[x] = wr[x] * lut[px[0] as usize]
+                        + wg[x] * lut[px[1] as usize]
+                        + wb[x] * lut[px[2] as usize]
+                        + offset;
                 }
             }
             Pixels::Rgb16(v) => {
                 let row = &v[start..start + 3 * w];
                 let lut = &self.lut16[..65536];
                 for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                    *o = wt[0] * lut[px[0] as usize] + wt[1] * lut[px[1] as usize] + wt[2] * lut[px[2] as usize];
+                    *o = wt[0] * lut[px[0] as usize]
+                        + wt[1] * lut[px[1] as usize]
+                        + wt[2] * lut[px[2] as usize]
+                        + offset;
                 }
             }
             Pixels::RgbF32(v) => {
@@ -119,13 +132,13 @@ impl Photocurrent {
                     InputGamma::Srgb => {
                         let dec = super::fastmath::srgb_to_linear;
                         for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                            *o = wt[0] * dec(px[0]) + wt[1] * dec(px[1]) + wt[2] * dec(px[2]);
+                            *o = wt[0] * dec(px[0]) + wt[1] * dec(px[1]) + wt[2] * dec(px[2]) + offset;
                         }
                     }
                     InputGamma::Linear => {
                         let g = self.gamma;
                         for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                            *o = wt[0] * g.decode(px[0]) + wt[1] * g.decode(px[1]) + wt[2] * g.decode(px[2]);
+                            *o = wt[0] * g.decode(px[0]) + wt[1] * g.decode(px[1]) + wt[2] * g.decode(px[2]) + offset;
                         }
                     }
                 }

@@ -3,16 +3,22 @@
 //! row; the pixels that fire, are blind or have a shot-noise candidate then take
 //! [`pixel::step`].
 
-use super::{count, BandBuffers, IntervalCtx, RowState};
+use super::{count, file_row, BandBuffers, IntervalCtx, RowState};
 use crate::simulate::fastmath;
 use crate::simulate::pixel::{self, NoiseReset, PixelModel, PixelState};
 use crate::simulate::rng;
 
-/// Processes row `y` (its state in `st`), appending its events to `out` in x order.
+/// Processes row `y` (its state in `st`), filing its events into `out`.
 #[inline(always)]
 pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &mut BandBuffers) {
     let (photo, channels, key, width) = (ctx.photo, ctx.channels, ctx.key, ctx.width);
-    let BandBuffers { keys, counts, scratch } = out;
+    let BandBuffers {
+        slices,
+        counts,
+        scratch,
+    } = out;
+    let keys = &mut scratch.row_keys;
+    keys.clear();
     let current = &mut scratch.current[..width];
     let bright = &mut scratch.bright[..width];
     photo.row(ctx.pixels, y, current);
@@ -20,7 +26,6 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &
         *b = fastmath::ln(i + ctx.eps);
     }
     let chans = photo.channels(y);
-    let keys_at_row_start = keys.len();
     let (iv, base) = (ctx.iv, ctx.base_us);
     let emit = |keys: &mut Vec<u64>, x: usize, s: f64, on: bool| {
         let rel = (iv.time_us(s) - base).max(0) as u64;
@@ -142,6 +147,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &
     }
     if any_hot {
         // Restore the row's x order; the stable sort keeps each pixel's events in time order.
-        keys[keys_at_row_start..].sort_by_key(|&k| key.place(k));
+        keys.sort_by_key(|&k| key.place(k));
     }
+    file_row(slices, keys, key, ctx.slice_shift);
 }

@@ -63,19 +63,20 @@ pub(in crate::simulate) struct Crossing {
     on: bool,
 }
 
-/// Processes row `y` (its state in `st`), appending its events to `out` in x order.
+/// Processes row `y` (its state in `st`), filing its events into `out`.
 #[inline(always)]
 pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut BandBuffers) {
     let w = ctx.width;
-    let BandBuffers { keys, counts, scratch } = out;
+    let BandBuffers {
+        slices,
+        counts,
+        scratch,
+    } = out;
     let (reference, exp_reference, linear) = (&mut st.reference[..w], &mut st.exp_reference[..w], &mut st.linear[..w]);
 
     // 1. v = I + ε.
     let current = &mut scratch.current[..w];
-    ctx.photo.row(ctx.pixels, y, current);
-    for v in current.iter_mut() {
-        *v += ctx.eps;
-    }
+    ctx.photo.row_plus(ctx.pixels, y, current, ctx.eps);
 
     // 2. Pre-test, 64 pixels to a mask word, then the candidates' columns.
     let th = ctx.theta_rows;
@@ -115,7 +116,6 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
     cross.clear();
     let new_ref = &mut scratch.drop[..n_cand];
     let mut tally = [0u64; 8]; // events per (channel, polarity), index 2·channel + on
-    let mut total = 0usize;
     for (i, &x) in cand.iter().enumerate() {
         let x = x as usize;
         let (l0, l1, r) = (l0s[i] as f64, l1s[i] as f64, reference[x] as f64);
@@ -129,7 +129,6 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
         let r1 = (r + n as f64 * theta) as f32;
         reference[x] = r1;
         new_ref[i] = r1;
-        total += n as usize;
         tally[2 * chans[x] as usize + on as usize] += n;
         cross.push(Crossing {
             l0,
@@ -154,10 +153,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
 
     // 5. Every crossing at its own interpolated time: the k-th is where L reaches r + k·θ.
     let (iv, base, key) = (ctx.iv, ctx.base_us, ctx.key);
-    let start = keys.len();
-    keys.resize(start + total, 0);
-    let dst = &mut keys[start..];
-    let mut p = 0;
+    let shift = ctx.slice_shift;
     for c in cross.iter() {
         for k in 1..=c.n {
             let level = c.r + k as f64 * c.theta;
@@ -167,8 +163,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
                 1.0
             };
             let rel = (iv.time_us(s) - base).max(0) as u64;
-            dst[p] = key.encode(rel, c.x as usize, y, c.on);
-            p += 1;
+            slices[(rel >> shift) as usize].push(key.encode(rel, c.x as usize, y, c.on));
         }
     }
     linear.copy_from_slice(current);

@@ -100,6 +100,11 @@ pub(super) struct IntervalCtx<'a> {
     pub eps: f32,
     /// Event key packing.
     pub key: KeyCodec,
+    /// Events are filed by coarse time slice: slice j holds the times (relative to `base_us`)
+    /// j·2^slice_shift to (j + 1)·2^slice_shift − 1 µs.
+    pub slice_shift: u32,
+    /// Number of slices covering the interval's span.
+    pub n_slices: usize,
     /// Sensor width, pixels.
     pub width: usize,
     /// Run the general kernel (some non-ideality is on).
@@ -193,8 +198,9 @@ pub(super) struct Band<'a> {
 /// A band's output and working memory, kept between frames so nothing is reallocated per frame.
 #[derive(Default)]
 pub(super) struct BandBuffers {
-    /// The band's events of this interval as sort keys, in (y, x) order, each pixel's in time order.
-    pub keys: Vec<u64>,
+    /// The band's events of this interval as sort keys, filed by coarse time slice (see
+    /// [`IntervalCtx::slice_shift`]); in each slice in (y, x) order, each pixel's in time order.
+    pub slices: Vec<Vec<u64>>,
     /// Events of this interval per channel and polarity.
     pub counts: EventCounts,
     pub(super) scratch: Scratch,
@@ -223,6 +229,16 @@ pub(super) struct Scratch {
     drop: Vec<f32>,
     /// Shot-noise resets of one pixel (general kernel).
     noise: Vec<NoiseReset>,
+    /// The row's events as sort keys, in x order, before they are filed by time slice.
+    row_keys: Vec<u64>,
+}
+
+/// Files a row's keys (in x order) into the band's time slices, keeping their order in each.
+#[inline(always)]
+fn file_row(slices: &mut [Vec<u64>], row_keys: &[u64], key: KeyCodec, shift: u32) {
+    for &k in row_keys {
+        slices[(key.time(k) >> shift) as usize].push(k);
+    }
 }
 
 impl Scratch {
@@ -249,10 +265,13 @@ fn count(counts: &mut EventCounts, ci: usize, on: bool, n: u64) {
 }
 
 impl Band<'_> {
-    /// Processes the band's rows into `out` (keys in (y, x) order, counts), with the widest
+    /// Processes the band's rows into `out` (keys filed by time slice, counts), with the widest
     /// instruction set the CPU has (identical results: Rust never fuses multiply-adds on its own).
     pub fn run(self, ctx: &IntervalCtx<'_>, out: &mut BandBuffers) {
-        out.keys.clear();
+        out.slices.resize_with(ctx.n_slices, Vec::new);
+        for s in &mut out.slices {
+            s.clear();
+        }
         out.counts = EventCounts::default();
         out.scratch.fit(ctx.width);
         match (ctx.isa, ctx.general) {
