@@ -187,16 +187,21 @@ impl BoundaryHold {
         let front = new + out.t[new..].partition_point(|&t| t <= self.prev_end_us);
         // Both runs are in (y, x) order with each pixel's events in time order: merge them, the
         // held-back (earlier) events first where a pixel has events in both.
-        let held_back = std::mem::take(&mut self.pending);
-        let fresh: Vec<(i64, u64)> = (new..front).map(|i| (out.t[i], place(out, i))).collect();
-        let head = merge_by_pixel(&held_back, &fresh);
-        write_places(out, start, &head, key);
+        if front == new {
+            // The usual case: no new event ties with the held ones.
+            write_places(out, start, &self.pending, key);
+        } else {
+            let fresh: Vec<(i64, u64)> = (new..front).map(|i| (out.t[i], place(out, i))).collect();
+            let head = merge_by_pixel(&self.pending, &fresh);
+            write_places(out, start, &head, key);
+        }
         let cut = if end_us <= self.prev_end_us {
             start // an interval shorter than a microsecond: everything is still at the boundary
         } else {
             front + out.t[front..].partition_point(|&t| t < end_us)
         };
-        self.pending = (cut..out.len()).map(|i| (out.t[i], place(out, i))).collect();
+        self.pending.clear();
+        self.pending.extend((cut..out.len()).map(|i| (out.t[i], place(out, i))));
         out.t.truncate(cut);
         out.x.truncate(cut);
         out.y.truncate(cut);

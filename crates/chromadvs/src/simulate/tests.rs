@@ -636,3 +636,34 @@ fn ideal_kernel_matches_the_general_kernel_with_every_non_ideality_off() {
         }
     }
 }
+
+#[test]
+fn ideal_output_is_identical_for_any_thread_count_with_many_events_per_interval() {
+    // Enough events per interval (well over the 4096 below which one task orders them) that the
+    // ordering is shared among tasks, in a different split for each thread count.
+    let (w, h) = (160, 90);
+    let frames: Vec<Frame> = (0..12)
+        .map(|k| {
+            grey(k as f64 * 0.002, w, h, |x, y| {
+                let u = (x as f32 + 7.0 * k as f32) * 0.21 + (y as f32 * 0.13).sin() * 3.0;
+                0.5 + 0.45 * u.sin()
+            })
+        })
+        .collect();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut sim = Simulator::new(mono(w, h), linear()).unwrap();
+            assert!(!sim.is_general());
+            simulate(&mut sim, &frames)
+        })
+    };
+    let one = run(1);
+    assert!(one.len() > 11 * 4096 * 2, "{} events", one.len());
+    for w in one.windows(2) {
+        assert!((w[0].t, w[0].y, w[0].x) <= (w[1].t, w[1].y, w[1].x), "{w:?}");
+    }
+    for threads in [2, 3, 5] {
+        assert_eq!(run(threads), one, "{threads} threads");
+    }
+}
