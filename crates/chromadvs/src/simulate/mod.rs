@@ -4,7 +4,9 @@
 //! pool. Each pixel's brightness is L = ln(I_c + ε); crossings of its thresholds are timed per pixel
 //! and per crossing (see [`pixel`]). Every random draw is keyed by (seed, purpose, pixel, frame), so the
 //! output is identical for any thread count. The events of one interval are sorted by
-//! (t, y, x, polarity) before they leave, so the stream is globally time-ordered.
+//! (t, y, x, polarity) before they leave, so the stream is globally time-ordered; the sorting of one
+//! interval runs beside the pixel work of the next, so events leave one frame late (see
+//! [`Simulator::process_frame`] and [`Simulator::finish`]).
 //!
 //! Times: frame times are f64 seconds; event times are rounded once to the nearest microsecond.
 
