@@ -21,17 +21,11 @@ use std::path::Path;
 /// A time-ordered random stream (fixed seed): steps of 0 to `max_dt` µs (0 often, so EVT 3.0 vectors form),
 /// runs of neighbouring pixels on one row, and pixels on the sensor's last row and column.
 fn stream(n: usize, w: u16, h: u16, t0: i64, max_dt: u32, seed: u64) -> EventBatch {
-    let mut s = seed;
-    let mut next = move || {
-        s = s
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (s >> 33) as u32
-    };
+    let mut next = common::lcg(seed);
     let mut b = EventBatch::with_capacity(n);
     let (mut t, mut x, mut y) = (t0, 0u16, 0u16);
     for _ in 0..n {
-        if next() % 3 != 0 {
+        if !next().is_multiple_of(3) {
             t += (next() % (max_dt + 1)) as i64;
         }
         match next() % 10 {
@@ -46,7 +40,7 @@ fn stream(n: usize, w: u16, h: u16, t0: i64, max_dt: u32, seed: u64) -> EventBat
         b.t.push(t);
         b.x.push(x);
         b.y.push(y);
-        b.p.push(next() % 2 == 0);
+        b.p.push(next().is_multiple_of(2));
     }
     b
 }

@@ -80,15 +80,21 @@ pub fn run_peer(python: &Path, script: &str, args: &[&str]) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// A time-ordered random stream (fixed seed) with pixels biased to the sensor's edges.
-pub fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
+/// A 64-bit linear congruential generator (Knuth's MMIX constants) giving 31-bit draws: a fixed,
+/// dependency-free sequence for test data.
+pub fn lcg(seed: u64) -> impl FnMut() -> u32 {
     let mut s = seed;
-    let mut next = move || {
+    move || {
         s = s
             .wrapping_mul(6_364_136_223_846_793_005)
             .wrapping_add(1_442_695_040_888_963_407);
         (s >> 33) as u32
-    };
+    }
+}
+
+/// A time-ordered random stream (fixed seed) with pixels biased to the sensor's edges.
+pub fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
+    let mut next = lcg(seed);
     let mut b = EventBatch::with_capacity(n);
     let mut t = t0;
     for _ in 0..n {
@@ -101,7 +107,7 @@ pub fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
         b.t.push(t);
         b.x.push(pick(next(), w));
         b.y.push(pick(next(), h));
-        b.p.push(next() % 2 == 0);
+        b.p.push(next().is_multiple_of(2));
     }
     b
 }

@@ -10,10 +10,8 @@ pub(crate) struct Photocurrent {
     gamma: InputGamma,
     /// For each row of the CFA tile: the channel index of every column.
     channel_rows: Vec<Vec<u8>>,
-    /// For each row of the CFA tile: the (w_R, w_G, w_B) of every column.
-    weight_rows: Vec<Vec<[f32; 3]>>,
-    /// The same, as three planes (w_R of every column, then w_G, then w_B), which the 8-bit path
-    /// loads as plain vectors.
+    /// For each row of the CFA tile: the weights of the three primaries as planes (w_R of every
+    /// column, then w_G, then w_B), which the 8-bit path loads as plain vectors.
     weight_planes: Vec<[Vec<f32>; 3]>,
     /// 8-bit value → linear light.
     lut8: Vec<f32>,
@@ -38,20 +36,15 @@ impl Photocurrent {
                     .collect()
             })
             .collect();
-        let weight_rows: Vec<Vec<[f32; 3]>> = channel_rows
+        let weight_planes = channel_rows
             .iter()
-            .map(|row| row.iter().map(|&c| weights[c as usize]).collect())
-            .collect();
-        let weight_planes = weight_rows
-            .iter()
-            .map(|row| [0, 1, 2].map(|k| row.iter().map(|w| w[k]).collect()))
+            .map(|row| [0, 1, 2].map(|k| row.iter().map(|&c| weights[c as usize][k]).collect()))
             .collect();
         let lut8 = (0..256).map(|v| gamma.decode(v as f32 / 255.0)).collect();
         Photocurrent {
             width: sensor.width,
             gamma,
             channel_rows,
-            weight_rows,
             weight_planes,
             lut8,
             lut16: Vec::new(),
@@ -82,15 +75,14 @@ impl Photocurrent {
     #[inline(always)]
     pub fn row_plus(&self, pixels: &Pixels, y: usize, out: &mut [f32], offset: f32) {
         let w = self.width;
-        let weights = &self.weight_rows[y % self.weight_rows.len()][..w];
+        let [wr, wg, wb] = &self.weight_planes[y % self.weight_planes.len()];
+        let (wr, wg, wb) = (&wr[..w], &wg[..w], &wb[..w]);
         let out = &mut out[..w];
         let start = y * w * 3;
         match pixels {
             Pixels::Rgb8(v) => {
                 let row = &v[start..start + 3 * w];
                 let lut: &[f32; 256] = self.lut8[..256].try_into().unwrap();
-                let [wr, wg, wb] = &self.weight_planes[y % self.weight_planes.len()];
-                let (wr, wg, wb) = (&wr[..w], &wg[..w], &wb[..w]);
                 // Blocks of 16 into a local array, so the compiler sees that the output cannot
                 // alias the tables and vectorises the lookups (u8 indices need no bounds checks).
                 const B: usize = 16;
@@ -108,41 +100,31 @@ impl Photocurrent {
                     }
                     out[o..o + B].copy_from_slice(&block);
                 }
-                for x in blocks * B..w {
-                    let px = &row[3 * x..3 * x + 3];
-                    out[x] = wr[x] * lut[px[0] as usize]
-                        + wg[x] * lut[px[1] as usize]
-                        + wb[x] * lut[px[2] as usize]
-                        + offset;
-                }
+                weighted(out, [wr, wg, wb], blocks * B, offset, |i| lut[row[i] as usize]);
             }
             Pixels::Rgb16(v) => {
                 let row = &v[start..start + 3 * w];
                 let lut = &self.lut16[..65536];
-                for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                    *o = wt[0] * lut[px[0] as usize]
-                        + wt[1] * lut[px[1] as usize]
-                        + wt[2] * lut[px[2] as usize]
-                        + offset;
-                }
+                weighted(out, [wr, wg, wb], 0, offset, |i| lut[row[i] as usize]);
             }
             Pixels::RgbF32(v) => {
                 let row = &v[start..start + 3 * w];
                 match self.gamma {
-                    InputGamma::Srgb => {
-                        let dec = super::fastmath::srgb_to_linear;
-                        for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                            *o = wt[0] * dec(px[0]) + wt[1] * dec(px[1]) + wt[2] * dec(px[2]) + offset;
-                        }
-                    }
-                    InputGamma::Linear => {
-                        let g = self.gamma;
-                        for ((o, px), wt) in out.iter_mut().zip(row.chunks_exact(3)).zip(weights) {
-                            *o = wt[0] * g.decode(px[0]) + wt[1] * g.decode(px[1]) + wt[2] * g.decode(px[2]) + offset;
-                        }
-                    }
+                    InputGamma::Srgb => weighted(out, [wr, wg, wb], 0, offset, |i| {
+                        super::fastmath::srgb_to_linear(row[i])
+                    }),
+                    InputGamma::Linear => weighted(out, [wr, wg, wb], 0, offset, |i| self.gamma.decode(row[i])),
                 }
             }
         }
+    }
+}
+
+/// `out[x] = w_R·decode(3x) + w_G·decode(3x + 1) + w_B·decode(3x + 2) + offset` for the columns from
+/// `x0` on, `decode(i)` being the linear value of the row's i-th sample.
+#[inline(always)]
+fn weighted(out: &mut [f32], [wr, wg, wb]: [&[f32]; 3], x0: usize, offset: f32, decode: impl Fn(usize) -> f32) {
+    for x in x0..out.len() {
+        out[x] = wr[x] * decode(3 * x) + wg[x] * decode(3 * x + 1) + wb[x] * decode(3 * x + 2) + offset;
     }
 }

@@ -587,12 +587,10 @@ fn ideal_kernel_matches_the_general_kernel_with_every_non_ideality_off() {
     // arithmetic differs in the last bits). Random HDR frames from 10⁻⁶ to 300, with a tiny and
     // the default ε, test the pre-test's margin far from the usual range.
     let (w, h) = (67, 9);
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut k = 0u64;
     let mut rand = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 40) as f32 / (1u64 << 24) as f32
+        k += 1;
+        rng::unit(rng::draw(0x5EED, k, 0)) as f32
     };
     let mut base: Vec<f32> = (0..w * h * 3).map(|_| 10f32.powf(-6.0 + 8.5 * rand())).collect();
     let frames: Vec<Frame> = (0..40)

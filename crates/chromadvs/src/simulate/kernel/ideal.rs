@@ -97,7 +97,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
     let cand = &scratch.cand[..n_cand];
 
     // 3. Brightness of the candidates at the previous and the current frame.
-    let (l0s, l1s) = (&mut scratch.sig[..n_cand], &mut scratch.bright[..n_cand]);
+    let (l0s, l1s) = (&mut scratch.cand_l0[..n_cand], &mut scratch.cand_l1[..n_cand]);
     for ((l0, l1), &x) in l0s.iter_mut().zip(l1s.iter_mut()).zip(cand) {
         *l0 = linear[x as usize];
         *l1 = current[x as usize];
@@ -114,7 +114,8 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
     let chans = ctx.photo.channels(y);
     let cross = &mut scratch.cross;
     cross.clear();
-    let new_ref = &mut scratch.drop[..n_cand];
+    // Each candidate's new reference, then (below) its e^reference.
+    let new_exp = &mut scratch.cand_exp_reference[..n_cand];
     let mut tally = [0u64; 8]; // events per (channel, polarity), index 2·channel + on
     for (i, &x) in cand.iter().enumerate() {
         let x = x as usize;
@@ -128,7 +129,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
         let n = ((l1 - r) / theta).max(0.0) as u64;
         let r1 = (r + n as f64 * theta) as f32;
         reference[x] = r1;
-        new_ref[i] = r1;
+        new_exp[i] = r1;
         tally[2 * chans[x] as usize + on as usize] += n;
         cross.push(Crossing {
             l0,
@@ -144,10 +145,10 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
         counts.off[c] += tally[2 * c];
         counts.on[c] += tally[2 * c + 1];
     }
-    for r in new_ref.iter_mut() {
+    for r in new_exp.iter_mut() {
         *r = exp_for_pretest(*r);
     }
-    for (&e, &x) in new_ref.iter().zip(cand) {
+    for (&e, &x) in new_exp.iter().zip(cand) {
         exp_reference[x as usize] = e;
     }
 

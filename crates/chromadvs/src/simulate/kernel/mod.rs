@@ -209,28 +209,26 @@ pub(super) struct BandBuffers {
 /// Per-row working arrays of the kernels (length: the sensor width, or more).
 #[derive(Default)]
 pub(super) struct Scratch {
-    /// Photocurrent of each pixel of the row.
+    /// Photocurrent of each pixel of the row (ideal kernel: plus ε).
     current: Vec<f32>,
-    /// Brightness L of each pixel of the row.
+    /// General kernel: brightness L, L after the low-pass, reference drop from leak, and 1 where a
+    /// pixel needs its slow path, per pixel of the row; the shot-noise resets of one pixel; the
+    /// row's events as sort keys, in x order, before they are filed by time slice.
     bright: Vec<f32>,
-    /// The row's I + ε at the previous frame and its references (ideal kernel).
-    prev: Vec<f32>,
-    refs: Vec<f32>,
-    /// 1 where a pixel needs its slow path (general kernel).
-    flag: Vec<u8>,
-    /// Bit j of word i set where pixel 64·i + j may fire (ideal kernel).
-    masks: Vec<u64>,
-    /// Columns of the pixels that cross a threshold (ideal kernel).
-    cand: Vec<u32>,
-    /// Their crossings (ideal kernel).
-    cross: Vec<ideal::Crossing>,
-    /// Brightness after the low-pass, reference drop from leak (general kernel).
     sig: Vec<f32>,
     drop: Vec<f32>,
-    /// Shot-noise resets of one pixel (general kernel).
+    flag: Vec<u8>,
     noise: Vec<NoiseReset>,
-    /// The row's events as sort keys, in x order, before they are filed by time slice.
     row_keys: Vec<u64>,
+    /// Ideal kernel: bit j of word i set where pixel 64·i + j may fire; the columns of those
+    /// candidates; their brightness at the previous and the current frame, and their new
+    /// e^reference; their crossings.
+    masks: Vec<u64>,
+    cand: Vec<u32>,
+    cand_l0: Vec<f32>,
+    cand_l1: Vec<f32>,
+    cand_exp_reference: Vec<f32>,
+    cross: Vec<ideal::Crossing>,
 }
 
 /// Files a row's keys (in x order) into the band's time slices, keeping their order in each.
@@ -243,14 +241,19 @@ fn file_row(slices: &mut [Vec<u64>], row_keys: &[u64], key: KeyCodec, shift: u32
 
 impl Scratch {
     fn fit(&mut self, width: usize) {
-        self.current.resize(width, 0.0);
-        self.bright.resize(width, 0.0);
-        self.prev.resize(width, 0.0);
-        self.refs.resize(width, 0.0);
+        for v in [
+            &mut self.current,
+            &mut self.bright,
+            &mut self.sig,
+            &mut self.drop,
+            &mut self.cand_l0,
+            &mut self.cand_l1,
+            &mut self.cand_exp_reference,
+        ] {
+            v.resize(width, 0.0);
+        }
         self.flag.resize(width, 0);
         self.cand.resize(width, 0);
-        self.sig.resize(width, 0.0);
-        self.drop.resize(width, 0.0);
     }
 }
 
