@@ -55,6 +55,35 @@ pub fn exp(x: f32) -> f32 {
     y * scale
 }
 
+/// 2⁵²: the f64 magnitude from which the spacing of representable numbers is 1.
+const TWO52: f64 = 4_503_599_627_370_496.0;
+
+/// floor(x) for 0 ≤ x < 2⁵², branch-free: `f64::floor` is a libm call on baseline x86-64, and
+/// neither it nor a float-to-integer cast vectorises there.
+#[inline(always)]
+pub fn floor_nonneg(x: f64) -> f64 {
+    let nearest = (x + TWO52) - TWO52;
+    if nearest > x {
+        nearest - 1.0
+    } else {
+        nearest
+    }
+}
+
+/// Rounds to the nearest integer, halves away from zero, as [`super::pixel::round_us`] does
+/// (truncating |t| + 0.5, so it differs from `f64::round` only where that sum rounds up, as for
+/// 0.49999999999999994), for |t| < 2⁵².
+#[inline(always)]
+pub fn round_half_away(t: f64) -> f64 {
+    floor_nonneg(t.abs() + 0.5).copysign(t)
+}
+
+/// An integer-valued f64 in [0, 2⁵²) as u64, exactly (the saturating `as` cast does not vectorise).
+#[inline(always)]
+pub fn integral_to_u64(x: f64) -> u64 {
+    (x + TWO52).to_bits() - TWO52.to_bits()
+}
+
 /// The sRGB transfer curve (IEC 61966-2-1) decoded with [`ln`] and [`exp`] instead of libm's
 /// `powf`, branch-free so a row of float pixels vectorises; within a few ulp of
 /// [`crate::sensor::srgb_to_linear`]. Non-positive and NaN values give 0.
@@ -98,6 +127,29 @@ mod tests {
         }
         assert_eq!(srgb_to_linear(-0.5), 0.0);
         assert_eq!(srgb_to_linear(f32::NAN), 0.0);
+    }
+
+    #[test]
+    fn integer_helpers_match_std() {
+        let mut values = vec![0.0, 0.49999999999999994, 0.5, 1.0, 1.5, 2.5, 1e15 + 0.5, 4.5e15 - 1.0];
+        let mut x = 1e-3f64;
+        while x < 1e15 {
+            values.extend([x, x.floor(), x.floor() + 0.5, x.next_down(), x.next_up()]);
+            x *= 1.37;
+        }
+        for &v in &values {
+            assert_eq!(floor_nonneg(v), v.floor(), "floor {v}");
+            assert_eq!(integral_to_u64(v.floor()), v.floor() as u64, "to u64 {v}");
+            for t in [v, -v] {
+                if t.abs() < 4.0e15 {
+                    assert_eq!(
+                        round_half_away(t),
+                        crate::simulate::pixel::round_us(t) as f64,
+                        "round {t}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -12,7 +12,7 @@
 
 pub mod aps;
 pub(crate) mod fastmath;
-mod kernel;
+pub mod kernel;
 mod order;
 pub(crate) mod photocurrent;
 pub(crate) mod pixel;
@@ -35,6 +35,10 @@ pub use aps::{ApsConfig, ApsFrame};
 
 /// Default ε of L = ln(I + ε).
 pub const DEFAULT_LOG_EPS: f64 = 1e-3;
+
+/// Largest frame time magnitude accepted, s: event times then stay below 2⁵² µs, where the
+/// kernels' f64 time arithmetic is exact to the microsecond.
+pub const MAX_FRAME_TIME_S: f64 = 1e9;
 
 /// Simulation settings that are not properties of the sensor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -351,6 +355,15 @@ impl Simulator {
             return Err(Error::param(
                 "frame time",
                 format!("frame {} time is not finite", self.frame_index),
+            ));
+        }
+        if frame.t_s.abs() > MAX_FRAME_TIME_S {
+            return Err(Error::param(
+                "frame time",
+                format!(
+                    "frame {} time {} s is beyond ±{MAX_FRAME_TIME_S:e} s (about 31 years)",
+                    self.frame_index, frame.t_s
+                ),
             ));
         }
         self.photo.prepare(&frame.pixels);

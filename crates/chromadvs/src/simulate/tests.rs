@@ -441,6 +441,10 @@ fn bad_frames_are_rejected() {
         .process_frame(&grey(1.0, 2, 2, |_, _| f32::NAN), &mut out, &mut aps)
         .unwrap_err();
     assert!(e.to_string().contains("non-finite"), "{e}");
+    let e = sim
+        .process_frame(&grey(2e9, 2, 2, |_, _| 0.5), &mut out, &mut aps)
+        .unwrap_err();
+    assert!(e.to_string().contains("beyond"), "{e}");
     let mut s = mono(2, 2);
     s.pixel.theta_off = -0.2;
     assert!(Simulator::new(s, linear()).is_err());

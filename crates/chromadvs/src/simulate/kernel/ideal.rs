@@ -6,17 +6,23 @@
 //! 2. a pre-test in the linear domain, v ≥ e^r·e^θ_ON or v ≤ e^r·e^−θ_OFF with a small safety
 //!    margin, so the logarithm is taken only where a pixel may fire (the scene's pixels mostly do
 //!    not); the flags are packed 64 to a word, whose set bits give the candidates' columns;
-//! 3. L = ln v at both frames for the candidates only (vectorised over the candidates);
-//! 4. for each candidate, the number of crossings n and the new reference, moved by exactly n
-//!    thresholds (branch-free, so the divisions of neighbouring pixels overlap): a candidate that
-//!    does not reach a threshold gets n = 0 and is left as it was;
-//! 5. each crossing timed at its interpolated fraction of the interval and written as a sort key.
+//! 3. the candidates' state gathered into short arrays, and L = ln v at both frames;
+//! 4. for each candidate, vectorised over them: the number of crossings n, the new reference,
+//!    moved by exactly n thresholds, and the time of the first crossing (a candidate that does
+//!    not reach a threshold gets n = 0 and is left as it was);
+//! 5. each crossing written as a sort key; almost every candidate crosses once, and the further
+//!    crossings of the others are timed here.
+//!
+//! The candidates of a row sit at scattered columns of the pixel state, which the hardware
+//! prefetcher cannot foresee and which is too large to stay in cache from frame to frame, so the
+//! next row's state is prefetched while a row is processed.
 //!
 //! The margin makes the pre-test a superset of the exact test, so the events are exactly those of
 //! the log-domain model (the tests compare the two kernels and the model).
 
 use super::{BandBuffers, IntervalCtx};
 use crate::simulate::fastmath;
+use crate::simulate::pixel::Interval;
 
 /// Relative safety margin of the pre-test, 10⁻⁴ (log units): far above the few-ulp errors of
 /// `ln`, `exp` and the f32 products (about 10⁻⁶ for |L| < 20), so no firing pixel is missed, and
@@ -45,27 +51,76 @@ pub(super) struct RowState<'a> {
     pub linear: &'a mut [f32],
 }
 
-/// One candidate pixel's crossings in this interval, found before its events are written.
-#[derive(Clone, Copy, Debug, Default)]
-pub(in crate::simulate) struct Crossing {
-    /// Brightness at the start of the interval, log units.
-    l0: f64,
-    /// 1 / (L1 − L0); not finite when the brightness did not change.
-    inv: f64,
-    /// Reference before the interval, log units.
-    r: f64,
+/// The ideal kernel's per-candidate working arrays (structure of arrays, so the per-candidate
+/// arithmetic vectorises), each as long as the sensor width.
+#[derive(Default)]
+pub(super) struct Candidates {
+    /// Bit j of word i set where pixel 64·i + j may fire.
+    masks: Vec<u64>,
+    /// Columns of the candidates.
+    x: Vec<u32>,
+    /// Brightness at the previous and the current frame, log units.
+    l0: Vec<f32>,
+    l1: Vec<f32>,
+    /// Reference before and after the interval, log units.
+    reference: Vec<f32>,
+    new_reference: Vec<f32>,
+    /// Nominal ON and OFF thresholds of the candidate's channel, log units.
+    theta_on: Vec<f32>,
+    theta_off: Vec<f32>,
+    /// e^(new reference) (see [`exp_for_pretest`]).
+    exp_reference: Vec<f32>,
     /// Signed threshold: +θ_ON or −θ_OFF, log units.
-    theta: f64,
+    theta: Vec<f64>,
+    /// 1 / (L1 − L0); not finite when the brightness did not change.
+    inv: Vec<f64>,
     /// Number of crossings.
-    n: u64,
-    /// Column.
-    x: u32,
-    on: bool,
+    n: Vec<u64>,
+    /// Time of the first crossing relative to the interval's base, µs.
+    first_us: Vec<u64>,
 }
 
-/// Processes row `y` (its state in `st`), filing its events into `out`.
+impl Candidates {
+    pub fn fit(&mut self, width: usize) {
+        for v in [
+            &mut self.l0,
+            &mut self.l1,
+            &mut self.reference,
+            &mut self.new_reference,
+            &mut self.theta_on,
+            &mut self.theta_off,
+            &mut self.exp_reference,
+        ] {
+            v.resize(width, 0.0);
+        }
+        self.x.resize(width, 0);
+        self.theta.resize(width, 0.0);
+        self.inv.resize(width, 0.0);
+        self.n.resize(width, 0);
+        self.first_us.resize(width, 0);
+    }
+}
+
+/// Time of the crossing of `level` by a brightness going linearly from `l0` to
+/// L1 = l0 + 1/`inv` over the interval, relative to `base_us`, µs: the interval's
+/// [`Interval::time_us`], written without casts so that it vectorises. The caller keeps interval
+/// times below 2⁵⁰ µs, where every step is exact.
 #[inline(always)]
-pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut BandBuffers) {
+fn crossing_us(level: f64, l0: f64, inv: f64, iv: Interval, base_us: f64) -> u64 {
+    let s = if inv.is_finite() {
+        ((level - l0) * inv).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let t = fastmath::round_half_away(iv.t0_us + s * iv.dt_us);
+    fastmath::integral_to_u64((t - base_us).max(0.0))
+}
+
+/// Processes row `y` (its state in `st`), filing its events into `out`. `next` is the next row's
+/// reference, I + ε and e^reference, prefetched meanwhile (its candidates read them at scattered
+/// columns, which the hardware prefetcher does not foresee).
+#[inline(always)]
+pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Option<[&[f32]; 3]>, out: &mut BandBuffers) {
     let w = ctx.width;
     let BandBuffers {
         slices,
@@ -81,26 +136,38 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
     // 2. Pre-test, 64 pixels to a mask word, then the candidates' columns.
     let th = ctx.theta_rows;
     let (kon, koff) = (&th.pretest_on(y)[..w], &th.pretest_off(y)[..w]);
-    let masks = &mut scratch.masks;
-    masks.clear();
+    let c = &mut scratch.candidates;
+    c.masks.clear();
     for x0 in (0..w).step_by(64) {
         let x1 = (x0 + 64).min(w);
         let (v, e, kon, koff) = (&current[x0..x1], &exp_reference[x0..x1], &kon[x0..x1], &koff[x0..x1]);
+        if let Some(next) = next {
+            for a in next {
+                prefetch(&a[x0..x1]);
+            }
+        }
         let mut mask = 0u64;
         for j in 0..v.len() {
             let fire = (v[j] >= e[j] * kon[j]) | (v[j] <= e[j] * koff[j]);
             mask |= (fire as u64) << j;
         }
-        masks.push(mask);
+        c.masks.push(mask);
     }
-    let n_cand = set_bits(masks, &mut scratch.cand);
-    let cand = &scratch.cand[..n_cand];
+    let n_cand = set_bits(&c.masks, &mut c.x);
+    let cand = &c.x[..n_cand];
 
-    // 3. Brightness of the candidates at the previous and the current frame.
-    let (l0s, l1s) = (&mut scratch.cand_l0[..n_cand], &mut scratch.cand_l1[..n_cand]);
-    for ((l0, l1), &x) in l0s.iter_mut().zip(l1s.iter_mut()).zip(cand) {
-        *l0 = linear[x as usize];
-        *l1 = current[x as usize];
+    // 3. Gather the candidates' state; their brightness at the previous and the current frame.
+    let (ton, toff) = (&th.on(y)[..w], &th.off(y)[..w]);
+    let (l0s, l1s) = (&mut c.l0[..n_cand], &mut c.l1[..n_cand]);
+    let refs = &mut c.reference[..n_cand];
+    let (cton, ctoff) = (&mut c.theta_on[..n_cand], &mut c.theta_off[..n_cand]);
+    for (i, &x) in cand.iter().enumerate() {
+        let x = x as usize;
+        l0s[i] = linear[x];
+        l1s[i] = current[x];
+        refs[i] = reference[x];
+        cton[i] = ton[x];
+        ctoff[i] = toff[x];
     }
     for l in l0s.iter_mut() {
         *l = fastmath::ln(*l);
@@ -109,65 +176,72 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, out: &mut B
         *l = fastmath::ln(*l);
     }
 
-    // 4. Number of crossings and new reference of each candidate.
-    let (ton, toff) = (&th.on(y)[..w], &th.off(y)[..w]);
+    // 4. Each candidate's number of crossings n = floor((l1 − r)/θ), new reference (moved by
+    // exactly n thresholds) and first crossing time, without branches or casts (so this
+    // vectorises). (l1 − r)/θ ≥ 0 for a pixel that fires; for a candidate that does not fire it
+    // is in (−1, 1), and the clamp gives n = 0.
+    let (iv, base) = (ctx.iv, ctx.base_us as f64);
+    let (thetas, invs) = (&mut c.theta[..n_cand], &mut c.inv[..n_cand]);
+    let (ns, firsts) = (&mut c.n[..n_cand], &mut c.first_us[..n_cand]);
+    let (new_refs, new_exp) = (&mut c.new_reference[..n_cand], &mut c.exp_reference[..n_cand]);
+    for i in 0..n_cand {
+        let (l0, l1, r) = (l0s[i] as f64, l1s[i] as f64, refs[i] as f64);
+        let theta = if l1 > r { cton[i] as f64 } else { -(ctoff[i] as f64) };
+        // The bound only keeps absurd inputs inside `floor_nonneg`'s range.
+        let n = fastmath::floor_nonneg(((l1 - r) / theta).clamp(0.0, 1e15));
+        let r1 = (r + n * theta) as f32;
+        let inv = 1.0 / (l1 - l0);
+        new_refs[i] = r1;
+        new_exp[i] = exp_for_pretest(r1);
+        thetas[i] = theta;
+        invs[i] = inv;
+        ns[i] = fastmath::integral_to_u64(n);
+        firsts[i] = crossing_us(r + theta, l0, inv, iv, base);
+    }
+    for i in 0..n_cand {
+        let x = cand[i] as usize;
+        reference[x] = new_refs[i];
+        exp_reference[x] = new_exp[i];
+    }
+
+    // 5. Every crossing at its own interpolated time: the k-th is where L reaches r + k·θ. Most
+    // candidates cross once; the further crossings of the others are timed here.
+    let (key, shift) = (ctx.key, ctx.slice_shift);
     let chans = ctx.photo.channels(y);
-    let cross = &mut scratch.cross;
-    cross.clear();
-    // Each candidate's new reference, then (below) its e^reference.
-    let new_exp = &mut scratch.cand_exp_reference[..n_cand];
     let mut tally = [0u64; 8]; // events per (channel, polarity), index 2·channel + on
-    for (i, &x) in cand.iter().enumerate() {
-        let x = x as usize;
-        let (l0, l1, r) = (l0s[i] as f64, l1s[i] as f64, reference[x] as f64);
-        let on = l1 > r;
-        // Selected by bit mask: a branch here would be mispredicted for about half the pixels.
-        let on_mask = (on as u64).wrapping_neg();
-        let theta = f64::from_bits(((ton[x] as f64).to_bits() & on_mask) | ((-(toff[x] as f64)).to_bits() & !on_mask));
-        // (l1 − r)/θ ≥ 0 for a pixel that fires, so the cast truncates like floor (and avoids a
-        // libm call); for a candidate that does not fire it is in (−1, 1), giving n = 0.
-        let n = ((l1 - r) / theta).max(0.0) as u64;
-        let r1 = (r + n as f64 * theta) as f32;
-        reference[x] = r1;
-        new_exp[i] = r1;
+    for i in 0..n_cand {
+        let n = ns[i];
+        if n == 0 {
+            continue; // a false candidate of the pre-test, or one just short of a threshold
+        }
+        let x = cand[i] as usize;
+        let on = thetas[i] > 0.0;
         tally[2 * chans[x] as usize + on as usize] += n;
-        cross.push(Crossing {
-            l0,
-            inv: 1.0 / (l1 - l0),
-            r,
-            theta,
-            n,
-            x: x as u32,
-            on,
-        });
+        let first = firsts[i];
+        slices[(first >> shift) as usize].push(key.encode(first, x, y, on));
+        if n > 1 {
+            let (l0, r, theta) = (l0s[i] as f64, refs[i] as f64, thetas[i]);
+            for k in 2..=n {
+                let rel = crossing_us(r + k as f64 * theta, l0, invs[i], iv, base);
+                slices[(rel >> shift) as usize].push(key.encode(rel, x, y, on));
+            }
+        }
     }
     for c in 0..4 {
         counts.off[c] += tally[2 * c];
         counts.on[c] += tally[2 * c + 1];
     }
-    for r in new_exp.iter_mut() {
-        *r = exp_for_pretest(*r);
-    }
-    for (&e, &x) in new_exp.iter().zip(cand) {
-        exp_reference[x as usize] = e;
-    }
-
-    // 5. Every crossing at its own interpolated time: the k-th is where L reaches r + k·θ.
-    let (iv, base, key) = (ctx.iv, ctx.base_us, ctx.key);
-    let shift = ctx.slice_shift;
-    for c in cross.iter() {
-        for k in 1..=c.n {
-            let level = c.r + k as f64 * c.theta;
-            let s = if c.inv.is_finite() {
-                ((level - c.l0) * c.inv).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
-            let rel = (iv.time_us(s) - base).max(0) as u64;
-            slices[(rel >> shift) as usize].push(key.encode(rel, c.x as usize, y, c.on));
-        }
-    }
     linear.copy_from_slice(current);
+}
+
+/// Asks for the cache lines of `v` to be loaded into L1 (a hint: no effect on results).
+#[inline(always)]
+fn prefetch(v: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for chunk in v.chunks(16) {
+        // SAFETY: a prefetch never faults and the address is inside `v`.
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(chunk.as_ptr().cast()) };
+    }
 }
 
 /// Writes the positions of the set bits of `masks` (bit j of word i is position 64·i + j) into

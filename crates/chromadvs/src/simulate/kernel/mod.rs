@@ -4,7 +4,7 @@
 //! [`general`] (every non-ideality, through [`super::pixel::step`]).
 
 mod general;
-mod ideal;
+pub mod ideal;
 
 use super::order::KeyCodec;
 use super::photocurrent::Photocurrent;
@@ -220,15 +220,8 @@ pub(super) struct Scratch {
     flag: Vec<u8>,
     noise: Vec<NoiseReset>,
     row_keys: Vec<u64>,
-    /// Ideal kernel: bit j of word i set where pixel 64·i + j may fire; the columns of those
-    /// candidates; their brightness at the previous and the current frame, and their new
-    /// e^reference; their crossings.
-    masks: Vec<u64>,
-    cand: Vec<u32>,
-    cand_l0: Vec<f32>,
-    cand_l1: Vec<f32>,
-    cand_exp_reference: Vec<f32>,
-    cross: Vec<ideal::Crossing>,
+    /// Ideal kernel: the candidates' working arrays.
+    candidates: ideal::Candidates,
 }
 
 /// Files a row's keys (in x order) into the band's time slices, keeping their order in each.
@@ -241,19 +234,11 @@ fn file_row(slices: &mut [Vec<u64>], row_keys: &[u64], key: KeyCodec, shift: u32
 
 impl Scratch {
     fn fit(&mut self, width: usize) {
-        for v in [
-            &mut self.current,
-            &mut self.bright,
-            &mut self.sig,
-            &mut self.drop,
-            &mut self.cand_l0,
-            &mut self.cand_l1,
-            &mut self.cand_exp_reference,
-        ] {
+        for v in [&mut self.current, &mut self.bright, &mut self.sig, &mut self.drop] {
             v.resize(width, 0.0);
         }
         self.flag.resize(width, 0);
-        self.cand.resize(width, 0);
+        self.candidates.fit(width);
     }
 }
 
@@ -314,14 +299,22 @@ impl Band<'_> {
             if GENERAL {
                 general::row(ctx, y, &mut self.row(row), out);
             } else {
+                // The next row's reference and I + ε, which its candidates will read at scattered
+                // columns: prefetched while this row is processed.
+                let (reference, next_reference) = self.reference[row.start..].split_at_mut(width);
+                let (linear, next_linear) = self.signal[row.start..].split_at_mut(width);
+                let (exp_reference, next_exp) = self.exp_reference[row.start..].split_at_mut(width);
+                let next =
+                    (r + 1 < n_rows).then(|| [&next_reference[..width], &next_linear[..width], &next_exp[..width]]);
                 ideal::row(
                     ctx,
                     y,
                     ideal::RowState {
-                        reference: &mut self.reference[row.clone()],
-                        exp_reference: &mut self.exp_reference[row.clone()],
-                        linear: &mut self.signal[row],
+                        reference,
+                        exp_reference,
+                        linear,
                     },
+                    next,
                     out,
                 );
             }
