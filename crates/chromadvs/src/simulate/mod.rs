@@ -12,7 +12,7 @@
 
 pub mod aps;
 pub(crate) mod fastmath;
-pub mod kernel;
+mod kernel;
 mod order;
 pub(crate) mod photocurrent;
 pub(crate) mod pixel;

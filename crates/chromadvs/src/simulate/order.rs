@@ -83,7 +83,7 @@ impl Orderer {
         let n_tasks = if n < 4096 {
             1
         } else {
-            rayon::current_num_threads().clamp(1, 16).min(n_slices)
+            (4 * rayon::current_num_threads()).clamp(1, 32).min(n_slices)
         };
         // Runs of slices [first, end) with about n / n_tasks events each.
         let mut runs = Vec::with_capacity(n_tasks);

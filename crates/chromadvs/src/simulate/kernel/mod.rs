@@ -4,7 +4,7 @@
 //! [`general`] (every non-ideality, through [`super::pixel::step`]).
 
 mod general;
-pub mod ideal;
+mod ideal;
 
 use super::order::KeyCodec;
 use super::photocurrent::Photocurrent;
