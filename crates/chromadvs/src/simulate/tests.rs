@@ -534,8 +534,8 @@ fn interval_span_covers_every_rounded_event_time() {
 #[test]
 fn every_instruction_set_gives_identical_events() {
     // The same run through the portable, AVX2 and AVX-512 kernels (those this CPU has), ideal and
-    // with every non-ideality on.
-    let (w, h) = (53, 17);
+    // with every non-ideality on. 150 columns: two whole 64-pixel words and a partial one.
+    let (w, h) = (150, 17);
     let frames: Vec<Frame> = (0..30)
         .map(|k| {
             let mut p = Vec::with_capacity(w * h * 3);

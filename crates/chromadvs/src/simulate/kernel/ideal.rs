@@ -20,7 +20,7 @@
 //! The margin makes the pre-test a superset of the exact test, so the events are exactly those of
 //! the log-domain model (the tests compare the two kernels and the model).
 
-use super::{BandBuffers, IntervalCtx};
+use super::{BandBuffers, IntervalCtx, Isa};
 use crate::simulate::fastmath;
 use crate::simulate::pixel::Interval;
 
@@ -146,11 +146,14 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
                 prefetch(&a[x0..x1]);
             }
         }
-        let mut mask = 0u64;
-        for j in 0..v.len() {
-            let fire = (v[j] >= e[j] * kon[j]) | (v[j] <= e[j] * koff[j]);
-            mask |= (fire as u64) << j;
-        }
+        let mask = match (v.try_into(), e.try_into(), kon.try_into(), koff.try_into()) {
+            // SAFETY: `Isa::detect` chose AVX-512 only where the CPU has it.
+            #[cfg(target_arch = "x86_64")]
+            (Ok(v), Ok(e), Ok(kon), Ok(koff)) if ctx.isa == Isa::Avx512 => unsafe {
+                pretest_word_avx512(v, e, kon, koff)
+            },
+            _ => pretest_word(v, e, kon, koff),
+        };
         c.masks.push(mask);
     }
     let n_cand = set_bits(&c.masks, &mut c.x);
@@ -232,6 +235,43 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
         counts.on[c] += tally[2 * c + 1];
     }
     linear.copy_from_slice(current);
+}
+
+/// The pre-test of up to 64 pixels: bit j set where v_j ≥ e_j·kon_j or v_j ≤ e_j·koff_j.
+#[inline(always)]
+fn pretest_word(v: &[f32], e: &[f32], kon: &[f32], koff: &[f32]) -> u64 {
+    let mut mask = 0u64;
+    for j in 0..v.len() {
+        let fire = (v[j] >= e[j] * kon[j]) | (v[j] <= e[j] * koff[j]);
+        mask |= (fire as u64) << j;
+    }
+    mask
+}
+
+/// [`pretest_word`] of 64 pixels with AVX-512 comparisons, which give the mask bits directly (the
+/// compiler builds the portable loop's mask with shifts instead). The same products and ordered
+/// comparisons, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn pretest_word_avx512(v: &[f32; 64], e: &[f32; 64], kon: &[f32; 64], koff: &[f32; 64]) -> u64 {
+    use std::arch::x86_64::*;
+    let mut mask = 0u64;
+    for q in 0..4 {
+        let o = 16 * q;
+        // SAFETY: o + 16 ≤ 64, inside every array.
+        let (v, e, kon, koff) = unsafe {
+            (
+                _mm512_loadu_ps(v.as_ptr().add(o)),
+                _mm512_loadu_ps(e.as_ptr().add(o)),
+                _mm512_loadu_ps(kon.as_ptr().add(o)),
+                _mm512_loadu_ps(koff.as_ptr().add(o)),
+            )
+        };
+        let on = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(v, _mm512_mul_ps(e, kon));
+        let off = _mm512_cmp_ps_mask::<_CMP_LE_OQ>(v, _mm512_mul_ps(e, koff));
+        mask |= ((on | off) as u64) << o;
+    }
+    mask
 }
 
 /// Asks for the cache lines of `v` to be loaded into L1 (a hint: no effect on results).
