@@ -20,7 +20,7 @@
 //! The margin makes the pre-test a superset of the exact test, so the events are exactly those of
 //! the log-domain model (the tests compare the two kernels and the model).
 
-use super::{BandBuffers, IntervalCtx, Isa};
+use super::{BandBuffers, IntervalCtx};
 use crate::simulate::fastmath;
 use crate::simulate::pixel::Interval;
 
@@ -149,7 +149,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
         let mask = match (v.try_into(), e.try_into(), kon.try_into(), koff.try_into()) {
             // SAFETY: `Isa::detect` chose AVX-512 only where the CPU has it.
             #[cfg(target_arch = "x86_64")]
-            (Ok(v), Ok(e), Ok(kon), Ok(koff)) if ctx.isa == Isa::Avx512 => unsafe {
+            (Ok(v), Ok(e), Ok(kon), Ok(koff)) if ctx.isa == super::Isa::Avx512 => unsafe {
                 pretest_word_avx512(v, e, kon, koff)
             },
             _ => pretest_word(v, e, kon, koff),
@@ -282,6 +282,8 @@ fn prefetch(v: &[f32]) {
         // SAFETY: a prefetch never faults and the address is inside `v`.
         unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(chunk.as_ptr().cast()) };
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v; // other targets rely on their hardware prefetchers
 }
 
 /// Writes the positions of the set bits of `masks` (bit j of word i is position 64·i + j) into
