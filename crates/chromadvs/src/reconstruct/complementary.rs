@@ -16,10 +16,11 @@
 //! numbers per pixel; each event costs one exponential.
 
 use super::model::ReconSensor;
-use super::simd::{self, multiversion};
+use super::simd::multiversion;
 use super::thresholds::Thresholds;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
+use crate::simulate::fastmath;
 use rayon::prelude::*;
 use std::ops::Range;
 
@@ -67,7 +68,7 @@ multiversion! {
     fn relax_row(log: &[f32], t_last: &[i64], anchor: &[f32], t_us: i64, a: f32, o: &mut [f32]) {
         for (((o, &l), &tl), &la) in o.iter_mut().zip(log).zip(t_last).zip(anchor) {
             let dt = (t_us - tl).max(0) as f32;
-            *o = la + (l - la) * simd::exp(-a * dt);
+            *o = la + (l - la) * fastmath::exp(-a * dt);
         }
     }
 }
@@ -216,7 +217,7 @@ impl Complementary {
                 continue;
             }
             let dt = (t - self.t_last[k]).max(0) as f32;
-            let decay = simd::exp(-a * dt);
+            let decay = fastmath::exp(-a * dt);
             let la = self.anchor[k];
             let step = if p { on[k] } else { -off[k] };
             self.log[k] = la + (self.log[k] - la) * decay + step;
@@ -250,7 +251,7 @@ impl Complementary {
         for k in 0..self.log.len() {
             let dt = (t_us - self.t_last[k]).max(0) as f32;
             let la = self.anchor[k];
-            self.log[k] = la + (self.log[k] - la) * simd::exp(-a * dt);
+            self.log[k] = la + (self.log[k] - la) * fastmath::exp(-a * dt);
             self.t_last[k] = self.t_last[k].max(t_us);
         }
         self.anchor.copy_from_slice(anchor);

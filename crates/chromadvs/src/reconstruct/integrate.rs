@@ -14,13 +14,14 @@
 //!   ([`linear_mosaic`]).
 
 use super::model::ReconSensor;
-use super::simd::{self, multiversion};
+use super::simd::multiversion;
 use super::thresholds::Thresholds;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::frames::folder::decode_image;
 use crate::io::npy::read_npy_f32;
 use crate::sensor::{srgb_to_linear, Channel};
+use crate::simulate::fastmath;
 use crate::simulate::ApsFrame;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -299,7 +300,7 @@ multiversion! {
     /// o = max(0, (e^l − ε) · inv), elementwise.
     fn exp_row(l: &[f32], inv: &[f32], eps: f32, o: &mut [f32]) {
         for ((o, &l), &i) in o.iter_mut().zip(l).zip(inv) {
-            *o = ((simd::exp(l) - eps) * i).max(0.0);
+            *o = ((fastmath::exp(l) - eps) * i).max(0.0);
         }
     }
 }

@@ -42,33 +42,6 @@ macro_rules! multiversion {
 
 pub(crate) use multiversion;
 
-/// e^x for x in about [−87, 88], saturating outside: the polynomial of
-/// [`crate::simulate::fastmath::exp`] (same result to the bit), but the integer part is read from the
-/// rounding constant's mantissa instead of a float-to-int cast. Rust's casts saturate, which the
-/// compiler cannot vectorise, so the cast made whole loops of exponentials scalar; this form
-/// vectorises.
-#[inline(always)]
-#[allow(clippy::excessive_precision)] // coefficients as published
-pub(crate) fn exp(x: f32) -> f32 {
-    let x = x.clamp(-87.0, 88.0);
-    // Round to nearest by the 1.5·2²³ trick: t's low mantissa bits hold round(x·log2 e).
-    const MAGIC: f32 = 12_582_912.0;
-    let t = x * std::f32::consts::LOG2_E + MAGIC;
-    let n = t - MAGIC;
-    let ni = t.to_bits() as i32 - MAGIC.to_bits() as i32;
-    // Cody–Waite split of ln 2.
-    let r = x - n * 0.693_359_4 + n * 2.121_944_4e-4;
-    let r2 = r * r;
-    let mut p = 1.987_569_1e-4f32;
-    p = p * r + 1.398_199_9e-3;
-    p = p * r + 8.333_452e-3;
-    p = p * r + 4.166_579_6e-2;
-    p = p * r + 1.666_666_5e-1;
-    p = p * r + 5.000_000_1e-1;
-    let y = p * r2 + r + 1.0;
-    y * f32::from_bits(((ni + 127) as u32) << 23)
-}
-
 #[cfg(test)]
 mod tests {
     multiversion! {
@@ -76,19 +49,6 @@ mod tests {
             for x in v.iter_mut() {
                 *x *= k;
             }
-        }
-    }
-
-    #[test]
-    fn exp_matches_the_simulators_to_the_bit() {
-        let mut x = -90.0f32;
-        while x < 90.0 {
-            assert_eq!(
-                super::exp(x).to_bits(),
-                crate::simulate::fastmath::exp(x).to_bits(),
-                "{x}"
-            );
-            x += 0.0137;
         }
     }
 
