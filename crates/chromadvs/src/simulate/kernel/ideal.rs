@@ -103,8 +103,9 @@ impl Candidates {
 
 /// Time of the crossing of `level` by a brightness going linearly from `l0` to
 /// L1 = l0 + 1/`inv` over the interval, relative to `base_us`, µs: the interval's
-/// [`Interval::time_us`], written without casts so that it vectorises. The caller keeps interval
-/// times below 2⁵⁰ µs, where every step is exact.
+/// [`Interval::time_us`], written without casts so that it vectorises. Frame times are within
+/// ±[`crate::simulate::MAX_FRAME_TIME_S`], so every value here is below 2⁵² µs in magnitude, where
+/// each step is exact.
 #[inline(always)]
 fn crossing_us(level: f64, l0: f64, inv: f64, iv: Interval, base_us: f64) -> u64 {
     let s = if inv.is_finite() {
