@@ -9,7 +9,7 @@
 //! and count their records in [`Extras::triggers`]. Other types and sizes, and versions other than 2 (a
 //! missing `% Version` line means 2), are errors.
 //!
-//! The 32-bit time wraps every 2^32 µs ≈ 71.6 min; each record's time is unwrapped by [`unwrap_step`]
+//! The 32-bit time wraps every 2^32 µs ≈ 71.6 min; each record's time is unwrapped by `unwrap_step`
 //! against the previous one (a step back of more than 2^31 µs is a wrap; a smaller one is kept). So the
 //! writer stores any stream whose consecutive events are less than 2^31 µs (35.8 min) apart, and fails
 //! with a clear error otherwise. A first time of 2^32 µs or more is stored as `% T0` (see

@@ -1,7 +1,7 @@
 //! Steps 5–7 of the paper's naive method (Sec. III.A) and the output encoding: from a mosaic of log
 //! brightness to 8-bit sRGB.
 //!
-//! 1. Exponentiate and divide by each channel's attenuation ([`linear_mosaic`]): under the paper's
+//! 1. Exponentiate and divide by each channel's attenuation (`linear_mosaic`): under the paper's
 //!    monochromatic assumption each of R, G, B then is the linear value of its own primary (step 5).
 //! 2. Demosaic ([`super::demosaic`]).
 //! 3. White balance (`--white-balance`):

@@ -15,7 +15,7 @@
 //! | [`timesurface`] | per-pixel event times and the spatio-temporal support of each event |
 //! | [`poisson`] | the computational method: DCT Poisson solves per CFA sub-lattice |
 //! | [`complementary`] | the per-pixel complementary (high-pass) filter |
-//! | [`calibrate`] | fitting and storing a 3 × 3 colour-correction matrix from a ColorChecker |
+//! | [`calibrate`](mod@calibrate) | fitting and storing a 3 × 3 colour-correction matrix from a ColorChecker |
 //! | [`pipeline`] | streaming events from a source through a method to a frame writer |
 //!
 //! The command line is `chromadvs reconstruct` and `chromadvs calibrate-color`.

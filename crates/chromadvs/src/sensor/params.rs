@@ -1,7 +1,7 @@
 //! Pixel parameters: thresholds and non-idealities, with per-channel overrides.
 //!
 //! Every non-ideality is off (zero) by default, giving the paper's ideal model of Eq. (1).
-//! [`PixelParams::typical`] switches them all on with values taken from published simulators and
+//! [`PixelParams::with_typical_realism`] switches them all on with values taken from published simulators and
 //! DAVIS-class sensors (see the README's "Realism" table for sources).
 
 use super::cfa::Channel;

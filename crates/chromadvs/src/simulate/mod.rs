@@ -2,7 +2,7 @@
 //!
 //! For every pair of consecutive frames the pixel array is processed in horizontal bands on the rayon
 //! pool. Each pixel's brightness is L = ln(I_c + ε); crossings of its thresholds are timed per pixel
-//! and per crossing (see [`pixel`]). Every random draw is keyed by (seed, purpose, pixel, frame), so the
+//! and per crossing (see the `pixel` module). Every random draw is keyed by (seed, purpose, pixel, frame), so the
 //! output is identical for any thread count. The events of one interval are sorted by
 //! (t, y, x, polarity) before they leave, so the stream is globally time-ordered; the sorting of one
 //! interval runs beside the pixel work of the next, so events leave one frame late (see

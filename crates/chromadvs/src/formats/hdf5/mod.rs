@@ -31,13 +31,13 @@
 //! C build. The subset event files need is small, so chromadvs implements it in Rust, its structures
 //! compared with what h5py 3.16 / HDF5 2.0 (+ hdf5plugin 7.1) write, and every layout read back by h5py:
 //!
-//! * the writer ([`writer`]) produces the classic format (superblock 0, version-1 object headers,
+//! * the writer (`writer`) produces the classic format (superblock 0, version-1 object headers,
 //!   symbol-table groups, version-1 chunk B-trees) that every HDF5 since 1.8 reads, streaming chunks as
 //!   events arrive and writing the metadata at the end;
-//! * the reader ([`reader`], [`chunks`], [`fheap`]) also reads what h5py writes with
+//! * the reader (`reader`, `chunks`, `fheap`) also reads what h5py writes with
 //!   `libver='latest'` (superblock 2/3, version-2 object headers, link messages, single-chunk,
 //!   implicit, fixed-array and extensible-array chunk indexes, dense attributes and links); filters
-//!   ([`filters`], [`blosc`]): deflate, shuffle, fletcher32, LZF, Blosc (BloscLZ, LZ4, zlib, zstd, byte
+//!   (`filters`, `blosc`): deflate, shuffle, fletcher32, LZF, Blosc (BloscLZ, LZ4, zlib, zstd, byte
 //!   and bit shuffle). Anything else is an error that names the feature: version-2 B-tree chunk
 //!   indexes (several unlimited dimensions), virtual datasets, messages shared through the file's
 //!   shared-message table, filtered fractal heaps, szip / N-bit / scale-offset and other plugin

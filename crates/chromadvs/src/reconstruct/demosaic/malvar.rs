@@ -99,7 +99,7 @@ multiversion! {
     }
 }
 
-/// Demosaics the [`super::pad2`]-padded Bayer mosaic `padded` (with `phase`) of a `w × h` sensor into the
+/// Demosaics the `pad2`-padded Bayer mosaic `padded` (with `phase`) of a `w × h` sensor into the
 /// R, G, B planes of `out`.
 pub fn run(padded: &[f32], w: usize, h: usize, phase: BayerPhase, out: &mut Planes) {
     let [r_out, g_out, b_out, _] = &mut out.planes;

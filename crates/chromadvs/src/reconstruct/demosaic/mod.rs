@@ -67,7 +67,7 @@ impl DemosaicMethod {
     }
 }
 
-/// Border added on each side by [`pad2`].
+/// Border added on each side by `pad2`.
 pub const PAD: usize = 2;
 
 /// Index `i` (which may lie up to [`PAD`] outside 0..n) mirrored about the edge pixel (−1 → 1,

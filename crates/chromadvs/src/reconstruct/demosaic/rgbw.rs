@@ -47,7 +47,7 @@ multiversion! {
     }
 }
 
-/// Demosaics the [`super::pad2`]-padded mosaic `padded` (a CFA for which [`suits`] holds) of a
+/// Demosaics the `pad2`-padded mosaic `padded` (a CFA for which [`suits`] holds) of a
 /// `w × h` sensor into every plane of `out`.
 pub fn run(cfa: &Cfa, padded: &[f32], w: usize, h: usize, out: &mut Planes) {
     // For each tile position of the pixel, and each channel: where that channel sits relative to
