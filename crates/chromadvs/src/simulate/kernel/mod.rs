@@ -299,8 +299,9 @@ impl Band<'_> {
             if GENERAL {
                 general::row(ctx, y, &mut self.row(row), out);
             } else {
-                // The next row's reference and I + ε, which its candidates will read at scattered
-                // columns: prefetched while this row is processed.
+                // The next row's reference, I + ε and e^reference, which its candidates will read
+                // at scattered columns: prefetched while this row is processed (a band's first row
+                // is not, as bands run in any order).
                 let (reference, next_reference) = self.reference[row.start..].split_at_mut(width);
                 let (linear, next_linear) = self.signal[row.start..].split_at_mut(width);
                 let (exp_reference, next_exp) = self.exp_reference[row.start..].split_at_mut(width);
