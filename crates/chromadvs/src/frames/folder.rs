@@ -56,7 +56,8 @@ pub fn decode_image(path: &Path) -> Result<(usize, usize, Pixels)> {
 }
 
 /// Parses a `timestamps.txt`: one time in seconds per line; blank lines and lines starting with
-/// `#` are skipped. Times must be finite and strictly increasing. Errors name the file and line.
+/// `#` are skipped. Times must be finite, within ±[`crate::simulate::MAX_FRAME_TIME_S`] and strictly
+/// increasing. Errors name the file and line.
 pub fn parse_timestamps(path: &Path, text: &str) -> Result<Vec<f64>> {
     let mut times: Vec<f64> = Vec::new();
     let mut prev_line = 0;
@@ -72,6 +73,16 @@ pub fn parse_timestamps(path: &Path, text: &str) -> Result<Vec<f64>> {
             .map_err(|_| Error::format(path, &place, format!("'{s}' is not a time in seconds")))?;
         if !t.is_finite() {
             return Err(Error::format(path, &place, format!("time '{s}' is not finite")));
+        }
+        if t.abs() > crate::simulate::MAX_FRAME_TIME_S {
+            return Err(Error::format(
+                path,
+                &place,
+                format!(
+                    "time {t} s is beyond ±{:e} s (about 31 years), the simulator's range",
+                    crate::simulate::MAX_FRAME_TIME_S
+                ),
+            ));
         }
         if let Some(&p) = times.last() {
             if t <= p {
@@ -435,6 +446,13 @@ mod tests {
         let err = FolderSource::open(dir.path(), None).err().unwrap().to_string();
         assert!(
             err.contains("timestamps.txt") && err.contains("line 3") && err.contains("not after"),
+            "{err}"
+        );
+
+        std::fs::write(&ts, "0\n0.2\n2e9\n").unwrap();
+        let err = FolderSource::open(dir.path(), None).err().unwrap().to_string();
+        assert!(
+            err.contains("timestamps.txt") && err.contains("line 3") && err.contains("beyond"),
             "{err}"
         );
 
