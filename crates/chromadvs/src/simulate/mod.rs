@@ -494,28 +494,27 @@ impl Simulator {
         let rows = band_rows(w, h);
         let n_bands = h.div_ceil(rows);
         let chunk = rows * w;
-        let bands = split(&mut self.reference, chunk, n_bands)
-            .into_iter()
-            .zip(split(&mut self.signal, chunk, n_bands))
-            .zip(split_ref(&self.theta_on, chunk, n_bands))
-            .zip(split_ref(&self.theta_off, chunk, n_bands))
-            .zip(split_ref(&self.leak, chunk, n_bands))
-            .zip(split(&mut self.blind_until, chunk, n_bands))
-            .zip(split(&mut self.exp_reference, chunk, n_bands))
-            .enumerate()
-            .map(
-                |(b, ((((((reference, signal), theta_on), theta_off), leak), blind_until), exp_reference))| Band {
-                    y0: b * rows,
-                    reference,
-                    signal,
-                    exp_reference,
-                    theta_on,
-                    theta_off,
-                    leak,
-                    blind_until,
-                },
-            )
-            .collect::<Vec<_>>();
+        // Band b's part of every per-pixel array; an array the model lacks is empty, and so is
+        // each band's part of it.
+        let mut reference = self.reference.chunks_mut(chunk);
+        let mut signal = self.signal.chunks_mut(chunk);
+        let mut exp_reference = self.exp_reference.chunks_mut(chunk);
+        let mut blind_until = self.blind_until.chunks_mut(chunk);
+        let mut theta_on = self.theta_on.chunks(chunk);
+        let mut theta_off = self.theta_off.chunks(chunk);
+        let mut leak = self.leak.chunks(chunk);
+        let bands: Vec<Band> = (0..n_bands)
+            .map(|b| Band {
+                y0: b * rows,
+                reference: reference.next().unwrap_or_default(),
+                signal: signal.next().unwrap_or_default(),
+                exp_reference: exp_reference.next().unwrap_or_default(),
+                theta_on: theta_on.next().unwrap_or_default(),
+                theta_off: theta_off.next().unwrap_or_default(),
+                leak: leak.next().unwrap_or_default(),
+                blind_until: blind_until.next().unwrap_or_default(),
+            })
+            .collect();
 
         // Each band writes its events into its own buffers, kept between frames to avoid regrowing.
         // Meanwhile the previous interval's events are ordered into `out`: the two share the
@@ -587,22 +586,6 @@ impl QueuedInterval {
         orderer.order_into(&self.bands, key, self.base_us, self.slice_shift, out, at);
         boundary.settle(out, start, self.end_us, key);
     }
-}
-
-/// Splits `v` into `n` consecutive chunks of `chunk` elements (the last may be shorter); an empty
-/// `v` gives `n` empty slices.
-fn split<T>(v: &mut [T], chunk: usize, n: usize) -> Vec<&mut [T]> {
-    if v.is_empty() {
-        return (0..n).map(|_| <&mut [T]>::default()).collect();
-    }
-    v.chunks_mut(chunk).collect()
-}
-
-fn split_ref<T>(v: &[T], chunk: usize, n: usize) -> Vec<&[T]> {
-    if v.is_empty() {
-        return vec![&[]; n];
-    }
-    v.chunks(chunk).collect()
 }
 
 #[cfg(test)]

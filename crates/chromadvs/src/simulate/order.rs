@@ -123,34 +123,37 @@ impl Orderer {
                 let lo = (a as u64) << shift;
                 hist.clear();
                 hist.resize((b - a) << shift, 0);
-                for band in bands {
-                    for slice in &band.slices[a..b] {
-                        for &k in slice {
-                            hist[(key.time(k) - lo) as usize] += 1;
-                        }
-                    }
-                }
+                for_each_key(bands, a..b, |k| hist[(key.time(k) - lo) as usize] += 1);
                 let mut sum = 0u32;
                 for c in hist.iter_mut() {
                     let n = *c;
                     *c = sum;
                     sum += n;
                 }
-                for band in bands {
-                    for slice in &band.slices[a..b] {
-                        for &k in slice {
-                            let slot = &mut hist[(key.time(k) - lo) as usize];
-                            let i = *slot as usize;
-                            *slot += 1;
-                            let (ex, ey, on) = key.unplace(key.place(k));
-                            t[i] = base_us + key.time(k) as i64;
-                            x[i] = ex as u16;
-                            y[i] = ey as u16;
-                            p[i] = on;
-                        }
-                    }
-                }
+                for_each_key(bands, a..b, |k| {
+                    let slot = &mut hist[(key.time(k) - lo) as usize];
+                    let i = *slot as usize;
+                    *slot += 1;
+                    let (ex, ey, on) = key.unplace(key.place(k));
+                    t[i] = base_us + key.time(k) as i64;
+                    x[i] = ex as u16;
+                    y[i] = ey as u16;
+                    p[i] = on;
+                });
             });
+    }
+}
+
+/// Calls `f` with every key of the slices `range` of every band, band by band and slice by slice,
+/// so that keys of the same µs come in (y, x) order.
+#[inline(always)]
+fn for_each_key(bands: &[BandBuffers], range: std::ops::Range<usize>, mut f: impl FnMut(u64)) {
+    for band in bands {
+        for slice in &band.slices[range.clone()] {
+            for &k in slice {
+                f(k);
+            }
+        }
     }
 }
 
@@ -187,14 +190,9 @@ impl BoundaryHold {
         let front = new + out.t[new..].partition_point(|&t| t <= self.prev_end_us);
         // Both runs are in (y, x) order with each pixel's events in time order: merge them, the
         // held-back (earlier) events first where a pixel has events in both.
-        if front == new {
-            // The usual case: no new event ties with the held ones.
-            write_places(out, start, &self.pending, key);
-        } else {
-            let fresh: Vec<(i64, u64)> = (new..front).map(|i| (out.t[i], place(out, i))).collect();
-            let head = merge_by_pixel(&self.pending, &fresh);
-            write_places(out, start, &head, key);
-        }
+        // Usually no new event ties with the held ones, and `fresh` is empty (no allocation).
+        let fresh: Vec<(i64, u64)> = (new..front).map(|i| (out.t[i], place(out, i))).collect();
+        write_merged(out, start, &self.pending, &fresh, key);
         let cut = if end_us <= self.prev_end_us {
             start // an interval shorter than a microsecond: everything is still at the boundary
         } else {
@@ -221,32 +219,79 @@ impl BoundaryHold {
     }
 }
 
-/// Stable merge of two runs of (t, place) events sorted by (t, y, x): `a` first on ties.
-fn merge_by_pixel(a: &[(i64, u64)], b: &[(i64, u64)]) -> Vec<(i64, u64)> {
+/// Overwrites `out` from index `at` with the stable merge of two runs of (t, place) events sorted
+/// by (t, y, x), `a`'s event first where two tie.
+fn write_merged(out: &mut EventBatch, at: usize, a: &[(i64, u64)], b: &[(i64, u64)], key: KeyCodec) {
     let order = |e: &(i64, u64)| (e.0, e.1 >> 1);
-    let mut out = Vec::with_capacity(a.len() + b.len());
     let (mut i, mut j) = (0, 0);
-    while i < a.len() && j < b.len() {
-        if order(&b[j]) < order(&a[i]) {
-            out.push(b[j]);
+    for slot in at..at + a.len() + b.len() {
+        let from_b = j < b.len() && (i == a.len() || order(&b[j]) < order(&a[i]));
+        let (t, place) = if from_b {
             j += 1;
+            b[j - 1]
         } else {
-            out.push(a[i]);
             i += 1;
-        }
+            a[i - 1]
+        };
+        let (x, y, on) = key.unplace(place);
+        out.t[slot] = t;
+        out.x[slot] = x as u16;
+        out.y[slot] = y as u16;
+        out.p[slot] = on;
     }
-    out.extend_from_slice(&a[i..]);
-    out.extend_from_slice(&b[j..]);
-    out
 }
 
-/// Overwrites `out` from index `at` with (t, place) events.
-fn write_places(out: &mut EventBatch, at: usize, events: &[(i64, u64)], key: KeyCodec) {
-    for (i, &(t, place)) in events.iter().enumerate() {
-        let (x, y, on) = key.unplace(place);
-        out.t[at + i] = t;
-        out.x[at + i] = x as u16;
-        out.y[at + i] = y as u16;
-        out.p[at + i] = on;
+#[cfg(test)]
+mod tests {
+    use super::{BoundaryHold, KeyCodec};
+    use crate::event::EventBatch;
+
+    fn push(out: &mut EventBatch, t: i64, x: u16, y: u16, on: bool) {
+        out.t.push(t);
+        out.x.push(x);
+        out.y.push(y);
+        out.p.push(on);
+    }
+
+    fn events(out: &EventBatch) -> Vec<(i64, u16, u16, bool)> {
+        (0..out.len())
+            .map(|i| (out.t[i], out.x[i], out.y[i], out.p[i]))
+            .collect()
+    }
+
+    #[test]
+    fn events_at_a_frame_boundary_merge_in_pixel_order_held_ones_first() {
+        // The stream must be ordered by (t, y, x) across intervals; where one pixel has an event at
+        // the boundary microsecond in both intervals, the earlier interval's comes first.
+        let key = KeyCodec::new(8, 4);
+        let mut hold = BoundaryHold::new();
+        let mut out = EventBatch::default();
+        // Interval 1 ends at 10 µs: its two events at 10 are held back.
+        push(&mut out, 5, 3, 3, true);
+        push(&mut out, 10, 2, 0, true);
+        push(&mut out, 10, 5, 1, true);
+        hold.settle(&mut out, 0, 10, key);
+        assert_eq!(events(&out), vec![(5, 3, 3, true)]);
+        assert_eq!(hold.held(), 2);
+        // Interval 2: room for the held events, then its own ordered events.
+        let start = out.len();
+        push(&mut out, 0, 0, 0, false);
+        push(&mut out, 0, 0, 0, false);
+        push(&mut out, 10, 0, 1, true);
+        push(&mut out, 10, 5, 1, false);
+        push(&mut out, 12, 1, 1, true);
+        hold.settle(&mut out, start, 20, key);
+        hold.flush(&mut out, key);
+        assert_eq!(
+            events(&out),
+            vec![
+                (5, 3, 3, true),
+                (10, 2, 0, true),
+                (10, 0, 1, true),
+                (10, 5, 1, true),
+                (10, 5, 1, false),
+                (12, 1, 1, true),
+            ]
+        );
     }
 }

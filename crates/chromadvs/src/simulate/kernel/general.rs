@@ -3,10 +3,12 @@
 //! row; the pixels that fire, are blind or have a shot-noise candidate then take
 //! [`pixel::step`].
 
-use super::{count, file_row, BandBuffers, IntervalCtx, RowState};
+use super::{BandBuffers, IntervalCtx, RowState};
 use crate::simulate::fastmath;
+use crate::simulate::order::KeyCodec;
 use crate::simulate::pixel::{self, NoiseReset, PixelModel, PixelState};
 use crate::simulate::rng;
+use crate::simulate::EventCounts;
 
 /// Processes row `y` (its state in `st`), filing its events into `out`.
 #[inline(always)]
@@ -120,7 +122,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &
             &mut state,
             |s, on| {
                 emit(keys, x, s, on);
-                count(counts, ci, on, 1);
+                count(counts, ci, on);
             },
         );
         reference[x] = state.reference as f32;
@@ -141,7 +143,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &
         for j in 0..k as u64 {
             let s = rng::unit(rng::draw(ctx.hot_stream, p as u64, j + 1));
             emit(keys, x, s, true);
-            count(counts, ci, true, 1);
+            count(counts, ci, true);
             any_hot = true;
         }
     }
@@ -150,4 +152,22 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &
         keys.sort_by_key(|&k| key.place(k));
     }
     file_row(slices, keys, key, ctx.slice_shift);
+}
+
+/// Files a row's keys (in x order) into the band's time slices, keeping their order in each.
+#[inline(always)]
+fn file_row(slices: &mut [Vec<u64>], row_keys: &[u64], key: KeyCodec, shift: u32) {
+    for &k in row_keys {
+        slices[(key.time(k) >> shift) as usize].push(k);
+    }
+}
+
+/// Adds one event of polarity `on` in channel `ci` to a count.
+#[inline(always)]
+fn count(counts: &mut EventCounts, ci: usize, on: bool) {
+    if on {
+        counts.on[ci] += 1;
+    } else {
+        counts.off[ci] += 1;
+    }
 }

@@ -136,7 +136,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
 
     // 2. Pre-test, 64 pixels to a mask word, then the candidates' columns.
     let th = ctx.theta_rows;
-    let (kon, koff) = (&th.pretest_on(y)[..w], &th.pretest_off(y)[..w]);
+    let (kon, koff) = (&th.pretest_on.row(y)[..w], &th.pretest_off.row(y)[..w]);
     let c = &mut scratch.candidates;
     c.masks.clear();
     for x0 in (0..w).step_by(64) {
@@ -161,7 +161,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
     let cand = &c.x[..n_cand];
 
     // 3. Gather the candidates' state; their brightness at the previous and the current frame.
-    let (ton, toff) = (&th.on(y)[..w], &th.off(y)[..w]);
+    let (ton, toff) = (&th.on.row(y)[..w], &th.off.row(y)[..w]);
     let (l0s, l1s) = (&mut c.l0[..n_cand], &mut c.l1[..n_cand]);
     let refs = &mut c.reference[..n_cand];
     let (cton, ctoff) = (&mut c.theta_on[..n_cand], &mut c.theta_off[..n_cand]);

@@ -137,12 +137,16 @@ impl ChannelTable {
 }
 
 /// Nominal thresholds of every column (the ideal model has no per-pixel mismatch), and the factors
-/// of the ideal kernel's linear-domain pre-test.
+/// of the ideal kernel's linear-domain pre-test; read per row with [`ChannelTable::row`].
 pub(super) struct ThetaRows {
-    on: ChannelTable,
-    off: ChannelTable,
-    pretest_on: ChannelTable,
-    pretest_off: ChannelTable,
+    /// θ_ON, log units.
+    pub on: ChannelTable,
+    /// θ_OFF, log units.
+    pub off: ChannelTable,
+    /// e^θ_ON · (1 − margin).
+    pub pretest_on: ChannelTable,
+    /// e^−θ_OFF · (1 + margin).
+    pub pretest_off: ChannelTable,
 }
 
 impl ThetaRows {
@@ -158,28 +162,6 @@ impl ThetaRows {
                 ((-channels[c.index()].theta_off as f64).exp() * (1.0 + margin)) as f32
             }),
         }
-    }
-
-    #[inline]
-    pub fn on(&self, y: usize) -> &[f32] {
-        self.on.row(y)
-    }
-
-    #[inline]
-    pub fn off(&self, y: usize) -> &[f32] {
-        self.off.row(y)
-    }
-
-    /// e^θ_ON · (1 − margin) per column of row `y`.
-    #[inline]
-    pub fn pretest_on(&self, y: usize) -> &[f32] {
-        self.pretest_on.row(y)
-    }
-
-    /// e^−θ_OFF · (1 + margin) per column of row `y`.
-    #[inline]
-    pub fn pretest_off(&self, y: usize) -> &[f32] {
-        self.pretest_off.row(y)
     }
 }
 
@@ -224,14 +206,6 @@ pub(super) struct Scratch {
     candidates: ideal::Candidates,
 }
 
-/// Files a row's keys (in x order) into the band's time slices, keeping their order in each.
-#[inline(always)]
-fn file_row(slices: &mut [Vec<u64>], row_keys: &[u64], key: KeyCodec, shift: u32) {
-    for &k in row_keys {
-        slices[(key.time(k) >> shift) as usize].push(k);
-    }
-}
-
 impl Scratch {
     fn fit(&mut self, width: usize) {
         for v in [&mut self.current, &mut self.bright, &mut self.sig, &mut self.drop] {
@@ -239,16 +213,6 @@ impl Scratch {
         }
         self.flag.resize(width, 0);
         self.candidates.fit(width);
-    }
-}
-
-/// Adds one pixel's `n` events of polarity `on` in channel `ci` to a count.
-#[inline(always)]
-fn count(counts: &mut EventCounts, ci: usize, on: bool, n: u64) {
-    if on {
-        counts.on[ci] += n;
-    } else {
-        counts.off[ci] += n;
     }
 }
 
