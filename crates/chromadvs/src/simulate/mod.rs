@@ -23,7 +23,7 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::frames::{Frame, Pixels};
 use crate::sensor::{Channel, InputGamma, PixelParams, Sensor};
-use kernel::{Band, BandBuffers, ChannelModel, ChannelTable, IntervalCtx, Isa, ThetaRows};
+use kernel::{Band, BandBuffers, ChannelModel, ChannelTable, IntervalCtx, Isa, PixelRows, ThetaRows};
 use order::{BoundaryHold, KeyCodec, Orderer};
 use photocurrent::Photocurrent;
 use pixel::Interval;
@@ -506,13 +506,15 @@ impl Simulator {
         let bands: Vec<Band> = (0..n_bands)
             .map(|b| Band {
                 y0: b * rows,
-                reference: reference.next().unwrap_or_default(),
-                signal: signal.next().unwrap_or_default(),
-                exp_reference: exp_reference.next().unwrap_or_default(),
-                theta_on: theta_on.next().unwrap_or_default(),
-                theta_off: theta_off.next().unwrap_or_default(),
-                leak: leak.next().unwrap_or_default(),
-                blind_until: blind_until.next().unwrap_or_default(),
+                state: PixelRows {
+                    reference: reference.next().unwrap_or_default(),
+                    signal: signal.next().unwrap_or_default(),
+                    exp_reference: exp_reference.next().unwrap_or_default(),
+                    theta_on: theta_on.next().unwrap_or_default(),
+                    theta_off: theta_off.next().unwrap_or_default(),
+                    leak: leak.next().unwrap_or_default(),
+                    blind_until: blind_until.next().unwrap_or_default(),
+                },
             })
             .collect();
 

@@ -3,7 +3,7 @@
 //! row; the pixels that fire, are blind or have a shot-noise candidate then take
 //! [`pixel::step`].
 
-use super::{BandBuffers, IntervalCtx, RowState};
+use super::{BandBuffers, IntervalCtx, PixelRows};
 use crate::simulate::fastmath;
 use crate::simulate::order::KeyCodec;
 use crate::simulate::pixel::{self, NoiseReset, PixelModel, PixelState};
@@ -12,7 +12,7 @@ use crate::simulate::EventCounts;
 
 /// Processes row `y` (its state in `st`), filing its events into `out`.
 #[inline(always)]
-pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut RowState<'_>, out: &mut BandBuffers) {
+pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: &mut BandBuffers) {
     let (photo, channels, key, width) = (ctx.photo, ctx.channels, ctx.key, ctx.width);
     let BandBuffers {
         slices,

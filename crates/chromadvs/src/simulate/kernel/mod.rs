@@ -168,13 +168,7 @@ impl ThetaRows {
 /// A horizontal band of the pixel array: rows y0.. with their state.
 pub(super) struct Band<'a> {
     pub y0: usize,
-    pub reference: &'a mut [f32],
-    pub signal: &'a mut [f32],
-    pub exp_reference: &'a mut [f32],
-    pub theta_on: &'a [f32],
-    pub theta_off: &'a [f32],
-    pub leak: &'a [f32],
-    pub blind_until: &'a mut [f64],
+    pub state: PixelRows<'a>,
 }
 
 /// A band's output and working memory, kept between frames so nothing is reallocated per frame.
@@ -256,19 +250,20 @@ impl Band<'_> {
     #[inline(always)]
     fn run_portable<const GENERAL: bool>(mut self, ctx: &IntervalCtx<'_>, out: &mut BandBuffers) {
         let width = ctx.width;
-        let n_rows = self.reference.len() / width;
+        let st = &mut self.state;
+        let n_rows = st.reference.len() / width;
         for r in 0..n_rows {
             let y = self.y0 + r;
             let row = r * width..(r + 1) * width;
             if GENERAL {
-                general::row(ctx, y, &mut self.row(row), out);
+                general::row(ctx, y, &mut st.rows(row), out);
             } else {
                 // The next row's reference, I + ε and e^reference, which its candidates will read
                 // at scattered columns: prefetched while this row is processed (a band's first row
                 // is not, as bands run in any order).
-                let (reference, next_reference) = self.reference[row.start..].split_at_mut(width);
-                let (linear, next_linear) = self.signal[row.start..].split_at_mut(width);
-                let (exp_reference, next_exp) = self.exp_reference[row.start..].split_at_mut(width);
+                let (reference, next_reference) = st.reference[row.start..].split_at_mut(width);
+                let (linear, next_linear) = st.signal[row.start..].split_at_mut(width);
+                let (exp_reference, next_exp) = st.exp_reference[row.start..].split_at_mut(width);
                 let next =
                     (r + 1 < n_rows).then(|| [&next_reference[..width], &next_linear[..width], &next_exp[..width]]);
                 ideal::row(
@@ -285,38 +280,46 @@ impl Band<'_> {
             }
         }
     }
-
-    /// The state of one row of the band (`range` within the band's slices).
-    #[inline(always)]
-    fn row(&mut self, range: std::ops::Range<usize>) -> RowState<'_> {
-        fn part<'a>(v: &'a [f32], range: &std::ops::Range<usize>) -> &'a [f32] {
-            if v.is_empty() {
-                &[]
-            } else {
-                &v[range.clone()]
-            }
-        }
-        RowState {
-            reference: &mut self.reference[range.clone()],
-            signal: &mut self.signal[range.clone()],
-            theta_on: part(self.theta_on, &range),
-            theta_off: part(self.theta_off, &range),
-            leak: part(self.leak, &range),
-            blind_until: if self.blind_until.is_empty() {
-                &mut []
-            } else {
-                &mut self.blind_until[range]
-            },
-        }
-    }
 }
 
-/// One row of pixel state; the optional per-pixel arrays are empty when the model lacks them.
-pub(super) struct RowState<'a> {
+/// The per-pixel state of some rows (a band, or one row of it), row-major. The arrays a model lacks
+/// are empty (e.g. `exp_reference` for the general kernel, `leak` without leak).
+pub(super) struct PixelRows<'a> {
     pub reference: &'a mut [f32],
     pub signal: &'a mut [f32],
+    pub exp_reference: &'a mut [f32],
     pub theta_on: &'a [f32],
     pub theta_off: &'a [f32],
     pub leak: &'a [f32],
     pub blind_until: &'a mut [f64],
+}
+
+impl PixelRows<'_> {
+    /// The state of the pixels `range` (indices within these rows); empty arrays stay empty.
+    #[inline(always)]
+    pub fn rows(&mut self, range: std::ops::Range<usize>) -> PixelRows<'_> {
+        fn part<'a, T>(v: &'a [T], range: &std::ops::Range<usize>) -> &'a [T] {
+            if v.is_empty() {
+                v
+            } else {
+                &v[range.clone()]
+            }
+        }
+        fn part_mut<'a, T>(v: &'a mut [T], range: &std::ops::Range<usize>) -> &'a mut [T] {
+            if v.is_empty() {
+                v
+            } else {
+                &mut v[range.clone()]
+            }
+        }
+        PixelRows {
+            reference: part_mut(self.reference, &range),
+            signal: part_mut(self.signal, &range),
+            exp_reference: part_mut(self.exp_reference, &range),
+            theta_on: part(self.theta_on, &range),
+            theta_off: part(self.theta_off, &range),
+            leak: part(self.leak, &range),
+            blind_until: part_mut(self.blind_until, &range),
+        }
+    }
 }
