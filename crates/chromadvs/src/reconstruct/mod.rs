@@ -16,7 +16,11 @@
 //! | [`poisson`] | the computational method: DCT Poisson solves per CFA sub-lattice |
 //! | [`complementary`] | the per-pixel complementary (high-pass) filter |
 //! | [`calibrate`](mod@calibrate) | fitting and storing a 3 × 3 colour-correction matrix from a ColorChecker |
-//! | [`pipeline`] | streaming events from a source through a method to a frame writer |
+//! | [`pipeline`] | the run: options checked, sensor, thresholds and initial frame resolved, then streamed |
+//! | `state` | the per-pixel state of the chosen method, one variant per method |
+//! | `stream` | the streaming loop: events through the bins into the state, one frame written per bin |
+//! | `report` | the run's summary ([`ReconstructReport`]) |
+//! | `memory` | events in memory as a source ([`MemorySource`]) |
 //!
 //! The command line is `chromadvs reconstruct` and `chromadvs calibrate-color`.
 
@@ -26,10 +30,14 @@ pub mod colour;
 pub mod complementary;
 pub mod demosaic;
 pub mod integrate;
+mod memory;
 pub mod model;
 pub mod pipeline;
 pub mod poisson;
+mod report;
 mod simd;
+mod state;
+mod stream;
 pub mod thresholds;
 pub mod timesurface;
 

@@ -7,24 +7,31 @@
 //! each batch is split at bin boundaries ([`Binner`]), each run of events updates the method's
 //! per-pixel state, and each bin end renders and writes one frame. Folder output also gets the
 //! method's mosaic log brightness L (`log/NNNNNN.npy`, before demosaicking) for `eval --raw`.
+//!
+//! [`reconstruct_stream`] is that sequence of phases: the options checked once (`Checked`), the
+//! sensor model and the thresholds, the lead-in read and the initial frame, the method's state
+//! (`State::new`), the streaming loop (`Run::run`) and the report (`ReconstructReport::new`).
 
-use super::binning::{Binner, EventConsumer, TimeGrid};
+use super::binning::{Binner, TimeGrid};
 use super::colour::{Ccm, Renderer, WhiteBalance};
-use super::complementary::{Anchor, Complementary};
+use super::complementary::Anchor;
 use super::demosaic::{DemosaicMethod, Demosaicker};
-use super::integrate::{initial_log, log_from_aps, InitSpec, Integrator};
+use super::integrate::{initial_log, log_from_aps, InitSpec};
 use super::model::{ReconSensor, SensorFallback};
-use super::poisson::{PoissonOptions, PoissonState};
+use super::poisson::PoissonOptions;
+use super::state::State;
+use super::stream::{Lead, Run, Sink};
 use super::thresholds::{BalanceReport, EventCounts, Thresholds};
 use super::Method;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::formats::{open_source, EventSource, SourceOptions, StreamInfo};
-use crate::io::frames_out::{open_writer, output_kind, FrameWriter, OutFrame, OutputKind, WriterOptions, GIF_MAX_FPS};
-use crate::simulate::ApsFrame;
-use std::ops::Range;
+use crate::formats::{open_source, EventSource, SourceOptions};
+use crate::io::frames_out::{open_writer, output_kind, OutputKind, WriterOptions, GIF_MAX_FPS};
 use std::path::Path;
 use std::time::Instant;
+
+pub use super::memory::MemorySource;
+pub use super::report::ReconstructReport;
 
 /// Events read per batch.
 pub const BATCH_EVENTS: usize = 1 << 16;
@@ -104,213 +111,68 @@ pub struct Progress {
     pub events: u64,
 }
 
-/// What a finished reconstruction did.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct ReconstructReport {
-    /// Method name.
-    pub method: &'static str,
-    /// Input file format.
-    pub input_format: String,
-    /// Output: `folder`, `gif` or `video`.
-    pub output_kind: &'static str,
-    /// Sensor size.
-    pub width: usize,
-    /// Sensor height.
-    pub height: usize,
-    /// CFA.
-    pub cfa: String,
-    /// Demosaicking used.
-    pub demosaic: &'static str,
-    /// White balance used.
-    pub white_balance: &'static str,
-    /// Initial frame.
-    pub init: String,
-    /// Frames written.
-    pub frames: u64,
-    /// Time of the first and last frame, s.
-    pub t_first_s: f64,
-    /// Time of the last frame, s.
-    pub t_last_s: f64,
-    /// Bin length, ms.
-    pub bin_ms: f64,
-    /// Events read from the file.
-    pub events_read: u64,
-    /// Events used.
-    pub events_used: u64,
-    /// Events before the initial frame or after `--end`.
-    pub events_dropped: u64,
-    /// Events whose time went backwards (kept).
-    pub events_out_of_order: u64,
-    /// Nominal θ_ON, θ_OFF per channel (R, G, B, W).
-    pub theta_on: [f64; 4],
-    /// Nominal θ_OFF per channel.
-    pub theta_off: [f64; 4],
-    /// The balance estimate, with `--auto-thresholds`.
-    pub balance: Option<BalanceReport>,
-    /// Wall time, s.
-    pub wall_s: f64,
-    /// Remarks (fallbacks taken).
-    pub notes: Vec<String>,
+/// The options checked once, before anything is read, in the units the run works in.
+pub(super) struct Checked {
+    /// What `output` is.
+    pub kind: OutputKind,
+    /// `--bin-ms`, µs.
+    pub bin_us: i64,
+    /// `--start`, µs.
+    pub start_us: Option<i64>,
+    /// `--end`, µs.
+    pub end_us: Option<i64>,
 }
 
-impl ReconstructReport {
-    /// A few lines for the terminal.
-    pub fn to_text(&self) -> String {
-        let mut s = format!(
-            "{}: {} frames of {}x{} ({} CFA, {} demosaic, {} white balance) from {:.6} s to {:.6} s every {} ms; \
-             init {}\n",
-            self.method,
-            self.frames,
-            self.width,
-            self.height,
-            self.cfa,
-            self.demosaic,
-            self.white_balance,
-            self.t_first_s,
-            self.t_last_s,
-            self.bin_ms,
-            self.init
-        );
-        s.push_str(&format!(
-            "events: {} read ({}), {} used, {} outside the time window",
-            self.events_read, self.input_format, self.events_used, self.events_dropped
-        ));
-        if self.events_out_of_order > 0 {
-            s.push_str(&format!(", {} out of time order", self.events_out_of_order));
+impl Checked {
+    /// Checks every option of `opts` that needs no input, and the output's kind.
+    pub fn new(opts: &ReconstructOptions, output: &Path) -> Result<Checked> {
+        let kind = output_kind(output)?;
+        if !(opts.bin_ms > 0.0 && opts.bin_ms.is_finite()) {
+            return Err(Error::param("--bin-ms", format!("{} (must be > 0)", opts.bin_ms)));
         }
-        s.push_str(&format!(
-            "; {:.2} s wall ({:.0} frames/s)\n",
-            self.wall_s,
-            self.frames as f64 / self.wall_s.max(1e-9)
-        ));
-        if let Some(b) = &self.balance {
-            s.push_str("auto thresholds: theta_off/theta_on pooled per channel");
-            for (k, ch) in ["R", "G", "B", "W"].iter().enumerate() {
-                if b.own_estimate[k] + b.pooled[k] > 0 {
-                    s.push_str(&format!(
-                        " {ch} {:.3} ({} pixels own, {} pooled)",
-                        b.channel_ratio[k], b.own_estimate[k], b.pooled[k]
-                    ));
-                }
+        let bin_us = (opts.bin_ms * 1000.0).round() as i64;
+        if bin_us < 1 {
+            return Err(Error::param(
+                "--bin-ms",
+                format!("{} ms is below the 1 µs time resolution", opts.bin_ms),
+            ));
+        }
+        let start_us = opts.start_s.map(|s| us_of(s, "--start")).transpose()?;
+        let end_us = opts.end_s.map(|s| us_of(s, "--end")).transpose()?;
+        if let (Some(a), Some(b)) = (start_us, end_us) {
+            if b <= a {
+                return Err(Error::param("--end", "must come after --start"));
             }
-            s.push('\n');
         }
-        for n in &self.notes {
-            s.push_str(&format!("note: {n}\n"));
+        if !(opts.cutoff_hz >= 0.0 && opts.cutoff_hz.is_finite()) {
+            return Err(Error::param(
+                "--cutoff-hz",
+                format!("{} (must be >= 0)", opts.cutoff_hz),
+            ));
         }
-        s
-    }
-}
-
-/// Events already in memory as an [`EventSource`] (tests, benchmarks, in-process simulation).
-pub struct MemorySource {
-    info: StreamInfo,
-    events: EventBatch,
-    frames: Vec<ApsFrame>,
-    pos: usize,
-}
-
-impl MemorySource {
-    /// A source yielding `events` (time-ordered) for a stream described by `info`, with optional APS
-    /// frames delivered after the first batch.
-    pub fn new(info: StreamInfo, events: EventBatch, frames: Vec<ApsFrame>) -> MemorySource {
-        MemorySource {
-            info,
-            events,
-            frames,
-            pos: 0,
+        opts.poisson.validate()?;
+        if let (Some(Anchor::Frames), false) = (opts.anchor, opts.init == InitSpec::Aps) {
+            return Err(Error::param(
+                "--anchor",
+                "frames needs --init aps (the APS frames of the event file)",
+            ));
         }
-    }
-}
-
-impl EventSource for MemorySource {
-    fn format(&self) -> &'static str {
-        "memory"
-    }
-
-    fn info(&self) -> &StreamInfo {
-        &self.info
+        Ok(Checked {
+            kind,
+            bin_us,
+            start_us,
+            end_us,
+        })
     }
 
-    fn read_batch(&mut self, out: &mut EventBatch, max: usize) -> Result<usize> {
-        let end = (self.pos + max.max(1)).min(self.events.len());
-        let r = self.pos..end;
-        out.t.extend_from_slice(&self.events.t[r.clone()]);
-        out.x.extend_from_slice(&self.events.x[r.clone()]);
-        out.y.extend_from_slice(&self.events.y[r.clone()]);
-        out.p.extend_from_slice(&self.events.p[r]);
-        let n = end - self.pos;
-        self.pos = end;
-        Ok(n)
-    }
-
-    fn take_frames(&mut self) -> Vec<ApsFrame> {
-        std::mem::take(&mut self.frames)
-    }
-}
-
-/// The per-pixel state of the chosen method.
-enum State {
-    Naive(Integrator),
-    Poisson(Box<PoissonState>),
-    Complementary(Box<Complementary>),
-}
-
-impl State {
-    fn events(&mut self, b: &EventBatch, r: Range<usize>) {
-        match self {
-            State::Naive(s) => s.add(b, r),
-            State::Poisson(s) => s.events(b, r),
-            State::Complementary(s) => s.events(b, r),
+    /// The complementary filter's anchor: `--anchor`, else the APS frames with `--init aps`, else the
+    /// median.
+    fn anchor(opts: &ReconstructOptions) -> Anchor {
+        match (opts.anchor, &opts.init) {
+            (Some(a), _) => a,
+            (None, InitSpec::Aps) => Anchor::Frames,
+            (None, _) => Anchor::Median,
         }
-    }
-
-    fn aps(&mut self, log: &[f32], t_us: i64) {
-        if let State::Complementary(s) = self {
-            s.set_anchor(log, t_us);
-        }
-    }
-
-    fn frame(&mut self, t_us: i64) -> &[f32] {
-        match self {
-            State::Naive(s) => &s.log,
-            State::Poisson(s) => s.frame(t_us),
-            State::Complementary(s) => s.frame(t_us),
-        }
-    }
-}
-
-/// Joins the method to the renderer and the writer at each bin end.
-struct Sink<'a> {
-    state: State,
-    renderer: Renderer,
-    writer: Box<dyn FrameWriter>,
-    write_log: bool,
-    grid: TimeGrid,
-    rgb: Vec<u8>,
-    events_read: u64,
-    progress: &'a mut dyn FnMut(Progress),
-}
-
-impl EventConsumer for Sink<'_> {
-    fn events(&mut self, batch: &EventBatch, range: Range<usize>) -> Result<()> {
-        self.state.events(batch, range);
-        Ok(())
-    }
-
-    fn frame(&mut self, index: u64, t_us: i64) -> Result<()> {
-        let log = self.state.frame(t_us);
-        self.renderer.srgb(log, &mut self.rgb);
-        self.writer.write(&OutFrame {
-            t_s: self.grid.time_s(index),
-            rgb: &self.rgb,
-            log: self.write_log.then_some(log),
-        })?;
-        (self.progress)(Progress {
-            frames: index + 1,
-            events: self.events_read,
-        });
-        Ok(())
     }
 }
 
@@ -319,6 +181,17 @@ fn us_of(s: f64, flag: &str) -> Result<i64> {
         return Err(Error::param(flag, format!("{s} s (must be a finite time)")));
     }
     Ok((s * 1e6).round() as i64)
+}
+
+/// What the run resolved before streaming: the report needs it.
+pub(super) struct Resolved {
+    pub model: ReconSensor,
+    pub demosaic: DemosaicMethod,
+    pub kind: OutputKind,
+    pub grid: TimeGrid,
+    pub input_format: String,
+    pub balance: Option<BalanceReport>,
+    pub notes: Vec<String>,
 }
 
 /// Reconstructs `input` (an event file) into `output` (a folder, `.gif` or video).
@@ -345,144 +218,21 @@ pub fn reconstruct_stream(
     opts: &ReconstructOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<ReconstructReport> {
-    let start = Instant::now();
-    let kind = output_kind(output)?;
-    if !(opts.bin_ms > 0.0 && opts.bin_ms.is_finite()) {
-        return Err(Error::param("--bin-ms", format!("{} (must be > 0)", opts.bin_ms)));
-    }
-    let bin_us = (opts.bin_ms * 1000.0).round() as i64;
-    if bin_us < 1 {
-        return Err(Error::param(
-            "--bin-ms",
-            format!("{} ms is below the 1 µs time resolution", opts.bin_ms),
-        ));
-    }
-    let start_us = opts.start_s.map(|s| us_of(s, "--start")).transpose()?;
-    let end_us = opts.end_s.map(|s| us_of(s, "--end")).transpose()?;
-    if let (Some(a), Some(b)) = (start_us, end_us) {
-        if b <= a {
-            return Err(Error::param("--end", "must come after --start"));
-        }
-    }
-    if !(opts.cutoff_hz >= 0.0 && opts.cutoff_hz.is_finite()) {
-        return Err(Error::param(
-            "--cutoff-hz",
-            format!("{} (must be >= 0)", opts.cutoff_hz),
-        ));
-    }
-    opts.poisson.validate()?;
-
+    let started = Instant::now();
+    let checked = Checked::new(opts, output)?;
     let mut source = open()?;
-    let info = source.info().clone();
-    let model = ReconSensor::resolve(&info, &opts.sensor)?;
+    let model = ReconSensor::resolve(source.info(), &opts.sensor)?;
     let mut notes = model.notes.clone();
-    let demosaic_method = opts.demosaic.unwrap_or_else(|| DemosaicMethod::default_for(&model.cfa));
-    let demosaicker = Demosaicker::new(demosaic_method, &model.cfa, model.width, model.height)?;
+    let demosaic = opts.demosaic.unwrap_or_else(|| DemosaicMethod::default_for(&model.cfa));
+    let demosaicker = Demosaicker::new(demosaic, &model.cfa, model.width, model.height)?;
     if opts.white_balance == WhiteBalance::Paper && !model.cfa.channels().contains(&crate::sensor::Channel::W) {
         notes.push("no W pixels: the paper's white balance applies grey world (Eq. 2) only".into());
     }
-
-    // Step 2: thresholds, with a counting pass for --auto-thresholds.
-    let mut thresholds = Thresholds::nominal(&model);
-    let mut balance = None;
-    if opts.auto_thresholds {
-        let mut counts = EventCounts::new(model.width, model.height);
-        let mut b = EventBatch::with_capacity(BATCH_EVENTS);
-        let (lo, hi) = (start_us.unwrap_or(i64::MIN), end_us.unwrap_or(i64::MAX));
-        loop {
-            b.clear();
-            if source.read_batch(&mut b, BATCH_EVENTS)? == 0 {
-                break;
-            }
-            counts.add(&b, lo, hi);
-        }
-        let (t, r) = Thresholds::balanced(&model, &counts);
-        thresholds = t;
-        balance = Some(r);
-        source = open()?;
-    }
-    thresholds = thresholds.with_balance(opts.balance)?;
-
-    // Read up to the first event (and, for --init aps, the first APS frame) to place the grid.
-    let mut pending = EventBatch::with_capacity(BATCH_EVENTS);
-    let mut events_read = 0u64;
-    let mut aps_first: Option<ApsFrame> = None;
-    let mut aps_later: Vec<ApsFrame> = Vec::new();
-    loop {
-        let need_more = if opts.init == InitSpec::Aps {
-            aps_first.is_none()
-        } else {
-            pending.is_empty()
-        };
-        if !need_more {
-            break;
-        }
-        let n = source.read_batch(&mut pending, BATCH_EVENTS)?;
-        events_read += n as u64;
-        if opts.init == InitSpec::Aps {
-            let mut frames = source.take_frames();
-            if aps_first.is_none() && !frames.is_empty() {
-                aps_first = Some(frames.remove(0));
-            }
-            aps_later.extend(frames);
-            if pending.len() > MAX_EVENTS_BEFORE_APS {
-                return Err(Error::param(
-                    "--init aps",
-                    format!("no APS frame among the first {} events of the file", pending.len()),
-                ));
-            }
-        }
-        if n == 0 {
-            break;
-        }
-    }
-    let (init_log, grid) = match opts.init {
-        InitSpec::Aps => {
-            let f = aps_first
-                .as_ref()
-                .ok_or_else(|| Error::param("--init aps", "the event file holds no APS frames"))?;
-            let mid = (f.t_start_us + f.t_end_us) / 2;
-            let origin = start_us.unwrap_or(mid);
-            (log_from_aps(f, &model)?, TimeGrid::new(origin, bin_us)?)
-        }
-        _ => {
-            let origin = match (start_us, pending.t.first()) {
-                (Some(s), _) => TimeGrid::new(s, bin_us)?,
-                (None, Some(&t0)) => TimeGrid::aligned(t0, bin_us)?,
-                (None, None) => return Err(Error::param("input", "the event file holds no events to reconstruct")),
-            };
-            (initial_log(&opts.init, &model)?, origin)
-        }
-    };
-
-    let anchor = match (opts.anchor, &opts.init) {
-        (Some(Anchor::Frames), i) if *i != InitSpec::Aps => {
-            return Err(Error::param(
-                "--anchor",
-                "frames needs --init aps (the APS frames of the event file)",
-            ))
-        }
-        (Some(a), _) => a,
-        (None, InitSpec::Aps) => Anchor::Frames,
-        (None, _) => Anchor::Median,
-    };
-    let state = match opts.method {
-        Method::Naive => State::Naive(Integrator::new(init_log, thresholds, model.width)),
-        Method::Poisson => State::Poisson(Box::new(PoissonState::new(
-            &model,
-            init_log,
-            thresholds,
-            &opts.poisson,
-        )?)),
-        Method::Complementary => State::Complementary(Box::new(Complementary::new(
-            &model,
-            init_log,
-            thresholds,
-            opts.cutoff_hz,
-            anchor,
-            grid.origin_us,
-        ))),
-    };
+    let (thresholds, balance) = thresholds(&mut source, open, &model, opts, &checked)?;
+    let lead = Lead::read(&mut *source, opts.init == InitSpec::Aps)?;
+    let (init_log, grid) = initial_frame(&lead, opts, &model, &checked)?;
+    let anchor = Checked::anchor(opts);
+    let state = State::new(opts, &model, init_log, thresholds, anchor, grid.origin_us)?;
     let playback = match opts.playback_fps {
         Some(f) => f,
         None => (1000.0 / opts.bin_ms).min(GIF_MAX_FPS),
@@ -496,119 +246,97 @@ pub fn reconstruct_stream(
             scale: opts.scale,
         },
     )?;
-    let renderer = Renderer::new(&model, demosaicker, opts.white_balance, opts.ccm);
-    let mut sink = Sink {
-        state,
-        renderer,
-        writer,
-        write_log: kind == OutputKind::Folder,
-        grid,
-        rgb: Vec::new(),
-        events_read,
-        progress,
-    };
-    let mut binner = Binner::new(grid, end_us.unwrap_or(i64::MAX));
-    binner.start(&mut sink)?;
-    let use_aps = anchor == Anchor::Frames && opts.method == Method::Complementary;
-    let mut batch = pending;
-    loop {
-        if use_aps {
-            // Anchor frames: each takes effect at the middle of its exposure, so the events up to
-            // then are integrated first.
-            aps_later.extend(source.take_frames());
-            aps_later.sort_by_key(|f| f.t_start_us);
-        }
-        if !batch.is_empty() {
-            if use_aps && !aps_later.is_empty() {
-                push_with_anchors(&mut binner, &batch, &mut aps_later, &model, &mut sink)?;
-            } else {
-                binner.push(&batch, &mut sink)?;
-            }
-        }
-        batch.clear();
-        let n = source.read_batch(&mut batch, BATCH_EVENTS)?;
-        if n == 0 {
-            break;
-        }
-        sink.events_read += n as u64;
-        events_read += n as u64;
-    }
-    binner.finish(end_us, &mut sink)?;
-    let frames = sink.writer.frames();
-    sink.writer.finish()?;
-    if binner.events_out_of_order() > 0 {
-        notes.push(format!(
-            "{} events came earlier than the event before them; they were kept in the bin being filled",
-            binner.events_out_of_order()
-        ));
-    }
-    Ok(ReconstructReport {
-        method: opts.method.name(),
-        input_format: source.format().to_string(),
-        output_kind: match kind {
-            OutputKind::Folder => "folder",
-            OutputKind::Gif => "gif",
-            OutputKind::Video => "video",
+    let run = Run {
+        sink: Sink {
+            state,
+            renderer: Renderer::new(&model, demosaicker, opts.white_balance, opts.ccm),
+            writer,
+            write_log: checked.kind == OutputKind::Folder,
+            grid,
+            rgb: Vec::new(),
+            events_read: lead.events_read,
+            progress,
         },
-        width: model.width,
-        height: model.height,
-        cfa: model.cfa.to_string(),
-        demosaic: demosaic_method.name(),
-        white_balance: opts.white_balance.name(),
-        init: opts.init.describe(),
-        frames,
-        t_first_s: grid.time_s(0),
-        t_last_s: grid.time_s(frames.saturating_sub(1)),
-        bin_ms: bin_us as f64 / 1000.0,
-        events_read,
-        events_used: binner.events_used(),
-        events_dropped: binner.events_dropped(),
-        events_out_of_order: binner.events_out_of_order(),
-        theta_on: model.theta_on,
-        theta_off: model.theta_off,
-        balance,
-        wall_s: start.elapsed().as_secs_f64(),
-        notes,
-    })
-}
-
-/// Pushes `batch` in pieces so that each APS frame in `frames` becomes the anchor at the middle of
-/// its exposure, after the events before it.
-fn push_with_anchors(
-    binner: &mut Binner,
-    batch: &EventBatch,
-    frames: &mut Vec<ApsFrame>,
-    model: &ReconSensor,
-    sink: &mut Sink,
-) -> Result<()> {
-    let mut from = 0;
-    while let Some(f) = frames.first() {
-        let mid = (f.t_start_us + f.t_end_us) / 2;
-        let cut = from + batch.t[from..].partition_point(|&t| t < mid);
-        if cut == batch.len() {
-            break;
-        }
-        push_range(binner, batch, from..cut, sink)?;
-        let f = frames.remove(0);
-        let log = log_from_aps(&f, model)?;
-        sink.state.aps(&log, mid);
-        from = cut;
-    }
-    push_range(binner, batch, from..batch.len(), sink)
-}
-
-fn push_range(binner: &mut Binner, batch: &EventBatch, r: Range<usize>, sink: &mut Sink) -> Result<()> {
-    if r.is_empty() {
-        return Ok(());
-    }
-    if r.start == 0 && r.end == batch.len() {
-        return binner.push(batch, sink);
-    }
-    let part = EventBatch {
-        t: batch.t[r.clone()].to_vec(),
-        x: batch.x[r.clone()].to_vec(),
-        y: batch.y[r.clone()].to_vec(),
-        p: batch.p[r].to_vec(),
+        binner: Binner::new(grid, checked.end_us.unwrap_or(i64::MAX)),
+        model: &model,
+        use_aps: anchor == Anchor::Frames && opts.method == Method::Complementary,
+        end_us: checked.end_us,
     };
-    binner.push(&part, sink)
+    let outcome = run.run(&mut *source, lead)?;
+    let setup = Resolved {
+        model,
+        demosaic,
+        kind: checked.kind,
+        grid,
+        input_format: source.format().to_string(),
+        balance,
+        notes,
+    };
+    Ok(ReconstructReport::new(
+        opts,
+        setup,
+        &outcome,
+        started.elapsed().as_secs_f64(),
+    ))
+}
+
+/// Step 2: the nominal thresholds, or with `--auto-thresholds` those balanced by a counting pass
+/// over the window (after which `source` is opened again); then `--balance`.
+fn thresholds(
+    source: &mut Box<dyn EventSource>,
+    open: &mut dyn FnMut() -> Result<Box<dyn EventSource>>,
+    model: &ReconSensor,
+    opts: &ReconstructOptions,
+    checked: &Checked,
+) -> Result<(Thresholds, Option<BalanceReport>)> {
+    let mut thresholds = Thresholds::nominal(model);
+    let mut balance = None;
+    if opts.auto_thresholds {
+        let mut counts = EventCounts::new(model.width, model.height);
+        let mut b = EventBatch::with_capacity(BATCH_EVENTS);
+        let (lo, hi) = (checked.start_us.unwrap_or(i64::MIN), checked.end_us.unwrap_or(i64::MAX));
+        loop {
+            b.clear();
+            if source.read_batch(&mut b, BATCH_EVENTS)? == 0 {
+                break;
+            }
+            counts.add(&b, lo, hi);
+        }
+        let (t, r) = Thresholds::balanced(model, &counts);
+        thresholds = t;
+        balance = Some(r);
+        *source = open()?;
+    }
+    Ok((thresholds.with_balance(opts.balance)?, balance))
+}
+
+/// The initial log frame and the time grid: from the first APS frame (`--init aps`, the grid at the
+/// middle of its exposure unless `--start`), or from `--init` with the grid at `--start` or aligned
+/// to the first event.
+fn initial_frame(
+    lead: &Lead,
+    opts: &ReconstructOptions,
+    model: &ReconSensor,
+    checked: &Checked,
+) -> Result<(Vec<f32>, TimeGrid)> {
+    let bin_us = checked.bin_us;
+    Ok(match opts.init {
+        InitSpec::Aps => {
+            let f = lead
+                .aps_first
+                .as_ref()
+                .ok_or_else(|| Error::param("--init aps", "the event file holds no APS frames"))?;
+            let mid = (f.t_start_us + f.t_end_us) / 2;
+            let origin = checked.start_us.unwrap_or(mid);
+            (log_from_aps(f, model)?, TimeGrid::new(origin, bin_us)?)
+        }
+        _ => {
+            let grid = match (checked.start_us, lead.pending.t.first()) {
+                (Some(s), _) => TimeGrid::new(s, bin_us)?,
+                (None, Some(&t0)) => TimeGrid::aligned(t0, bin_us)?,
+                (None, None) => return Err(Error::param("input", "the event file holds no events to reconstruct")),
+            };
+            (initial_log(&opts.init, model)?, grid)
+        }
+    })
 }

@@ -1,0 +1,54 @@
+//! Events already in memory as an [`EventSource`]: tests, benchmarks and in-process simulation feed
+//! the reconstruction through it.
+
+use crate::error::Result;
+use crate::event::EventBatch;
+use crate::formats::{EventSource, StreamInfo};
+use crate::simulate::ApsFrame;
+
+/// Events already in memory as an [`EventSource`] (tests, benchmarks, in-process simulation).
+pub struct MemorySource {
+    info: StreamInfo,
+    events: EventBatch,
+    frames: Vec<ApsFrame>,
+    pos: usize,
+}
+
+impl MemorySource {
+    /// A source yielding `events` (time-ordered) for a stream described by `info`, with optional APS
+    /// frames delivered after the first batch.
+    pub fn new(info: StreamInfo, events: EventBatch, frames: Vec<ApsFrame>) -> MemorySource {
+        MemorySource {
+            info,
+            events,
+            frames,
+            pos: 0,
+        }
+    }
+}
+
+impl EventSource for MemorySource {
+    fn format(&self) -> &'static str {
+        "memory"
+    }
+
+    fn info(&self) -> &StreamInfo {
+        &self.info
+    }
+
+    fn read_batch(&mut self, out: &mut EventBatch, max: usize) -> Result<usize> {
+        let end = (self.pos + max.max(1)).min(self.events.len());
+        let r = self.pos..end;
+        out.t.extend_from_slice(&self.events.t[r.clone()]);
+        out.x.extend_from_slice(&self.events.x[r.clone()]);
+        out.y.extend_from_slice(&self.events.y[r.clone()]);
+        out.p.extend_from_slice(&self.events.p[r]);
+        let n = end - self.pos;
+        self.pos = end;
+        Ok(n)
+    }
+
+    fn take_frames(&mut self) -> Vec<ApsFrame> {
+        std::mem::take(&mut self.frames)
+    }
+}

@@ -1,0 +1,71 @@
+//! The per-pixel state of the chosen method: one variant per [`Method`], built from the checked
+//! options by [`State::new`]; the streaming loop ([`super::stream`]) only calls its three methods.
+//! A new method is one variant here and one arm in each match.
+
+use super::complementary::{Anchor, Complementary};
+use super::integrate::Integrator;
+use super::model::ReconSensor;
+use super::pipeline::ReconstructOptions;
+use super::poisson::PoissonState;
+use super::thresholds::Thresholds;
+use super::Method;
+use crate::error::Result;
+use crate::event::EventBatch;
+use std::ops::Range;
+
+/// The per-pixel state of the chosen method.
+pub(super) enum State {
+    Naive(Integrator),
+    Poisson(Box<PoissonState>),
+    Complementary(Box<Complementary>),
+}
+
+impl State {
+    /// The state of `opts.method` for `model`, starting from `init` (one L per pixel) at `t0_us`.
+    pub fn new(
+        opts: &ReconstructOptions,
+        model: &ReconSensor,
+        init: Vec<f32>,
+        thresholds: Thresholds,
+        anchor: Anchor,
+        t0_us: i64,
+    ) -> Result<State> {
+        Ok(match opts.method {
+            Method::Naive => State::Naive(Integrator::new(init, thresholds, model.width)),
+            Method::Poisson => State::Poisson(Box::new(PoissonState::new(model, init, thresholds, &opts.poisson)?)),
+            Method::Complementary => State::Complementary(Box::new(Complementary::new(
+                model,
+                init,
+                thresholds,
+                opts.cutoff_hz,
+                anchor,
+                t0_us,
+            ))),
+        })
+    }
+
+    /// Integrates events `r` of `b` (all in the bin being filled).
+    pub fn events(&mut self, b: &EventBatch, r: Range<usize>) {
+        match self {
+            State::Naive(s) => s.add(b, r),
+            State::Poisson(s) => s.events(b, r),
+            State::Complementary(s) => s.events(b, r),
+        }
+    }
+
+    /// An APS frame's log mosaic, taking effect at `t_us` (only the complementary filter uses it).
+    pub fn aps(&mut self, log: &[f32], t_us: i64) {
+        if let State::Complementary(s) = self {
+            s.set_anchor(log, t_us);
+        }
+    }
+
+    /// The reconstructed mosaic log brightness at `t_us`.
+    pub fn frame(&mut self, t_us: i64) -> &[f32] {
+        match self {
+            State::Naive(s) => &s.log,
+            State::Poisson(s) => s.frame(t_us),
+            State::Complementary(s) => s.frame(t_us),
+        }
+    }
+}
