@@ -13,6 +13,7 @@ pub mod event;
 pub mod formats;
 pub mod frames;
 pub mod io;
+pub mod limits;
 pub mod reconstruct;
 pub mod rendering;
 pub mod sensor;
