@@ -1,8 +1,9 @@
 //! `chromadvs convert`: one event file to another format, optionally cut to a time window.
 
-use crate::{print_stderr, CliError};
+use crate::{print_stderr, report_warning, CliError};
 use chromadvs::config::{load_sensor, parse_size};
 use chromadvs::formats::{convert, ConvertOptions, SinkOptions, SourceOptions};
+use chromadvs::io::output::Outputs;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -21,7 +22,11 @@ Examples:
   chromadvs convert old.raw events.npy --sensor-size 640x480
   chromadvs convert events.txt events.h5 --format h5-dsec
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
+An existing output is an error unless --overwrite is given; the output is written under a temporary name
+and renamed into place when complete. OUT may never be IN.
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
+(130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]
@@ -53,9 +58,12 @@ pub struct ConvertArgs {
     /// Compression where the output format has a choice: aedat4 lz4|zstd|none; h5 gzip|none|blosc-zstd.
     #[arg(long, value_name = "C")]
     compression: Option<String>,
-    /// No progress bar and no summary.
+    /// No progress bar and no summary (warnings about what was dropped are still printed).
     #[arg(short, long)]
     quiet: bool,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: ConvertArgs) -> Result<(), CliError> {
@@ -64,16 +72,18 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         .as_deref()
         .map(|s| parse_size(s, "--sensor-size"))
         .transpose()?;
-    let cfa = args.sensor.as_deref().map(load_sensor).transpose()?.map(|s| s.cfa);
+    let sensor = args.sensor.as_deref().map(load_sensor).transpose()?;
     let opts = ConvertOptions {
         source: SourceOptions {
             format: args.input_format.clone(),
             sensor_size,
-            cfa,
-        },
+            ..Default::default()
+        }
+        .assume_sensor(sensor.as_ref()),
         sink: SinkOptions {
             format: args.format.clone(),
             compression: args.compression.clone(),
+            outputs: Outputs::new(args.overwrite),
         },
         start_us: args.start_us,
         end_us: args.end_us,
@@ -94,6 +104,16 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
     });
     pb.finish_and_clear();
     let r = result?;
+    for w in &r.warnings {
+        report_warning(w);
+    }
+    if !r.dropped.is_empty() {
+        report_warning(&format!(
+            "{}: not carried over: {}",
+            args.output.display(),
+            r.dropped.join(", ")
+        ));
+    }
     if !args.quiet {
         let wall = start.elapsed().as_secs_f64();
         let mut msg = format!(
@@ -108,11 +128,11 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         if r.frames_written > 0 {
             msg.push_str(&format!(", {} frames", r.frames_written));
         }
-        if r.frames_dropped > 0 {
-            msg.push_str(&format!(
-                ", {} frames dropped ({} cannot hold frames)",
-                r.frames_dropped, r.output_format
-            ));
+        if r.imu_written > 0 {
+            msg.push_str(&format!(", {} IMU samples", r.imu_written));
+        }
+        if r.triggers_written > 0 {
+            msg.push_str(&format!(", {} triggers", r.triggers_written));
         }
         msg.push_str(&format!(
             " in {wall:.2} s ({:.1} M events/s)\n",

@@ -15,7 +15,11 @@ ground truth and reconstructions; DIR/results.json the numbers.
 
 Examples:
   chromadvs demo
-  chromadvs demo -o /tmp/report && xdg-open /tmp/report/index.html";
+  chromadvs demo -o /tmp/report && xdg-open /tmp/report/index.html
+  chromadvs demo --overwrite                       replace the report of an earlier run
+
+The folder is built under a temporary name and renamed into place when the report is complete; an existing
+report is replaced only with --overwrite.";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]
@@ -26,6 +30,9 @@ pub struct DemoArgs {
     /// No progress bar.
     #[arg(short, long)]
     quiet: bool,
+    /// Replace an existing report folder (only one that holds nothing but a report).
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: DemoArgs) -> Result<(), CliError> {
@@ -42,6 +49,7 @@ pub fn run(args: DemoArgs) -> Result<(), CliError> {
     let result = run_demo(
         &DemoOptions {
             out: args.output.clone(),
+            overwrite: args.overwrite,
         },
         &mut |done, total, what| {
             bar.set_length(total as u64);

@@ -4,6 +4,7 @@
 use crate::{print_stderr, print_stdout, CliError};
 use chromadvs::evaluate::{evaluate, render_table, EvalOptions};
 use chromadvs::io::atomic::write_atomic;
+use chromadvs::io::output::Outputs;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -72,9 +73,16 @@ pub struct EvalArgs {
     /// No progress bar and no closing summary on stderr.
     #[arg(short, long)]
     quiet: bool,
+    /// Replace the --json-out file if it exists.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: EvalArgs) -> Result<(), CliError> {
+    if let Some(path) = &args.json_out {
+        // Before the scoring, not after it.
+        Outputs::new(args.overwrite).check_file(path)?;
+    }
     let opts = EvalOptions {
         checker: args.checker,
         raw: args.raw,
@@ -105,7 +113,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
             .map_err(|e| chromadvs::Error::External(format!("eval results as JSON: {e}")))
     };
     if let Some(path) = &args.json_out {
-        write_atomic(path, json()?.as_bytes())?;
+        write_atomic(path, json()?.as_bytes(), &Outputs::new(args.overwrite))?;
     }
     if args.json {
         print_stdout(&json()?)?;

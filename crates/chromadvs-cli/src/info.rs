@@ -2,6 +2,7 @@
 
 use crate::{print_stdout, CliError};
 use chromadvs::config::{load_sensor, parse_size};
+use chromadvs::error::Escaped;
 use chromadvs::formats::{summarize, FileSummary, SourceOptions};
 use clap::Args;
 use std::path::PathBuf;
@@ -13,7 +14,10 @@ The peak rate is the largest number of events in one whole millisecond, per seco
 Examples:
   chromadvs info recording.aedat4
   chromadvs info gen3.raw --json | jq .per_channel
-  chromadvs info old.raw --sensor-size 640x480";
+  chromadvs info old.raw --sensor-size 640x480
+  chromadvs info events.npy --sensor sdavis192       a format without a CFA record
+
+Text from the file (sensor names, stream labels) is printed with control characters escaped.";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]
@@ -30,7 +34,8 @@ pub struct InfoArgs {
     /// Sensor size WxH, for files whose header has none.
     #[arg(long, value_name = "WxH")]
     sensor_size: Option<String>,
-    /// Sensor preset or TOML whose CFA to assume when the file records none.
+    /// Sensor preset or TOML whose CFA and thresholds to assume when the file records none (a .csv or
+    /// .npy file, which hold only t, x, y and p).
     #[arg(long, value_name = "NAME|FILE.toml")]
     sensor: Option<String>,
 }
@@ -43,8 +48,9 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
             .as_deref()
             .map(|s| parse_size(s, "--sensor-size"))
             .transpose()?,
-        cfa: args.sensor.as_deref().map(load_sensor).transpose()?.map(|s| s.cfa),
-    };
+        ..Default::default()
+    }
+    .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref());
     let s = summarize(&args.file, &opts)?;
     if args.json {
         let json =
@@ -68,11 +74,11 @@ fn pct(n: u64, of: u64) -> String {
 
 fn text(s: &FileSummary) -> String {
     let mut o = String::new();
-    o.push_str(&format!("file:        {}\n", s.path));
+    o.push_str(&format!("file:        {}\n", Escaped(&s.path)));
     o.push_str(&format!("format:      {}\n", s.format));
     o.push_str(&format!("sensor:      {}x{}", s.width, s.height));
     if !s.sensor.is_empty() {
-        o.push_str(&format!(" ({})", s.sensor));
+        o.push_str(&format!(" ({})", Escaped(&s.sensor)));
     }
     o.push('\n');
     o.push_str(&format!("cfa:         {}\n", s.cfa));
@@ -125,7 +131,7 @@ fn text(s: &FileSummary) -> String {
         e.frames, e.imu, e.triggers
     ));
     for (k, n) in &e.skipped {
-        o.push_str(&format!(", {n} {k} (skipped)"));
+        o.push_str(&format!(", {n} {} (skipped)", Escaped(k)));
     }
     o.push('\n');
     o

@@ -1,8 +1,13 @@
 //! `chromadvs`: the command-line front end of the chromadvs library. It parses arguments and calls
 //! the library; every model, file format and check lives in the library.
 //!
-//! Errors are printed as one line `chromadvs: error: <message>` on stderr. Exit codes: 0 success,
-//! 2 usage or parameter error, 1 input, output or format error.
+//! Errors are printed as one line `chromadvs: error: <message>` on stderr, control characters escaped.
+//! Exit codes: 0 success, 2 usage or parameter error, 1 input, output or format error, 128 + N when
+//! signal N (SIGINT 2, SIGTERM 15, SIGHUP 1) stopped the run.
+//!
+//! On SIGINT, SIGTERM or SIGHUP the run stops at its next frame or batch and removes its temporary
+//! files; a run that does not get there within [`SIGNAL_GRACE`] (blocked on a pipe, say), or a second
+//! signal, has its temporary files removed by the signal thread, which then exits.
 
 mod convert;
 mod demo;
@@ -17,6 +22,10 @@ mod simulate;
 use clap::{Parser, Subcommand};
 use std::io::Write;
 use std::process::ExitCode;
+use std::time::Duration;
+
+/// How long a signalled run may take to stop by itself before the signal thread cleans up and exits.
+pub const SIGNAL_GRACE: Duration = Duration::from_secs(2);
 
 const AFTER_HELP: &str = "\
 Examples:
@@ -87,6 +96,7 @@ impl CliError {
     fn exit_code(&self) -> u8 {
         match self {
             CliError::Lib(chromadvs::Error::Parameter { .. }) => 2,
+            CliError::Lib(chromadvs::Error::Interrupted { signal }) => 128u8.saturating_add(*signal as u8),
             CliError::Lib(_) | CliError::Stdout(_) => 1,
         }
     }
@@ -114,11 +124,53 @@ pub fn print_stderr(text: &str) {
     let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
-/// Prints the one-line error message.
+/// Prints the one-line error message (control characters escaped, whatever produced it).
 fn report_error(message: &str) {
     let one_line = message.split_whitespace().collect::<Vec<_>>().join(" ");
-    print_stderr(&format!("chromadvs: error: {one_line}\n"));
+    print_stderr(&format!(
+        "chromadvs: error: {}\n",
+        chromadvs::error::escape_controls(&one_line)
+    ));
 }
+
+/// Prints a one-line warning (something the run could not keep), also with `--quiet`.
+pub fn report_warning(message: &str) {
+    print_stderr(&format!(
+        "chromadvs: warning: {}\n",
+        chromadvs::error::escape_controls(message)
+    ));
+}
+
+/// Handles SIGINT, SIGTERM and SIGHUP on a thread of their own: the first asks the run to stop
+/// ([`chromadvs::io::interrupt`]); if the process is still running after [`SIGNAL_GRACE`], or on a second
+/// signal, the temporary files are removed here and the process exits with 128 + the signal.
+#[cfg(unix)]
+fn handle_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    let _ = std::thread::Builder::new()
+        .name("chromadvs-signals".into())
+        .spawn(move || {
+            let Some(signal) = signals.wait().next() else {
+                return;
+            };
+            chromadvs::io::interrupt::request(signal);
+            let step = Duration::from_millis(20);
+            let mut waited = Duration::ZERO;
+            while waited < SIGNAL_GRACE && signals.pending().next().is_none() {
+                std::thread::sleep(step);
+                waited += step;
+            }
+            chromadvs::io::output::remove_all_staged();
+            report_error(&chromadvs::Error::Interrupted { signal }.to_string());
+            std::process::exit(128 + signal);
+        });
+}
+
+#[cfg(not(unix))]
+fn handle_signals() {}
 
 /// A clap error as one line: its first line plus its tip, if any.
 fn clap_one_line(e: &clap::Error) -> String {
@@ -156,6 +208,7 @@ fn main() -> ExitCode {
             };
         }
     };
+    handle_signals();
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(*args),
         Command::Demo(args) => demo::run(args),
@@ -168,9 +221,22 @@ fn main() -> ExitCode {
         Command::Plot(args) => plot::run(args),
         Command::Sensors(args) => sensors::run(args),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
+    let interrupted = chromadvs::io::interrupt::requested();
+    match (result, interrupted) {
+        (Ok(()), None) => ExitCode::SUCCESS,
+        (Ok(()), Some(signal)) => {
+            report_error(&format!(
+                "interrupted by {} after the run had finished; its outputs are complete",
+                chromadvs::error::signal_name(signal)
+            ));
+            ExitCode::from(128u8.saturating_add(signal as u8))
+        }
+        // Whatever failed after a signal (a child killed by the same Ctrl-C, say) failed because of it.
+        (Err(_), Some(signal)) => {
+            report_error(&chromadvs::Error::Interrupted { signal }.to_string());
+            ExitCode::from(128u8.saturating_add(signal as u8))
+        }
+        (Err(e), None) => {
             report_error(&e.message());
             ExitCode::from(e.exit_code())
         }

@@ -3,6 +3,7 @@
 use crate::{print_stderr, CliError};
 use chromadvs::config::{load_sensor, parse_size};
 use chromadvs::formats::SourceOptions;
+use chromadvs::io::output::Outputs;
 use chromadvs::rendering::{pixel_trace_plot, qe_plot, PixelTraceOptions};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
@@ -21,6 +22,9 @@ Examples:
 pub struct PlotArgs {
     #[command(subcommand)]
     what: PlotWhat,
+    /// Replace the output file if it exists.
+    #[arg(long, global = true)]
+    overwrite: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -66,9 +70,10 @@ enum PlotWhat {
 }
 
 pub fn run(args: PlotArgs) -> Result<(), CliError> {
+    let outputs = Outputs::new(args.overwrite);
     let output = match args.what {
         PlotWhat::Qe { sensor, output } => {
-            qe_plot(&load_sensor(&sensor)?).save(&output)?;
+            qe_plot(&load_sensor(&sensor)?).save(&output, &outputs)?;
             output
         }
         PlotWhat::Pixel {
@@ -95,7 +100,7 @@ pub fn run(args: PlotArgs) -> Result<(), CliError> {
                     ..Default::default()
                 },
             };
-            pixel_trace_plot(&events, &opts)?.save(&output)?;
+            pixel_trace_plot(&events, &opts)?.save(&output, &outputs.protect(&events))?;
             output
         }
     };

@@ -5,6 +5,7 @@ use crate::{print_stderr, print_stdout, CliError};
 use chromadvs::config::{load_sensor, parse_size};
 use chromadvs::formats::SourceOptions;
 use chromadvs::io::atomic::write_atomic;
+use chromadvs::io::output::Outputs;
 use chromadvs::reconstruct::calibrate::{read_ccm, write_ccm};
 use chromadvs::reconstruct::complementary::Anchor;
 use chromadvs::reconstruct::poisson::PoissonOptions;
@@ -48,7 +49,12 @@ Examples:
   chromadvs reconstruct rec.aedat4 -o rec.mp4 --method complementary --init aps --cutoff-hz 1
   chromadvs reconstruct old.txt -o recon/ --sensor davis346-color --theta-on 0.2 --theta-off 0.2
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
+Outputs: an existing output (a file, or a folder with content) is an error unless --overwrite is given; a
+folder is replaced only when it holds nothing but an earlier reconstruction's files. OUT and
+--summary-json are built under temporary names and renamed into place together when the run succeeded.
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
+(130 for SIGINT).";
 
 /// Options of `chromadvs reconstruct`.
 #[derive(Args, Debug)]
@@ -167,9 +173,13 @@ pub struct ReconstructArgs {
     #[arg(short, long)]
     quiet: bool,
 
-    /// Also write the run summary as JSON to FILE.
+    /// Also write the run summary as JSON to FILE (committed with OUT).
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
+
+    /// Replace existing outputs (OUT, the summary JSON).
+    #[arg(long)]
+    overwrite: bool,
 }
 
 impl ReconstructArgs {
@@ -244,9 +254,11 @@ impl ReconstructArgs {
                     .map(|s| parse_size(s, "--sensor-size"))
                     .transpose()?,
                 cfa: sensor.map(|s| s.cfa),
+                ..Default::default()
             },
             playback_fps: self.playback_fps,
             scale: self.scale,
+            outputs: Outputs::new(self.overwrite),
         })
     }
 }
@@ -276,20 +288,28 @@ pub fn run_reconstruct(args: ReconstructArgs) -> Result<(), CliError> {
         Some(s) if s.eq_ignore_ascii_case("sensor") => Some(sensor_ccm(&args, &opts)?),
         Some(path) => Some(read_ccm(std::path::Path::new(path))?),
     };
+    if let Some(path) = &args.summary_json {
+        opts.outputs.check_file(path)?;
+    }
     let pb = spinner(args.quiet || !std::io::stderr().is_terminal());
     let bar = pb.clone();
-    let result = reconstruct(&args.events, &args.output, &opts, &mut |p| {
-        if p.frames % 16 == 0 {
-            bar.set_message(format!("{} frames, {} events", p.frames, p.events));
+    // The frames and the summary are committed together: a summary that cannot be written leaves no OUT.
+    let result = opts.outputs.clone().commit_together(|outputs| {
+        opts.outputs = outputs.clone();
+        let report = reconstruct(&args.events, &args.output, &opts, &mut |p| {
+            if p.frames % 16 == 0 {
+                bar.set_message(format!("{} frames, {} events", p.frames, p.events));
+            }
+        })?;
+        if let Some(path) = &args.summary_json {
+            let json = serde_json::to_string_pretty(&report)
+                .map_err(|e| chromadvs::Error::External(format!("summary as JSON: {e}")))?;
+            write_atomic(path, format!("{json}\n").as_bytes(), outputs)?;
         }
+        Ok(report)
     });
     pb.finish_and_clear();
     let report = result?;
-    if let Some(path) = &args.summary_json {
-        let json = serde_json::to_string_pretty(&report)
-            .map_err(|e| chromadvs::Error::External(format!("summary as JSON: {e}")))?;
-        write_atomic(path, format!("{json}\n").as_bytes())?;
-    }
     if !args.quiet {
         print_stderr(&format!(
             "{} -> {}\n{}",
@@ -344,6 +364,10 @@ pub struct CalibrateArgs {
     /// No summary.
     #[arg(short, long)]
     quiet: bool,
+
+    /// Replace the matrix file if it exists.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run_calibrate(args: CalibrateArgs) -> Result<(), CliError> {
@@ -362,6 +386,7 @@ pub fn run_calibrate(args: CalibrateArgs) -> Result<(), CliError> {
         &report.ccm,
         Some(&report),
         Some(&args.recon_dir.display().to_string()),
+        &Outputs::new(args.overwrite),
     )?;
     if args.json {
         let json = serde_json::to_string_pretty(&report)

@@ -3,6 +3,7 @@
 use crate::{print_stderr, CliError};
 use chromadvs::config::{load_sensor, parse_size};
 use chromadvs::formats::SourceOptions;
+use chromadvs::io::output::Outputs;
 use chromadvs::rendering::{render, RenderMode, RenderOptions, Window};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -20,7 +21,14 @@ every pixel, timestamps.txt), a .gif, or an .mp4 through the system ffmpeg.
 Examples:
   chromadvs render events.txt -o frames/ --mode histogram --bin-ms 10
   chromadvs render events.aedat4 -o events.gif --mode color --scale 4
-  chromadvs render recording.raw -o ts.mp4 --mode time-surface --window events --events-per-frame 20000";
+  chromadvs render recording.raw -o ts.mp4 --mode time-surface --window events --events-per-frame 20000
+
+An existing output (a file, or a folder with content) is an error unless --overwrite is given; a folder is
+replaced only when it holds nothing but an earlier render's files. The output is built under a temporary
+name and renamed into place when complete.
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
+(130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]
@@ -37,7 +45,7 @@ pub struct RenderArgs {
     /// Accumulate by `time` (windows of --bin-ms) or by `events` (--events-per-frame per frame).
     #[arg(long, default_value = "time", value_name = "time|events")]
     window: String,
-    /// Window length for --window time, milliseconds.
+    /// Window length for --window time, milliseconds, at least 0.001 (1 µs, the time resolution of events).
     #[arg(long, default_value_t = 10.0, value_name = "MS")]
     bin_ms: f64,
     /// Events per frame for --window events.
@@ -61,16 +69,26 @@ pub struct RenderArgs {
     /// No progress bar and no summary.
     #[arg(short, long)]
     quiet: bool,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: RenderArgs) -> Result<(), CliError> {
     let window = match args.window.as_str() {
         "time" => {
-            if !(args.bin_ms > 0.0 && args.bin_ms.is_finite()) {
-                return Err(chromadvs::Error::param("--bin-ms", format!("{} (must be > 0)", args.bin_ms)).into());
+            if !(args.bin_ms.is_finite() && args.bin_ms * 1000.0 >= 0.5 && args.bin_ms <= 1e12) {
+                return Err(chromadvs::Error::param(
+                    "--bin-ms",
+                    format!(
+                        "{} (must be at least 0.001 ms: 1 µs is the time resolution of events)",
+                        args.bin_ms
+                    ),
+                )
+                .into());
             }
             Window::Time {
-                bin_us: (args.bin_ms * 1000.0).round().max(1.0) as i64,
+                bin_us: (args.bin_ms * 1000.0).round() as i64,
             }
         }
         "events" => Window::Events {
@@ -92,9 +110,10 @@ pub fn run(args: RenderArgs) -> Result<(), CliError> {
                 .as_deref()
                 .map(|s| parse_size(s, "--sensor-size"))
                 .transpose()?,
-            cfa: args.sensor.as_deref().map(load_sensor).transpose()?.map(|s| s.cfa),
             ..Default::default()
-        },
+        }
+        .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref()),
+        outputs: Outputs::new(args.overwrite),
     };
     let pb = if args.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()

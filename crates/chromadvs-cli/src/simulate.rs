@@ -1,8 +1,7 @@
 //! `chromadvs simulate INPUT -o OUT [options]`: flags → [`SimulateOptions`], then the library runs it.
 
-use crate::{print_stderr, CliError};
+use crate::{print_stderr, report_warning, CliError};
 use chromadvs::config::{Primaries, SimulateOptions};
-use chromadvs::io::atomic::write_atomic;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
@@ -38,7 +37,12 @@ Examples:
   chromadvs simulate stimulus:checker --aps-fps 50 --aps-dir aps/ -o events.txt
   chromadvs simulate --config run.toml
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
+Outputs: an existing output (file or folder) is an error unless --overwrite is given; every output is
+written under a temporary name beside it and all are renamed into place together when the run succeeded.
+On SIGINT, SIGTERM or SIGHUP the run stops and removes what it wrote.
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
+(130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP, allow_negative_numbers = true)]
@@ -76,11 +80,12 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "ideal|typical")]
     realism: Option<String>,
 
-    /// ON threshold θ_ON, log units [default: the sensor's; sdavis192 0.25].
+    /// ON threshold θ_ON, log units, at least 0.01 (1 % contrast, the floor of real pixels; it also bounds
+    /// the events per pixel and frame) [default: the sensor's; sdavis192 0.25].
     #[arg(long, value_name = "LOG")]
     theta_on: Option<f64>,
 
-    /// OFF threshold θ_OFF, log units [default: the sensor's; sdavis192 0.2].
+    /// OFF threshold θ_OFF, log units, at least 0.01 [default: the sensor's; sdavis192 0.2].
     #[arg(long, value_name = "LOG")]
     theta_off: Option<f64>,
 
@@ -157,7 +162,7 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
 
-    /// Worker threads [default: all cores].
+    /// Worker threads, at most 4 per core [default: all cores].
     #[arg(long, value_name = "N")]
     threads: Option<usize>,
 
@@ -185,9 +190,13 @@ pub struct SimulateArgs {
     #[arg(short, long)]
     quiet: bool,
 
-    /// Also write the run summary as JSON to FILE.
+    /// Also write the run summary as JSON to FILE (committed with the other outputs).
     #[arg(long, value_name = "FILE")]
     summary_json: Option<PathBuf>,
+
+    /// Replace existing outputs (event file, folders, summary); without it an existing output is an error.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 impl SimulateArgs {
@@ -229,6 +238,7 @@ impl SimulateArgs {
             aps_dir: self.aps_dir.clone(),
             quiet: self.quiet.then_some(true),
             summary_json: self.summary_json.clone(),
+            overwrite: self.overwrite.then_some(true),
         }
     }
 }
@@ -260,8 +270,10 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         None => flags,
     };
     let quiet = opts.quiet.unwrap_or(false);
-    let summary_json = opts.summary_json.clone();
     let prepared = opts.prepare()?;
+    for w in &prepared.warnings {
+        report_warning(w);
+    }
     let total = prepared.source.len_hint().map(|n| n as u64);
     let pb = progress_bar(total, quiet || !std::io::stderr().is_terminal());
     let bar = pb.clone();
@@ -271,11 +283,6 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
     });
     pb.finish_and_clear();
     let report = result?;
-    if let Some(path) = summary_json {
-        let json = serde_json::to_string_pretty(&report)
-            .map_err(|e| chromadvs::Error::External(format!("summary as JSON: {e}")))?;
-        write_atomic(&path, format!("{json}\n").as_bytes())?;
-    }
     if !quiet {
         print_stderr(&report.to_text());
     }

@@ -77,9 +77,12 @@ fn assert_fails(o: &Output, code: i32, needle: &str, out: &Path) {
     assert!(lines[0].starts_with("chromadvs: error: "), "{err}");
     assert!(lines[0].contains(needle), "'{needle}' missing from: {err}");
     assert!(!out.exists(), "{} left behind", out.display());
-    let mut partial = out.as_os_str().to_os_string();
-    partial.push(".partial");
-    assert!(!Path::new(&partial).exists(), "partial file left behind");
+    if let Ok(entries) = std::fs::read_dir(out.parent().unwrap()) {
+        for e in entries {
+            let name = e.unwrap().file_name().to_string_lossy().into_owned();
+            assert!(!name.ends_with(".partial"), "temporary file {name} left behind");
+        }
+    }
 }
 
 /// Writes an RGB PNG of `w`×`h` whose content moves with `k`.

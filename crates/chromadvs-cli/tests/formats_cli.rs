@@ -175,7 +175,13 @@ fn bad_inputs_give_one_line_errors_and_exit_codes() {
     let out = dir.path().join("out.h5");
     let o = run(&["convert", s(&garbage), s(&out)]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(!out.exists() && !dir.path().join("out.h5.partial").exists());
+    assert!(!out.exists());
+    assert!(
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".partial")),
+        "no temporary file left"
+    );
 }
 
 /// The simulator writes every format, and info reads the CFA back where the format records it.

@@ -41,6 +41,8 @@ fn write_ours(path: &Path, compression: &str) -> (StreamInfo, EventBatch, Vec<Ap
     let opts = SinkOptions {
         format: None,
         compression: Some(compression.into()),
+        // Tests write the same path more than once.
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, &info).unwrap();
     let mut from = 0;

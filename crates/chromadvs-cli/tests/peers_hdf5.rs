@@ -31,6 +31,8 @@ fn write(path: &Path, format: &str, compression: Option<&str>, info: &StreamInfo
     let opts = SinkOptions {
         format: Some(format.into()),
         compression: compression.map(String::from),
+        // Tests write the same path more than once.
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     // Odd batch sizes, so chunks fill across batches.

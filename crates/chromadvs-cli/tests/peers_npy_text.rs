@@ -17,6 +17,8 @@ fn write(path: &Path, compression: Option<&str>, info: &StreamInfo, events: &Eve
     let opts = SinkOptions {
         format: None,
         compression: compression.map(String::from),
+        // Tests write the same path more than once.
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     sink.write_batch(events).unwrap();

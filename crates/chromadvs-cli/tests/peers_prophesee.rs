@@ -49,6 +49,8 @@ fn write(path: &Path, format: &str, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
         format: Some(format.into()),
         compression: None,
+        // Tests write the same path more than once.
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     // Several batches, as a streaming producer would send them.

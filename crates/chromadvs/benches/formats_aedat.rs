@@ -43,11 +43,12 @@ fn batches(ev: &EventBatch) -> Vec<EventBatch> {
         .collect()
 }
 
-/// Writes the batches to `path` (through `NAME.partial` and a rename, as every sink does).
+/// Writes the batches to `path` (through a temporary file and a rename, as every sink does).
 fn write(path: &Path, format: &str, batches: &[EventBatch]) {
     let opts = SinkOptions {
         format: Some(format.into()),
         compression: None,
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, &info()).unwrap();
     for b in batches {

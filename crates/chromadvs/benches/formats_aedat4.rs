@@ -33,6 +33,7 @@ fn write(path: &Path, compression: &str, ev: &EventBatch) {
     let opts = SinkOptions {
         format: Some("aedat4".into()),
         compression: Some(compression.into()),
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, &info()).unwrap();
     let mut batch = EventBatch::with_capacity(1 << 16);

@@ -73,6 +73,7 @@ fn bench(c: &mut Criterion) {
         let opts = SinkOptions {
             format: Some(format.into()),
             compression: Some(compression.into()),
+            outputs: chromadvs::io::output::Outputs::new(true),
         };
         let path = dir.path().join(format!("{name}.h5"));
         let mut g = c.benchmark_group(format!("formats_{name}"));

@@ -38,6 +38,7 @@ fn write(path: &Path, format: &str, ev: &EventBatch) {
     let opts = SinkOptions {
         format: Some(format.into()),
         compression: None,
+        outputs: chromadvs::io::output::Outputs::new(true),
     };
     // A fresh file each time, as a conversion writes one.
     let _ = std::fs::remove_file(path);

@@ -119,7 +119,7 @@ fn main() {
     let opts = SourceOptions {
         format: args.format.clone(),
         sensor_size: args.sensor_size,
-        cfa: None,
+        ..Default::default()
     };
     // Panics are expected findings: keep their messages short.
     std::panic::set_hook(Box::new(|info| eprintln!("  panic: {info}")));

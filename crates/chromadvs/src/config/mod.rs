@@ -55,6 +55,9 @@ use crate::error::{Error, Result};
 use crate::formats::{self, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::FrameSource;
+use crate::io::output::Outputs;
+use crate::io::output_dir::{Layout, OutputDir};
+use crate::limits::Limits;
 use crate::sensor::{presets, Channel, InputGamma, PixelOverrides, PixelParams, QeCurves, Sensor};
 use crate::simulate::run::{self, ApsDirSink, Progress, RunSummary, TruthWriter};
 use crate::simulate::{ApsConfig, SimulationConfig, Simulator, DEFAULT_LOG_EPS};
@@ -260,6 +263,8 @@ pub struct SimulateOptions {
     pub quiet: Option<bool>,
     /// `--summary-json FILE`: write the run summary as JSON.
     pub summary_json: Option<PathBuf>,
+    /// `--overwrite`: replace existing outputs (default: refuse to).
+    pub overwrite: Option<bool>,
 }
 
 macro_rules! overlay_fields {
@@ -322,7 +327,7 @@ impl SimulateOptions {
             sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
             hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, size,
             duration, threads, save_frames, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
-            summary_json,
+            summary_json, overwrite,
         )
     }
 
@@ -386,9 +391,7 @@ impl SimulateOptions {
     /// The simulation settings (ε, gamma, seed, APS).
     pub fn resolve_config(&self) -> Result<SimulationConfig> {
         let log_eps = self.log_eps.unwrap_or(DEFAULT_LOG_EPS);
-        if !(log_eps > 0.0 && log_eps.is_finite()) {
-            return Err(Error::param("--log-eps", format!("{log_eps} (must be > 0)")));
-        }
+        crate::simulate::check_log_eps(log_eps)?;
         let input_gamma = match &self.input_gamma {
             Some(s) => InputGamma::parse(s)?,
             None => InputGamma::Srgb,
@@ -440,9 +443,27 @@ impl SimulateOptions {
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
         }
+        let mut notes = Vec::new();
+        let threads = self.threads.map(|n| {
+            let cap = max_threads();
+            if n > cap {
+                notes.push(format!(
+                    "--threads {n} capped at {cap} ({THREADS_PER_CORE} per core of the {} this machine has): more \
+                     threads than that only add overhead",
+                    cap / THREADS_PER_CORE
+                ));
+            }
+            n.min(cap)
+        });
         if let Some(fps) = self.fps {
             if !(fps > 0.0 && fps.is_finite()) {
                 return Err(Error::param("--fps", format!("{fps} (must be > 0)")));
+            }
+            if fps > MAX_FPS {
+                return Err(Error::param(
+                    "--fps",
+                    format!("{fps}: frames closer than 1 µs, the time resolution of events (at most {MAX_FPS:e})"),
+                ));
             }
         }
         if let Some(d) = self.duration {
@@ -460,7 +481,6 @@ impl SimulateOptions {
             Some(s) if s.trim().eq_ignore_ascii_case("sensor") => Some(sensor_size),
             Some(s) => Some(parse_size(s, "--resize")?),
         };
-        let mut notes = Vec::new();
         let stimulus = input.starts_with(STIMULUS_PREFIX);
         let mut opts = InputOptions {
             fps: self.fps,
@@ -468,6 +488,23 @@ impl SimulateOptions {
         };
         if let Some(d) = self.duration {
             opts.duration_s = d;
+        }
+        if stimulus {
+            let fps = self.fps.unwrap_or(opts.stimulus_fps);
+            let d = opts.duration_s;
+            // Frames at k / fps for k up to duration · fps (the stimulus tolerates the same rounding).
+            if d * fps * (1.0 + 1e-12) + 1e-9 < 1.0 {
+                let flag = if self.duration.is_some() { "--duration" } else { "--fps" };
+                return Err(Error::param(
+                    flag,
+                    format!(
+                        "{d} s at {fps} fps gives a single frame, and events need at least two: make --duration at \
+                         least one frame period ({:e} s) or --fps at least 1 / duration ({:e})",
+                        1.0 / fps,
+                        1.0 / d
+                    ),
+                ));
+            }
         }
         let source: Box<dyn FrameSource> = if stimulus {
             // The paper's stimuli are 32x32; --size (or --resize) picks another size.
@@ -504,6 +541,40 @@ impl SimulateOptions {
             sensor = sensor.with_size(w, h);
             sensor.validate()?;
         }
+        let size_flag = if stimulus {
+            if resize.is_some() {
+                "--resize"
+            } else {
+                "--size"
+            }
+        } else if resize.is_some() {
+            "--resize"
+        } else {
+            "input"
+        };
+        Limits::default()
+            .reserve(
+                (w * h) as u64 * SIMULATION_BYTES_PER_PIXEL,
+                format!("a {w}x{h} simulation"),
+            )
+            .map_err(|e| Error::param(size_flag, format!("{e}; simulate a smaller size")))?;
+        let outputs = self.outputs_for(&input)?;
+        if format != "null" {
+            outputs.check_file(&output)?;
+        }
+        if let Some(d) = &self.save_frames {
+            OutputDir::check(d, &outputs, &Layout::TRUTH)?;
+        }
+        if let Some(d) = &self.aps_dir {
+            OutputDir::check(d, &outputs, &Layout::APS)?;
+        }
+        if let Some(f) = &self.summary_json {
+            outputs.check_file(f)?;
+        }
+        let warnings: Vec<String> = formats::unrecorded(&format, &stream_info_of(&sensor))
+            .into_iter()
+            .map(|w| format!("{}: {w}", output.display()))
+            .collect();
         Ok(PreparedSimulation {
             input_description: source.describe(),
             source,
@@ -516,10 +587,57 @@ impl SimulateOptions {
             compression: self.compression.clone(),
             save_frames: self.save_frames.clone(),
             aps_dir: self.aps_dir.clone(),
-            threads: self.threads,
+            summary_json: self.summary_json.clone(),
+            threads,
+            outputs,
             notes,
+            warnings,
         })
     }
+
+    /// The outputs of the run: `--overwrite`, with the input protected (a file or folder input is never
+    /// written over).
+    fn outputs_for(&self, input: &str) -> Result<Outputs> {
+        let mut outputs = Outputs::new(self.overwrite.unwrap_or(false));
+        if !input.starts_with(STIMULUS_PREFIX) {
+            outputs = outputs.protect(Path::new(input));
+        }
+        if let Some(s) = self.sensor.as_deref().filter(|s| !presets::PRESET_NAMES.contains(s)) {
+            outputs = outputs.protect(Path::new(s));
+        }
+        if let Some(q) = &self.qe {
+            outputs = outputs.protect(q);
+        }
+        Ok(outputs)
+    }
+}
+
+/// Memory a simulation needs per sensor pixel, bytes, for the estimate made before a run starts. Measured
+/// peak resident memory at 2000 × 2000 (`/usr/bin/time -f %M chromadvs simulate stimulus:checker --size
+/// 2000x2000 --duration 0.004 --format null`): 47 B per pixel ideal, 62 with `--realism typical`, 64 with
+/// `--save-frames`; 100 leaves room for the events of busy frames.
+pub const SIMULATION_BYTES_PER_PIXEL: u64 = 100;
+
+/// Highest `--fps`: frames must be at least 1 µs apart, the time resolution of events.
+pub const MAX_FPS: f64 = 1e6;
+
+/// Worker threads allowed per core: `--threads` above this many times the cores is capped (1000 threads
+/// on 2 cores took 35.6 s for what 2 do in 0.2 s).
+pub const THREADS_PER_CORE: usize = 4;
+
+/// The most worker threads a run starts: [`THREADS_PER_CORE`] per core.
+pub fn max_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get()) * THREADS_PER_CORE
+}
+
+/// The stream description of `sensor` alone (size, CFA, thresholds), for the warnings about what an output
+/// format cannot record.
+fn stream_info_of(sensor: &Sensor) -> StreamInfo {
+    let mut info = StreamInfo::new(sensor.width, sensor.height, sensor.cfa.clone());
+    info.sensor_name = sensor.name.clone();
+    info.theta_on = sensor.pixel.theta_on;
+    info.theta_off = sensor.pixel.theta_off;
+    info
 }
 
 /// A checked, ready-to-run simulation: the opened input, the final sensor and every setting.
@@ -546,10 +664,17 @@ pub struct PreparedSimulation {
     pub save_frames: Option<PathBuf>,
     /// `--aps-dir` folder.
     pub aps_dir: Option<PathBuf>,
-    /// Worker threads (`None`: all cores).
+    /// `--summary-json` file, written with the other outputs.
+    pub summary_json: Option<PathBuf>,
+    /// Worker threads (`None`: all cores), at most [`max_threads`].
     pub threads: Option<usize>,
+    /// How outputs are written (`--overwrite`, the protected inputs); [`PreparedSimulation::run`] commits
+    /// them together.
+    pub outputs: Outputs,
     /// Remarks for the summary (e.g. the sensor was resized to the input).
     pub notes: Vec<String>,
+    /// What the output format cannot record (printed even with `--quiet`).
+    pub warnings: Vec<String>,
 }
 
 /// `v` as text: the shortest form that reads back as the same f64.
@@ -647,10 +772,19 @@ impl PreparedSimulation {
         info
     }
 
-    /// Runs the simulation on `threads` worker threads (all cores when `None`), writing the event file
-    /// (atomically: a failed run leaves nothing under the final name), the ground truth and APS frames
-    /// if asked. `progress` is called after each frame.
-    pub fn run(mut self, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<SimulationReport> {
+    /// Runs the simulation on `threads` worker threads (all cores when `None`), writing the event file,
+    /// the ground truth, APS frames and the summary JSON if asked, all committed together at the end (a
+    /// failed or interrupted run leaves none of them). `progress` is called after each frame.
+    pub fn run(self, progress: &mut (dyn FnMut(Progress) + Send)) -> Result<SimulationReport> {
+        let outputs = self.outputs.clone();
+        outputs.commit_together(|outputs| self.run_staged(outputs, progress))
+    }
+
+    fn run_staged(
+        mut self,
+        outputs: &Outputs,
+        progress: &mut (dyn FnMut(Progress) + Send),
+    ) -> Result<SimulationReport> {
         let info = self.stream_info();
         let sim = Simulator::new(self.sensor.clone(), self.config.clone())?;
         let pool = match self.threads {
@@ -666,14 +800,18 @@ impl PreparedSimulation {
         let sink_opts = SinkOptions {
             format: Some(self.format.clone()),
             compression: self.compression.clone(),
+            outputs: outputs.clone(),
         };
         let (output, save_frames, aps_dir) = (&self.output, &self.save_frames, &self.aps_dir);
         let work = move || -> Result<RunSummary> {
             let mut sim = sim;
-            let truth = save_frames.as_deref().map(TruthWriter::create).transpose()?;
+            let truth = save_frames
+                .as_deref()
+                .map(|d| TruthWriter::create(d, &sink_opts.outputs))
+                .transpose()?;
             let mut sink = formats::create_sink(output, &sink_opts, &info)?;
             if let Some(dir) = aps_dir {
-                sink = Box::new(ApsDirSink::new(sink, dir)?);
+                sink = Box::new(ApsDirSink::new(sink, dir, &sink_opts.outputs)?);
             }
             run::run(source.as_mut(), &mut sim, sink, truth, progress)
         };
@@ -681,7 +819,13 @@ impl PreparedSimulation {
             Some(pool) => pool.install(work)?,
             None => work()?,
         };
-        Ok(SimulationReport::new(&self, summary))
+        let report = SimulationReport::new(&self, summary);
+        if let Some(path) = &self.summary_json {
+            let json =
+                serde_json::to_string_pretty(&report).map_err(|e| Error::External(format!("summary as JSON: {e}")))?;
+            crate::io::atomic::write_atomic(path, format!("{json}\n").as_bytes(), outputs)?;
+        }
+        Ok(report)
     }
 }
 

@@ -49,6 +49,8 @@ pub struct SimulationReport {
     pub mpixels_per_s: f64,
     /// Remarks (sensor resized, ...).
     pub notes: Vec<String>,
+    /// What the output format could not record (CFA, thresholds).
+    pub warnings: Vec<String>,
     /// The library's run summary.
     pub run: RunSummary,
 }
@@ -82,6 +84,7 @@ impl SimulationReport {
             event_rate_hz: run.event_rate(),
             mpixels_per_s: run.mpixels_per_s(),
             notes: p.notes.clone(),
+            warnings: p.warnings.clone(),
             run,
         }
     }

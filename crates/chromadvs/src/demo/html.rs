@@ -210,7 +210,7 @@ pub fn write_report(
         }
     }
     h.push_str("</table>\n</body></html>\n");
-    write_atomic(index, h.as_bytes())?;
+    write_atomic(index, h.as_bytes(), &Default::default())?;
 
     let json = serde_json::json!({
         "tool": crate::formats::StreamInfo::mono(1, 1).tool,
@@ -234,5 +234,9 @@ pub fn write_report(
         })).collect::<Vec<_>>(),
     });
     let text = serde_json::to_string_pretty(&json).map_err(|e| Error::External(format!("results.json: {e}")))?;
-    write_atomic(&root.join("results.json"), format!("{text}\n").as_bytes())
+    write_atomic(
+        &root.join("results.json"),
+        format!("{text}\n").as_bytes(),
+        &Default::default(),
+    )
 }

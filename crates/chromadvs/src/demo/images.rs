@@ -100,7 +100,7 @@ pub fn write_still(rgb: &[u8], w: usize, h: usize, scale: usize, path: &Path) ->
         image::ExtendedColorType::Rgb8,
     )
     .map_err(|e| Error::External(format!("{}: PNG encoding: {e}", path.display())))?;
-    write_atomic(path, &bytes)
+    write_atomic(path, &bytes, &Default::default())
 }
 
 /// An animated GIF (magnified by `scale`, at `fps`) of every frame of `dir`, or of the silicon view of its
@@ -152,6 +152,7 @@ pub fn gif_and_still(
                         height: h,
                         playback_fps: fps,
                         scale,
+                        outputs: Default::default(),
                     },
                 )?)
             }

@@ -12,6 +12,8 @@ pub mod images;
 pub mod scene;
 
 use crate::error::{Error, Result};
+use crate::io::output::Outputs;
+use crate::io::output_dir::{Layout, OutputDir};
 use crate::rendering::{qe_plot, render, PixelTraceOptions, RenderMode, RenderOptions, Window};
 use crate::sensor::presets::preset;
 use images::gif_and_still;
@@ -22,8 +24,11 @@ use std::time::Instant;
 /// Where to write the report.
 #[derive(Clone, Debug)]
 pub struct DemoOptions {
-    /// Output folder (default `chromadvs-demo`).
+    /// Output folder (default `chromadvs-demo`), built under a temporary name and renamed into place when
+    /// the report is complete.
     pub out: PathBuf,
+    /// Replace an existing report folder (`--overwrite`).
+    pub overwrite: bool,
 }
 
 /// One picture of the report: its path relative to the report and its size in pixels.
@@ -91,16 +96,19 @@ struct Steps<'a> {
 }
 
 impl Steps<'_> {
-    fn step(&mut self, what: &str) {
+    fn step(&mut self, what: &str) -> Result<()> {
+        crate::io::interrupt::check()?;
         (self.progress)(self.done, self.total, what);
         self.done += 1;
+        Ok(())
     }
 }
 
 /// Writes the report into `opts.out`. `progress(done, total, what)` is called before each step.
 pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)) -> Result<DemoReport> {
     let start = Instant::now();
-    let root = &opts.out;
+    let out = OutputDir::create(&opts.out, &Outputs::new(opts.overwrite), &Layout::DEMO)?;
+    let root = &out.path().to_path_buf();
     let img = root.join("img");
     std::fs::create_dir_all(&img).map_err(|e| Error::io(&img, e))?;
     let specs = scenes();
@@ -111,11 +119,11 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
     };
     let mut results = Vec::new();
     for spec in &specs {
-        steps.step(&format!("simulating {}", spec.name));
+        steps.step(&format!("simulating {}", spec.name))?;
         let (dir, simulation) = scene::simulate(spec, root)?;
         let mut methods = Vec::new();
         for m in METHODS {
-            steps.step(&format!("{}: {} reconstruction", spec.name, m.name()));
+            steps.step(&format!("{}: {} reconstruction", spec.name, m.name()))?;
             methods.push(scene::reconstruct_and_score(spec, &dir, m)?);
         }
         results.push(SceneResult {
@@ -140,7 +148,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
         if r.spec.name == "checker_noisy" {
             continue;
         }
-        steps.step(&format!("{}: figures", r.spec.name));
+        steps.step(&format!("{}: figures", r.spec.name))?;
         let s = scale_for(&r.spec);
         let fig = if r.spec.checker { "fig4" } else { "fig2" };
         let name = r.spec.name;
@@ -171,6 +179,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
             scale: 1,
             playback_fps: GIF_FPS,
             source: Default::default(),
+            outputs: Outputs::default(),
         };
         if r.spec.checker {
             let colour = r.dir.join("color_events");
@@ -187,14 +196,14 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
         }
     }
     // Fig. 3.
-    steps.step("QE curves");
+    steps.step("QE curves")?;
     let qe = qe_plot(&sdavis);
     let (svg, png) = (img.join("fig3_qe.svg"), img.join("fig3_qe.png"));
-    qe.save(&svg)?;
-    qe.save(&png)?;
+    qe.save(&svg, &Outputs::default())?;
+    qe.save(&png, &Outputs::default())?;
     add(&mut pictures, &png, (qe.size.0 as usize * 2, qe.size.1 as usize * 2));
     // Single-pixel traces of the top-left tile of the rainbow.
-    steps.step("single-pixel traces");
+    steps.step("single-pixel traces")?;
     let rainbow = &results[0];
     for (x, y) in [(0usize, 0usize), (1, 0), (0, 1), (1, 1)] {
         let ch = sdavis.cfa.channel_at(x, y).letter();
@@ -208,19 +217,31 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
             },
         )?;
         let path = img.join(format!("trace_{ch}.png"));
-        plot.save(&path)?;
+        plot.save(&path, &Outputs::default())?;
         add(
             &mut pictures,
             &path,
             (plot.size.0 as usize * 2, plot.size.1 as usize * 2),
         );
     }
-    steps.step("writing index.html");
+    steps.step("writing index.html")?;
     let wall_s = start.elapsed().as_secs_f64();
     let index = root.join("index.html");
     html::write_report(root, &index, &results, &pictures, wall_s)?;
+    out.commit()?;
+    // The report's paths, under the folder's final name.
+    let moved = |p: &Path| match p.strip_prefix(root) {
+        Ok(rel) => opts.out.join(rel),
+        Err(_) => p.to_path_buf(),
+    };
+    for r in &mut results {
+        r.dir = moved(&r.dir);
+        for m in &mut r.methods {
+            m.dir = moved(&m.dir);
+        }
+    }
     Ok(DemoReport {
-        index,
+        index: moved(&index),
         scenes: results,
         pictures,
         wall_s,

@@ -284,8 +284,11 @@ impl Meta {
         let text =
             |v: &str| serde_json::from_str::<String>(v).map_err(|_| bad(&format!("{key} is not a quoted string")));
         let size = |v: &str| match v.parse::<usize>() {
-            Ok(n) if (1..=65_536).contains(&n) => Ok(n),
-            _ => Err(bad(&format!("{key} '{v}' is not a size from 1 to 65536"))),
+            Ok(n) if (1..=crate::sensor::MAX_SENSOR_SIDE).contains(&n) => Ok(n),
+            _ => Err(bad(&format!(
+                "{key} '{v}' is not a size from 1 to {}",
+                crate::sensor::MAX_SENSOR_SIDE
+            ))),
         };
         let number = |v: &str| {
             v.parse::<f64>()
@@ -359,16 +362,9 @@ pub(super) fn is_rggb(cfa: &Cfa) -> bool {
         && cfa.channel_at(1, 1) == B
 }
 
-/// The sensor must be 1..=65536 pixels a side (what `u16` coordinates hold).
+/// The sensor must be 1 to [`crate::sensor::MAX_SENSOR_SIDE`] pixels a side, as everywhere.
 pub(super) fn check_size(path: &Path, w: usize, h: usize) -> Result<()> {
-    if w == 0 || h == 0 || w > 65_536 || h > 65_536 {
-        return Err(Error::format(
-            path,
-            "header",
-            format!("sensor size {w}x{h} (each side must be 1 to 65536)"),
-        ));
-    }
-    Ok(())
+    super::check_side_of(path, w, h)
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -919,9 +915,9 @@ struct Aedat2Sink {
 }
 
 /// Creates an AEDAT 2.0 writer (see the module documentation for the chip class and metadata lines).
-pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
+pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     let (class, layout) = class_for(info)?;
-    let file = AtomicFile::create(path)?;
+    let file = AtomicFile::create(path, &opts.outputs)?;
     Ok(Box::new(Aedat2Sink {
         file,
         path: path.to_path_buf(),
@@ -1260,6 +1256,7 @@ mod tests {
         let opts = SinkOptions {
             format: Some("aedat2".into()),
             compression: None,
+            ..Default::default()
         };
         let mut sink = create_sink(path, &opts, info)?;
         for b in batches {

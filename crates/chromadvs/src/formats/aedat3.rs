@@ -494,7 +494,7 @@ struct Aedat3Sink {
 }
 
 /// Creates an AEDAT 3.1 writer.
-pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
+pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     if info.width > 32_768 || info.height > 32_768 {
         return Err(Error::param(
             "sensor size",
@@ -513,7 +513,7 @@ pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box
         head.push_str("\r\n");
     }
     head.push_str("#!END-HEADER\r\n");
-    let mut file = AtomicFile::create(path)?;
+    let mut file = AtomicFile::create(path, &opts.outputs)?;
     file.write_all(head.as_bytes()).map_err(|e| Error::io(path, e))?;
     Ok(Box::new(Aedat3Sink {
         file,
@@ -799,6 +799,7 @@ mod tests {
         let opts = SinkOptions {
             format: Some("aedat3".into()),
             compression: None,
+            ..Default::default()
         };
         let mut sink = create_sink(path, &opts, info)?;
         for b in batches {

@@ -1,7 +1,10 @@
-//! `chromadvs convert`: stream events (and frames where both formats hold them) from one file to another,
-//! optionally cut to a time window.
+//! `chromadvs convert`: stream events, frames, IMU samples and triggers (each where both formats hold it)
+//! from one file to another, optionally cut to a time window, and report what the output could not hold.
+//!
+//! The output is never the input: a path that names the input file (also through a link, by device and
+//! inode) is refused before anything is read.
 
-use super::{create_sink, open_source, SinkOptions, SourceOptions};
+use super::{create_sink, open_source, EventSink, EventSource, SinkOptions, SourceOptions};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use std::path::Path;
@@ -34,6 +37,29 @@ pub struct ConvertReport {
     pub frames_written: u64,
     /// APS frames in the input that the output format cannot hold.
     pub frames_dropped: u64,
+    /// IMU samples written.
+    pub imu_written: u64,
+    /// IMU samples in the window that were not written: the output cannot hold them, or the input's
+    /// reader only counts them.
+    pub imu_dropped: u64,
+    /// Triggers written.
+    pub triggers_written: u64,
+    /// Triggers in the window that were not written.
+    pub triggers_dropped: u64,
+    /// What was not carried over, one phrase per kind with its count and why (frames, IMU samples and
+    /// triggers the output cannot hold or the input's reader only counts, records the reader skipped).
+    pub dropped: Vec<String>,
+    /// What the output format cannot record of the stream's description (CFA, thresholds).
+    pub warnings: Vec<String>,
+}
+
+/// Counts of one side stream (IMU samples or triggers) while converting.
+#[derive(Default)]
+struct SideCount {
+    /// Decoded by the reader (inside and outside the window).
+    decoded: u64,
+    /// Decoded, inside the window, but the output cannot hold them.
+    unheld: u64,
 }
 
 /// Converts `input` to `output`. `progress` gets the number of events read so far after each batch.
@@ -51,14 +77,30 @@ pub fn convert(
             ));
         }
     }
-    // Usage errors (an unknown or ambiguous output format) come before reading anything.
+    // Usage errors (an unknown or ambiguous output format, an output that is the input or exists) come
+    // before reading anything.
     let out_format = super::sink_format(output, opts.sink.format.as_deref())?;
-    let mut src = open_source(input, &opts.source)?;
+    let sink_opts = SinkOptions {
+        outputs: opts.sink.outputs.clone().protect(input),
+        ..opts.sink.clone()
+    };
+    if out_format != "null" {
+        sink_opts.outputs.check_file(output)?;
+    }
+    let source_opts = SourceOptions {
+        side_streams: true,
+        ..opts.source.clone()
+    };
+    let mut src = open_source(input, &source_opts)?;
     let info = src.info().clone();
-    let mut sink = create_sink(output, &opts.sink, &info)?;
+    let mut sink = create_sink(output, &sink_opts, &info)?;
     let mut report = ConvertReport {
         input_format: src.format().to_string(),
         output_format: out_format.to_string(),
+        warnings: super::unrecorded(out_format, &info)
+            .into_iter()
+            .map(|w| format!("{}: {w}", output.display()))
+            .collect(),
         ..Default::default()
     };
     if let Some(s) = opts.start_us {
@@ -67,18 +109,12 @@ pub fn convert(
     let keep = |t: i64| opts.start_us.is_none_or(|s| t >= s) && opts.end_us.is_none_or(|e| t < e);
     let mut batch = EventBatch::with_capacity(1 << 16);
     let mut kept = EventBatch::with_capacity(1 << 16);
+    let (mut imu, mut triggers) = (SideCount::default(), SideCount::default());
     loop {
+        crate::io::interrupt::check()?;
         batch.clear();
         let n = src.read_batch(&mut batch, 1 << 16)?;
-        for f in src.take_frames() {
-            let inside = keep(f.t_start_us);
-            if inside && sink.supports_frames() {
-                sink.write_aps_frame(&f)?;
-                report.frames_written += 1;
-            } else if inside {
-                report.frames_dropped += 1;
-            }
-        }
+        carry_side_streams(src.as_mut(), sink.as_mut(), &keep, &mut report, &mut imu, &mut triggers)?;
         if n == 0 {
             break;
         }
@@ -107,6 +143,79 @@ pub fn convert(
             }
         }
     }
+    // What the reader counted but did not decode is dropped too (as far as the file was read).
+    let extras = src.extras();
+    let (inf, outf) = (report.input_format.clone(), report.output_format.clone());
+    if report.frames_dropped > 0 {
+        report.dropped.push(format!(
+            "{} APS frames ({outf} cannot hold frames)",
+            report.frames_dropped
+        ));
+    }
+    for (what, c, counted, dropped) in [
+        ("IMU samples", &imu, extras.imu, &mut report.imu_dropped),
+        ("triggers", &triggers, extras.triggers, &mut report.triggers_dropped),
+    ] {
+        let undecoded = counted.saturating_sub(c.decoded);
+        *dropped = c.unheld + undecoded;
+        if c.unheld > 0 {
+            report
+                .dropped
+                .push(format!("{} {what} ({outf} cannot hold {what})", c.unheld));
+        }
+        if undecoded > 0 {
+            report.dropped.push(format!(
+                "{undecoded} {what} (the {inf} reader counts {what} but does not decode them)"
+            ));
+        }
+    }
+    for (kind, n) in &extras.skipped {
+        report.dropped.push(format!("{n} {kind} (skipped by the {inf} reader)"));
+    }
     sink.finish()?;
     Ok(report)
+}
+
+/// Writes the frames, IMU samples and triggers `src` decoded with the last batch into `sink` where it
+/// holds them (those inside the window), counting the rest.
+fn carry_side_streams(
+    src: &mut dyn EventSource,
+    sink: &mut dyn EventSink,
+    keep: &dyn Fn(i64) -> bool,
+    report: &mut ConvertReport,
+    imu_count: &mut SideCount,
+    trigger_count: &mut SideCount,
+) -> Result<()> {
+    for f in src.take_frames() {
+        let inside = keep(f.t_start_us);
+        if inside && sink.supports_frames() {
+            sink.write_aps_frame(&f)?;
+            report.frames_written += 1;
+        } else if inside {
+            report.frames_dropped += 1;
+        }
+    }
+    let imu = src.take_imu();
+    imu_count.decoded += imu.len() as u64;
+    let imu: Vec<_> = imu.into_iter().filter(|s| keep(s.t_us)).collect();
+    if !imu.is_empty() {
+        if sink.supports_imu() {
+            sink.write_imu(&imu)?;
+            report.imu_written += imu.len() as u64;
+        } else {
+            imu_count.unheld += imu.len() as u64;
+        }
+    }
+    let triggers = src.take_triggers();
+    trigger_count.decoded += triggers.len() as u64;
+    let triggers: Vec<_> = triggers.into_iter().filter(|t| keep(t.t_us)).collect();
+    if !triggers.is_empty() {
+        if sink.supports_triggers() {
+            sink.write_triggers(&triggers)?;
+            report.triggers_written += triggers.len() as u64;
+        } else {
+            trigger_count.unheld += triggers.len() as u64;
+        }
+    }
+    Ok(())
 }

@@ -229,10 +229,10 @@ impl EventSource for DatSource {
 }
 
 /// Creates a writer.
-pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
+pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     check_sensor_side(info, MAX_SIDE, "DAT")?;
     Ok(Box::new(DatSink {
-        file: AtomicFile::create(path)?,
+        file: AtomicFile::create(path, &opts.outputs)?,
         path: path.to_path_buf(),
         info: info.clone(),
         buf: Vec::with_capacity(1 << 20),

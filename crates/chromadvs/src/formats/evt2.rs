@@ -208,10 +208,10 @@ impl EventSource for Evt2Source {
 }
 
 /// Creates a writer.
-pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
+pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     check_sensor_side(info, MAX_SIDE, "EVT 2.0")?;
     Ok(Box::new(Evt2Sink {
-        file: AtomicFile::create(path)?,
+        file: AtomicFile::create(path, &opts.outputs)?,
         path: path.to_path_buf(),
         info: info.clone(),
         buf: Vec::with_capacity(1 << 20),

@@ -600,18 +600,18 @@ impl EventSource for Evt3Source {
 }
 
 /// Creates a writer.
-pub fn create(path: &Path, info: &StreamInfo, _opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
+pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     // One encoding thread, the file written by a second ([`BackgroundFile`]): on this project's 2-core
     // machine that beats splitting each batch over two encoders (`cargo bench --bench formats_prophesee --
     // evt3_write`: 110 M events/s against 103 with the split).
-    create_with(path, info, false)
+    create_with(path, info, opts, false)
 }
 
 /// Creates a writer that splits large batches over two encoding threads when `two_threads` (tests).
-fn create_with(path: &Path, info: &StreamInfo, two_threads: bool) -> Result<Box<dyn EventSink>> {
+fn create_with(path: &Path, info: &StreamInfo, opts: &SinkOptions, two_threads: bool) -> Result<Box<dyn EventSink>> {
     check_sensor_side(info, MAX_SIDE, "EVT 3.0")?;
     Ok(Box::new(Evt3Sink {
-        file: BackgroundFile::new(AtomicFile::create(path)?)?,
+        file: BackgroundFile::new(AtomicFile::create(path, &opts.outputs)?)?,
         path: path.to_path_buf(),
         info: info.clone(),
         buf: Vec::with_capacity(2 << 20),
@@ -1373,7 +1373,7 @@ mod tests {
         let mut files = Vec::new();
         for (name, chunk, two) in [("one.raw", ev.len(), true), ("many.raw", PARALLEL_MIN - 1, false)] {
             let path = dir.path().join(name);
-            let mut s = create_with(&path, &info, two).unwrap();
+            let mut s = create_with(&path, &info, &SinkOptions::default(), two).unwrap();
             for c in (0..ev.len()).step_by(chunk) {
                 let r = c..(c + chunk).min(ev.len());
                 s.write_batch(&EventBatch {

@@ -2,7 +2,8 @@
 //! format, chosen by [`open_source`] and [`create_sink`].
 //!
 //! A sink receives the stream's [`StreamInfo`] when it is created and then [`EventBatch`]es. Sinks that
-//! write files write to `NAME.partial` and rename on [`EventSink::finish`], so a failed run never leaves a
+//! write files write to a unique temporary file beside the target and rename it on [`EventSink::finish`]
+//! (see [`crate::io::output`]: existing files, links, devices and FIFOs), so a failed run never leaves a
 //! half-written file under the final name. A source yields batches in file order, streaming in bounded
 //! memory; every length or size read from a file is checked against the bytes that remain and against a
 //! fixed bound before anything is allocated, and malformed content is an [`Error::Format`] naming the file,
@@ -24,6 +25,7 @@ pub mod fuzzing;
 pub mod hdf5;
 pub mod npy;
 pub mod prophesee;
+pub mod side;
 pub mod summary;
 pub mod text;
 
@@ -32,13 +34,16 @@ mod robustness_tests;
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::sensor::Cfa;
+use crate::io::output::Outputs;
+use crate::limits::Limits;
+use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
 use crate::simulate::ApsFrame;
 use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 
 pub use convert::{convert, ConvertOptions, ConvertReport};
 pub use counting::CountingSink;
+pub use side::{ImuSample, Trigger};
 pub use summary::{summarize, FileSummary};
 pub use text::TextSink;
 
@@ -106,6 +111,28 @@ pub trait EventSink {
         false
     }
 
+    /// Writes IMU samples (time-ordered). Formats without room for them return an error; callers check
+    /// [`EventSink::supports_imu`] first.
+    fn write_imu(&mut self, _samples: &[ImuSample]) -> Result<()> {
+        Err(Error::param("output format", "this format cannot hold IMU samples"))
+    }
+
+    /// True when the format can hold IMU samples.
+    fn supports_imu(&self) -> bool {
+        false
+    }
+
+    /// Writes triggers (time-ordered). Formats without room for them return an error; callers check
+    /// [`EventSink::supports_triggers`] first.
+    fn write_triggers(&mut self, _triggers: &[Trigger]) -> Result<()> {
+        Err(Error::param("output format", "this format cannot hold triggers"))
+    }
+
+    /// True when the format can hold triggers.
+    fn supports_triggers(&self) -> bool {
+        false
+    }
+
     /// Flushes and, for files, renames the temporary file to its final name.
     fn finish(self: Box<Self>) -> Result<()>;
 }
@@ -147,6 +174,18 @@ pub trait EventSource: Send {
 
     /// APS frames decoded so far and not yet taken, in file order (formats without frames: none).
     fn take_frames(&mut self) -> Vec<ApsFrame> {
+        Vec::new()
+    }
+
+    /// IMU samples decoded so far and not yet taken, in file order (only with
+    /// [`SourceOptions::side_streams`]; formats that do not decode them: none, see [`Extras::imu`]).
+    fn take_imu(&mut self) -> Vec<ImuSample> {
+        Vec::new()
+    }
+
+    /// Triggers decoded so far and not yet taken, in file order (only with
+    /// [`SourceOptions::side_streams`]; formats that do not decode them: none, see [`Extras::triggers`]).
+    fn take_triggers(&mut self) -> Vec<Trigger> {
         Vec::new()
     }
 
@@ -208,6 +247,26 @@ pub struct SourceOptions {
     pub sensor_size: Option<(usize, usize)>,
     /// CFA to assume when the file records none (e.g. from `--sensor`).
     pub cfa: Option<Cfa>,
+    /// Nominal (θ_ON, θ_OFF), log units, to assume when the file records none (e.g. from `--sensor`).
+    pub thresholds: Option<(f64, f64)>,
+    /// Keep decoded IMU samples and triggers for [`EventSource::take_imu`] / [`EventSource::take_triggers`]
+    /// (`convert`); otherwise they are only counted.
+    pub side_streams: bool,
+    /// The memory budget of the run that reads the file (what its users reserve before sizing buffers by
+    /// the header's sensor size).
+    pub limits: Limits,
+}
+
+impl SourceOptions {
+    /// These options with the CFA and thresholds of `sensor` assumed for files that record none (what
+    /// `--sensor` does for readers).
+    pub fn assume_sensor(mut self, sensor: Option<&crate::sensor::Sensor>) -> SourceOptions {
+        if let Some(s) = sensor {
+            self.cfa = Some(s.cfa.clone());
+            self.thresholds = Some((s.pixel.theta_on, s.pixel.theta_off));
+        }
+        self
+    }
 }
 
 /// Options for creating a sink.
@@ -218,6 +277,9 @@ pub struct SinkOptions {
     /// Compression, for formats that have a choice: AEDAT 4 `lz4` (default), `zstd`, `none`; HDF5
     /// `gzip` (default), `none` and, for the DSEC layout, `blosc-zstd` (its default).
     pub compression: Option<String>,
+    /// How the output file is written: may it replace an existing file, is it committed with the run's
+    /// other outputs (see [`crate::io::output`]).
+    pub outputs: Outputs,
 }
 
 /// Every format name, with what it is and whether this build reads and writes it.
@@ -320,6 +382,10 @@ fn extension(path: &Path) -> Option<String> {
 /// The format to write `path` in: `format` if given, else from the extension. `.aedat` is ambiguous
 /// (2.0 or 3.1) and needs `--format`; `.raw` means EVT 3.0, Metavision's current default.
 pub fn sink_format(path: &Path, format: Option<&str>) -> Result<&'static str> {
+    if path.is_dir() {
+        // Said first: "is a folder" says more than "cannot tell the format" from a folder's name.
+        return Err(Error::io(path, std::io::Error::other("is a folder; give a file name")));
+    }
     if let Some(f) = format {
         let f = canonical_format(f)?;
         if !FORMATS.iter().any(|s| s.name == f && s.write) {
@@ -333,7 +399,7 @@ pub fn sink_format(path: &Path, format: Option<&str>) -> Result<&'static str> {
         Some("csv") => "csv",
         Some("aedat") => {
             return Err(Error::param(
-                "--format",
+                "output",
                 format!(
                     "{}: .aedat is either AEDAT 2.0 or 3.1; pass --format aedat2 or --format aedat3",
                     path.display()
@@ -365,9 +431,10 @@ pub fn sink_format(path: &Path, format: Option<&str>) -> Result<&'static str> {
 pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result<Box<dyn EventSink>> {
     let f = sink_format(path, opts.format.as_deref())?;
     check_geometry(info)?;
+    check_compression(f, opts.compression.as_deref())?;
     Ok(match f {
-        "txt" => Box::new(TextSink::create(path, info)?),
-        "csv" => text::create_csv(path, info)?,
+        "txt" => Box::new(TextSink::create(path, info, &opts.outputs)?),
+        "csv" => text::create_csv(path, info, &opts.outputs)?,
         "aedat2" => aedat2::create(path, info, opts)?,
         "aedat3" => aedat3::create(path, info, opts)?,
         "aedat4" => aedat4::create(path, info, opts)?,
@@ -382,64 +449,226 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
     })
 }
 
+/// `--compression` for a format without a choice: only `none` (or nothing) is accepted; the formats with a
+/// choice check their own values.
+fn check_compression(format: &str, compression: Option<&str>) -> Result<()> {
+    let choices = matches!(format, "aedat4" | "h5" | "h5-v2e" | "h5-dsec" | "npy" | "npz");
+    match compression {
+        Some(c) if !choices && !c.eq_ignore_ascii_case("none") => Err(Error::param(
+            "--compression",
+            format!(
+                "'{c}': {format} output is never compressed; --compression applies to aedat4 (lz4, zstd, none), \
+                 h5, h5-v2e and h5-dsec (gzip, none, blosc-zstd, blosc-lz4) and npz (none, deflate)"
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
 fn check_geometry(info: &StreamInfo) -> Result<()> {
-    if info.width == 0 || info.height == 0 || info.width > 65_536 || info.height > 65_536 {
+    if info.width == 0 || info.height == 0 || info.width > MAX_SENSOR_SIDE || info.height > MAX_SENSOR_SIDE {
         return Err(Error::param(
             "sensor size",
-            format!("{}x{} (each side must be 1 to 65536)", info.width, info.height),
+            format!(
+                "{}x{} (each side must be 1 to {MAX_SENSOR_SIDE})",
+                info.width, info.height
+            ),
         ));
     }
     Ok(())
 }
 
-/// Tells the format of an input from its first bytes (and, for `.raw`/`.dat`, its `%` header).
-pub fn detect_format(path: &Path, head: &[u8]) -> Result<&'static str> {
-    let starts = |m: &[u8]| head.len() >= m.len() && &head[..m.len()] == m;
-    if starts(b"#!AER-DAT2") {
-        return Ok("aedat2");
-    }
-    if starts(b"#!AER-DAT3") {
-        return Ok("aedat3");
-    }
-    if starts(b"#!AER-DAT4") {
-        return Ok("aedat4");
-    }
-    if starts(b"\x89HDF\r\n\x1a\n") {
-        return Ok("h5");
-    }
-    if starts(b"\x93NUMPY") {
-        return Ok("npy");
-    }
-    if starts(b"PK\x03\x04") || starts(b"PK\x05\x06") {
-        return Ok("npz");
-    }
-    if starts(b"#!AER-DAT1") {
+/// The size a file's header gives, checked the same way for every format: each side 1 to
+/// [`MAX_SENSOR_SIDE`] (the largest sensor the simulator and configs accept).
+pub(crate) fn check_side_of(path: &Path, w: usize, h: usize) -> Result<()> {
+    if w == 0 || h == 0 || w > MAX_SENSOR_SIDE || h > MAX_SENSOR_SIDE {
         return Err(Error::format(
             path,
-            "byte 0",
-            "AEDAT 1.0 is not supported (convert it with jAER)",
+            "header",
+            format!("sensor size {w}x{h} (each side must be 1 to {MAX_SENSOR_SIDE})"),
         ));
     }
-    if starts(b"%") {
-        return prophesee::detect(path, head, extension(path).as_deref());
+    Ok(())
+}
+
+/// Signatures of the binary event formats, with their format and a name for messages.
+const MAGICS: &[(&[u8], &str, &str)] = &[
+    (b"#!AER-DAT2", "aedat2", "AEDAT 2.0"),
+    (b"#!AER-DAT3", "aedat3", "AEDAT 3.1"),
+    (b"#!AER-DAT4", "aedat4", "AEDAT 4"),
+    (b"\x89HDF\r\n\x1a\n", "h5", "HDF5"),
+    (b"\x93NUMPY", "npy", ".npy"),
+    (b"PK\x03\x04", "npz", ".npz (zip)"),
+    (b"PK\x05\x06", "npz", ".npz (zip)"),
+];
+
+/// Signatures of common files that are not event files, with what they are and what to do instead.
+fn not_events(head: &[u8]) -> Option<(&'static str, &'static str)> {
+    let starts = |m: &[u8]| head.starts_with(m);
+    let video = "chromadvs simulate turns video into events";
+    let image = "chromadvs simulate reads images (a folder of them) and GIFs as input frames";
+    Some(if head.len() >= 12 && &head[4..8] == b"ftyp" {
+        ("an MP4 or QuickTime video", video)
+    } else if starts(b"\x1a\x45\xdf\xa3") {
+        ("a Matroska or WebM video", video)
+    } else if head.len() >= 12 && starts(b"RIFF") && &head[8..12] == b"AVI " {
+        ("an AVI video", video)
+    } else if starts(b"\x89PNG\r\n\x1a\n") {
+        ("a PNG image", image)
+    } else if starts(b"\xff\xd8\xff") {
+        ("a JPEG image", image)
+    } else if starts(b"GIF87a") || starts(b"GIF89a") {
+        ("a GIF image", image)
+    } else if starts(b"II*\0") || starts(b"MM\0*") {
+        ("a TIFF image", image)
+    } else if starts(b"%PDF") {
+        ("a PDF document", "")
+    } else if starts(b"\x1f\x8b") || starts(b"BZh") || starts(b"\xfd7zXZ\0") || starts(b"\x28\xb5\x2f\xfd") {
+        ("a compressed file (gzip, bzip2, xz or zstd)", "decompress it first")
+    } else if starts(b"\x7fELF") {
+        ("a program", "")
+    } else {
+        return None;
+    })
+}
+
+/// True when `head` reads as text: UTF-8 (a character cut at the end of `head` allowed), no NUL, and at
+/// most one control character other than tab, line feed, carriage return and form feed per 100
+/// characters, or 4 in a short file (a stray ESC in a header is the text reader's to report, with the
+/// line; binary data is almost never valid UTF-8 for more than a few bytes).
+fn looks_like_text(head: &[u8]) -> bool {
+    let text = match std::str::from_utf8(head) {
+        Ok(t) => t,
+        Err(e) if e.error_len().is_none() && head.len() >= DETECT_BYTES - 4 => {
+            std::str::from_utf8(&head[..e.valid_up_to()]).unwrap_or("")
+        }
+        Err(_) => return false,
+    };
+    let controls = text
+        .chars()
+        .filter(|&c| c.is_control() && !matches!(c, '\t' | '\n' | '\r' | '\u{c}'))
+        .count();
+    !text.is_empty() && !text.contains('\0') && controls <= (text.chars().count() / 100).max(4)
+}
+
+/// The first bytes of `head`, escaped, for messages.
+fn preview(head: &[u8]) -> String {
+    let n = head.len().min(12);
+    head[..n]
+        .iter()
+        .map(|&b| {
+            if (0x20..0x7f).contains(&b) {
+                (b as char).to_string()
+            } else {
+                format!("\\x{b:02x}")
+            }
+        })
+        .collect()
+}
+
+/// Formats this build reads, for messages.
+fn readable_names() -> String {
+    FORMATS
+        .iter()
+        .filter(|f| f.read)
+        .map(|f| f.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Tells the format of an input from its content: a binary format's signature, the `%` header of
+/// Prophesee files, else text (our `t x y p` text, or CSV when the first line that is not a `#` comment
+/// has commas), whatever the extension. An empty file, a file that ends inside a signature, and a binary
+/// file with no known signature are errors, except a headerless `.raw` (EVT 3.0) or `.dat`.
+pub fn detect_format(path: &Path, head: &[u8]) -> Result<&'static str> {
+    let fail = |problem: String| Err(Error::format(path, "byte 0", problem));
+    if head.is_empty() {
+        return fail("the file is empty (0 bytes): it holds no events and no header".into());
     }
-    match extension(path).as_deref() {
-        Some("csv") => Ok("csv"),
-        Some("txt") | None => Ok("txt"),
+    if let Some((_, format, _)) = MAGICS.iter().find(|(m, _, _)| head.starts_with(m)) {
+        return Ok(format);
+    }
+    let mut cut: Vec<&str> = Vec::new();
+    for (magic, _, name) in MAGICS {
+        if head.len() < magic.len() && magic.starts_with(head) && !cut.contains(name) {
+            cut.push(name);
+        }
+    }
+    if !cut.is_empty() {
+        let names = match cut.split_last() {
+            Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+            _ => cut[0].to_string(),
+        };
+        return fail(format!(
+            "the file ends after {} bytes, inside the {names} signature: a truncated file",
+            head.len()
+        ));
+    }
+    if head.starts_with(b"#!AER-DAT1") {
+        return fail("AEDAT 1.0 is not supported (convert it with jAER)".into());
+    }
+    if head.starts_with(b"#!AER-DAT") {
+        return fail(format!(
+            "unknown AEDAT version '{}' (chromadvs reads AEDAT 2.0, 3.1 and 4)",
+            preview(&head[..head.len().min(13)])
+        ));
+    }
+    if let Some((what, hint)) = not_events(head) {
+        let hint = if hint.is_empty() {
+            String::new()
+        } else {
+            format!("; {hint}")
+        };
+        return fail(format!(
+            "not an event file: it looks like {what}{hint} (event formats read: {})",
+            readable_names()
+        ));
+    }
+    let ext = extension(path);
+    if head.starts_with(b"%") {
+        return prophesee::detect(path, head, ext.as_deref());
+    }
+    if looks_like_text(head) {
+        let first = head
+            .split(|&b| b == b'\n')
+            .map(|l| l.trim_ascii())
+            .find(|l| !l.is_empty() && !l.starts_with(b"#"));
+        return Ok(match first {
+            Some(l) if l.contains(&b',') => "csv",
+            _ => "txt",
+        });
+    }
+    match ext.as_deref() {
         Some("raw") => Ok("evt3"), // a .raw without a header: Metavision's current default encoding
         Some("dat") => Ok("dat"),
-        Some(_) => {
-            // Text if the start looks like text, else an honest error.
-            if head
-                .iter()
-                .take(4096)
-                .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (32..127).contains(&b))
-            {
-                Ok("txt")
-            } else {
-                Err(Error::format(path, "byte 0", "unknown file format (pass --format)"))
+        Some(e) => {
+            let expected = match e {
+                "aedat4" => Some("AEDAT 4 (#!AER-DAT4.0)"),
+                "aedat" => Some("AEDAT 2.0 or 3.1 (#!AER-DAT2.0 or #!AER-DAT3.1)"),
+                "h5" | "hdf5" => Some("HDF5 (\\x89HDF)"),
+                "npy" => Some(".npy (\\x93NUMPY)"),
+                "npz" => Some(".npz (a zip archive, PK)"),
+                _ => None,
+            };
+            match expected {
+                Some(sig) => fail(format!(
+                    "the extension says {sig} but the file starts with '{}': not such a file, or a corrupt one",
+                    preview(head)
+                )),
+                None => fail(format!(
+                    "not a known event file (it starts with '{}'; event formats read: {}); pass --format F if it \
+                     is one of them",
+                    preview(head),
+                    readable_names()
+                )),
             }
         }
+        None => fail(format!(
+            "not a known event file (binary, starting with '{}'; event formats read: {}); pass --format F if it \
+             is one of them",
+            preview(head),
+            readable_names()
+        )),
     }
 }
 
@@ -471,7 +700,8 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
             detect_format(&input.path, &head)?
         }
     };
-    match f {
+    let path = input.path.clone();
+    let source = match f {
         "txt" => text::open_text(input, opts),
         "csv" => text::open_csv(input, opts),
         "aedat2" => aedat2::open(input, opts),
@@ -484,7 +714,10 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
         "npy" => npy::open_npy(input, opts),
         "npz" => npy::open_npz(input, opts),
         other => Err(Error::param("--format", format!("'{other}' cannot be read"))),
-    }
+    }?;
+    let info = source.info();
+    check_side_of(&path, info.width, info.height)?;
+    Ok(source)
 }
 
 /// Reads a whole source into one batch (tests and small files; real work streams).
@@ -504,7 +737,48 @@ pub fn apply_overrides(mut info: StreamInfo, opts: &SourceOptions, header_has_cf
     if let (Some(cfa), false) = (&opts.cfa, header_has_cfa) {
         info.cfa = cfa.clone();
     }
+    if let Some((on, off)) = opts
+        .thresholds
+        .filter(|_| info.theta_on == 0.0 && info.theta_off == 0.0)
+    {
+        info.theta_on = on;
+        info.theta_off = off;
+    }
     info
+}
+
+/// What writing a stream described by `info` as `format` cannot keep, as a warning to print when the
+/// file is written, or None when the format records it all. `csv` and `npy` hold only t, x, y and p: a
+/// reader sees a mono sensor without thresholds (and infers the size from the events) unless told with
+/// `--sensor` and `--sensor-size`.
+pub fn unrecorded(format: &str, info: &StreamInfo) -> Option<String> {
+    if !matches!(format, "csv" | "npy") {
+        return None;
+    }
+    let mut lost = Vec::new();
+    if !info.cfa.is_mono() {
+        lost.push(format!("the CFA ({})", info.cfa));
+    }
+    if info.theta_on > 0.0 || info.theta_off > 0.0 {
+        lost.push(format!("the thresholds (ON {}, OFF {})", info.theta_on, info.theta_off));
+    }
+    if lost.is_empty() {
+        return None;
+    }
+    let sensor = if crate::sensor::presets::PRESET_NAMES.contains(&info.sensor_name.as_str()) {
+        info.sensor_name.clone()
+    } else {
+        "NAME|FILE.toml".into()
+    };
+    Some(format!(
+        "{format} records only t, x, y and p: {} and the sensor size ({}x{}) are not kept; read it back with \
+         --sensor {sensor} --sensor-size {}x{} (info, render, convert, reconstruct)",
+        lost.join(" and "),
+        info.width,
+        info.height,
+        info.width,
+        info.height
+    ))
 }
 
 /// The error for an event outside the sensor, at `place` in `path`.

@@ -33,6 +33,7 @@ use super::{
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
+use crate::io::output::ScratchFile;
 use crate::sensor::Cfa;
 use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
@@ -1831,7 +1832,7 @@ pub fn create_npy(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<
     check_size(path, info)?;
     // Room for the largest count, patched at finish.
     let header_len = npy_header(EVENT_DESCR, &format!("({},)", u64::MAX), 0).len();
-    let mut file = AtomicFile::create(path)?;
+    let mut file = AtomicFile::create_seekable(path, &opts.outputs)?;
     file.write_all(&npy_header(EVENT_DESCR, "(0,)", header_len))
         .map_err(|e| Error::io(path, e))?;
     Ok(Box::new(NpySink {
@@ -1867,17 +1868,12 @@ impl EventSink for NpySink {
     }
 }
 
-/// A temporary file that is removed when dropped, whatever happened.
+/// The spooled event records: a scratch file beside the output (removed when dropped, whatever
+/// happened, and on a signal).
 struct Spool {
     path: PathBuf,
     file: Option<BufWriter<File>>,
-}
-
-impl Drop for Spool {
-    fn drop(&mut self) {
-        self.file.take();
-        let _ = std::fs::remove_file(&self.path);
-    }
+    _scratch: ScratchFile,
 }
 
 /// Writes events and metadata as an `.npz` archive.
@@ -1906,24 +1902,17 @@ pub fn create_npz(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<
         }
     };
     check_size(path, info)?;
-    let out = AtomicFile::create(path)?;
-    let mut spool_path = path.as_os_str().to_os_string();
-    spool_path.push(".events.spool");
-    let spool_path = PathBuf::from(spool_path);
+    let out = AtomicFile::create_seekable(path, &opts.outputs)?;
     // Read back at finish, so opened for both.
-    let file = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .open(&spool_path)
-        .map_err(|e| Error::io(&spool_path, e))?;
+    let scratch = ScratchFile::create(path)?;
+    let file = scratch.file.try_clone().map_err(|e| Error::io(scratch.path(), e))?;
     Ok(Box::new(NpzSink {
         out: Some(out),
         path: path.to_path_buf(),
         spool: Spool {
-            path: spool_path,
+            path: scratch.path().to_path_buf(),
             file: Some(BufWriter::with_capacity(1 << 20, file)),
+            _scratch: scratch,
         },
         info: info.clone(),
         deflate,
@@ -2278,6 +2267,7 @@ mod tests {
             let p = dir.path().join(name);
             let opts = SinkOptions {
                 compression: comp,
+                outputs: crate::io::output::Outputs::new(true),
                 ..Default::default()
             };
             write(&p, &StreamInfo::mono(4, 4), &opts, &b).unwrap();
@@ -2302,11 +2292,19 @@ mod tests {
             let p = dir.path().join("m.npz");
             let opts = SinkOptions {
                 compression: comp.map(String::from),
+                outputs: crate::io::output::Outputs::new(true),
                 ..Default::default()
             };
             let mut s = crate::formats::create_sink(&p, &opts, &info).unwrap();
             s.write_batch(&b).unwrap();
-            assert!(dir.path().join("m.npz.events.spool").exists());
+            let partial = std::fs::read_dir(dir.path())
+                .unwrap()
+                .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().starts_with(".m.npz."))
+                .count();
+            assert_eq!(
+                partial, 2,
+                "the output (.partial) and the event spool (.spool), both temporary"
+            );
             s.finish().unwrap();
             let names: Vec<String> = std::fs::read_dir(dir.path())
                 .unwrap()

@@ -303,8 +303,16 @@ impl Header {
 
     /// The sensor size the header states (`geometry`, the `format` line, or `Width`/`Height`).
     pub fn geometry(&self, path: &Path) -> Result<Option<(usize, usize)>> {
-        let bad =
-            |key: &str, v: &str| Error::format(path, self.line_of(key), format!("'{key} {v}' is not a sensor size"));
+        let bad = |key: &str, v: &str| {
+            Error::format(
+                path,
+                self.line_of(key),
+                format!(
+                    "'{key} {v}' is not a sensor size (sides from 1 to {})",
+                    crate::sensor::MAX_SENSOR_SIDE
+                ),
+            )
+        };
         if let Some(v) = self.get("geometry") {
             let (w, h) = v.split_once('x').ok_or_else(|| bad("geometry", v))?;
             return Ok(Some((
@@ -450,9 +458,12 @@ enum Family {
     GenX320,
 }
 
-/// A sensor side in pixels (1 to 65536).
+/// A sensor side in pixels (1 to 65535, [`crate::sensor::MAX_SENSOR_SIDE`]).
 fn side(s: &str) -> Option<usize> {
-    s.trim().parse::<usize>().ok().filter(|&v| (1..=65_536).contains(&v))
+    s.trim()
+        .parse::<usize>()
+        .ok()
+        .filter(|&v| (1..=crate::sensor::MAX_SENSOR_SIDE).contains(&v))
 }
 
 /// Escapes `\`, control characters and (when `key`) `=` as `\xHH`.

@@ -118,6 +118,7 @@ fn written_files_survive_truncation_and_corruption() {
         let opts = SinkOptions {
             format: Some(format.to_string()),
             compression: None,
+            ..Default::default()
         };
         let mut sink = create_sink(&path, &opts, &info).unwrap_or_else(|e| panic!("{format}: {e}"));
         sink.write_batch(&events).unwrap();

@@ -26,7 +26,8 @@ use super::{apply_overrides, off_sensor, EventSink, EventSource, Input, ReadSeek
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
-use crate::sensor::Cfa;
+use crate::io::output::Outputs;
+use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
@@ -56,8 +57,8 @@ pub fn header_lines(info: &StreamInfo) -> Vec<String> {
 
 impl TextSink {
     /// Creates `path` (through a temporary file) and writes the header.
-    pub fn create(path: &Path, info: &StreamInfo) -> Result<TextSink> {
-        let mut file = AtomicFile::create(path)?;
+    pub fn create(path: &Path, info: &StreamInfo, outputs: &Outputs) -> Result<TextSink> {
+        let mut file = AtomicFile::create(path, outputs)?;
         let mut head = String::new();
         for l in header_lines(info) {
             head.push_str(&l);
@@ -142,8 +143,8 @@ pub struct CsvSink {
 
 /// Creates a CSV writer for `path` (through a temporary file). The format has no room for metadata, so
 /// `_info` is not recorded (the columns are what every CSV reader expects).
-pub fn create_csv(path: &Path, _info: &StreamInfo) -> Result<Box<dyn EventSink>> {
-    let mut file = AtomicFile::create(path)?;
+pub fn create_csv(path: &Path, _info: &StreamInfo, outputs: &Outputs) -> Result<Box<dyn EventSink>> {
+    let mut file = AtomicFile::create(path, outputs)?;
     file.write_all(b"t,x,y,p\n").map_err(|e| Error::io(path, e))?;
     Ok(Box::new(CsvSink {
         file,
@@ -872,8 +873,8 @@ impl TextHeader {
         let size = |v: &str| -> Result<usize> {
             v.parse::<usize>()
                 .ok()
-                .filter(|n| (1..=65_536).contains(n))
-                .ok_or_else(|| bad("expected a sensor size from 1 to 65536"))
+                .filter(|n| (1..=MAX_SENSOR_SIDE).contains(n))
+                .ok_or_else(|| bad(&format!("expected a sensor size from 1 to {MAX_SENSOR_SIDE}")))
         };
         let theta = |v: &str| -> Result<f64> {
             v.parse::<f64>()
@@ -1001,8 +1002,12 @@ pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
                 let v = sz
                     .parse::<usize>()
                     .ok()
-                    .filter(|n| (1..=65_536).contains(n))
-                    .ok_or_else(|| bad(format!("header row `{row}`: `{name}` has a bad sensor size")))?;
+                    .filter(|n| (1..=MAX_SENSOR_SIDE).contains(n))
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "header row `{row}`: `{name}` has a bad sensor size (sides from 1 to {MAX_SENSOR_SIDE})"
+                        ))
+                    })?;
                 match col {
                     Col::X => width = Some(v),
                     Col::Y => height = Some(v),
@@ -1085,7 +1090,7 @@ mod tests {
         let path = dir.path().join("ev.txt");
         let mut info = StreamInfo::new(4, 3, Cfa::parse("RG/BW").unwrap());
         info.theta_on = 0.25;
-        let mut s = Box::new(TextSink::create(&path, &info).unwrap());
+        let mut s = Box::new(TextSink::create(&path, &info, &Outputs::default()).unwrap());
         let b: EventBatch = [
             Event {
                 t: 10,
@@ -1303,7 +1308,7 @@ mod tests {
     fn csv_writer_writes_plain_microsecond_rows() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("e.csv");
-        let mut s = create_csv(&path, &StreamInfo::mono(4, 4)).unwrap();
+        let mut s = create_csv(&path, &StreamInfo::mono(4, 4), &Outputs::default()).unwrap();
         s.write_batch(&batch(&[(-5, 1, 2, true), (1 << 40, 3, 0, false)]))
             .unwrap();
         assert!(!path.exists());
@@ -1346,7 +1351,7 @@ mod tests {
     }
 
     fn events() -> impl Strategy<Value = (usize, usize, EventBatch)> {
-        (1usize..=65_536, 1usize..=65_536, 0usize..200).prop_flat_map(|(w, h, n)| {
+        (1usize..=65_535, 1usize..=65_535, 0usize..200).prop_flat_map(|(w, h, n)| {
             let ev = (
                 prop_oneof![any::<i64>(), -10_000_000i64..10_000_000],
                 0..=(w - 1) as u16,

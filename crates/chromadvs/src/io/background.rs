@@ -114,7 +114,8 @@ mod tests {
     fn writes_every_buffer_in_order() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("out.bin");
-        let mut f = BackgroundFile::new(AtomicFile::create(&path).unwrap()).unwrap();
+        let mut f =
+            BackgroundFile::new(AtomicFile::create(&path, &crate::io::output::Outputs::default()).unwrap()).unwrap();
         let mut want = Vec::new();
         let mut buf = Vec::new();
         for k in 0..100u32 {
@@ -133,7 +134,8 @@ mod tests {
     fn dropped_without_finishing_leaves_no_file() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("out.bin");
-        let mut f = BackgroundFile::new(AtomicFile::create(&path).unwrap()).unwrap();
+        let mut f =
+            BackgroundFile::new(AtomicFile::create(&path, &crate::io::output::Outputs::default()).unwrap()).unwrap();
         let mut buf = vec![1u8; 10_000];
         f.write(&mut buf).unwrap();
         drop(f);

@@ -11,12 +11,15 @@
 //!   reconstructed brightness L before demosaicing) and `DIR/timestamps.txt` (one time in seconds per
 //!   line), the layout [`crate::simulate::run::TruthWriter`] writes, so `eval` can match frames by time.
 //!
-//! Every file is written under a temporary name and renamed when complete, so an interrupted run never
-//! leaves a truncated PNG, GIF or video under its final name.
+//! Every output is written under a temporary name and renamed when complete (a folder as a whole, see
+//! [`crate::io::output_dir`]), so an interrupted run never leaves a truncated PNG, GIF or video, or a
+//! half-filled folder, under its final name.
 
 use crate::error::{Error, Result};
-use crate::io::atomic::{partial_path, write_atomic, AtomicFile};
+use crate::io::atomic::AtomicFile;
 use crate::io::npy::write_npy_f32;
+use crate::io::output::{write_new, Outputs, StagedFile};
+use crate::io::output_dir::{Layout, OutputDir};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -52,6 +55,12 @@ pub trait FrameWriter {
 
     /// Completes the output (renames temporary files into place, waits for the encoder).
     fn finish(self: Box<Self>) -> Result<()>;
+
+    /// For a folder output, the folder being written (under its temporary name), where a caller may add
+    /// files of the same layout (e.g. `counts/`).
+    fn folder(&self) -> Option<&Path> {
+        None
+    }
 }
 
 /// Which kind of output a path names.
@@ -106,6 +115,8 @@ pub struct WriterOptions {
     /// Integer magnification for GIF and video output (nearest neighbour), 1 = none: small sensors
     /// (32 × 32) are hard to see otherwise.
     pub scale: usize,
+    /// Whether an existing output may be replaced, and whether it commits with the run's other outputs.
+    pub outputs: Outputs,
 }
 
 /// Opens the writer for `path` (see the module docs for the choice).
@@ -190,15 +201,9 @@ fn magnify(rgb: &[u8], w: usize, h: usize, s: usize) -> Vec<u8> {
     out
 }
 
-/// True for the names this writer gives its files (`NNNNNN.png`, `NNNNNN.npy`).
-fn is_frame_file(name: &str, ext: &str) -> bool {
-    name.strip_suffix(ext)
-        .and_then(|s| s.strip_suffix('.'))
-        .is_some_and(|stem| stem.len() >= 6 && stem.bytes().all(|b| b.is_ascii_digit()))
-}
-
 /// The folder layout of the simulator's ground truth.
 pub struct FolderWriter {
+    out: OutputDir,
     dir: PathBuf,
     opts: WriterOptions,
     times: String,
@@ -208,30 +213,16 @@ pub struct FolderWriter {
 }
 
 impl FolderWriter {
-    /// Creates `dir/frames` (and `dir/log` on the first frame with a log array). Frame files left
-    /// by an earlier run in those folders are removed, so the folder never mixes two runs.
+    /// Starts the folder `dir` (built under a temporary name, see [`OutputDir`]) with its `frames`
+    /// subfolder; `log` is made on the first frame with a log array.
     pub fn create(dir: &Path, opts: &WriterOptions) -> Result<FolderWriter> {
-        if dir.exists() && !dir.is_dir() {
-            return Err(Error::param(
-                "output",
-                format!("{} exists and is not a folder", dir.display()),
-            ));
-        }
-        for (sub, ext) in [("frames", "png"), ("log", "npy")] {
-            let d = dir.join(sub);
-            if let Ok(entries) = std::fs::read_dir(&d) {
-                for e in entries.flatten() {
-                    let name = e.file_name();
-                    if is_frame_file(&name.to_string_lossy(), ext) {
-                        std::fs::remove_file(e.path()).map_err(|err| Error::io(e.path(), err))?;
-                    }
-                }
-            }
-        }
-        let frames = dir.join("frames");
-        std::fs::create_dir_all(&frames).map_err(|e| Error::io(&frames, e))?;
+        let out = OutputDir::create(dir, &opts.outputs, &Layout::FRAMES)?;
+        let work = out.path().to_path_buf();
+        let frames = work.join("frames");
+        std::fs::create_dir(&frames).map_err(|e| Error::io(&frames, e))?;
         Ok(FolderWriter {
-            dir: dir.to_path_buf(),
+            out,
+            dir: work,
             opts: opts.clone(),
             times: String::new(),
             index: 0,
@@ -249,7 +240,7 @@ impl FrameWriter for FolderWriter {
                 "frame time",
                 format!(
                     "{}: frame {} at {} s does not come after the previous frame",
-                    self.dir.display(),
+                    self.out.final_path().display(),
                     self.index,
                     frame.t_s
                 ),
@@ -273,11 +264,11 @@ impl FrameWriter for FolderWriter {
             )
             .map_err(|e| Error::format(&png_path, "png", e.to_string()))?;
         }
-        write_atomic(&png_path, &png)?;
+        write_new(&png_path, &png)?;
         if let Some(l) = frame.log {
             let d = self.dir.join("log");
             if !self.wrote_log {
-                std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+                std::fs::create_dir(&d).map_err(|e| Error::io(&d, e))?;
                 self.wrote_log = true;
             }
             write_npy_f32(&d.join(format!("{name}.npy")), &[self.opts.height, self.opts.width], l)?;
@@ -293,7 +284,12 @@ impl FrameWriter for FolderWriter {
     }
 
     fn finish(self: Box<Self>) -> Result<()> {
-        write_atomic(&self.dir.join("timestamps.txt"), self.times.as_bytes())
+        write_new(&self.dir.join("timestamps.txt"), self.times.as_bytes())?;
+        self.out.commit()
+    }
+
+    fn folder(&self) -> Option<&Path> {
+        Some(&self.dir)
     }
 }
 
@@ -316,7 +312,7 @@ impl GifWriter {
                 format!("{}: {w}x{h} is too large for a GIF", path.display()),
             ));
         }
-        let file = AtomicFile::create(path)?;
+        let file = AtomicFile::create(path, &opts.outputs)?;
         let gif_err = |e: gif::EncodingError| Error::format(path, "gif", e.to_string());
         let mut encoder = gif::Encoder::new(file, w as u16, h as u16, &[]).map_err(gif_err)?;
         encoder.set_repeat(gif::Repeat::Infinite).map_err(gif_err)?;
@@ -362,7 +358,7 @@ impl FrameWriter for GifWriter {
 /// A video encoded by an `ffmpeg` child process fed raw RGB on its standard input.
 pub struct VideoWriter {
     path: PathBuf,
-    partial: PathBuf,
+    partial: Option<StagedFile>,
     opts: WriterOptions,
     child: Option<Child>,
     stdin: Option<ChildStdin>,
@@ -414,7 +410,7 @@ impl VideoWriter {
         } else {
             &["-c:v", "mpeg4", "-q:v", "2"]
         };
-        let partial = partial_path(path);
+        let partial = StagedFile::create(path, &opts.outputs)?;
         let mut cmd = Command::new(ffmpeg);
         cmd.args([
             "-hide_banner",
@@ -435,7 +431,7 @@ impl VideoWriter {
         .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
         .args(codec)
         .args(["-pix_fmt", "yuv420p", "-f", muxer])
-        .arg(&partial)
+        .arg(partial.temp_path())
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
@@ -450,7 +446,7 @@ impl VideoWriter {
         });
         Ok(VideoWriter {
             path: path.to_path_buf(),
-            partial,
+            partial: Some(partial),
             opts: opts.clone(),
             child: Some(child),
             stdin,
@@ -469,7 +465,7 @@ impl VideoWriter {
         };
         let msg = self.stderr.take().and_then(|h| h.join().ok()).unwrap_or_default();
         if !status.success() {
-            let _ = std::fs::remove_file(&self.partial);
+            self.partial = None;
             let first = msg.lines().find(|l| !l.trim().is_empty()).unwrap_or("no message");
             return Err(Error::External(format!(
                 "{}: ffmpeg failed ({status}): {first}",
@@ -503,7 +499,10 @@ impl FrameWriter for VideoWriter {
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.wait()?;
-        std::fs::rename(&self.partial, &self.path).map_err(|e| Error::io(&self.path, e))
+        match self.partial.take() {
+            Some(p) => p.commit(),
+            None => Ok(()),
+        }
     }
 }
 
@@ -515,8 +514,8 @@ impl Drop for VideoWriter {
                 let _ = c.kill();
                 let _ = c.wait();
             }
-            let _ = std::fs::remove_file(&self.partial);
         }
+        // Dropping `partial` uncommitted removes the temporary file.
     }
 }
 
@@ -530,7 +529,18 @@ mod tests {
             height: h,
             playback_fps: 25.0,
             scale: 1,
+            outputs: Outputs::default(),
         }
+    }
+
+    /// The names in `dir`: only the outputs, no temporary file left.
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
     }
 
     fn frame_rgb(w: usize, h: usize, k: u8) -> Vec<u8> {
@@ -577,15 +587,38 @@ mod tests {
     }
 
     #[test]
-    fn folder_removes_stale_frames_of_an_earlier_run() {
+    fn folder_is_built_aside_and_replaces_an_earlier_run_only_with_overwrite() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("rec");
         std::fs::create_dir_all(out.join("frames")).unwrap();
         std::fs::write(out.join("frames/000009.png"), b"old").unwrap();
-        std::fs::write(out.join("frames/notes.txt"), b"keep").unwrap();
-        let w = open_writer(&out, &opts(2, 2)).unwrap();
+        let e = open_writer(&out, &opts(2, 2)).err().unwrap().to_string();
+        assert!(e.contains("--overwrite"), "{e}");
+        let mut o = opts(2, 2);
+        o.outputs = Outputs::new(true);
+        let mut w = open_writer(&out, &o).unwrap();
+        w.write(&OutFrame {
+            t_s: 0.0,
+            rgb: &[0; 12],
+            log: None,
+        })
+        .unwrap();
+        assert_eq!(
+            std::fs::read(out.join("frames/000009.png")).unwrap(),
+            b"old",
+            "untouched until finished"
+        );
         w.finish().unwrap();
-        assert!(!out.join("frames/000009.png").exists());
+        assert!(
+            !out.join("frames/000009.png").exists(),
+            "the earlier run's frames are gone"
+        );
+        assert!(out.join("frames/000000.png").exists());
+        assert_eq!(names(dir.path()), ["rec"]);
+        // A file the writer does not make: the folder is never replaced.
+        std::fs::write(out.join("frames/notes.txt"), b"keep").unwrap();
+        let e = open_writer(&out, &o).err().unwrap().to_string();
+        assert!(e.contains("notes.txt"), "{e}");
         assert!(out.join("frames/notes.txt").exists());
     }
 
@@ -636,7 +669,7 @@ mod tests {
             .unwrap();
         }
         w.finish().unwrap();
-        assert!(!partial_path(&path).exists());
+        assert_eq!(names(dir.path()), ["a.gif"]);
         let mut opts_d = gif::DecodeOptions::new();
         opts_d.set_color_output(gif::ColorOutput::RGBA);
         let mut dec = opts_d.read_info(std::fs::File::open(&path).unwrap()).unwrap();
@@ -692,6 +725,6 @@ mod tests {
         assert_eq!(w.frames(), 4);
         w.finish().unwrap();
         assert!(std::fs::metadata(&path).unwrap().len() > 0);
-        assert!(!partial_path(&path).exists());
+        assert_eq!(names(dir.path()), ["v.mp4"]);
     }
 }

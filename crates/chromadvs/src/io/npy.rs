@@ -45,7 +45,8 @@ fn header_v1(shape: &[usize]) -> Vec<u8> {
 }
 
 /// Writes `data` (C order, row-major) as a little-endian float32 `.npy` file (format 1.0) with
-/// `shape`, atomically (via `<path>.partial`). `data.len()` must equal the product of `shape`.
+/// `shape`, atomically (via a temporary file): a new file, never replacing one. `data.len()` must equal
+/// the product of `shape`.
 pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
     let count = shape
         .iter()
@@ -67,7 +68,7 @@ pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
             format!("{shape:?} gives a header too long for .npy 1.0"),
         ));
     }
-    let mut f = AtomicFile::create(path)?;
+    let mut f = AtomicFile::create(path, &crate::io::output::Outputs::default())?;
     let io = |e| Error::io(path, e);
     f.write_all(&header).map_err(io)?;
     let mut buf = Vec::with_capacity(4 * data.len().min(1 << 16));
@@ -354,8 +355,10 @@ mod tests {
         let p = dir.path().join("v.npy");
         write_npy_f32(&p, &[5], &[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
         assert_eq!(read_npy_f32(&p).unwrap(), (vec![5], vec![1.0, 2.0, 3.0, 4.0, 5.0]));
+        std::fs::remove_file(&p).unwrap();
         write_npy_f32(&p, &[], &[7.5]).unwrap();
         assert_eq!(read_npy_f32(&p).unwrap(), (vec![], vec![7.5]));
+        std::fs::remove_file(&p).unwrap();
         write_npy_f32(&p, &[0, 3], &[]).unwrap();
         assert_eq!(read_npy_f32(&p).unwrap(), (vec![0, 3], vec![]));
     }

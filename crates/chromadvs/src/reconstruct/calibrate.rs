@@ -335,8 +335,15 @@ struct CcmFile {
     source: Option<String>,
 }
 
-/// Writes `ccm` as TOML to `path` (atomically), with the fit statistics of `report` if given.
-pub fn write_ccm(path: &Path, ccm: &Ccm, report: Option<&CalibrationReport>, source: Option<&str>) -> Result<()> {
+/// Writes `ccm` as TOML to `path` (atomically; `outputs` says whether an existing file may be replaced),
+/// with the fit statistics of `report` if given.
+pub fn write_ccm(
+    path: &Path,
+    ccm: &Ccm,
+    report: Option<&CalibrationReport>,
+    source: Option<&str>,
+    outputs: &crate::io::output::Outputs,
+) -> Result<()> {
     let f = CcmFile {
         matrix: ccm.0,
         samples: report.map(|r| r.samples),
@@ -350,7 +357,7 @@ pub fn write_ccm(path: &Path, ccm: &Ccm, report: Option<&CalibrationReport>, sou
          # applied after white balance. Use with: chromadvs reconstruct ... --ccm {}\n{body}",
         path.display()
     );
-    write_atomic(path, text.as_bytes())
+    write_atomic(path, text.as_bytes(), outputs)
 }
 
 /// Reads a CCM TOML file.
@@ -399,7 +406,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("ccm.toml");
         let m = Ccm([[1.5, 0.0, -0.25], [0.0, 1.0, 0.0], [0.125, 0.0, 0.75]]);
-        write_ccm(&p, &m, None, Some("test")).unwrap();
+        write_ccm(&p, &m, None, Some("test"), &Default::default()).unwrap();
         assert_eq!(read_ccm(&p).unwrap(), m);
         std::fs::write(&p, "matrix = [[1, 0, 0], [0, 1, 0]]\n").unwrap();
         let e = read_ccm(&p).unwrap_err().to_string();

@@ -369,6 +369,7 @@ mod tests {
         let p = dir.path().join("l.npy");
         crate::io::npy::write_npy_f32(&p, &[4, 4], &[0.5; 16]).unwrap();
         assert_eq!(log_from_file(&p, &m).unwrap(), vec![0.5; 16]);
+        std::fs::remove_file(&p).unwrap();
         crate::io::npy::write_npy_f32(&p, &[2, 8], &[0.5; 16]).unwrap();
         let e = log_from_file(&p, &m).unwrap_err().to_string();
         assert!(e.contains("8x2") && e.contains("4x4"), "{e}");

@@ -25,8 +25,9 @@ use super::thresholds::{BalanceReport, EventCounts, Thresholds};
 use super::Method;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::formats::{open_source, EventSource, SourceOptions};
+use crate::formats::{open_source, EventSource, SourceOptions, StreamInfo};
 use crate::io::frames_out::{open_writer, output_kind, OutputKind, WriterOptions, GIF_MAX_FPS};
+use crate::io::output::Outputs;
 use std::path::Path;
 use std::time::Instant;
 
@@ -76,6 +77,8 @@ pub struct ReconstructOptions {
     pub playback_fps: Option<f64>,
     /// `--scale`: magnification of GIF and video output.
     pub scale: usize,
+    /// How the output is written (`--overwrite`, inputs protected).
+    pub outputs: Outputs,
 }
 
 impl Default for ReconstructOptions {
@@ -98,7 +101,20 @@ impl Default for ReconstructOptions {
             source: SourceOptions::default(),
             playback_fps: None,
             scale: 1,
+            outputs: Outputs::default(),
         }
+    }
+}
+
+/// Memory a reconstruction needs per sensor pixel, bytes, by method: about 1.5 times the peak resident
+/// memory measured at 2000 × 1000 (`/usr/bin/time -f %M chromadvs reconstruct` of a three-event file whose
+/// header gives that size): naive 43, poisson 102, complementary 59 bytes per pixel; plus
+/// [`crate::rendering::render::RENDER_BYTES_PER_OUTPUT_PIXEL`] per pixel of a magnified GIF or video.
+pub fn bytes_per_pixel(method: Method) -> u64 {
+    match method {
+        Method::Naive => 64,
+        Method::Poisson => 160,
+        Method::Complementary => 96,
     }
 }
 
@@ -205,9 +221,14 @@ pub fn reconstruct(
     if source_opts.cfa.is_none() {
         source_opts.cfa = opts.sensor.sensor.as_ref().map(|s| s.cfa.clone());
     }
-    let input = input.to_path_buf();
-    let mut open = move || open_source(&input, &source_opts);
-    reconstruct_stream(&mut open, output, opts, progress)
+    let mut opts = opts.clone();
+    opts.outputs = opts.outputs.protect(input);
+    if let InitSpec::File(f) = &opts.init {
+        opts.outputs = opts.outputs.protect(f);
+    }
+    let path = input.to_path_buf();
+    let mut open = move || open_source(&path, &source_opts);
+    reconstruct_stream(&mut open, output, &opts, progress).map_err(|e| e.in_file(input))
 }
 
 /// Reconstructs the stream `open` yields (called once, or twice with `--auto-thresholds`) into
@@ -221,6 +242,7 @@ pub fn reconstruct_stream(
     let started = Instant::now();
     let checked = Checked::new(opts, output)?;
     let mut source = open()?;
+    reserve_memory(source.info(), opts)?;
     let model = ReconSensor::resolve(source.info(), &opts.sensor)?;
     let mut notes = model.notes.clone();
     let demosaic = opts.demosaic.unwrap_or_else(|| DemosaicMethod::default_for(&model.cfa));
@@ -244,6 +266,7 @@ pub fn reconstruct_stream(
             height: model.height,
             playback_fps: playback,
             scale: opts.scale,
+            outputs: opts.outputs.clone(),
         },
     )?;
     let run = Run {
@@ -278,6 +301,31 @@ pub fn reconstruct_stream(
         &outcome,
         started.elapsed().as_secs_f64(),
     ))
+}
+
+/// Reserves the memory the run needs for the sensor `info` gives, against the budget in
+/// `opts.source.limits`, before anything sized by the header is allocated.
+fn reserve_memory(info: &StreamInfo, opts: &ReconstructOptions) -> Result<()> {
+    let scale = opts.scale.clamp(1, 64) as u64;
+    let per_pixel =
+        bytes_per_pixel(opts.method) + crate::rendering::render::RENDER_BYTES_PER_OUTPUT_PIXEL * scale * scale;
+    opts.source
+        .limits
+        .reserve(
+            (info.width * info.height) as u64 * per_pixel,
+            format!(
+                "reconstructing its {}x{} sensor ({})",
+                info.width,
+                info.height,
+                opts.method.name()
+            ),
+        )
+        .map_err(|e| {
+            e.with_hint(
+                "if the file's header gives the wrong size, pass the real one with --sensor-size WxH, or convert \
+                 a crop of the events first",
+            )
+        })
 }
 
 /// Step 2: the nominal thresholds, or with `--auto-thresholds` those balanced by a counting pass
@@ -328,6 +376,7 @@ fn initial_frame(
                 .ok_or_else(|| Error::param("--init aps", "the event file holds no APS frames"))?;
             let mid = (f.t_start_us + f.t_end_us) / 2;
             let origin = checked.start_us.unwrap_or(mid);
+            check_end(checked.end_us, origin)?;
             (log_from_aps(f, model)?, TimeGrid::new(origin, bin_us)?)
         }
         _ => {
@@ -336,7 +385,24 @@ fn initial_frame(
                 (None, Some(&t0)) => TimeGrid::aligned(t0, bin_us)?,
                 (None, None) => return Err(Error::param("input", "the event file holds no events to reconstruct")),
             };
+            check_end(checked.end_us, grid.origin_us)?;
             (initial_log(&opts.init, model)?, grid)
         }
     })
+}
+
+/// Refuses an `--end` at or before the grid's origin: nothing would be reconstructed.
+fn check_end(end_us: Option<i64>, origin_us: i64) -> Result<()> {
+    match end_us {
+        Some(end) if end <= origin_us => Err(Error::param(
+            "--end",
+            format!(
+                "{} s is not after the first frame at {} s (the bin of the first event, or --start): nothing \
+                 would be reconstructed",
+                end as f64 * 1e-6,
+                origin_us as f64 * 1e-6
+            ),
+        )),
+        _ => Ok(()),
+    }
 }

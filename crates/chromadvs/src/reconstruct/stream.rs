@@ -153,6 +153,7 @@ impl Run<'_> {
                     self.binner.push(&batch, &mut self.sink)?;
                 }
             }
+            crate::io::interrupt::check()?;
             batch.clear();
             let n = source.read_batch(&mut batch, BATCH_EVENTS)?;
             if n == 0 {

@@ -174,9 +174,10 @@ impl LinePlot {
         Ok(())
     }
 
-    /// Writes the plot as `.svg` or `.png` (by extension), atomically.
-    pub fn save(&self, path: &Path) -> Result<()> {
-        save_svg_as(&self.to_svg()?, path)
+    /// Writes the plot as `.svg` or `.png` (by extension), atomically; `outputs` says whether an existing
+    /// file may be replaced.
+    pub fn save(&self, path: &Path, outputs: &crate::io::output::Outputs) -> Result<()> {
+        save_svg_as(&self.to_svg()?, path, outputs)
     }
 }
 
@@ -215,10 +216,10 @@ mod tests {
         }
         let dir = tempfile::tempdir().unwrap();
         let png = dir.path().join("p.png");
-        p.save(&png).unwrap();
+        p.save(&png, &Default::default()).unwrap();
         let img = image::open(&png).unwrap();
         assert_eq!((img.width(), img.height()), (1600, 960));
-        assert!(p.save(&dir.path().join("p.jpg")).is_err());
+        assert!(p.save(&dir.path().join("p.jpg"), &Default::default()).is_err());
     }
 
     #[test]

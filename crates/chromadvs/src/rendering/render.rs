@@ -7,8 +7,9 @@ use super::event_frames::{EventFrame, RenderMode};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::{open_source, SourceOptions};
-use crate::io::frames_out::{open_writer, output_kind, FrameWriter, OutFrame, OutputKind, WriterOptions};
+use crate::io::frames_out::{open_writer, FrameWriter, OutFrame, WriterOptions};
 use crate::io::npy::write_npy_f32;
+use crate::io::output::Outputs;
 use std::path::Path;
 
 /// How events are grouped into frames.
@@ -39,8 +40,10 @@ pub struct RenderOptions {
     pub scale: usize,
     /// Playback rate of GIF and video, frames/s.
     pub playback_fps: f64,
-    /// How to open the event file.
+    /// How to open the event file (with the run's memory budget).
     pub source: SourceOptions,
+    /// How the output is written (`--overwrite`).
+    pub outputs: Outputs,
 }
 
 /// What a render did.
@@ -55,6 +58,14 @@ pub struct RenderReport {
     /// Sensor height, pixels.
     pub height: usize,
 }
+
+/// Memory a render needs per sensor pixel, bytes: the window's ON and OFF counts (4 + 4), each pixel's
+/// last event time and polarity (8 + 1), the picture (3), its `.npy` counts (8) and PNG (about 3), rounded
+/// up; plus [`RENDER_BYTES_PER_OUTPUT_PIXEL`] per pixel of the magnified GIF or video picture.
+pub const RENDER_BYTES_PER_PIXEL: u64 = 40;
+/// Memory per pixel of the magnified picture (`--scale`): the RGB copy (3) and the GIF encoder's RGBA and
+/// index buffers (5).
+pub const RENDER_BYTES_PER_OUTPUT_PIXEL: u64 = 8;
 
 /// Windows with no events are still frames (time runs on); a gap longer than this many windows is refused
 /// rather than writing millions of grey frames.
@@ -88,7 +99,10 @@ impl Output {
 pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dyn FnMut(u64)) -> Result<RenderReport> {
     match opts.window {
         Window::Time { bin_us } if bin_us <= 0 => {
-            return Err(Error::param("--bin-ms", "must be > 0"));
+            return Err(Error::param(
+                "--bin-ms",
+                "must be at least 0.001 ms (1 µs, the time resolution of events)",
+            ));
         }
         Window::Events { count: 0 } => {
             return Err(Error::param("--events-per-frame", "must be at least 1"));
@@ -98,6 +112,19 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
     let mut src = open_source(events, &opts.source)?;
     let info = src.info().clone();
     let (w, h) = (info.width, info.height);
+    let scale = opts.scale.clamp(1, 64) as u64;
+    opts.source
+        .limits
+        .reserve(
+            (w * h) as u64 * (RENDER_BYTES_PER_PIXEL + RENDER_BYTES_PER_OUTPUT_PIXEL * scale * scale),
+            format!("{}: rendering its {w}x{h} sensor", events.display()),
+        )
+        .map_err(|e| {
+            e.with_hint(
+                "if the file's header gives the wrong size, pass the real one with --sensor-size WxH, or convert \
+                 a crop of the events first",
+            )
+        })?;
     let tau_us = opts.tau_us.unwrap_or(match opts.window {
         Window::Time { bin_us } => bin_us as f64,
         Window::Events { .. } => 10_000.0,
@@ -105,7 +132,6 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
     if !(tau_us > 0.0 && tau_us.is_finite()) {
         return Err(Error::param("--tau-ms", "must be > 0"));
     }
-    let kind = output_kind(out)?;
     let writer = open_writer(
         out,
         &WriterOptions {
@@ -113,14 +139,16 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
             height: h,
             playback_fps: opts.playback_fps,
             scale: opts.scale,
+            outputs: opts.outputs.clone().protect(events),
         },
     )?;
-    let counts_dir = if kind == OutputKind::Folder {
-        let d = out.join("counts");
-        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-        Some(d)
-    } else {
-        None
+    let counts_dir = match writer.folder() {
+        Some(f) => {
+            let d = f.join("counts");
+            std::fs::create_dir(&d).map_err(|e| Error::io(&d, e))?;
+            Some(d)
+        }
+        None => None,
     };
     let mut output = Output {
         writer,
@@ -136,6 +164,7 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
     let mut in_frame = 0usize;
     let mut last_t = i64::MIN;
     loop {
+        crate::io::interrupt::check()?;
         batch.clear();
         let n = src.read_batch(&mut batch, 1 << 16)?;
         if n == 0 {

@@ -2,6 +2,7 @@
 
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
+use crate::io::output::Outputs;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
 
@@ -47,15 +48,15 @@ pub fn svg_to_png_bytes(svg: &str, scale: f32) -> Result<Vec<u8>> {
 }
 
 /// Writes `svg` as `path`: SVG text for `.svg`, a PNG (rendered at 2× for sharpness) for `.png`.
-pub fn save_svg_as(svg: &str, path: &Path) -> Result<()> {
+pub fn save_svg_as(svg: &str, path: &Path, outputs: &Outputs) -> Result<()> {
     match path
         .extension()
         .and_then(|e| e.to_str())
         .map(|e| e.to_ascii_lowercase())
         .as_deref()
     {
-        Some("svg") => write_atomic(path, svg.as_bytes()),
-        Some("png") => write_atomic(path, &svg_to_png_bytes(svg, 2.0)?),
+        Some("svg") => write_atomic(path, svg.as_bytes(), outputs),
+        Some("png") => write_atomic(path, &svg_to_png_bytes(svg, 2.0)?, outputs),
         _ => Err(Error::param(
             "-o/--output",
             format!("{}: a plot is written as .svg or .png", path.display()),

@@ -58,7 +58,11 @@ impl Default for PixelParams {
     }
 }
 
-/// Smallest threshold a pixel can have after mismatch, log units (as v2e, ESIM and evlib clamp).
+/// Smallest threshold a pixel can have, log units (1 % contrast): the nominal θ_ON and θ_OFF may not be
+/// set below it, and a threshold drawn with mismatch is clamped to it, as v2e, ESIM and evlib clamp.
+/// Real DVS pixels reach no lower (the most sensitive report about 1 %), and the floor bounds the events
+/// one pixel can make in one frame interval: a full swing of ln(1 + ε) − ln ε (6.9 log units for the
+/// default ε = 10⁻³) gives at most 691 of them, where a threshold of 10⁻⁹ asked for billions.
 pub const THETA_FLOOR: f64 = 0.01;
 
 impl PixelParams {
@@ -94,14 +98,29 @@ impl PixelParams {
     /// Checks ranges; `what` names the owner in messages (e.g. "sensor channel R").
     pub fn validate(&self, what: &str) -> Result<()> {
         let check = |name: &str, v: f64, ok: bool, rule: &str| -> Result<()> {
-            if !v.is_finite() || !ok {
-                Err(Error::param(format!("{what} {name}"), format!("{v} ({rule})")))
+            // Display writes 1e-300 with 300 digits; scientific notation for such values.
+            let shown = if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+                format!("{v:e}")
+            } else {
+                format!("{v}")
+            };
+            if !v.is_finite() {
+                Err(Error::param(
+                    format!("{what} {name}"),
+                    format!("{shown} (must be a finite number; {rule})"),
+                ))
+            } else if !ok {
+                Err(Error::param(format!("{what} {name}"), format!("{shown} ({rule})")))
             } else {
                 Ok(())
             }
         };
-        check("theta_on", self.theta_on, self.theta_on > 0.0, "must be > 0")?;
-        check("theta_off", self.theta_off, self.theta_off > 0.0, "must be > 0")?;
+        let floor = format!(
+            "must be at least {THETA_FLOOR} log units (1 % contrast): the floor of real pixels, which also bounds \
+             the events one pixel makes per frame"
+        );
+        check("theta_on", self.theta_on, self.theta_on >= THETA_FLOOR, &floor)?;
+        check("theta_off", self.theta_off, self.theta_off >= THETA_FLOOR, &floor)?;
         check(
             "sigma_theta_on",
             self.sigma_theta_on,

@@ -36,6 +36,25 @@ pub use aps::{ApsConfig, ApsFrame};
 /// Default ε of L = ln(I + ε).
 pub const DEFAULT_LOG_EPS: f64 = 1e-3;
 
+/// Smallest ε of L = ln(I + ε). The pixel arithmetic is 32-bit, where a smaller ε rounds away (10⁻³⁰⁰
+/// becomes 0 and a black pixel's ln 0 = −∞); with [`crate::sensor::params::THETA_FLOOR`] it also bounds
+/// the events of one pixel in one frame interval to (ln(1 + ε) − ln ε) / 0.01, at most 2,073.
+pub const MIN_LOG_EPS: f64 = 1e-9;
+
+/// Checks ε (`--log-eps`): finite, at least [`MIN_LOG_EPS`].
+pub fn check_log_eps(log_eps: f64) -> Result<()> {
+    if !(log_eps.is_finite() && log_eps >= MIN_LOG_EPS) {
+        return Err(Error::param(
+            "--log-eps",
+            format!(
+                "{log_eps:e} (must be at least {MIN_LOG_EPS:e}: the pixel arithmetic is 32-bit, and the floor bounds \
+                 the events one pixel makes per frame)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Largest frame time magnitude accepted, s: event times then stay below 2⁵² µs, where the
 /// kernels' f64 time arithmetic is exact to the microsecond.
 pub const MAX_FRAME_TIME_S: f64 = 1e9;
@@ -147,9 +166,7 @@ impl Simulator {
     /// (the tests compare the two kernels).
     fn with_kernel(sensor: Sensor, config: SimulationConfig, force_general: bool) -> Result<Simulator> {
         sensor.validate()?;
-        if !(config.log_eps > 0.0 && config.log_eps.is_finite()) {
-            return Err(Error::param("--log-eps", format!("{} (must be > 0)", config.log_eps)));
-        }
+        check_log_eps(config.log_eps)?;
         if let Some(a) = &config.aps {
             a.validate()?;
         }

@@ -6,8 +6,9 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::EventSink;
 use crate::frames::{Frame, FrameSource, Pixels};
-use crate::io::atomic::write_atomic;
 use crate::io::npy::write_npy_f32;
+use crate::io::output::{write_new, Outputs};
+use crate::io::output_dir::{Layout, OutputDir};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -48,22 +49,27 @@ impl RunSummary {
 }
 
 /// Writes the ground truth the sensor saw: `DIR/frames/NNNNNN.png` (the input frame after resizing),
-/// `DIR/log/NNNNNN.npy` (float32 H×W brightness L after CFA and QE) and `DIR/timestamps.txt`.
+/// `DIR/log/NNNNNN.npy` (float32 H×W brightness L after CFA and QE) and `DIR/timestamps.txt`, built under
+/// a temporary name and renamed into place when the run succeeds ([`OutputDir`]).
 pub struct TruthWriter {
+    out: OutputDir,
     dir: PathBuf,
     times: String,
     index: usize,
 }
 
 impl TruthWriter {
-    /// Creates `dir/frames` and `dir/log`.
-    pub fn create(dir: &Path) -> Result<TruthWriter> {
+    /// Starts the folder `dir` with its `frames` and `log` subfolders.
+    pub fn create(dir: &Path, outputs: &Outputs) -> Result<TruthWriter> {
+        let out = OutputDir::create(dir, outputs, &Layout::TRUTH)?;
+        let work = out.path().to_path_buf();
         for sub in ["frames", "log"] {
-            let d = dir.join(sub);
-            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+            let d = work.join(sub);
+            std::fs::create_dir(&d).map_err(|e| Error::io(&d, e))?;
         }
         Ok(TruthWriter {
-            dir: dir.to_path_buf(),
+            out,
+            dir: work,
             times: String::new(),
             index: 0,
         })
@@ -81,9 +87,10 @@ impl TruthWriter {
         Ok(())
     }
 
-    /// Writes `timestamps.txt`.
+    /// Writes `timestamps.txt` and renames the folder into place (or stages it with the run's outputs).
     pub fn finish(self) -> Result<()> {
-        write_atomic(&self.dir.join("timestamps.txt"), self.times.as_bytes())
+        write_new(&self.dir.join("timestamps.txt"), self.times.as_bytes())?;
+        self.out.commit()
     }
 }
 
@@ -109,7 +116,7 @@ pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
         }
     };
     res.map_err(|e| Error::format(path, "png", e.to_string()))?;
-    write_atomic(path, &bytes)
+    crate::io::atomic::write_atomic(path, &bytes, &Outputs::default())
 }
 
 /// A progress report after each frame.
@@ -146,6 +153,7 @@ pub fn run(
         ));
     }
     while let Some(frame) = source.next_frame()? {
+        crate::io::interrupt::check()?;
         batch.clear();
         aps.clear();
         sim.process_frame(&frame, &mut batch, &mut aps)?;
@@ -168,6 +176,15 @@ pub fn run(
     }
     if sim.frames() == 0 {
         return Err(Error::param("input", format!("{} has no frames", source.describe())));
+    }
+    if sim.frames() == 1 {
+        return Err(Error::param(
+            "input",
+            format!(
+                "{} gave a single frame, and events need at least two (check --duration and --fps)",
+                source.describe()
+            ),
+        ));
     }
     batch.clear();
     sim.finish(&mut batch);
@@ -192,17 +209,19 @@ pub fn run(
 /// top of 16 bits) plus `DIR/timestamps.txt` (exposure start and end, µs), wrapping another sink.
 pub struct ApsDirSink {
     inner: Box<dyn EventSink>,
+    out: OutputDir,
     dir: PathBuf,
     times: Vec<u8>,
 }
 
 impl ApsDirSink {
-    /// Wraps `inner`, writing frames into `dir`.
-    pub fn new(inner: Box<dyn EventSink>, dir: &Path) -> Result<ApsDirSink> {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    /// Wraps `inner`, writing frames into `dir` (built under a temporary name, see [`OutputDir`]).
+    pub fn new(inner: Box<dyn EventSink>, dir: &Path, outputs: &Outputs) -> Result<ApsDirSink> {
+        let out = OutputDir::create(dir, outputs, &Layout::APS)?;
         Ok(ApsDirSink {
             inner,
-            dir: dir.to_path_buf(),
+            dir: out.path().to_path_buf(),
+            out,
             times: b"# index t_start_us t_end_us (raw mosaic DN, shifted to the top bits of a 16-bit PNG)\n".to_vec(),
         })
     }
@@ -222,7 +241,7 @@ impl EventSink for ApsDirSink {
         image::codecs::png::PngEncoder::new(&mut png)
             .write_image(&bytes, f.width as u32, f.height as u32, image::ExtendedColorType::L16)
             .map_err(|e| Error::format(&path, "png", e.to_string()))?;
-        write_atomic(&path, &png)?;
+        write_new(&path, &png)?;
         writeln!(self.times, "{} {} {}", f.index, f.t_start_us, f.t_end_us).map_err(|e| Error::io(&path, e))?;
         Ok(())
     }
@@ -233,8 +252,9 @@ impl EventSink for ApsDirSink {
 
     fn finish(self: Box<Self>) -> Result<()> {
         let this = *self;
-        write_atomic(&this.dir.join("timestamps.txt"), &this.times)?;
-        this.inner.finish()
+        write_new(&this.dir.join("timestamps.txt"), &this.times)?;
+        this.inner.finish()?;
+        this.out.commit()
     }
 }
 
@@ -268,6 +288,7 @@ mod png_tests {
             height: 1,
             pixels: Pixels::Rgb16(vec![0x1234, 0xABCD, 7]),
         };
+        std::fs::remove_file(&path).unwrap();
         write_png(&path, &frame16).unwrap();
         assert_eq!(
             image::open(&path).unwrap().to_rgb16().into_raw(),

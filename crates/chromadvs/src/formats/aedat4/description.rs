@@ -151,6 +151,10 @@ pub(crate) enum Declared {
     Events,
     /// 8-bit frames, stream 1.
     Frames,
+    /// IMU samples, stream 2.
+    Imu,
+    /// Triggers, stream 3.
+    Triggers,
 }
 
 impl Declared {
@@ -159,6 +163,8 @@ impl Declared {
         match self {
             Declared::Events => 0,
             Declared::Frames => 1,
+            Declared::Imu => 2,
+            Declared::Triggers => 3,
         }
     }
 }
@@ -196,6 +202,8 @@ pub(crate) fn write(streams: &[Declared], info: &StreamInfo, compression: &str) 
         let (output, ident, description) = match s {
             Declared::Events => ("events", "EVTS", "Array of events (polarity ON/OFF)."),
             Declared::Frames => ("frames", "FRME", "Standard frame (8-bit image)."),
+            Declared::Imu => ("imu", "IMUS", "Inertial Measurement Unit data samples."),
+            Declared::Triggers => ("triggers", "TRIG", "External triggers and special signals."),
         };
         let a = |key: &str, ty: &str, v: &str| {
             format!("            <attr key=\"{key}\" type=\"{ty}\">{}</attr>\n", escape(v))
@@ -210,8 +218,10 @@ pub(crate) fn write(streams: &[Declared], info: &StreamInfo, compression: &str) 
             "            <node name=\"info\" path=\"/outInfo/{id}/info/\">\n"
         ));
         let ia = |key: &str, ty: &str, v: &str| format!("    {}", a(key, ty, v));
-        x.push_str(&ia("sizeX", "int", &info.width.to_string()));
-        x.push_str(&ia("sizeY", "int", &info.height.to_string()));
+        if matches!(s, Declared::Events | Declared::Frames) {
+            x.push_str(&ia("sizeX", "int", &info.width.to_string()));
+            x.push_str(&ia("sizeY", "int", &info.height.to_string()));
+        }
         x.push_str(&ia("source", "string", &source));
         if *s == Declared::Events {
             x.push_str(&ia("colorFilter", "string", &info.cfa.to_string()));

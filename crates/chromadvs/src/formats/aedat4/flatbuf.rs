@@ -189,6 +189,11 @@ impl<'a> Table<'a> {
         Ok(self.scalar::<2>(id)?.map_or(default, i16::from_le_bytes))
     }
 
+    /// A `float` field, or `default` when absent.
+    pub fn f32(&self, id: usize, default: f32) -> FbResult<f32> {
+        Ok(self.scalar::<4>(id)?.map_or(default, f32::from_le_bytes))
+    }
+
     /// An `int8` field, or `default` when absent.
     pub fn i8(&self, id: usize, default: i8) -> FbResult<i8> {
         Ok(self.scalar::<1>(id)?.map_or(default, i8::from_le_bytes))

@@ -48,5 +48,6 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
         path,
         info,
         opts.compression.as_deref(),
+        &opts.outputs,
     )?))
 }

@@ -19,6 +19,7 @@ use super::schema::{self, EVENT_BYTES};
 use super::MAGIC;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
+use crate::formats::side::{ImuSample, Trigger};
 use crate::formats::{apply_overrides, off_sensor, EventSource, Extras, Input, SourceOptions, StreamInfo};
 use crate::sensor::Cfa;
 use crate::simulate::ApsFrame;
@@ -49,9 +50,9 @@ enum Kind {
     Events,
     /// The frame stream the reader returns.
     Frames,
-    /// IMU samples (counted).
+    /// IMU samples (counted, and handed out with `side_streams`).
     Imu,
-    /// Triggers (counted).
+    /// Triggers (counted, and handed out with `side_streams`).
     Triggers,
     /// Anything else: packets counted in `Extras::skipped` under `labels[i]`.
     Skipped(usize),
@@ -95,8 +96,8 @@ struct Columns {
 enum Item {
     Events(Columns),
     Frame(ApsFrame),
-    Imu(u64),
-    Triggers(u64),
+    Imu(Vec<ImuSample>),
+    Triggers(Vec<Trigger>),
     /// `n` packets of the kind `labels[i]` describes.
     Skipped(usize, u64),
     /// A frame in a pixel format this reader does not convert.
@@ -161,6 +162,10 @@ pub(crate) struct Aedat4Source {
     frames: Vec<ApsFrame>,
     frame_index: u64,
     extras: Extras,
+    /// Keep IMU samples and triggers for `take_imu` / `take_triggers`.
+    side_streams: bool,
+    imu: Vec<ImuSample>,
+    triggers: Vec<Trigger>,
     /// Set after an error has been returned: the stream ends there.
     done: bool,
 }
@@ -250,6 +255,9 @@ impl Aedat4Source {
             frames: Vec::new(),
             frame_index: 0,
             extras: Extras::default(),
+            side_streams: opts.side_streams,
+            imu: Vec::new(),
+            triggers: Vec::new(),
             done: false,
         })
     }
@@ -679,12 +687,16 @@ fn decode_raw(ctx: &Ctx, raw: &Raw, limit: usize, scratch: &mut Vec<u8>) -> std:
                 Err(m) => Err(fmt(format!("{}: {m}", what("frame")))),
             }
         }
-        Kind::Imu => schema::count_table_elements(payload, schema::IMU_ID)
-            .map(|n| Item::Imu(n as u64))
-            .map_err(|e| fmt(format!("{}: {e}", what("IMU")))),
-        Kind::Triggers => schema::count_table_elements(payload, schema::TRIGGER_ID)
-            .map(|n| Item::Triggers(n as u64))
-            .map_err(|e| fmt(format!("{}: {e}", what("triggers")))),
+        Kind::Imu => {
+            let mut v = Vec::new();
+            schema::parse_imu_packet(payload, &mut v).map_err(|e| fmt(format!("{}: {e}", what("IMU"))))?;
+            Ok(Item::Imu(v))
+        }
+        Kind::Triggers => {
+            let mut v = Vec::new();
+            schema::parse_trigger_packet(payload, &mut v).map_err(|e| fmt(format!("{}: {e}", what("triggers"))))?;
+            Ok(Item::Triggers(v))
+        }
         Kind::Skipped(_) => unreachable!("handled above"),
     }
 }
@@ -844,12 +856,18 @@ impl EventSource for Aedat4Source {
                     self.extras.frames += 1;
                     self.frames.push(f);
                 }
-                Ok(Item::Imu(k)) => {
-                    self.extras.imu += *k;
+                Ok(Item::Imu(v)) => {
+                    self.extras.imu += v.len() as u64;
+                    if self.side_streams {
+                        self.imu.append(v);
+                    }
                     self.ready.pop_front();
                 }
-                Ok(Item::Triggers(k)) => {
-                    self.extras.triggers += *k;
+                Ok(Item::Triggers(v)) => {
+                    self.extras.triggers += v.len() as u64;
+                    if self.side_streams {
+                        self.triggers.append(v);
+                    }
                     self.ready.pop_front();
                 }
                 Ok(Item::Skipped(i, k)) => {
@@ -869,6 +887,14 @@ impl EventSource for Aedat4Source {
 
     fn take_frames(&mut self) -> Vec<ApsFrame> {
         std::mem::take(&mut self.frames)
+    }
+
+    fn take_imu(&mut self) -> Vec<ImuSample> {
+        std::mem::take(&mut self.imu)
+    }
+
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        std::mem::take(&mut self.triggers)
     }
 
     fn extras(&self) -> Extras {

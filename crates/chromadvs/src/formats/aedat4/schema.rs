@@ -24,6 +24,7 @@
 //! the identifier at bytes 8..12; the IOHeader is size-prefixed too.
 
 use super::flatbuf::{size_prefixed_root, FbError, FbResult, WireEvent, WirePacketHeader};
+use crate::formats::side::{ImuSample, Trigger};
 use flatbuffers::{FlatBufferBuilder, WIPOffset};
 
 /// IOHeader identifier.
@@ -252,17 +253,90 @@ pub(crate) fn build_grey_frame(t_start: i64, t_end: i64, width: i16, height: i16
     b.finished_data().to_vec()
 }
 
-/// Number of elements in a size-prefixed IMU or trigger packet with identifier `id` (a vector of
-/// tables in field 0). The element tables themselves are checked to lie in the buffer.
-pub(crate) fn count_table_elements(buf: &[u8], id: &[u8; 4]) -> FbResult<usize> {
-    let t = size_prefixed_root(buf, id)?;
+/// The samples of a size-prefixed IMU packet (`IMUS`): each `IMU` table holds the time (field 0), the
+/// temperature (1), acceleration x, y, z (2-4), angular velocity (5-7) and magnetic field (8-10).
+pub(crate) fn parse_imu_packet(buf: &[u8], out: &mut Vec<ImuSample>) -> FbResult<usize> {
+    let t = size_prefixed_root(buf, IMU_ID)?;
     let Some(v) = t.tables(0)? else {
         return Ok(0);
     };
     for i in 0..v.len() {
-        v.get(i)?.i64(0, 0)?;
+        let e = v.get(i)?;
+        let f = |id| e.f32(id, 0.0);
+        out.push(ImuSample {
+            t_us: e.i64(0, 0)?,
+            temperature_c: f(1)?,
+            accel_g: [f(2)?, f(3)?, f(4)?],
+            gyro_dps: [f(5)?, f(6)?, f(7)?],
+            mag_ut: [f(8)?, f(9)?, f(10)?],
+        });
     }
     Ok(v.len())
+}
+
+/// The triggers of a size-prefixed trigger packet (`TRIG`): each `Trigger` table holds the time (field
+/// 0) and the type (1).
+pub(crate) fn parse_trigger_packet(buf: &[u8], out: &mut Vec<Trigger>) -> FbResult<usize> {
+    let t = size_prefixed_root(buf, TRIGGER_ID)?;
+    let Some(v) = t.tables(0)? else {
+        return Ok(0);
+    };
+    for i in 0..v.len() {
+        let e = v.get(i)?;
+        out.push(Trigger {
+            t_us: e.i64(0, 0)?,
+            kind: e.i8(1, 0)?,
+        });
+    }
+    Ok(v.len())
+}
+
+/// Builds a size-prefixed IMU packet.
+pub(crate) fn build_imu_packet(samples: &[ImuSample]) -> Vec<u8> {
+    let mut b = FlatBufferBuilder::with_capacity(64 + samples.len() * 64);
+    let mut elements = Vec::with_capacity(samples.len());
+    for s in samples {
+        let start = b.start_table();
+        b.push_slot_always::<i64>(slot(0), s.t_us);
+        let values = [s.temperature_c]
+            .iter()
+            .chain(&s.accel_g)
+            .chain(&s.gyro_dps)
+            .chain(&s.mag_ut)
+            .copied()
+            .collect::<Vec<f32>>();
+        for (k, v) in values.into_iter().enumerate() {
+            b.push_slot_always::<f32>(slot(1 + k as u16), v);
+        }
+        elements.push(b.end_table(start));
+    }
+    finish_packet(&mut b, &elements, IMU_ID)
+}
+
+/// Builds a size-prefixed trigger packet.
+pub(crate) fn build_trigger_packet(triggers: &[Trigger]) -> Vec<u8> {
+    let mut b = FlatBufferBuilder::with_capacity(64 + triggers.len() * 24);
+    let mut elements = Vec::with_capacity(triggers.len());
+    for tr in triggers {
+        let start = b.start_table();
+        b.push_slot_always::<i64>(slot(0), tr.t_us);
+        b.push_slot_always::<i8>(slot(1), tr.kind);
+        elements.push(b.end_table(start));
+    }
+    finish_packet(&mut b, &elements, TRIGGER_ID)
+}
+
+fn finish_packet(
+    b: &mut FlatBufferBuilder<'_>,
+    elements: &[WIPOffset<flatbuffers::TableFinishedWIPOffset>],
+    id: &[u8; 4],
+) -> Vec<u8> {
+    let v = b.create_vector(elements);
+    let start = b.start_table();
+    b.push_slot_always(slot(0), v);
+    let root = b.end_table(start);
+    b.finish_size_prefixed(root, Some(ident(id)));
+    b.finished_data().to_vec()
 }
 
 #[cfg(test)]

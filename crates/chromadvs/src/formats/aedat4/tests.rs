@@ -353,6 +353,7 @@ fn write_file(
     let opts = SinkOptions {
         format: None,
         compression: Some(compression.into()),
+        ..Default::default()
     };
     let mut sink = create_sink(path, &opts, info)?;
     assert!(sink.supports_frames());
@@ -580,7 +581,11 @@ fn writer_refuses_bad_input_and_leaves_no_file() {
         .contains("time-ordered"));
     drop(sink);
     assert!(!path.exists());
-    assert!(!crate::io::atomic::partial_path(&path).exists());
+    assert_eq!(
+        std::fs::read_dir(path.parent().unwrap()).unwrap().count(),
+        0,
+        "no temporary file left"
+    );
     let big = StreamInfo::mono(40_000, 10);
     assert!(create_sink(&path, &opts, &big)
         .err()
@@ -618,6 +623,7 @@ fn overrides_apply_and_off_sensor_events_are_errors() {
         format: None,
         sensor_size: Some((5, 5)),
         cfa: Some(Cfa::parse("RG/GB").unwrap()),
+        ..Default::default()
     };
     let mut src = open_input(Input::from_bytes("o.aedat4", bytes.clone()), &opts).unwrap();
     assert_eq!(
@@ -1009,6 +1015,7 @@ fn perf_probe() {
             let opts = SinkOptions {
                 format: None,
                 compression: Some(codec.into()),
+                ..Default::default()
             };
             let mut sink = create_sink(&path, &opts, &info).unwrap();
             for s in (0..n).step_by(1 << 16) {

@@ -1,14 +1,15 @@
 //! The AEDAT 4 writer: events in packets of at most [`PACKET_EVENTS`] events or [`PACKET_SPAN_US`] µs,
-//! 8-bit grey frames, the file data table, and the IOHeader patched at the end.
+//! 8-bit grey frames, IMU samples and triggers (streams 2 and 3), the file data table, and the IOHeader
+//! patched at the end.
 //!
 //! Packets are collected in groups of [`JOBS_IN_FLIGHT`]; each group is built and compressed in parallel
 //! on the rayon pool while the caller goes on producing events, and written (by the caller's thread, when
 //! more than [`GROUPS_IN_FLIGHT`] groups are out, and at the end) in order, so the file is the same as a
 //! sequential writer's. The IOHeader is
-//! written first with a description that declares both the event and the frame stream and a table
-//! position of −1; [`EventSink::finish`] writes the table and rewrites the header in place with the
-//! real position and, when no frame was written, a description without the frame stream padded with
-//! trailing spaces to the same length (so the header keeps its size).
+//! written first with a description that declares every stream (events, frames, IMU, triggers) and a
+//! table position of −1; [`EventSink::finish`] writes the table and rewrites the header in place with the
+//! real position and a description of the streams actually written, padded with trailing spaces to the
+//! same length (so the header keeps its size).
 
 use super::codec::{compress, compress_events, Compression};
 use super::description::{self, Declared};
@@ -17,6 +18,7 @@ use super::schema::{self, IoHeader, TableEntry, EVENT_BYTES};
 use super::MAGIC;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
+use crate::formats::side::{ImuSample, Trigger};
 use crate::formats::{EventSink, StreamInfo};
 use crate::io::atomic::AtomicFile;
 use crate::simulate::ApsFrame;
@@ -37,6 +39,9 @@ pub(crate) const JOBS_IN_FLIGHT: usize = 32;
 /// Groups of packets being compressed while the caller goes on (bounds the memory held: about
 /// 2 × 32 packets).
 const GROUPS_IN_FLIGHT: usize = 2;
+/// Every stream the writer can fill: all are declared in the provisional header, the used ones in the
+/// final one (a subset, so its description fits the room reserved).
+const ALL_STREAMS: [Declared; 4] = [Declared::Events, Declared::Frames, Declared::Imu, Declared::Triggers];
 /// Largest sensor side: coordinates are stored as `int16`.
 pub(crate) const MAX_SIDE: usize = 32_768;
 
@@ -55,6 +60,8 @@ enum Job {
         height: i16,
         pixels: Vec<u8>,
     },
+    Imu(Vec<ImuSample>),
+    Triggers(Vec<Trigger>),
 }
 
 impl Job {
@@ -62,6 +69,8 @@ impl Job {
         match self {
             Job::Events { .. } => Declared::Events.id(),
             Job::Frame { .. } => Declared::Frames.id(),
+            Job::Imu(_) => Declared::Imu.id(),
+            Job::Triggers(_) => Declared::Triggers.id(),
         }
     }
 
@@ -70,6 +79,8 @@ impl Job {
         match self {
             Job::Events { t, .. } => (t.len() as i64, t[0], t[t.len() - 1]),
             Job::Frame { t_start, .. } => (1, *t_start, *t_start),
+            Job::Imu(v) => (v.len() as i64, v[0].t_us, v[v.len() - 1].t_us),
+            Job::Triggers(v) => (v.len() as i64, v[0].t_us, v[v.len() - 1].t_us),
         }
     }
 }
@@ -96,12 +107,19 @@ pub(crate) struct Aedat4Sink {
     in_flight: VecDeque<Receiver<Compressed>>,
     table: Vec<TableEntry>,
     frames: u64,
+    imu: u64,
+    triggers: u64,
     last_t: Option<i64>,
 }
 
 impl Aedat4Sink {
-    /// Creates `path` (through `path.partial`) and writes the magic and a provisional IOHeader.
-    pub(crate) fn create(path: &Path, info: &StreamInfo, compression: Option<&str>) -> Result<Aedat4Sink> {
+    /// Creates `path` (through a temporary file) and writes the magic and a provisional IOHeader.
+    pub(crate) fn create(
+        path: &Path,
+        info: &StreamInfo,
+        compression: Option<&str>,
+        outputs: &crate::io::output::Outputs,
+    ) -> Result<Aedat4Sink> {
         let codec = Compression::for_writing(compression)?;
         if info.width > MAX_SIDE || info.height > MAX_SIDE {
             return Err(Error::param(
@@ -113,13 +131,13 @@ impl Aedat4Sink {
                 ),
             ));
         }
-        let desc = description::write(&[Declared::Events, Declared::Frames], info, codec.dv_name());
+        let desc = description::write(&ALL_STREAMS, info, codec.dv_name());
         let header = schema::build_io_header(&IoHeader {
             compression: codec.code(),
             data_table_position: -1,
             description: desc.clone(),
         });
-        let mut file = AtomicFile::create(path)?;
+        let mut file = AtomicFile::create_seekable(path, outputs)?;
         file.write_all(MAGIC).map_err(|e| Error::io(path, e))?;
         file.write_all(&header).map_err(|e| Error::io(path, e))?;
         Ok(Aedat4Sink {
@@ -138,6 +156,8 @@ impl Aedat4Sink {
             in_flight: VecDeque::new(),
             table: Vec::new(),
             frames: 0,
+            imu: 0,
+            triggers: 0,
             last_t: None,
         })
     }
@@ -321,6 +341,8 @@ fn encode(job: &Job, codec: Compression, scratch: &mut Vec<WireEvent>, b: &mut F
             codec,
             &schema::build_grey_frame(*t_start, *t_end, *width, *height, pixels),
         ),
+        Job::Imu(v) => compress(codec, &schema::build_imu_packet(v)),
+        Job::Triggers(v) => compress(codec, &schema::build_trigger_packet(v)),
     }
 }
 
@@ -415,6 +437,33 @@ impl EventSink for Aedat4Sink {
         true
     }
 
+    fn write_imu(&mut self, samples: &[ImuSample]) -> Result<()> {
+        // Events before go out first, as for frames; packets of at most PACKET_EVENTS samples.
+        self.close_packet()?;
+        for chunk in samples.chunks(PACKET_EVENTS) {
+            self.imu += chunk.len() as u64;
+            self.push_job(Job::Imu(chunk.to_vec()))?;
+        }
+        Ok(())
+    }
+
+    fn supports_imu(&self) -> bool {
+        true
+    }
+
+    fn write_triggers(&mut self, triggers: &[Trigger]) -> Result<()> {
+        self.close_packet()?;
+        for chunk in triggers.chunks(PACKET_EVENTS) {
+            self.triggers += chunk.len() as u64;
+            self.push_job(Job::Triggers(chunk.to_vec()))?;
+        }
+        Ok(())
+    }
+
+    fn supports_triggers(&self) -> bool {
+        true
+    }
+
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.close_packet()?;
         self.flush_jobs()?;
@@ -424,12 +473,13 @@ impl EventSink for Aedat4Sink {
         let table_at = self.pos;
         let table = compress(self.codec, &schema::build_data_table(&self.table));
         self.file.write_all(&table).map_err(|e| Error::io(&self.path, e))?;
-        let streams: &[Declared] = if self.frames > 0 {
-            &[Declared::Events, Declared::Frames]
-        } else {
-            &[Declared::Events]
-        };
-        let mut desc = description::write(streams, &self.info, self.codec.dv_name());
+        let used = [true, self.frames > 0, self.imu > 0, self.triggers > 0];
+        let streams: Vec<Declared> = ALL_STREAMS
+            .iter()
+            .zip(used)
+            .filter_map(|(&s, u)| u.then_some(s))
+            .collect();
+        let mut desc = description::write(&streams, &self.info, self.codec.dv_name());
         // Trailing whitespace after the root element keeps the header's size.
         desc.extend(std::iter::repeat_n(' ', self.description_len - desc.len()));
         let header = schema::build_io_header(&IoHeader {

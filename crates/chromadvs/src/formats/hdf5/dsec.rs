@@ -39,7 +39,7 @@ impl Sink {
     /// Creates `path` (through a temporary file).
     pub(crate) fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Sink> {
         let enc = pipeline(opts, "blosc-zstd", true)?;
-        let mut w = H5Writer::create(path)?;
+        let mut w = H5Writer::create(path, &opts.outputs)?;
         w.add_group("/events");
         let int = |size, signed| IntType { size, signed };
         let p = w.add_dataset("/events/p", int(1, false), 0, CHUNK_EVENTS, enc.clone());

@@ -24,7 +24,7 @@ impl Sink {
     /// Creates `path` (through a temporary file).
     pub(crate) fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Sink> {
         let enc = pipeline(opts, "gzip", true)?;
-        let mut w = H5Writer::create(path)?;
+        let mut w = H5Writer::create(path, &opts.outputs)?;
         w.add_group("/events");
         let int = |size, signed| IntType { size, signed };
         let t = w.add_dataset("/events/t", int(8, true), 0, CHUNK_EVENTS, enc.clone());

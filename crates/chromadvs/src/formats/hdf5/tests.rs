@@ -55,6 +55,7 @@ fn write_file(path: &Path, layout: &str, comp: Option<&str>, info: &StreamInfo, 
     let opts = SinkOptions {
         format: None,
         compression: comp.map(String::from),
+        outputs: crate::io::output::Outputs::new(true),
     };
     let mut s = create(path, layout, info, &opts).unwrap();
     for part in 0..b.len().div_ceil(batch.max(1)) {
@@ -412,7 +413,7 @@ fn files_without_metadata_get_a_size() {
     let dir = tempfile::tempdir().unwrap();
     // Our layouts write attributes; strip them by writing through the low-level writer.
     let path = dir.path().join("bare.h5");
-    let mut w = H5Writer::create(&path).unwrap();
+    let mut w = H5Writer::create(&path, &Default::default()).unwrap();
     w.add_group("/events");
     let int = |size, signed| writer::IntType { size, signed };
     let t = w.add_dataset("/events/t", int(8, true), 0, 3, Vec::new());
@@ -520,7 +521,7 @@ fn chunky_file() -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.h5");
     let ev = stream(3000, 346, 260, 77, 9);
-    let mut w = H5Writer::create(&path).unwrap();
+    let mut w = H5Writer::create(&path, &Default::default()).unwrap();
     w.add_group("/events");
     let int = |size, signed| writer::IntType { size, signed };
     let enc = vec![Encode::Shuffle, Encode::Deflate(4)];
@@ -626,7 +627,7 @@ fn decompression_bombs_are_refused() {
     // a 1 MiB run of zeros compressed (it fits in the file's space, the output does not fit the chunk).
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.h5");
-    let mut w = H5Writer::create(&path).unwrap();
+    let mut w = H5Writer::create(&path, &Default::default()).unwrap();
     w.add_group("/events");
     let int = |size, signed| writer::IntType { size, signed };
     let enc = vec![Encode::Deflate(9)];
@@ -751,7 +752,11 @@ fn v2e_offsets_large_times_and_refuses_overflow() {
     let mut h5 = H5::open(Input::open(&path).unwrap()).unwrap();
     assert!(h5.lookup("/events").unwrap().unwrap().attr("t_offset").is_none());
     // A span longer than uint32 allows is an error.
-    let mut s = create(&path, "h5-v2e", &info(), &SinkOptions::default()).unwrap();
+    let overwrite = SinkOptions {
+        outputs: crate::io::output::Outputs::new(true),
+        ..Default::default()
+    };
+    let mut s = create(&path, "h5-v2e", &info(), &overwrite).unwrap();
     let mut b = stream(2, 346, 260, 0, 1);
     b.t[1] = 1 << 33;
     let err = s.write_batch(&b).unwrap_err().to_string();
@@ -764,6 +769,7 @@ fn unknown_compression_is_a_parameter_error() {
     let opts = SinkOptions {
         format: None,
         compression: Some("lzma".into()),
+        ..Default::default()
     };
     let err = create(&dir.path().join("x.h5"), "h5", &info(), &opts)
         .err()
@@ -798,5 +804,6 @@ fn oversized_metadata_fails_before_any_event() {
         .unwrap()
         .to_string();
     assert!(err.contains("param_keys") || err.contains("param_values"), "{err}");
-    assert!(!path.exists() && !crate::io::atomic::partial_path(&path).exists());
+    assert!(!path.exists());
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "no temporary file left");
 }

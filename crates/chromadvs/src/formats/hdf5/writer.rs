@@ -129,9 +129,9 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
 }
 
 impl H5Writer {
-    /// Creates `path` (through `path.partial`) and reserves room for the superblock.
-    pub(crate) fn create(path: &Path) -> Result<H5Writer> {
-        let mut file = AtomicFile::create(path)?;
+    /// Creates `path` (through a temporary file) and reserves room for the superblock.
+    pub(crate) fn create(path: &Path, outputs: &crate::io::output::Outputs) -> Result<H5Writer> {
+        let mut file = AtomicFile::create_seekable(path, outputs)?;
         file.write_all(&[0u8; SUPERBLOCK_BYTES]).map_err(io(path))?;
         Ok(H5Writer {
             file,
