@@ -123,6 +123,22 @@ mod tests {
     }
 
     #[test]
+    fn ln_near_one_is_zero_or_at_least_2_pow_minus_25() {
+        // The smallest brightness magnitudes come from I + ε next to 1; they bound how fine the
+        // grid of the exact threshold arithmetic is (see `pixel`).
+        let mut x = 1.0f32;
+        let mut y = 1.0f32;
+        for _ in 0..100_000 {
+            x = x.next_up();
+            y = y.next_down();
+            for v in [ln(x), ln(y)] {
+                assert!(v != 0.0 && v.abs() >= 2f32.powi(-25), "{v}");
+            }
+        }
+        assert_eq!(ln(1.0), 0.0);
+    }
+
+    #[test]
     fn srgb_decode_matches_the_reference_curve() {
         for i in 0..=20_000 {
             let v = i as f32 / 10_000.0; // 0..2 (HDR values above 1 included)

@@ -108,7 +108,9 @@ pub struct Simulator {
     channels: [ChannelModel; 4],
     general: bool,
     // Pixel state, row-major.
-    reference: Vec<f32>,
+    /// Memorised reference brightness, log units: f64, which holds the f32 brightness it started
+    /// from plus whole thresholds exactly (see [`pixel`]).
+    reference: Vec<f64>,
     /// General kernel: the brightness L at the last frame, after the low-pass. Ideal kernel: the
     /// photocurrent plus ε at the last frame, I + ε (linear), whose log is taken only where a
     /// pixel fires.
@@ -329,7 +331,7 @@ impl Simulator {
     }
 
     /// Memorised reference brightness of every pixel, log units.
-    pub fn reference(&self) -> &[f32] {
+    pub fn reference(&self) -> &[f64] {
         &self.reference
     }
 
@@ -445,11 +447,14 @@ impl Simulator {
             }
         });
         if general {
-            self.reference.copy_from_slice(&self.signal);
+            for (r, &l) in self.reference.iter_mut().zip(&self.signal) {
+                *r = l as f64;
+            }
         } else {
             for ((r, e), &v) in self.reference.iter_mut().zip(&mut self.exp_reference).zip(&self.signal) {
-                *r = fastmath::ln(v);
-                *e = kernel::exp_for_pretest(*r);
+                let l = fastmath::ln(v);
+                *r = l as f64;
+                *e = kernel::exp_for_pretest(l);
             }
         }
     }
@@ -609,3 +614,5 @@ impl QueuedInterval {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod threshold_tests;

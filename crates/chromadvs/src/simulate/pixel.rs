@@ -8,10 +8,26 @@
 //! every crossing of every pixel (no shared sub-frame grid). After an event the reference moves by
 //! exactly one threshold, so a change of n thresholds gives n events and the remainder is kept.
 //!
+//! **Exact threshold arithmetic.** Whether a crossing happens is decided by comparing brightness
+//! levels, never times, and those comparisons are exact: the reference is an f64 that holds
+//! exactly r₀ + a·θ_ON − b·θ_OFF (r₀ the f32 brightness it started from, a and b the events since),
+//! because every term is a multiple of 2⁻⁴⁸ (L is an f32 of magnitude ≥ 2⁻²⁵ or 0, see
+//! `fastmath::tests::ln_near_one_is_zero_or_at_least_2_pow_minus_25`; θ is an f32 ≥ 0.01 > 2⁻⁷)
+//! and the reference stays within one threshold of L, below 2⁵ in magnitude (for ε > 10⁻¹³ and
+//! I < 10¹³), so the sum needs at most 53 bits. L − ref is then exact too, and
+//! [`whole_thresholds`] gives exactly
+//! floor(|L − ref|/θ). So a pixel that returns to the brightness it started from gives back exactly
+//! the events it emitted (with θ_ON = θ_OFF), and a crossing that falls exactly on a frame is
+//! emitted at the frame's time. Leak and the resets of the refractory period and shot noise move
+//! the reference off this grid (they are not threshold steps); the arithmetic is then ordinary
+//! f64.
+//!
 //! Refractory period: after an event at t_e the pixel is blind until t_e + refractory; crossings in
 //! that time are lost, and at its end the reference is reset to the brightness at that moment (the
 //! reset switch of the differencing amplifier is held during the refractory period, as in IEBCS and
 //! the improved ESIM). Shot-noise events also reset the reference to the current brightness.
+
+use super::fastmath;
 
 /// Rounds to the nearest integer, halves away from zero, like `f64::round` but without a libm call
 /// (which the baseline x86-64 target makes for `round`). Valid for |t| < 2⁶².
@@ -68,8 +84,27 @@ pub(crate) struct PixelState {
     pub blind_until_us: f64,
 }
 
+/// The number of whole thresholds in a brightness difference: floor(d/θ) for `d` and `theta` of
+/// the same sign (θ ≠ 0; 0 when d/θ < 1 or d/θ is negative), exactly. The division alone can round
+/// a quotient just below an integer up to it; the product n·|θ|, exact for n < 2²⁹ and an f32 θ,
+/// then decides. Branch- and cast-free, so the ideal kernel's candidate pass vectorises.
+#[inline(always)]
+pub(crate) fn whole_thresholds(d: f64, theta: f64) -> f64 {
+    // The bound only keeps absurd inputs inside `floor_nonneg`'s range.
+    let n = fastmath::floor_nonneg((d / theta).clamp(0.0, 1e15));
+    if n * theta.abs() > d.abs() {
+        n - 1.0
+    } else {
+        n
+    }
+}
+
 /// Runs one pixel through one interval. `l0`, `l1` are the brightness at the interval ends; `state`
 /// is updated in place; each event is passed to `emit(s, on)` in time order.
+///
+/// Each crossing is decided by the brightness at the end of the current segment (the interval's
+/// end, or the next noise event), so that one that falls exactly on the frame is not lost to the
+/// rounding of its time, and timed by interpolation within the segment.
 #[inline]
 pub(crate) fn step(
     l0: f64,
@@ -82,7 +117,9 @@ pub(crate) fn step(
 ) {
     let slope_l = l1 - l0;
     let g = slope_l + model.leak_drop; // slope of d(s)
-    let brightness = |s: f64| l0 + slope_l * s;
+    let inv_g = 1.0 / g;
+    // L(s), exactly l1 at the frame.
+    let brightness = |s: f64| if s >= 1.0 { l1 } else { l0 + slope_l * s };
     // rbase: the reference extrapolated back to s = 0, so ref(s) = rbase − leak_drop · s.
     let mut rbase = state.reference;
     let mut s_cur = 0.0f64;
@@ -106,23 +143,31 @@ pub(crate) fn step(
             next_noise += 1;
         }
         let seg_end = noise.get(next_noise).map_or(1.0, |n| n.s);
+        let l_end = brightness(seg_end);
         // Signal crossings up to seg_end.
         loop {
             let d = l0 - rbase + g * s_cur;
-            let (s_x, on) = if d >= model.theta_on {
-                (s_cur, true)
+            // d at the segment's end, as the general kernel's pre-test computes it at the frame.
+            let d_end = l_end - (rbase - model.leak_drop * seg_end);
+            // A level already passed at s_cur (only after rounding off the exact grid) fires at once.
+            let (level, on) = if d >= model.theta_on {
+                (None, true)
             } else if d <= -model.theta_off {
-                (s_cur, false)
-            } else if g > 0.0 {
-                (s_cur + (model.theta_on - d) / g, true)
-            } else if g < 0.0 {
-                (s_cur + (-model.theta_off - d) / g, false)
+                (None, false)
+            } else if d_end >= model.theta_on {
+                (Some(model.theta_on), true)
+            } else if d_end <= -model.theta_off {
+                (Some(-model.theta_off), false)
             } else {
                 break;
             };
-            if s_x > seg_end {
-                break;
-            }
+            // d(s) = level where s = (level + rbase − l0)/g; exactly seg_end when the level is
+            // reached there (x · (1/x) need not be exactly 1).
+            let s_x = match level {
+                None => s_cur,
+                Some(level) if level == d_end => seg_end,
+                Some(level) => ((level + rbase - l0) * inv_g).clamp(s_cur, seg_end),
+            };
             emit(s_x, on);
             if on {
                 rbase += model.theta_on;
@@ -196,6 +241,50 @@ mod tests {
         PixelState {
             reference: r,
             blind_until_us: f64::NEG_INFINITY,
+        }
+    }
+
+    #[test]
+    fn whole_thresholds_is_the_exact_floor() {
+        // Quotients that the division rounds up to an integer: d just below n·θ.
+        for theta in [0.2f32, 0.1, 0.25, 0.3, 0.0173, 1.7] {
+            let t = theta as f64;
+            for n in 0..2000u32 {
+                let d = n as f64 * t; // exact: n < 2²⁹ and θ is an f32
+                assert_eq!(whole_thresholds(d, t), n as f64, "θ {theta}, n {n}");
+                assert_eq!(whole_thresholds(-d, -t), n as f64, "θ {theta}, n {n}");
+                if n > 0 {
+                    assert_eq!(whole_thresholds(d.next_down(), t), (n - 1) as f64, "θ {theta}, n {n}");
+                    assert_eq!(whole_thresholds(-d.next_down(), -t), (n - 1) as f64, "θ {theta}, n {n}");
+                }
+                assert_eq!(whole_thresholds(d.next_up(), t), n as f64, "θ {theta}, n {n}");
+            }
+        }
+        // A difference of the other sign is no crossing.
+        assert_eq!(whole_thresholds(-0.5, 0.2), 0.0);
+    }
+
+    #[test]
+    fn a_change_of_exactly_n_thresholds_gives_n_events_the_last_at_the_frame() {
+        for theta in [0.2f32, 0.1, 0.3, 0.15] {
+            let t = theta as f64;
+            for n in 1..12 {
+                let r0 = -1.234_567_f32 as f64;
+                for on in [true, false] {
+                    let l1 = if on { r0 + n as f64 * t } else { r0 - n as f64 * t };
+                    let mut st = fresh(r0);
+                    let mut ev = Vec::new();
+                    step(r0, l1, &ideal(theta as f64), &IV, &[], &mut st, |s, p| ev.push((s, p)));
+                    assert_eq!(ev.len(), n, "θ {theta}, n {n}, on {on}");
+                    assert!(ev.iter().all(|e| e.1 == on));
+                    assert_eq!(
+                        ev.last().unwrap().0,
+                        1.0,
+                        "θ {theta}, n {n}: the last crossing is at the frame"
+                    );
+                    assert_eq!(st.reference, l1, "θ {theta}, n {n}: the reference is exactly at L");
+                }
+            }
         }
     }
 

@@ -587,9 +587,9 @@ fn every_instruction_set_gives_identical_events() {
 fn ideal_kernel_matches_the_general_kernel_with_every_non_ideality_off() {
     // The ideal kernel's linear-domain pre-test skips the log of most pixels; the general kernel
     // takes the log of every pixel and runs `pixel::step`. With every non-ideality off both are
-    // Eq. (1): the same events per pixel and polarity, times within a microsecond (their
-    // arithmetic differs in the last bits). Random HDR frames from 10⁻⁶ to 300, with a tiny and
-    // the default ε, test the pre-test's margin far from the usual range.
+    // Eq. (1) in the same exact threshold arithmetic and the same crossing-time formula: the same
+    // events per pixel and polarity at the same microsecond. Random HDR frames from 10⁻⁶ to 300,
+    // with a tiny and the default ε, test the pre-test's margin far from the usual range.
     let (w, h) = (67, 9);
     let mut k = 0u64;
     let mut rand = move || {
@@ -634,7 +634,7 @@ fn ideal_kernel_matches_the_general_kernel_with_every_non_ideality_off() {
         assert_eq!(ideal.len(), general.len(), "ε {eps}");
         for (a, b) in ideal.iter().zip(&general) {
             assert_eq!((a.x, a.y, a.p), (b.x, b.y, b.p), "ε {eps}");
-            assert!((a.t - b.t).abs() <= 1, "ε {eps}: {a:?} vs {b:?}");
+            assert_eq!(a.t, b.t, "ε {eps}: {a:?} vs {b:?}");
         }
     }
 }

@@ -58,10 +58,11 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
             *d = l * dt;
         }
     }
+    // The exact test of `pixel::step` at the frame, in f64 like the reference (see `pixel`).
     let flag = &mut scratch.flag[..width];
     for x in 0..width {
-        let d1 = sig[x] - (reference[x] - drop[x]);
-        flag[x] = ((d1 >= th_on[x]) | (d1 <= -th_off[x])) as u8;
+        let d1 = sig[x] as f64 - (reference[x] - drop[x] as f64);
+        flag[x] = ((d1 >= th_on[x] as f64) | (d1 <= -(th_off[x] as f64))) as u8;
     }
     if !st.blind_until.is_empty() {
         for (f, &b) in flag.iter_mut().zip(st.blind_until.iter()) {
@@ -78,7 +79,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
     let noise = &mut scratch.noise;
     for x in 0..width {
         if flag[x] == 0 {
-            reference[x] -= drop[x];
+            reference[x] -= drop[x] as f64;
             continue;
         }
         let ci = chans[x] as usize;
@@ -106,7 +107,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
             refractory_frac: m.refractory_s / ctx.dt_s,
         };
         let mut state = PixelState {
-            reference: reference[x] as f64,
+            reference: reference[x],
             blind_until_us: if st.blind_until.is_empty() {
                 f64::NEG_INFINITY
             } else {
@@ -125,7 +126,7 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
                 count(counts, ci, on);
             },
         );
-        reference[x] = state.reference as f32;
+        reference[x] = state.reference;
         if !st.blind_until.is_empty() {
             st.blind_until[x] = state.blind_until_us;
         }

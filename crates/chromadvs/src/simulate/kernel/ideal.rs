@@ -7,9 +7,10 @@
 //!    margin, so the logarithm is taken only where a pixel may fire (the scene's pixels mostly do
 //!    not); the flags are packed 64 to a word, whose set bits give the candidates' columns;
 //! 3. the candidates' state gathered into short arrays, and L = ln v at both frames;
-//! 4. for each candidate, vectorised over them: the number of crossings n, the new reference,
-//!    moved by exactly n thresholds, and the time of the first crossing (a candidate that does
-//!    not reach a threshold gets n = 0 and is left as it was);
+//! 4. for each candidate, vectorised over them: the number of crossings n, exactly
+//!    floor(|L − ref|/θ) (see [`pixel::whole_thresholds`]), the new reference, moved by exactly n
+//!    thresholds in f64, and the time of the first crossing (a candidate that does not reach a
+//!    threshold gets n = 0 and is left as it was);
 //! 5. each crossing written as a sort key; almost every candidate crosses once, and the further
 //!    crossings of the others are timed here.
 //!
@@ -22,7 +23,7 @@
 
 use super::{BandBuffers, IntervalCtx};
 use crate::simulate::fastmath;
-use crate::simulate::pixel::Interval;
+use crate::simulate::pixel::{self, Interval};
 
 /// Relative safety margin of the pre-test, 10⁻⁴ (log units): far above the few-ulp errors of
 /// `ln`, `exp` and the f32 products (about 10⁻⁶ for |L| < 20), so no firing pixel is missed, and
@@ -43,12 +44,19 @@ pub(in crate::simulate) fn exp_for_pretest(r: f32) -> f32 {
 
 /// One row of the ideal kernel's pixel state.
 pub(super) struct RowState<'a> {
-    /// Memorised reference brightness, log units.
-    pub reference: &'a mut [f32],
+    /// Memorised reference brightness, log units (f64: see [`pixel`]).
+    pub reference: &'a mut [f64],
     /// e^reference (see [`exp_for_pretest`]).
     pub exp_reference: &'a mut [f32],
     /// I + ε at the previous frame.
     pub linear: &'a mut [f32],
+}
+
+/// The next row's state, which a row's candidates read at scattered columns, to prefetch.
+pub(super) struct NextRow<'a> {
+    pub reference: &'a [f64],
+    pub linear: &'a [f32],
+    pub exp_reference: &'a [f32],
 }
 
 /// The ideal kernel's per-candidate working arrays (structure of arrays, so the per-candidate
@@ -63,8 +71,8 @@ pub(super) struct Candidates {
     l0: Vec<f32>,
     l1: Vec<f32>,
     /// Reference before and after the interval, log units.
-    reference: Vec<f32>,
-    new_reference: Vec<f32>,
+    reference: Vec<f64>,
+    new_reference: Vec<f64>,
     /// Nominal ON and OFF thresholds of the candidate's channel, log units.
     theta_on: Vec<f32>,
     theta_off: Vec<f32>,
@@ -85,8 +93,6 @@ impl Candidates {
         for v in [
             &mut self.l0,
             &mut self.l1,
-            &mut self.reference,
-            &mut self.new_reference,
             &mut self.theta_on,
             &mut self.theta_off,
             &mut self.exp_reference,
@@ -94,6 +100,8 @@ impl Candidates {
             v.resize(width, 0.0);
         }
         self.x.resize(width, 0);
+        self.reference.resize(width, 0.0);
+        self.new_reference.resize(width, 0.0);
         self.theta.resize(width, 0.0);
         self.inv.resize(width, 0.0);
         self.n.resize(width, 0);
@@ -101,17 +109,18 @@ impl Candidates {
     }
 }
 
-/// Time of the crossing of `level` by a brightness going linearly from `l0` to
-/// L1 = l0 + 1/`inv` over the interval, relative to `base_us`, µs: the interval's
-/// [`Interval::time_us`], written without casts so that it vectorises. Frame times are within
+/// Time of the crossing of `level` by a brightness going linearly from `l0` to `l1` over the
+/// interval (`inv` = 1/(l1 − l0)), relative to `base_us`, µs: the interval's
+/// [`Interval::time_us`], written without casts so that it vectorises. A level reached exactly at
+/// the frame is timed at the frame (x · (1/x) need not be exactly 1). Frame times are within
 /// ±[`crate::simulate::MAX_FRAME_TIME_S`], so every value here is below 2⁵² µs in magnitude, where
 /// each step is exact.
 #[inline(always)]
-fn crossing_us(level: f64, l0: f64, inv: f64, iv: Interval, base_us: f64) -> u64 {
-    let s = if inv.is_finite() {
-        ((level - l0) * inv).clamp(0.0, 1.0)
-    } else {
+fn crossing_us(level: f64, l0: f64, l1: f64, inv: f64, iv: Interval, base_us: f64) -> u64 {
+    let s = if level == l1 || !inv.is_finite() {
         1.0
+    } else {
+        ((level - l0) * inv).clamp(0.0, 1.0)
     };
     let t = fastmath::round_half_away(iv.t0_us + s * iv.dt_us);
     fastmath::integral_to_u64((t - base_us).max(0.0))
@@ -121,7 +130,7 @@ fn crossing_us(level: f64, l0: f64, inv: f64, iv: Interval, base_us: f64) -> u64
 /// reference, I + ε and e^reference, prefetched meanwhile (its candidates read them at scattered
 /// columns, which the hardware prefetcher does not foresee).
 #[inline(always)]
-pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Option<[&[f32]; 3]>, out: &mut BandBuffers) {
+pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Option<NextRow<'_>>, out: &mut BandBuffers) {
     let w = ctx.width;
     let BandBuffers {
         slices,
@@ -142,10 +151,10 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
     for x0 in (0..w).step_by(64) {
         let x1 = (x0 + 64).min(w);
         let (v, e, kon, koff) = (&current[x0..x1], &exp_reference[x0..x1], &kon[x0..x1], &koff[x0..x1]);
-        if let Some(next) = next {
-            for a in next {
-                prefetch(&a[x0..x1]);
-            }
+        if let Some(next) = &next {
+            prefetch(&next.reference[x0..x1]);
+            prefetch(&next.linear[x0..x1]);
+            prefetch(&next.exp_reference[x0..x1]);
         }
         let mask = match (v.try_into(), e.try_into(), kon.try_into(), koff.try_into()) {
             // SAFETY: `Isa::detect` chose AVX-512 only where the CPU has it.
@@ -180,27 +189,26 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
         *l = fastmath::ln(*l);
     }
 
-    // 4. Each candidate's number of crossings n = floor((l1 − r)/θ), new reference (moved by
-    // exactly n thresholds) and first crossing time, without branches or casts (so this
+    // 4. Each candidate's number of crossings n = floor((l1 − r)/θ), exactly, its new reference
+    // (moved by exactly n thresholds) and first crossing time, without branches or casts (so this
     // vectorises). (l1 − r)/θ ≥ 0 for a pixel that fires; for a candidate that does not fire it
-    // is in (−1, 1), and the clamp gives n = 0.
+    // is in (−1, 1), and n = 0.
     let (iv, base) = (ctx.iv, ctx.base_us as f64);
     let (thetas, invs) = (&mut c.theta[..n_cand], &mut c.inv[..n_cand]);
     let (ns, firsts) = (&mut c.n[..n_cand], &mut c.first_us[..n_cand]);
     let (new_refs, new_exp) = (&mut c.new_reference[..n_cand], &mut c.exp_reference[..n_cand]);
     for i in 0..n_cand {
-        let (l0, l1, r) = (l0s[i] as f64, l1s[i] as f64, refs[i] as f64);
+        let (l0, l1, r) = (l0s[i] as f64, l1s[i] as f64, refs[i]);
         let theta = if l1 > r { cton[i] as f64 } else { -(ctoff[i] as f64) };
-        // The bound only keeps absurd inputs inside `floor_nonneg`'s range.
-        let n = fastmath::floor_nonneg(((l1 - r) / theta).clamp(0.0, 1e15));
-        let r1 = (r + n * theta) as f32;
+        let n = pixel::whole_thresholds(l1 - r, theta);
+        let r1 = r + n * theta;
         let inv = 1.0 / (l1 - l0);
         new_refs[i] = r1;
-        new_exp[i] = exp_for_pretest(r1);
+        new_exp[i] = exp_for_pretest(r1 as f32);
         thetas[i] = theta;
         invs[i] = inv;
         ns[i] = fastmath::integral_to_u64(n);
-        firsts[i] = crossing_us(r + theta, l0, inv, iv, base);
+        firsts[i] = crossing_us(r + theta, l0, l1, inv, iv, base);
     }
     for i in 0..n_cand {
         let x = cand[i] as usize;
@@ -224,9 +232,9 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: RowState<'_>, next: Optio
         let first = firsts[i];
         slices[(first >> shift) as usize].push(key.encode(first, x, y, on));
         if n > 1 {
-            let (l0, r, theta) = (l0s[i] as f64, refs[i] as f64, thetas[i]);
+            let (l0, l1, r, theta) = (l0s[i] as f64, l1s[i] as f64, refs[i], thetas[i]);
             for k in 2..=n {
-                let rel = crossing_us(r + k as f64 * theta, l0, invs[i], iv, base);
+                let rel = crossing_us(r + k as f64 * theta, l0, l1, invs[i], iv, base);
                 slices[(rel >> shift) as usize].push(key.encode(rel, x, y, on));
             }
         }
@@ -277,9 +285,9 @@ unsafe fn pretest_word_avx512(v: &[f32; 64], e: &[f32; 64], kon: &[f32; 64], kof
 
 /// Asks for the cache lines of `v` to be loaded into L1 (a hint: no effect on results).
 #[inline(always)]
-fn prefetch(v: &[f32]) {
+fn prefetch<T>(v: &[T]) {
     #[cfg(target_arch = "x86_64")]
-    for chunk in v.chunks(16) {
+    for chunk in v.chunks(64 / std::mem::size_of::<T>().max(1)) {
         // SAFETY: a prefetch never faults and the address is inside `v`.
         unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(chunk.as_ptr().cast()) };
     }

@@ -264,8 +264,11 @@ impl Band<'_> {
                 let (reference, next_reference) = st.reference[row.start..].split_at_mut(width);
                 let (linear, next_linear) = st.signal[row.start..].split_at_mut(width);
                 let (exp_reference, next_exp) = st.exp_reference[row.start..].split_at_mut(width);
-                let next =
-                    (r + 1 < n_rows).then(|| [&next_reference[..width], &next_linear[..width], &next_exp[..width]]);
+                let next = (r + 1 < n_rows).then(|| ideal::NextRow {
+                    reference: &next_reference[..width],
+                    linear: &next_linear[..width],
+                    exp_reference: &next_exp[..width],
+                });
                 ideal::row(
                     ctx,
                     y,
@@ -285,7 +288,9 @@ impl Band<'_> {
 /// The per-pixel state of some rows (a band, or one row of it), row-major. The arrays a model lacks
 /// are empty (e.g. `exp_reference` for the general kernel, `leak` without leak).
 pub(super) struct PixelRows<'a> {
-    pub reference: &'a mut [f32],
+    /// Memorised reference brightness, log units, in f64 so that threshold steps are exact (see
+    /// [`super::pixel`]).
+    pub reference: &'a mut [f64],
     pub signal: &'a mut [f32],
     pub exp_reference: &'a mut [f32],
     pub theta_on: &'a [f32],
