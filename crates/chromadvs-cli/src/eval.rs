@@ -1,8 +1,9 @@
-//! `chromadvs eval --truth DIR --recon DIR [--json] [--checker] [--raw]`: flags → [`EvalOptions`],
+//! `chromadvs eval --truth DIR --recon DIR [--json] [--checker [STIMULUS]] [--raw]`: flags → [`EvalOptions`],
 //! then the library scores the reconstruction and this file prints the table or the JSON.
 
 use crate::{print_stderr, print_stdout, CliError};
 use chromadvs::evaluate::{evaluate, render_table, EvalOptions};
+use chromadvs::frames::stimulus::checker::Motion;
 use chromadvs::io::atomic::write_atomic;
 use chromadvs::io::output::Outputs;
 use clap::Args;
@@ -24,9 +25,10 @@ Metrics, per frame and overall (overall: mean over the frames; PSNR: that of the
   ssim            of the same luma, as EVREAL: skimage structural_similarity with a Gaussian
                   window of sigma 1.5, population covariance, data range 1.0
   delta_e00_mean  mean per-pixel CIEDE2000, CIELAB relative to the D65 white of sRGB
-  --checker       patches: CIEDE2000 of the 24 ColorChecker patches of stimulus:checker, from the
-                  mean colour (linear light) inside each patch, shrunk by a margin, at the time
-                  of the truth frame
+  --checker [S]   patches: CIEDE2000 of the 24 ColorChecker patches of S = checker (default) or
+                  checker-wave (the stimulus the truth came from), from the mean colour (linear
+                  light) inside each patch, shrunk by a margin, at the time of the truth frame;
+                  a patch is scored only in frames where it is wholly in view
   --raw           max_abs_log_error, mean_abs_log_error: |L_recon - L_truth| of log/NNNNNN.npy,
                   log units
 
@@ -34,6 +36,9 @@ Examples:
   chromadvs simulate stimulus:checker --size 64x64 --save-frames truth/ -o events.txt
   chromadvs reconstruct events.txt -o recon/ --method naive --init truth/frames/000000.png
   chromadvs eval --truth truth/ --recon recon/ --checker --raw
+  chromadvs simulate stimulus:checker-wave --size 120x80 --save-frames wt/ -o w.txt
+  chromadvs reconstruct w.txt -o wr/ --method naive --init white
+  chromadvs eval --truth wt/ --recon wr/ --checker checker-wave
   chromadvs eval --truth truth/ --recon recon/ --json > scores.json
   chromadvs eval --truth truth/ --recon recon/ --per-frame --json-out scores.json
 
@@ -55,9 +60,9 @@ pub struct EvalArgs {
     /// Also write the JSON results to FILE.
     #[arg(long, value_name = "FILE")]
     json_out: Option<PathBuf>,
-    /// Score the 24 ColorChecker patches (truth from stimulus:checker).
-    #[arg(long)]
-    checker: bool,
+    /// Score the 24 ColorChecker patches of the truth's stimulus: checker or checker-wave.
+    #[arg(long, value_name = "STIMULUS", num_args = 0..=1, default_missing_value = "checker")]
+    checker: Option<String>,
     /// Compare the mosaic log brightness log/NNNNNN.npy before demosaicing.
     #[arg(long)]
     raw: bool,
@@ -83,8 +88,9 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         // Before the scoring, not after it.
         Outputs::new(args.overwrite).check_file(path)?;
     }
+    let checker = args.checker.as_deref().map(Motion::from_stimulus).transpose()?;
     let opts = EvalOptions {
-        checker: args.checker,
+        checker,
         raw: args.raw,
         tolerance_s: args.tolerance_ms * 1e-3,
         checker_margin: args.checker_margin,

@@ -9,7 +9,8 @@ use std::path::PathBuf;
 
 const AFTER_HELP: &str = "\
 INPUT is one of:
-  stimulus:rainbow | stimulus:blobs | stimulus:checker   built-in analytic stimuli
+  stimulus:rainbow | stimulus:blobs | stimulus:checker | stimulus:checker-wave
+                                                      built-in analytic stimuli
   DIR        a folder of images (PNG 8/16-bit, TIFF, JPEG, EXR, HDR), natural sort order;
              frame times from --fps or DIR/timestamps.txt (one time in seconds per line)
   FILE.gif   an animated GIF (frame delays give the times)

@@ -18,7 +18,7 @@ fn eval_json(root: &Path, truth: &str, recon: &str, checker: bool) -> serde_json
     let (t, r) = (root.join(truth), root.join(recon));
     let mut args = vec!["eval", "--truth", s(&t), "--recon", s(&r), "--json"];
     if checker {
-        args.push("--checker");
+        args.extend(["--checker", "checker-wave"]);
     }
     let o = run(&args);
     ok(&o);

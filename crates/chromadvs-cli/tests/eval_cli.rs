@@ -1,6 +1,7 @@
 //! End-to-end tests of `chromadvs eval`: the simulator's truth of `stimulus:checker` against a copy
 //! of itself (every metric perfect), against copies perturbed by known amounts (the metrics move
-//! by the amounts the formulas give), and the one-line errors.
+//! by the amounts the formulas give), the one-line errors, and the Fig. 4 protocol on
+//! `stimulus:checker-wave`.
 
 mod common;
 
@@ -335,4 +336,88 @@ fn errors_are_one_line() {
     let (code, err) = eval_err(&["--truth", t, "--recon", t, "--tolerance-ms", "-1"]);
     assert_eq!(code, 2);
     assert!(err.contains("--tolerance-ms"), "{err}");
+}
+
+/// The paper's Fig. 4 protocol (issue 14): `stimulus:checker-wave` on ideal `sdavis192` pixels, the
+/// naive reconstruction from `--init white`. Frame 0 is pure white, so the white start is right and
+/// nothing is scored there; once patches are in view every one of the 24 is scored. Bounds: with
+/// the sensor's crosstalk undone (`--ccm sensor --white-balance none`) the mean patch ΔE00 meets the
+/// issue's target of 6; the default pipeline (grey world and W scaling, crosstalk left in) stays
+/// below 10 ("a different colour") and at most a third of a blank white reconstruction's error,
+/// which is what the old Fig. 4 (the chart in view from t = 0, started from white) amounted to.
+#[test]
+fn fig4_protocol_checker_wave_from_white() {
+    let dir = tempfile::tempdir().unwrap();
+    let (truth, events) = (dir.path().join("truth"), dir.path().join("events.txt"));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    ok(&run(&[
+        "simulate",
+        "stimulus:checker-wave",
+        "--sensor",
+        "sdavis192",
+        "--size",
+        "120x80",
+        "--fps",
+        "200",
+        "--duration",
+        "1",
+        "--save-frames",
+        &s(&truth),
+        "-o",
+        &s(&events),
+        "-q",
+    ]));
+    let patch_mean = |recon: &Path, extra: &[&str]| -> (f64, Value) {
+        let mut args = vec!["--checker", "checker-wave", "--per-frame"];
+        args.extend_from_slice(extra);
+        let v = eval_json(&truth, recon, &args);
+        (num(&v["overall"], "patches_delta_e00_mean"), v)
+    };
+    let reconstruct = |name: &str, extra: &[&str]| -> PathBuf {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "reconstruct".to_string(),
+            s(&events),
+            "-o".into(),
+            s(&out),
+            "--method".into(),
+            "naive".into(),
+            "--init".into(),
+            "white".into(),
+            "--bin-ms".into(),
+            "5".into(),
+            "--start".into(),
+            "0".into(),
+            "-q".into(),
+        ];
+        args.extend(extra.iter().map(|a| a.to_string()));
+        ok(&run(&args.iter().map(String::as_str).collect::<Vec<_>>()));
+        out
+    };
+    let default = reconstruct("naive", &[]);
+    let (de_default, v) = patch_mean(&default, &[]);
+    let frames = v["frames"].as_array().unwrap();
+    assert!(
+        frames[0]["patches_delta_e00_mean"].is_null(),
+        "frame 0 is white: nothing to score"
+    );
+    let last = frames.last().unwrap()["patches"].as_array().unwrap();
+    assert_eq!(last.iter().filter(|p| p["delta_e00"].is_number()).count(), 24);
+    let corrected = reconstruct("naive_ccm", &["--ccm", "sensor", "--white-balance", "none"]);
+    let (de_ccm, _) = patch_mean(&corrected, &[]);
+    let blank = dir.path().join("blank");
+    copy_with(
+        &truth,
+        &blank,
+        |_, v| v.iter_mut().for_each(|x| *x = 1.0),
+        |_| {},
+        |t| t,
+    );
+    let (de_blank, _) = patch_mean(&blank, &[]);
+    eprintln!("mean patch ΔE00: default {de_default:.2}, crosstalk undone {de_ccm:.2}, blank white {de_blank:.2}");
+    assert!(de_ccm <= 6.0, "{de_ccm}");
+    assert!(
+        de_default < 10.0 && de_default <= de_blank / 3.0,
+        "{de_default} vs blank {de_blank}"
+    );
 }

@@ -8,7 +8,7 @@ use chromadvs::evaluate::ciede2000::{delta_e00, mean_delta_e00_srgb};
 use chromadvs::evaluate::colour::{linear_srgb_to_lab, srgb_to_linear_lut};
 use chromadvs::evaluate::image::RgbImage;
 use chromadvs::evaluate::ssim::ssim;
-use chromadvs::frames::stimulus::checker::pixel;
+use chromadvs::frames::stimulus::checker::{pixel, Motion};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use rayon::prelude::*;
 
@@ -27,7 +27,7 @@ fn noise(i: usize, seed: u64) -> f32 {
 fn pair(seed: u64) -> (RgbImage, RgbImage) {
     let t = 0.1 + seed as f64 * 0.01;
     let truth: Vec<f32> = (0..H)
-        .flat_map(|y| (0..W).flat_map(move |x| pixel(x, y, W, H, t)))
+        .flat_map(|y| (0..W).flat_map(move |x| pixel(x, y, W, H, Motion::Oscillate, t)))
         .collect();
     let recon = truth
         .iter()

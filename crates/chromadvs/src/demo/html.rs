@@ -104,20 +104,24 @@ pub fn write_report(
     h.push_str(&img_tag(pictures, "img/fig3_qe.png", "QE curves"));
     h.push_str("</a><figcaption>R, G, B and W external QE against wavelength (the built-in model; SVG on click)</figcaption></figure>\n");
     let fig4 = [
-        ("A", "the moving ColorChecker in front of a white background"),
+        (
+            "A",
+            "stimulus:checker-wave: the frame starts pure white, the ColorChecker enters from the left and is waved in front of the white background",
+        ),
         (
             "B",
             "colour events: an ON event in its channel's colour (R, G, B, W white), every OFF event black",
         ),
-        ("C", "naive reconstruction from a white start"),
+        ("C", "naive reconstruction from a white start (the paper's protocol)"),
         ("D", "computational (Poisson) reconstruction"),
     ];
-    h.push_str("<h2>Fig. 4: the moving ColorChecker, 120 × 80</h2>\n");
+    h.push_str("<h2>Fig. 4: the ColorChecker waved in front of a white background, 120 × 80</h2>\n");
+    h.push_str("<p>As in the paper, “objects moving in front of a white background, where the initial frame could be pure white”: the naive reconstruction starts from white, which is right before the chart enters. A patch is scored only in frames where it is wholly in view.</p>\n");
     panels(&mut h, pictures, "fig4", "checker", &fig4, true);
     panels(&mut h, pictures, "fig4", "checker", &fig4, false);
     // Per-patch ΔE00.
     h.push_str(
-        "<h3>ΔE<sub>00</sub> of each patch (mean colour over the patch, all frames)</h3>\n<table><tr><th>patch</th>",
+        "<h3>ΔE<sub>00</sub> of each patch (mean colour over the patch, every frame where it is wholly in view)</h3>\n<table><tr><th>patch</th>",
     );
     let charts: Vec<&SceneResult> = scenes.iter().filter(|s| s.spec.checker).collect();
     for c in &charts {
@@ -188,7 +192,7 @@ pub fn write_report(
         let share = sim.events_on as f64 / (sim.events_total.max(1)) as f64;
         let _ = writeln!(h, "<td>{:.1} %</td><td>{:.3}</td></tr>", 100.0 * share, sim.run.wall_s);
     }
-    h.push_str("</table>\n<h3>Reconstruction quality</h3>\n<p>Against the ground truth, frames matched by time: PSNR (dB, data range 1), SSIM on luminance (Gaussian window σ 1.5, as EVREAL), mean CIEDE2000 over pixels and, for the chart, over the 24 patch means. The same numbers come out of <code>chromadvs eval --truth data/SCENE/truth --recon data/SCENE/METHOD --json</code>.</p>\n<table><tr><th>scene</th><th>method</th><th>frames</th><th>PSNR</th><th>SSIM</th><th>ΔE<sub>00</sub> mean</th><th>patch ΔE<sub>00</sub> mean</th><th>wall (s)</th></tr>\n");
+    h.push_str("</table>\n<h3>Reconstruction quality</h3>\n<p>Against the ground truth, frames matched by time: PSNR (dB, data range 1), SSIM on luminance (Gaussian window σ 1.5, as EVREAL), mean CIEDE2000 over pixels and, for the chart, over the 24 patch means. The same numbers come out of <code>chromadvs eval --truth data/SCENE/truth --recon data/SCENE/METHOD --json</code> (add <code>--checker checker-wave</code> for the chart).</p>\n<table><tr><th>scene</th><th>method</th><th>frames</th><th>PSNR</th><th>SSIM</th><th>ΔE<sub>00</sub> mean</th><th>patch ΔE<sub>00</sub> mean</th><th>wall (s)</th></tr>\n");
     for s in scenes {
         for (k, m) in s.methods.iter().enumerate() {
             let o = &m.eval.overall;

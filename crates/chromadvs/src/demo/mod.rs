@@ -55,7 +55,8 @@ pub struct DemoReport {
     pub wall_s: f64,
 }
 
-/// The scenes of the report: the paper's 32×32 stimuli, and the moving chart with ideal and noisy pixels.
+/// The scenes of the report: the paper's 32×32 stimuli, and the chart waved in front of white
+/// (`stimulus:checker-wave`, Fig. 4's protocol) with ideal and noisy pixels.
 pub fn scenes() -> Vec<SceneSpec> {
     let base = |name, input, size, realism, init_white, checker| SceneSpec {
         name,
@@ -70,8 +71,15 @@ pub fn scenes() -> Vec<SceneSpec> {
     vec![
         base("rainbow", "stimulus:rainbow", "32x32", "ideal", false, false),
         base("blobs", "stimulus:blobs", "32x32", "ideal", false, false),
-        base("checker", "stimulus:checker", "120x80", "ideal", true, true),
-        base("checker_noisy", "stimulus:checker", "120x80", "typical", true, true),
+        base("checker", "stimulus:checker-wave", "120x80", "ideal", true, true),
+        base(
+            "checker_noisy",
+            "stimulus:checker-wave",
+            "120x80",
+            "typical",
+            true,
+            true,
+        ),
     ]
 }
 

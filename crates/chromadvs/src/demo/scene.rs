@@ -4,6 +4,7 @@
 use crate::config::{SimulateOptions, SimulationReport};
 use crate::error::Result;
 use crate::evaluate::{evaluate, EvalOptions, EvalReport};
+use crate::frames::stimulus::checker::Motion;
 use crate::reconstruct::{reconstruct, InitSpec, Method, ReconstructOptions, ReconstructReport};
 use std::path::{Path, PathBuf};
 
@@ -22,7 +23,8 @@ pub struct SceneSpec {
     pub fps: f64,
     /// Length, s.
     pub duration_s: f64,
-    /// Start the naive method from full-scale white (Fig. 4) instead of the true first frame (Fig. 2).
+    /// Start the naive method from full-scale white (Fig. 4, the paper's protocol) instead of the true
+    /// first frame (Fig. 2).
     pub init_white: bool,
     /// Score the 24 ColorChecker patches.
     pub checker: bool,
@@ -100,7 +102,11 @@ pub fn reconstruct_and_score(spec: &SceneSpec, dir: &Path, method: Method) -> Re
     };
     let reconstruction = reconstruct(&dir.join("events.txt"), &out, &opts, &mut |_| {})?;
     let mut eval_opts = EvalOptions::new(dir.join("truth"), &out);
-    eval_opts.checker = spec.checker;
+    eval_opts.checker = if spec.checker {
+        Some(Motion::from_stimulus(spec.input)?)
+    } else {
+        None
+    };
     let eval = evaluate(&eval_opts, &|_, _| {})?;
     Ok(MethodResult {
         method,

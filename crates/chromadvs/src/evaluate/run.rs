@@ -16,6 +16,7 @@ use super::raw::compare_log;
 use super::report::{finite_psnr, EvalReport, FrameReport, OverallReport};
 use super::ssim::ssim;
 use crate::error::{Error, Result};
+use crate::frames::stimulus::checker::Motion;
 
 /// What to evaluate and how.
 #[derive(Clone, Debug)]
@@ -24,8 +25,9 @@ pub struct EvalOptions {
     pub truth: PathBuf,
     /// The reconstruction folder (same layout).
     pub recon: PathBuf,
-    /// Also score the 24 ColorChecker patches (`stimulus:checker` truth).
-    pub checker: bool,
+    /// Also score the 24 ColorChecker patches, for truth from `stimulus:checker`
+    /// ([`Motion::Oscillate`]) or `stimulus:checker-wave` ([`Motion::Wave`]).
+    pub checker: Option<Motion>,
     /// Also compare `log/NNNNNN.npy` mosaic log brightness.
     pub raw: bool,
     /// Frame matching tolerance, seconds.
@@ -40,7 +42,7 @@ impl EvalOptions {
         EvalOptions {
             truth: truth.into(),
             recon: recon.into(),
-            checker: false,
+            checker: None,
             raw: false,
             tolerance_s: DEFAULT_TOLERANCE_S,
             checker_margin: None,
@@ -132,8 +134,8 @@ fn score_pair(truth: &FrameFolder, recon: &FrameFolder, p: FramePair, opts: &Eva
         max_abs_log_error: None,
         mean_abs_log_error: None,
     };
-    if opts.checker {
-        let patches = measure_patches(&t, &r, truth.times[p.truth], opts.checker_margin);
+    if let Some(motion) = opts.checker {
+        let patches = measure_patches(&t, &r, motion, truth.times[p.truth], opts.checker_margin);
         let measured: Vec<f64> = patches.iter().filter_map(|q| q.delta_e00).collect();
         report.patches_delta_e00_mean =
             (!measured.is_empty()).then(|| measured.iter().sum::<f64>() / measured.len() as f64);

@@ -1,14 +1,24 @@
 //! `stimulus:checker` (paper Fig. 4A): the 24-patch ColorChecker chart (6 × 4 square patches with
 //! thin dark gaps and border, like the real chart) translating sinusoidally left and right in
-//! front of a white background.
+//! front of a white background; and `stimulus:checker-wave` (the paper's protocol for Fig. 4:
+//! "objects moving in front of a white background, where the initial frame could be pure white"),
+//! where the frame starts pure white, the chart enters from the left and is then waved left and
+//! right in front of the sensor ([`Motion`]).
 //!
 //! Geometry, in pixels of a `width` × `height` frame: patch pitch
 //! `p = CHART_FRACTION · min(width / 6.2, height / 4.2)`, gap and border `g = GAP_FRACTION · p`,
 //! so the chart body (patches, gaps and border) is `6p + g` wide and `4p + g` tall and fills
 //! [`CHART_FRACTION`] of the frame in its limiting dimension. The chart is centred vertically; its
-//! centre moves horizontally as `x_c(t) = width · (0.5 + AMPLITUDE · sin(2π · FREQ_HZ · t))`.
+//! centre moves horizontally as `x_c(t) = width · (0.5 + AMPLITUDE · sin(2π · FREQ_HZ · t))`
+//! ([`Motion::Oscillate`]). With [`Motion::Wave`] the chart starts one gap beyond the left edge
+//! (`x_c(0) = −(body width / 2 + g)`, so frame 0 is pure white), moves right at constant speed
+//! `v` to the frame centre in [`ENTER_S`] seconds, then swings as
+//! `x_c(t) = width · (0.5 + AMPLITUDE · sin(ω (t − ENTER_S)))` with `ω = v / (AMPLITUDE · width)`:
+//! position and velocity are continuous where the entry ends.
 
 use std::f64::consts::PI;
+
+use crate::error::{Error, Result};
 
 /// Patch colours, row by row from the top-left ("dark skin") to the bottom-right ("black 2"),
 /// as 8-bit sRGB-encoded values.
@@ -88,6 +98,33 @@ pub const AMPLITUDE: f64 = 0.15;
 /// Frequency of the horizontal motion, in Hz.
 pub const FREQ_HZ: f64 = 1.0;
 
+/// Seconds the chart of [`Motion::Wave`] takes to enter, from wholly outside to the frame centre.
+pub const ENTER_S: f64 = 0.3;
+
+/// How the chart moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Motion {
+    /// `stimulus:checker`: in view from t = 0, swinging left and right at [`FREQ_HZ`].
+    Oscillate,
+    /// `stimulus:checker-wave`: enters from outside the frame, then swings (module doc).
+    Wave,
+}
+
+impl Motion {
+    /// The motion of the stimulus `name`: `checker` or `checker-wave` (with or without the
+    /// `stimulus:` prefix); anything else is an [`Error::Parameter`] for `--checker`.
+    pub fn from_stimulus(name: &str) -> Result<Motion> {
+        match name.strip_prefix("stimulus:").unwrap_or(name) {
+            "checker" => Ok(Motion::Oscillate),
+            "checker-wave" => Ok(Motion::Wave),
+            other => Err(Error::param(
+                "--checker",
+                format!("'{other}' is not a chart stimulus; use checker or checker-wave"),
+            )),
+        }
+    }
+}
+
 /// Patch `i`'s colour as sRGB-encoded values in 0..=1 (`SRGB8 / 255`).
 pub fn patch_rgb(i: usize) -> [f32; 3] {
     SRGB8[i].map(|c| c as f32 / 255.0)
@@ -107,14 +144,31 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// The layout for a `width` × `height` frame at time `t_s` seconds.
+    /// The layout of [`Motion::Oscillate`] for a `width` × `height` frame at time `t_s` seconds.
     pub fn at(width: usize, height: usize, t_s: f64) -> Layout {
+        Layout::moving(width, height, Motion::Oscillate, t_s)
+    }
+
+    /// The layout for a `width` × `height` frame at time `t_s` seconds under `motion`.
+    pub fn moving(width: usize, height: usize, motion: Motion, t_s: f64) -> Layout {
         let (w, h) = (width as f64, height as f64);
         let pitch = CHART_FRACTION * (w / (COLS as f64 + GAP_FRACTION)).min(h / (ROWS as f64 + GAP_FRACTION));
         let gap = GAP_FRACTION * pitch;
         let body_w = COLS as f64 * pitch + gap;
         let body_h = ROWS as f64 * pitch + gap;
-        let cx = w * (0.5 + AMPLITUDE * (2.0 * PI * FREQ_HZ * t_s).sin());
+        let cx = match motion {
+            Motion::Oscillate => w * (0.5 + AMPLITUDE * (2.0 * PI * FREQ_HZ * t_s).sin()),
+            Motion::Wave => {
+                let start = -(body_w / 2.0 + gap);
+                let speed = (w / 2.0 - start) / ENTER_S;
+                if t_s < ENTER_S {
+                    start + speed * t_s
+                } else {
+                    let amp = AMPLITUDE * w;
+                    w / 2.0 + amp * (speed / amp * (t_s - ENTER_S)).sin()
+                }
+            }
+        };
         Layout {
             x0: cx - body_w / 2.0,
             y0: (h - body_h) / 2.0,
@@ -131,12 +185,18 @@ impl Layout {
         let side = self.pitch - self.gap;
         (x0, y0, x0 + side, y0 + side)
     }
+
+    /// Whether patch `i` lies wholly inside a `width` × `height` frame.
+    pub fn in_view(&self, i: usize, width: usize, height: usize) -> bool {
+        let (x0, y0, x1, y1) = self.patch(i);
+        x0 >= 0.0 && y0 >= 0.0 && x1 <= width as f64 && y1 <= height as f64
+    }
 }
 
 /// RGB (sRGB-encoded, 0..=1) at pixel position (`px`, `py`) (pixels, continuous) of a
-/// `width` × `height` frame at time `t_s`.
-pub fn rgb(px: f64, py: f64, width: usize, height: usize, t_s: f64) -> [f32; 3] {
-    let l = Layout::at(width, height, t_s);
+/// `width` × `height` frame at time `t_s`, for the chart moving as `motion`.
+pub fn rgb(px: f64, py: f64, width: usize, height: usize, motion: Motion, t_s: f64) -> [f32; 3] {
+    let l = Layout::moving(width, height, motion, t_s);
     let (dx, dy) = (px - l.x0, py - l.y0);
     let body_w = COLS as f64 * l.pitch + l.gap;
     let body_h = ROWS as f64 * l.pitch + l.gap;
@@ -160,19 +220,55 @@ fn overlap(a0: f64, a1: f64, b0: f64, b1: f64) -> f64 {
     (a1.min(b1) - a0.max(b0)).max(0.0)
 }
 
-/// The exact mean of [`rgb`] over pixel (`x`, `y`) (the unit square [x, x+1) × [y, y+1)) at
-/// `t_s`: the chart is piecewise constant on axis-aligned rectangles, so the box-filtered value is
-/// the area-weighted sum of the patch, gap and background colours. Continuous in time (no
-/// sub-pixel quantisation of the motion); a pixel wholly inside a patch gets exactly the patch
-/// colour.
-pub fn pixel(x: usize, y: usize, width: usize, height: usize, t_s: f64) -> [f32; 3] {
-    let l = Layout::at(width, height, t_s);
+/// What covers one pixel: the area fractions (summing to 1) of the background, of the chart's
+/// gaps and border, and of up to four patches.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Coverage {
+    /// Fraction of the pixel showing the background.
+    pub background: f64,
+    /// Fraction showing the chart's gaps and border.
+    pub gap: f64,
+    /// `(patch index, fraction)` for the first `n` entries.
+    pub patches: [(usize, f64); 4],
+    /// Number of patches overlapping the pixel.
+    pub n: usize,
+}
+
+impl Coverage {
+    /// The area-weighted mean of `background`, `gap` and each patch's `patch(i)` value.
+    pub fn mix<const K: usize>(
+        &self,
+        background: [f64; K],
+        gap: [f64; K],
+        patch: impl Fn(usize) -> [f64; K],
+    ) -> [f64; K] {
+        // The order of the sums is that of the frames rendered before `Coverage` existed, so
+        // frames are bit-identical.
+        let mut acc: [f64; K] = std::array::from_fn(|k| self.background * background[k]);
+        for &(i, a) in &self.patches[..self.n] {
+            let c = patch(i);
+            for k in 0..K {
+                acc[k] += a * c[k];
+            }
+        }
+        std::array::from_fn(|k| acc[k] + self.gap * gap[k])
+    }
+}
+
+/// The exact coverage of pixel (`x`, `y`) (the unit square [x, x+1) × [y, y+1)) by the chart at
+/// `t_s`: the chart is piecewise constant on axis-aligned rectangles, so a box-filtered pixel is the
+/// area-weighted sum of the patch, gap and background colours.
+pub fn coverage(x: usize, y: usize, width: usize, height: usize, motion: Motion, t_s: f64) -> Coverage {
+    let l = Layout::moving(width, height, motion, t_s);
     let (x0, y0) = (x as f64, y as f64);
     let (x1, y1) = (x0 + 1.0, y0 + 1.0);
     let body_w = COLS as f64 * l.pitch + l.gap;
     let body_h = ROWS as f64 * l.pitch + l.gap;
     let body = overlap(x0, x1, l.x0, l.x0 + body_w) * overlap(y0, y1, l.y0, l.y0 + body_h);
-    let mut acc = [BACKGROUND * (1.0 - body); 3];
+    let mut cov = Coverage {
+        background: 1.0 - body,
+        ..Coverage::default()
+    };
     let mut patches = 0.0;
     if body > 0.0 {
         // Only the patches whose cells the pixel touches can overlap it (at most 2 × 2 when a patch
@@ -190,27 +286,40 @@ pub fn pixel(x: usize, y: usize, width: usize, height: usize, t_s: f64) -> [f32;
                 let i = r * COLS + c;
                 let (px0, py0, px1, py1) = l.patch(i);
                 let a = overlap(x0, x1, px0, px1) * overlap(y0, y1, py0, py1);
-                if a > 0.0 {
-                    let c = patch_rgb(i);
-                    for k in 0..3 {
-                        acc[k] += a * c[k] as f64;
-                    }
+                if a > 0.0 && cov.n < 4 {
+                    cov.patches[cov.n] = (i, a);
+                    cov.n += 1;
                     patches += a;
                 }
             }
         }
     }
-    let gap = (body - patches).max(0.0);
-    acc.map(|v| (v + gap * GAP_LEVEL) as f32)
+    cov.gap = (body - patches).max(0.0);
+    cov
+}
+
+/// The exact mean of [`rgb`] over pixel (`x`, `y`) at `t_s` (from [`coverage`]). Continuous in
+/// time (no sub-pixel quantisation of the motion); a pixel wholly inside a patch gets exactly the
+/// patch colour.
+pub fn pixel(x: usize, y: usize, width: usize, height: usize, motion: Motion, t_s: f64) -> [f32; 3] {
+    coverage(x, y, width, height, motion, t_s)
+        .mix([BACKGROUND; 3], [GAP_LEVEL; 3], |i| patch_rgb(i).map(|v| v as f64))
+        .map(|v| v as f32)
 }
 
 /// Pixel rectangles `(x0, y0, x1, y1)` (end-exclusive) of the pixels lying wholly inside each
 /// of the 24 patches at time `t_s`, for a `width` × `height` frame, in [`SRGB8`] order. Pixels on a
 /// patch's edge (partly covered) are excluded, so every pixel in a rectangle has exactly the
 /// patch colour in the rendered frame. A rectangle may be empty (`x0 == x1` or `y0 == y1`) when
-/// patches are smaller than about two pixels, and is clipped to the frame.
+/// patches are smaller than about two pixels, and is clipped to the frame. For
+/// [`Motion::Oscillate`]; see [`patch_rects`] for either motion.
 pub fn checker_patch_rect(width: usize, height: usize, t_s: f64) -> [(usize, usize, usize, usize); 24] {
-    let l = Layout::at(width, height, t_s);
+    patch_rects(width, height, Motion::Oscillate, t_s)
+}
+
+/// [`checker_patch_rect`] for the chart moving as `motion`.
+pub fn patch_rects(width: usize, height: usize, motion: Motion, t_s: f64) -> [(usize, usize, usize, usize); 24] {
+    let l = Layout::moving(width, height, motion, t_s);
     let clip = |a: f64, b: f64, n: usize| -> (usize, usize) {
         let lo = a.ceil().clamp(0.0, n as f64) as usize;
         let hi = b.floor().clamp(0.0, n as f64) as usize;
@@ -241,6 +350,66 @@ mod tests {
             assert_eq!(v, SRGB8[i], "patch {}", i + 1);
             assert!(f[1].starts_with(NAMES[i]), "{} vs {}", f[1], NAMES[i]);
         }
+    }
+
+    /// `checker-wave`: frame 0 is pure white, the chart enters from the left at constant speed and
+    /// reaches the centre at ENTER_S, position and velocity are continuous there, and from then on
+    /// every patch stays wholly in view.
+    #[test]
+    fn wave_starts_white_enters_and_stays_in_view() {
+        for (w, h) in [(120usize, 80usize), (192, 192), (346, 260)] {
+            let white = (0..h).all(|y| (0..w).all(|x| pixel(x, y, w, h, Motion::Wave, 0.0) == [1.0; 3]));
+            assert!(white, "{w}x{h}: frame 0 is not pure white");
+            let cx = |t: f64| {
+                let l = Layout::moving(w, h, Motion::Wave, t);
+                l.x0 + (COLS as f64 * l.pitch + l.gap) / 2.0
+            };
+            assert!((cx(ENTER_S) - w as f64 / 2.0).abs() < 1e-9);
+            let dt = 1e-6;
+            let before = (cx(ENTER_S - dt) - cx(ENTER_S - 2.0 * dt)) / dt;
+            let after = (cx(ENTER_S + 2.0 * dt) - cx(ENTER_S + dt)) / dt;
+            assert!(
+                (before - after).abs() < 1e-3 * before,
+                "{w}x{h}: speed {before} vs {after}"
+            );
+            // Constant speed while entering.
+            let (a, b) = (cx(0.05) - cx(0.0), cx(0.15) - cx(0.1));
+            assert!((a - b).abs() < 1e-9);
+            for k in 0..400 {
+                let t = ENTER_S + k as f64 * 0.01;
+                let l = Layout::moving(w, h, Motion::Wave, t);
+                assert!((0..24).all(|i| l.in_view(i, w, h)), "{w}x{h} t={t}");
+            }
+            // It does swing: the centre reaches ±AMPLITUDE·width.
+            let xs: Vec<f64> = (0..400).map(|k| cx(ENTER_S + k as f64 * 0.005)).collect();
+            let max = xs.iter().cloned().fold(f64::MIN, f64::max);
+            assert!(
+                (max - w as f64 * (0.5 + AMPLITUDE)).abs() < 0.01 * w as f64,
+                "{w}x{h}: {max}"
+            );
+        }
+    }
+
+    /// The coverage fractions of a pixel sum to one, and a pixel inside a patch is that patch alone.
+    #[test]
+    fn coverage_sums_to_one() {
+        for t in [0.0, 0.1, 0.21, 0.5, 0.77] {
+            for y in 0..80 {
+                for x in 0..120 {
+                    let c = coverage(x, y, 120, 80, Motion::Wave, t);
+                    let total = c.background + c.gap + c.patches[..c.n].iter().map(|p| p.1).sum::<f64>();
+                    assert!((total - 1.0).abs() < 1e-9, "({x},{y}) t={t}: {c:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn motion_names() {
+        assert_eq!(Motion::from_stimulus("checker").unwrap(), Motion::Oscillate);
+        assert_eq!(Motion::from_stimulus("stimulus:checker-wave").unwrap(), Motion::Wave);
+        let e = Motion::from_stimulus("blobs").unwrap_err().to_string();
+        assert!(e.contains("--checker") && e.contains("blobs"), "{e}");
     }
 
     #[test]

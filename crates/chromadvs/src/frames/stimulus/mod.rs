@@ -6,7 +6,9 @@
 //! * `blobs` — three Gaussian-edged colour blobs (red, green, blue) circling over dark grey
 //!   ([`blobs`]);
 //! * `checker` — the 24-patch ColorChecker moving left and right in front of white
-//!   ([`checker`]).
+//!   ([`checker`]);
+//! * `checker-wave` — the paper's Fig. 4 protocol: a pure white frame, into which the chart
+//!   enters from the left and is then waved left and right ([`checker::Motion::Wave`]).
 //!
 //! Values are in 0..=1. The ColorChecker values are sRGB-encoded (the chart's published sRGB
 //! values / 255); the rainbow and blobs are defined directly as pixel values.
@@ -27,7 +29,7 @@ use crate::error::{Error, Result};
 use crate::frames::{Frame, FrameSource, Pixels};
 
 /// Names accepted after `stimulus:`.
-pub const STIMULUS_NAMES: &[&str] = &["rainbow", "blobs", "checker"];
+pub const STIMULUS_NAMES: &[&str] = &["rainbow", "blobs", "checker", "checker-wave"];
 
 /// Point samples per pixel along each axis when rendering frames (4 × 4 = 16 per pixel).
 pub const SUPERSAMPLE: usize = 4;
@@ -41,6 +43,8 @@ pub enum StimulusKind {
     Blobs,
     /// See [`checker`].
     Checker,
+    /// See [`checker::Motion::Wave`].
+    CheckerWave,
 }
 
 impl StimulusKind {
@@ -51,6 +55,7 @@ impl StimulusKind {
             "rainbow" => Ok(StimulusKind::Rainbow),
             "blobs" => Ok(StimulusKind::Blobs),
             "checker" => Ok(StimulusKind::Checker),
+            "checker-wave" => Ok(StimulusKind::CheckerWave),
             _ => Err(Error::param(
                 "stimulus",
                 format!(
@@ -71,6 +76,16 @@ impl StimulusKind {
             StimulusKind::Rainbow => "rainbow",
             StimulusKind::Blobs => "blobs",
             StimulusKind::Checker => "checker",
+            StimulusKind::CheckerWave => "checker-wave",
+        }
+    }
+
+    /// How the ColorChecker moves, for the two chart stimuli.
+    pub fn chart_motion(self) -> Option<checker::Motion> {
+        match self {
+            StimulusKind::Checker => Some(checker::Motion::Oscillate),
+            StimulusKind::CheckerWave => Some(checker::Motion::Wave),
+            _ => None,
         }
     }
 }
@@ -105,7 +120,10 @@ impl Stimulus {
         match self.kind {
             StimulusKind::Rainbow => rainbow::rgb(u, t_s).map(|c| c as f32),
             StimulusKind::Blobs => blobs::rgb(px, py, self.width, self.height, t_s).map(|c| c as f32),
-            StimulusKind::Checker => checker::rgb(px, py, self.width, self.height, t_s),
+            StimulusKind::Checker | StimulusKind::CheckerWave => {
+                let motion = self.kind.chart_motion().unwrap_or(checker::Motion::Oscillate);
+                checker::rgb(px, py, self.width, self.height, motion, t_s)
+            }
         }
     }
 
@@ -113,8 +131,8 @@ impl Stimulus {
     /// pixel's area — exact for the checker ([`checker::pixel`]), otherwise the mean of
     /// [`SUPERSAMPLE`]² point samples on a regular grid inside the pixel (accumulated in f64).
     pub fn pixel(&self, x: usize, y: usize, t_s: f64) -> [f32; 3] {
-        if self.kind == StimulusKind::Checker {
-            return checker::pixel(x, y, self.width, self.height, t_s);
+        if let Some(motion) = self.kind.chart_motion() {
+            return checker::pixel(x, y, self.width, self.height, motion, t_s);
         }
         let n = SUPERSAMPLE;
         let (w, h) = (self.width as f64, self.height as f64);
@@ -275,7 +293,8 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(
-            e.contains("zebra") && e.contains("stimulus:rainbow, stimulus:blobs, stimulus:checker"),
+            e.contains("zebra")
+                && e.contains("stimulus:rainbow, stimulus:blobs, stimulus:checker, stimulus:checker-wave"),
             "{e}"
         );
         assert!(StimulusSource::new("rainbow", 0, 32, 1.0, 100.0).is_err());
