@@ -18,9 +18,10 @@ INPUT is one of:
 
 Sensor size:
   Stimuli are rendered at 32x32 (the paper's size) unless --size WxH is given (--resize sensor
-  renders them at the sensor's own size, e.g. 188x192); the sensor takes the stimulus size. Files are never resampled unless --resize is given: without it the
-  sensor takes the input's size (the summary says so). --resize WxH resamples the input to WxH (the
-  sensor takes that size); --resize sensor resamples it to the sensor's size.
+  renders them at the sensor's own size, e.g. 188x192); the sensor takes the stimulus size. Files
+  are never resampled unless --resize is given: without it the sensor takes the input's size (the
+  summary says so). --resize WxH resamples the input to WxH (the sensor takes that size); --resize
+  sensor resamples it to the sensor's size; --resize-fit crop|pad keeps the aspect ratio.
 
 Parameter layers (later wins): --sensor preset or FILE.toml, then --qe, then --realism, then the
 individual pixel flags. Per-channel overrides in a sensor TOML ([channel.R] ...) still apply on top.
@@ -155,6 +156,11 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "WxH|sensor")]
     resize: Option<String>,
 
+    /// How --resize treats another aspect ratio: stretch each axis (noted in the summary), or keep
+    /// the aspect ratio and crop the overflow or pad with black [default: stretch].
+    #[arg(long, value_name = "stretch|crop|pad")]
+    resize_fit: Option<String>,
+
     /// Stimulus size [default: 32x32, the paper's].
     #[arg(long, value_name = "WxH")]
     size: Option<String>,
@@ -229,6 +235,7 @@ impl SimulateArgs {
             primaries_nm: self.primaries_nm.clone().map(Primaries::Text),
             fps: self.fps,
             resize: self.resize.clone(),
+            resize_fit: self.resize_fit.clone(),
             size: self.size.clone(),
             duration: self.duration,
             threads: self.threads,

@@ -345,6 +345,43 @@ fn png_folder_with_fps_takes_the_input_size_or_resizes_to_the_sensor() {
     assert_eq!((ev.get("width"), ev.get("height")), (Some("188"), Some("192")));
 }
 
+/// A 176 × 144 input (CIF, aspect 1.222) resized to the SDAVIS192's 188 × 192 (0.979) is stretched
+/// by 25 %: the summary says so; `--resize-fit crop` and `pad` keep the aspect ratio and say nothing.
+#[test]
+fn resize_to_another_aspect_ratio_is_noted_or_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("cif");
+    png_folder(&frames, 3, 176, 144);
+    let out = dir.path().join("e.txt");
+    let base = [
+        "simulate",
+        s(&frames),
+        "--fps",
+        "100",
+        "--resize",
+        "sensor",
+        "-o",
+        s(&out),
+    ];
+    let o = run(&base);
+    ok(&o);
+    let err = stderr(&o);
+    assert!(
+        err.contains("stretches the input from 176x144") && err.contains("188x192"),
+        "{err}"
+    );
+    for fit in ["crop", "pad"] {
+        let o = run(&[&base[..], &["--resize-fit", fit]].concat());
+        ok(&o);
+        assert!(!stderr(&o).contains("stretches"), "{}", stderr(&o));
+        let ev = read_events(&out);
+        assert_eq!((ev.get("width"), ev.get("height")), (Some("188"), Some("192")));
+    }
+    let o = run(&[&base[..], &["--resize-fit", "squash"]].concat());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--resize-fit"), "{}", stderr(&o));
+}
+
 #[test]
 fn aps_frames_to_a_folder_and_not_into_a_text_file() {
     let dir = tempfile::tempdir().unwrap();

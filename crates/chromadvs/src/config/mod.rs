@@ -54,6 +54,7 @@
 use crate::error::{Error, Result};
 use crate::formats::{self, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
+use crate::frames::resize::Fit;
 use crate::frames::FrameSource;
 use crate::io::output::Outputs;
 use crate::io::output_dir::{Layout, OutputDir};
@@ -243,6 +244,8 @@ pub struct SimulateOptions {
     pub fps: Option<f64>,
     /// `--resize WxH|sensor`: resample the input.
     pub resize: Option<String>,
+    /// `--resize-fit stretch|crop|pad`: how `--resize` treats another aspect ratio (default stretch).
+    pub resize_fit: Option<String>,
     /// `--size WxH`: stimulus size (default: the sensor's size).
     pub size: Option<String>,
     /// `--duration S`: stimulus length (default 1 s); for files, stop after S seconds of input.
@@ -325,7 +328,7 @@ impl SimulateOptions {
         overlay_fields!(base, over;
             input, output, format, compression, sensor, qe, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
             sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
-            hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, size,
+            hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, resize_fit, size,
             duration, threads, save_frames, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
             summary_json, overwrite,
         )
@@ -519,7 +522,16 @@ impl SimulateOptions {
                 ));
             }
             opts.resize = resize;
+            opts.fit = self
+                .resize_fit
+                .as_deref()
+                .map(Fit::parse)
+                .transpose()?
+                .unwrap_or_default();
             let src = open_input(&input, &opts)?;
+            if let Some(note) = stretch_note(src.source_size(), src.size(), opts.fit) {
+                notes.push(note);
+            }
             match self.duration {
                 Some(d) => Box::new(Limited::new(src, d)),
                 None => src,
@@ -638,6 +650,20 @@ fn stream_info_of(sensor: &Sensor) -> StreamInfo {
     info.theta_on = sensor.pixel.theta_on;
     info.theta_off = sensor.pixel.theta_off;
     info
+}
+
+/// The note for a `--resize` that changes the aspect ratio by more than 1 % (stretch), None
+/// otherwise.
+pub fn stretch_note(from: (usize, usize), to: (usize, usize), fit: Fit) -> Option<String> {
+    let aspect = |(w, h): (usize, usize)| w as f64 / h as f64;
+    let (a, b) = (aspect(from), aspect(to));
+    (fit == Fit::Stretch && (a / b - 1.0).abs() > 0.01).then(|| {
+        format!(
+            "--resize stretches the input from {}x{} (aspect {a:.3}) to {}x{} (aspect {b:.3}); \
+             --resize-fit crop or pad keeps its aspect ratio",
+            from.0, from.1, to.0, to.1
+        )
+    })
 }
 
 /// A checked, ready-to-run simulation: the opened input, the final sensor and every setting.
@@ -839,6 +865,17 @@ mod tests {
             output: Some(out.to_path_buf()),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn stretching_resizes_are_noted() {
+        let n = stretch_note((176, 144), (188, 192), Fit::Stretch).unwrap();
+        assert!(
+            n.contains("176x144") && n.contains("188x192") && n.contains("--resize-fit"),
+            "{n}"
+        );
+        assert!(stretch_note((176, 144), (188, 192), Fit::Crop).is_none());
+        assert!(stretch_note((320, 240), (160, 120), Fit::Stretch).is_none());
     }
 
     #[test]

@@ -40,6 +40,8 @@ pub struct VideoSource {
     deep: bool,
     width: usize,
     height: usize,
+    /// The video's own (displayed) size, before any `resize`.
+    native: (usize, usize),
     frames_hint: Option<usize>,
     time_base: (i64, i64),
     ffmpeg: Child,
@@ -198,6 +200,7 @@ impl VideoSource {
             (w0, h0)
         };
         let (width, height) = resize.unwrap_or((w_rot, h_rot));
+        let native = (w_rot, h_rot);
 
         let mut probe = spawn(
             Command::new(ffprobe)
@@ -253,6 +256,7 @@ impl VideoSource {
             path: path.to_path_buf(),
             width,
             height,
+            native,
             frames_hint: info.nb_frames.filter(|&n| n > 0),
             time_base,
             ffmpeg: child,
@@ -392,6 +396,10 @@ impl FrameSource for VideoSource {
 
     fn describe(&self) -> String {
         format!("video {} ({}x{})", self.path.display(), self.width, self.height)
+    }
+
+    fn source_size(&self) -> (usize, usize) {
+        self.native
     }
 }
 

@@ -88,4 +88,10 @@ pub trait FrameSource: Send {
 
     /// A short description of the input for headers and summaries.
     fn describe(&self) -> String;
+
+    /// The input's own frame size before any resampling (the same as [`FrameSource::size`] unless
+    /// the source resizes).
+    fn source_size(&self) -> (usize, usize) {
+        self.size()
+    }
 }

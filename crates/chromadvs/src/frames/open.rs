@@ -7,7 +7,7 @@ use crate::error::{Error, Result};
 use crate::frames::ffmpeg::VideoSource;
 use crate::frames::folder::FolderSource;
 use crate::frames::gif::GifSource;
-use crate::frames::resize::Resized;
+use crate::frames::resize::{Fit, Resized};
 use crate::frames::stimulus::{StimulusSource, STIMULUS_NAMES};
 use crate::frames::FrameSource;
 
@@ -29,6 +29,8 @@ pub struct InputOptions {
     pub size: (usize, usize),
     /// `--duration S`: stimulus duration in seconds (default 1.0).
     pub duration_s: f64,
+    /// `--resize-fit`: how `resize` treats another aspect ratio (default: stretch).
+    pub fit: Fit,
     /// Stimulus frame rate in frames per second when `fps` is not given (default 1000, so
     /// events from the analytic stimuli are finely timed; at 32 × 32 that is ~1 Mpixel per
     /// simulated second).
@@ -42,6 +44,7 @@ impl Default for InputOptions {
             resize: None,
             size: (32, 32),
             duration_s: 1.0,
+            fit: Fit::Stretch,
             stimulus_fps: 1000.0,
         }
     }
@@ -87,7 +90,7 @@ pub fn open_input(spec: &str, opts: &InputOptions) -> Result<Box<dyn FrameSource
     if meta.is_dir() {
         let src = FolderSource::open(path, opts.fps)?;
         return Ok(match opts.resize {
-            Some((w, h)) => Box::new(Resized::new(src, w, h)?),
+            Some((w, h)) => Box::new(Resized::with_fit(src, w, h, opts.fit)?),
             None => Box::new(src),
         });
     }
@@ -98,11 +101,20 @@ pub fn open_input(spec: &str, opts: &InputOptions) -> Result<Box<dyn FrameSource
     if is_gif {
         let src = GifSource::open(path)?;
         return Ok(match opts.resize {
-            Some((w, h)) => Box::new(Resized::new(src, w, h)?),
+            Some((w, h)) => Box::new(Resized::with_fit(src, w, h, opts.fit)?),
             None => Box::new(src),
         });
     }
-    Ok(Box::new(VideoSource::open(path, opts.resize)?))
+    match (opts.resize, opts.fit) {
+        // ffmpeg scales each axis on its own; crop and pad resample here instead.
+        (Some((w, h)), Fit::Crop | Fit::Pad) => Ok(Box::new(Resized::with_fit(
+            VideoSource::open(path, None)?,
+            w,
+            h,
+            opts.fit,
+        )?)),
+        _ => Ok(Box::new(VideoSource::open(path, opts.resize)?)),
+    }
 }
 
 #[cfg(test)]

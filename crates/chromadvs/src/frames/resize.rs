@@ -121,6 +121,78 @@ pub fn resample(frame: &Frame, w1: usize, h1: usize) -> Vec<f32> {
     out
 }
 
+/// How a frame of another aspect ratio is brought to the target size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Fit {
+    /// Scale each axis on its own (the aspect ratio changes when the two differ).
+    #[default]
+    Stretch,
+    /// Scale by the larger factor, keeping the aspect ratio, and cut the overflow equally from
+    /// both sides.
+    Crop,
+    /// Scale by the smaller factor, keeping the aspect ratio, and fill the rest with black,
+    /// equally on both sides.
+    Pad,
+}
+
+impl Fit {
+    /// Parses `stretch`, `crop` or `pad`.
+    pub fn parse(s: &str) -> Result<Fit> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "stretch" => Ok(Fit::Stretch),
+            "crop" => Ok(Fit::Crop),
+            "pad" => Ok(Fit::Pad),
+            _ => Err(Error::param(
+                "--resize-fit",
+                format!("'{s}' (use stretch, crop or pad)"),
+            )),
+        }
+    }
+
+    /// The size the frame is scaled to before cropping or padding to `to`: (w, h).
+    pub fn scaled_size(self, from: (usize, usize), to: (usize, usize)) -> (usize, usize) {
+        let (kx, ky) = (to.0 as f64 / from.0 as f64, to.1 as f64 / from.1 as f64);
+        let k = match self {
+            Fit::Stretch => return to,
+            Fit::Crop => kx.max(ky),
+            Fit::Pad => kx.min(ky),
+        };
+        let side = |n: usize, t: usize| {
+            ((n as f64 * k).round() as usize)
+                .clamp(1, MAX_SIDE)
+                .max(if self == Fit::Crop { t } else { 1 })
+        };
+        let (w, h) = (side(from.0, to.0), side(from.1, to.1));
+        match self {
+            Fit::Pad => (w.min(to.0), h.min(to.1)),
+            _ => (w, h),
+        }
+    }
+}
+
+/// Crops or pads interleaved RGB `src` (`sw` × `sh`) to `dw` × `dh`, centred, filling with 0.
+fn crop_or_pad(src: &[f32], (sw, sh): (usize, usize), (dw, dh): (usize, usize)) -> Vec<f32> {
+    let mut out = vec![0f32; dw * dh * 3];
+    // Offsets of the source in the destination (positive: padding) or of the destination in the
+    // source (cropping), per axis.
+    let (ox, oy) = ((dw as isize - sw as isize) / 2, (dh as isize - sh as isize) / 2);
+    for y in 0..dh {
+        let sy = y as isize - oy;
+        if sy < 0 || sy >= sh as isize {
+            continue;
+        }
+        for x in 0..dw {
+            let sx = x as isize - ox;
+            if sx < 0 || sx >= sw as isize {
+                continue;
+            }
+            let (d, s) = ((y * dw + x) * 3, (sy as usize * sw + sx as usize) * 3);
+            out[d..d + 3].copy_from_slice(&src[s..s + 3]);
+        }
+    }
+    out
+}
+
 /// A frame source whose frames are resized to (width, height) pixels.
 ///
 /// Output pixels are [`Pixels::RgbF32`] (1.0 = full scale) whatever the input depth, so no
@@ -132,6 +204,7 @@ pub struct Resized<S> {
     inner: S,
     width: usize,
     height: usize,
+    fit: Fit,
 }
 
 impl<S: FrameSource> Resized<S> {
@@ -140,7 +213,19 @@ impl<S: FrameSource> Resized<S> {
         if width == 0 || height == 0 {
             return Err(Error::param("--resize", format!("{width}x{height} has a zero side")));
         }
-        Ok(Resized { inner, width, height })
+        Ok(Resized {
+            inner,
+            width,
+            height,
+            fit: Fit::Stretch,
+        })
+    }
+
+    /// The same, bringing other aspect ratios to the size as `fit` says.
+    pub fn with_fit(inner: S, width: usize, height: usize, fit: Fit) -> Result<Resized<S>> {
+        let mut r = Resized::new(inner, width, height)?;
+        r.fit = fit;
+        Ok(r)
     }
 
     /// The wrapped source.
@@ -165,7 +250,13 @@ impl<S: FrameSource> FrameSource for Resized<S> {
         if (f.width, f.height) == (self.width, self.height) {
             return Ok(Some(f));
         }
-        let pixels = Pixels::RgbF32(resample(&f, self.width, self.height));
+        let to = (self.width, self.height);
+        let scaled = self.fit.scaled_size((f.width, f.height), to);
+        let mut data = resample(&f, scaled.0, scaled.1);
+        if scaled != to {
+            data = crop_or_pad(&data, scaled, to);
+        }
+        let pixels = Pixels::RgbF32(data);
         Ok(Some(Frame {
             t_s: f.t_s,
             width: self.width,
@@ -174,14 +265,48 @@ impl<S: FrameSource> FrameSource for Resized<S> {
         }))
     }
 
+    fn source_size(&self) -> (usize, usize) {
+        self.inner.source_size()
+    }
+
     fn describe(&self) -> String {
-        format!("{} resized to {}x{}", self.inner.describe(), self.width, self.height)
+        let how = match self.fit {
+            Fit::Stretch => "",
+            Fit::Crop => " (aspect kept, cropped)",
+            Fit::Pad => " (aspect kept, padded)",
+        };
+        format!(
+            "{} resized to {}x{}{how}",
+            self.inner.describe(),
+            self.width,
+            self.height
+        )
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// 176 × 144 (CIF, 11:9) to the SDAVIS192's 188 × 192: crop scales by 192/144 to 235 × 192
+    /// and cuts 47 columns; pad scales by 188/176 to 188 × 154 and adds 38 black rows.
+    #[test]
+    fn crop_and_pad_keep_the_aspect_ratio() {
+        assert_eq!(Fit::Crop.scaled_size((176, 144), (188, 192)), (235, 192));
+        assert_eq!(Fit::Pad.scaled_size((176, 144), (188, 192)), (188, 154));
+        assert_eq!(Fit::Stretch.scaled_size((176, 144), (188, 192)), (188, 192));
+        // A frame white on a centred 2 × 2 square of a 4 × 2 frame, padded into 4 × 4: rows 1 and
+        // 2 hold the frame, rows 0 and 3 are black.
+        let src: Vec<f32> = (0..8)
+            .flat_map(|i| [if (1..3).contains(&(i % 4)) { 1.0 } else { 0.5 }; 3])
+            .collect();
+        let out = crop_or_pad(&src, (4, 2), (4, 4));
+        assert!(out[..12].iter().all(|&v| v == 0.0) && out[36..].iter().all(|&v| v == 0.0));
+        assert_eq!(&out[12..36], &src[..]);
+        // Cropped to 2 × 2: the white centre.
+        assert!(crop_or_pad(&src, (4, 2), (2, 2)).iter().all(|&v| v == 1.0));
+        assert!(Fit::parse("squash").unwrap_err().to_string().contains("--resize-fit"));
+    }
 
     struct One(Option<Frame>);
     impl FrameSource for One {
