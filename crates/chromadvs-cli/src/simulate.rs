@@ -13,6 +13,8 @@ INPUT is one of:
                                                       built-in analytic stimuli
   DIR        a folder of images (PNG 8/16-bit, TIFF, JPEG, EXR, HDR), natural sort order;
              frame times from --fps or DIR/timestamps.txt (one time in seconds per line)
+  CUBES      a folder of hyperspectral .npy cubes (H x W x bands, float) with wavelengths.txt
+             (band centres, nm): radiance, or reflectance lit by --illuminant
   FILE.gif   an animated GIF (frame delays give the times)
   FILE       any other file is read as video through the system ffmpeg program
 
@@ -77,6 +79,15 @@ pub struct SimulateArgs {
     /// QE curves CSV replacing the sensor's (columns wavelength_nm, then R, G, B and/or W).
     #[arg(long, value_name = "FILE")]
     qe: Option<PathBuf>,
+
+    /// IR-cut (hot mirror) filter in front of the sensor: 50 % transmission at NM nm, 10-90 % over 20 nm.
+    #[arg(long, value_name = "NM")]
+    ir_cut: Option<f64>,
+
+    /// Render stimulus:checker or checker-wave from reflectance spectra under d65, a, led or e
+    /// (or light a cube folder's reflectances) instead of three primaries.
+    #[arg(long, value_name = "d65|a|led|e")]
+    illuminant: Option<String>,
 
     /// ideal: the sensor's own parameters; typical: every non-ideality on [default: ideal].
     #[arg(long, value_name = "ideal|typical")]
@@ -216,6 +227,8 @@ impl SimulateArgs {
             compression: self.compression.clone(),
             sensor: self.sensor.clone(),
             qe: self.qe.clone(),
+            ir_cut_nm: self.ir_cut,
+            illuminant: self.illuminant.clone(),
             realism: self.realism.clone(),
             theta_on: self.theta_on,
             theta_off: self.theta_off,

@@ -76,6 +76,8 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
     ] {
         assert!(text.contains(&format!("img/{fig}")), "missing {fig}");
     }
+    // The selectivity table shows both filter settings.
+    assert!(text.contains("IR cut") && text.contains("700 nm"));
     let links = Selector::parse("a[href]").unwrap();
     for a in doc.select(&links) {
         let href = a.value().attr("href").unwrap();

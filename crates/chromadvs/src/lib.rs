@@ -3,7 +3,8 @@
 //! Data flows one way: an input ([`frames::FrameSource`]) gives timed RGB frames; the
 //! [`sensor::Sensor`] model (colour filter array and spectral QE) turns them into per-pixel
 //! photocurrents; the [`simulate::Simulator`] turns photocurrents into time-ordered events, which go to an
-//! [`formats::EventSink`].
+//! [`formats::EventSink`]. [`spectral`] gives scenes as spectra (illuminants, reflectances,
+//! hyperspectral cubes) instead of RGB.
 
 pub mod config;
 pub mod demo;
@@ -18,6 +19,7 @@ pub mod reconstruct;
 pub mod rendering;
 pub mod sensor;
 pub mod simulate;
+pub mod spectral;
 
 pub use error::{Error, Result};
 pub use event::{Event, EventBatch, Polarity};

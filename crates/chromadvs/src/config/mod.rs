@@ -62,6 +62,7 @@ use crate::limits::Limits;
 use crate::sensor::{presets, Channel, InputGamma, PixelOverrides, PixelParams, QeCurves, Sensor};
 use crate::simulate::run::{self, ApsDirSink, Progress, RunSummary, TruthWriter};
 use crate::simulate::{ApsConfig, SimulationConfig, Simulator, DEFAULT_LOG_EPS};
+use crate::spectral::Illuminant;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -206,6 +207,12 @@ pub struct SimulateOptions {
     pub sensor: Option<String>,
     /// `--qe FILE`: QE curves CSV replacing the sensor's.
     pub qe: Option<PathBuf>,
+    /// `--ir-cut NM`: an IR-cut (hot mirror) filter in front of the sensor, 50 % at NM nm
+    /// ([`QeCurves::with_ir_cut`]).
+    pub ir_cut_nm: Option<f64>,
+    /// `--illuminant d65|a|led|e`: render a chart stimulus from reflectance spectra under this
+    /// light, or light a cube folder's reflectances ([`crate::spectral`]).
+    pub illuminant: Option<String>,
     /// `--realism ideal|typical` (default ideal).
     pub realism: Option<String>,
     /// `--theta-on`, log units.
@@ -326,7 +333,7 @@ impl SimulateOptions {
     pub fn overlay(self, over: SimulateOptions) -> SimulateOptions {
         let base = self;
         overlay_fields!(base, over;
-            input, output, format, compression, sensor, qe, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
+            input, output, format, compression, sensor, qe, ir_cut_nm, illuminant, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
             sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
             hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, resize_fit, size,
             duration, threads, save_frames, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
@@ -368,6 +375,10 @@ impl SimulateOptions {
         if let Some(qe) = &self.qe {
             sensor.qe = QeCurves::load(qe)?;
             sensor.qe_source = qe.to_string_lossy().into_owned();
+        }
+        if let Some(nm) = self.ir_cut_nm {
+            sensor.qe = sensor.qe.with_ir_cut(nm)?;
+            sensor.qe_source = format!("{} through an IR cut at {nm} nm", sensor.qe_source);
         }
         if let Some(p) = &self.primaries_nm {
             sensor.primaries_nm = p.resolve()?;
@@ -487,6 +498,7 @@ impl SimulateOptions {
         let stimulus = input.starts_with(STIMULUS_PREFIX);
         let mut opts = InputOptions {
             fps: self.fps,
+            illuminant: self.illuminant.as_deref().map(Illuminant::parse).transpose()?,
             ..InputOptions::default()
         };
         if let Some(d) = self.duration {

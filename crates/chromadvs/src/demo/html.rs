@@ -2,6 +2,7 @@
 //! every image loaded) and `results.json` with the same numbers.
 
 use super::scene::SceneResult;
+use super::SelectivityRow;
 use super::{Picture, GIF_FPS, STILL_T_S};
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
@@ -70,6 +71,7 @@ pub fn write_report(
     index: &Path,
     scenes: &[SceneResult],
     pictures: &[Picture],
+    selectivity: &[SelectivityRow],
     wall_s: f64,
 ) -> Result<()> {
     let mut h = String::new();
@@ -156,6 +158,7 @@ pub fn write_report(
         }
     }
     h.push_str("</table>\n");
+    h.push_str(&selectivity_section(selectivity));
     h.push_str("<h2>Single pixels: brightness, reference and events</h2>\n<p>The top-left RGBW tile of the rainbow stimulus: each pixel's true brightness L, the reference level its events imply (θ per event) and its ON and OFF events.</p>\n");
     for ch in ["R", "G", "B", "W"] {
         let src = format!("img/trace_{ch}.png");
@@ -220,6 +223,7 @@ pub fn write_report(
         "tool": crate::formats::StreamInfo::mono(1, 1).tool,
         "wall_s": wall_s,
         "pictures": pictures,
+        "selectivity": selectivity,
         "scenes": scenes.iter().map(|s| serde_json::json!({
             "name": s.spec.name,
             "input": s.spec.input,
@@ -243,4 +247,35 @@ pub fn write_report(
         format!("{text}\n").as_bytes(),
         &Default::default(),
     )
+}
+
+/// The colour-selectivity table: the SDAVIS192's channels under each illuminant, with and without
+/// the IR cut.
+fn selectivity_section(rows: &[SelectivityRow]) -> String {
+    let mut h = String::from(
+        "<h2>Colour selectivity: real spectra and an IR-cut filter</h2>\n<p>The paper sees “no immediately visible \
+         difference in the separated DVS channel outputs” for real colours, whose spectra are much wider than a \
+         primary, and suggests an NIR-blocking filter “could increase color selectivity”. Here the 24 ColorChecker \
+         reflectances (measured 380–730 nm, held at their end values beyond) under each light are integrated \
+         against the SDAVIS192 QE over 300–1100 nm, white balanced per channel. <b>κ</b> is the condition number \
+         of the 24 × 3 response matrix of the colour channels R, G, B (1 is ideal; larger means the channels see \
+         more of the same thing and noise is amplified more when colours are recovered), <b>spread</b> the RMS \
+         spread of the patches' (r, g) chromaticities (larger separates colours better). <b>κ with W</b> adds the \
+         unfiltered W column; it rises with the filter, because the cleaner R, G and B become, the more nearly W \
+         (which sees about their sum) is their combination. Same numbers: \
+         <code>chromadvs sensors selectivity sdavis192 --illuminant a --ir-cut 700</code>.</p>\n\
+         <table><tr><th>illuminant</th><th>IR cut</th><th>κ (R, G, B)</th><th>spread</th><th>κ with W</th></tr>\n",
+    );
+    for r in rows {
+        let cut = r.ir_cut_nm.map_or("none".to_string(), |nm| format!("{nm} nm"));
+        let spread = r.chromaticity_spread.map_or("–".to_string(), |v| format!("{v:.4}"));
+        let kappa = r.condition_number.map_or("–".to_string(), |v| format!("{v:.1}"));
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td class=\"l\">{cut}</td><td>{kappa}</td><td>{spread}</td><td>{:.1}</td></tr>",
+            r.illuminant, r.condition_number_all
+        );
+    }
+    h.push_str("</table>\n");
+    h
 }

@@ -16,6 +16,8 @@ use crate::io::output::Outputs;
 use crate::io::output_dir::{Layout, OutputDir};
 use crate::rendering::{qe_plot, render, PixelTraceOptions, RenderMode, RenderOptions, Window};
 use crate::sensor::presets::preset;
+use crate::spectral::selectivity::selectivity;
+use crate::spectral::Illuminant;
 use images::gif_and_still;
 use scene::{SceneResult, SceneSpec, METHODS};
 use std::path::{Path, PathBuf};
@@ -40,6 +42,43 @@ pub struct Picture {
     pub width: usize,
     /// Height, pixels.
     pub height: usize,
+}
+
+/// One row of the report's colour-selectivity table.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SelectivityRow {
+    /// Illuminant name.
+    pub illuminant: &'static str,
+    /// IR-cut filter's 50 % point, nm; None without a filter.
+    pub ir_cut_nm: Option<f64>,
+    /// Condition number of the 24 × 3 (R, G, B) response matrix.
+    pub condition_number: Option<f64>,
+    /// Condition number of the 24 × 4 matrix, W included.
+    pub condition_number_all: f64,
+    /// RMS spread of the patches' (r, g) chromaticities.
+    pub chromaticity_spread: Option<f64>,
+}
+
+/// The SDAVIS192's selectivity under D65, A and the LED, without and with an IR cut at [`IR_CUT_NM`].
+pub fn selectivity_rows() -> Result<Vec<SelectivityRow>> {
+    let mut rows = Vec::new();
+    for light in [Illuminant::D65, Illuminant::A, Illuminant::Led] {
+        for cut in [None, Some(IR_CUT_NM)] {
+            let mut s = preset("sdavis192")?;
+            if let Some(nm) = cut {
+                s.qe = s.qe.with_ir_cut(nm)?;
+            }
+            let sel = selectivity(&s, light);
+            rows.push(SelectivityRow {
+                illuminant: light.name(),
+                ir_cut_nm: cut,
+                condition_number: sel.condition_number,
+                condition_number_all: sel.condition_number_all,
+                chromaticity_spread: sel.chromaticity_spread,
+            });
+        }
+    }
+    Ok(rows)
 }
 
 /// A finished demo.
@@ -94,6 +133,8 @@ fn scale_for(spec: &SceneSpec) -> usize {
 
 /// Playback rate of the report's GIFs (the scenes are 200 frames/s: 8× slow motion).
 pub const GIF_FPS: f64 = 25.0;
+/// Cut-off of the IR-cut filter the report's selectivity table compares, nm.
+pub const IR_CUT_NM: f64 = 700.0;
 /// Time of the still frames, s.
 pub const STILL_T_S: f64 = 0.5;
 
@@ -235,7 +276,8 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
     steps.step("writing index.html")?;
     let wall_s = start.elapsed().as_secs_f64();
     let index = root.join("index.html");
-    html::write_report(root, &index, &results, &pictures, wall_s)?;
+    let selectivity = selectivity_rows()?;
+    html::write_report(root, &index, &results, &pictures, &selectivity, wall_s)?;
     out.commit()?;
     // The report's paths, under the folder's final name.
     let moved = |p: &Path| match p.strip_prefix(root) {

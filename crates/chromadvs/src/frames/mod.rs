@@ -13,8 +13,9 @@ pub mod resize;
 pub mod stimulus;
 
 use crate::error::Result;
+use crate::spectral::SpectralPlane;
 
-/// Interleaved RGB pixels, row-major, origin top-left.
+/// Interleaved RGB pixels, row-major, origin top-left; or spectral pixels.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Pixels {
     /// 8 bits per channel, 0..=255 full scale.
@@ -23,15 +24,20 @@ pub enum Pixels {
     Rgb16(Vec<u16>),
     /// 32-bit float per channel, 1.0 = full scale (HDR inputs may exceed 1).
     RgbF32(Vec<f32>),
+    /// Spectral pixels: per pixel, the weights of a few basis spectra (see [`crate::spectral`]);
+    /// the sensor integrates them against each channel's QE. As RGB (for [`Pixels::value`] and
+    /// truth frames) they read as their display sRGB.
+    Spectral(SpectralPlane),
 }
 
 impl Pixels {
-    /// Number of stored values (3 per pixel).
+    /// Number of RGB values (3 per pixel).
     pub fn len(&self) -> usize {
         match self {
             Pixels::Rgb8(v) => v.len(),
             Pixels::Rgb16(v) => v.len(),
             Pixels::RgbF32(v) => v.len(),
+            Pixels::Spectral(p) => p.pixels() * 3,
         }
     }
 
@@ -47,6 +53,7 @@ impl Pixels {
             Pixels::Rgb8(v) => v[i] as f32 / 255.0,
             Pixels::Rgb16(v) => v[i] as f32 / 65535.0,
             Pixels::RgbF32(v) => v[i],
+            Pixels::Spectral(p) => p.display_srgb_pixel(i / 3)[i % 3],
         }
     }
 }

@@ -10,6 +10,9 @@ use crate::frames::gif::GifSource;
 use crate::frames::resize::{Fit, Resized};
 use crate::frames::stimulus::{StimulusSource, STIMULUS_NAMES};
 use crate::frames::FrameSource;
+use crate::spectral::chart::SpectralChartSource;
+use crate::spectral::cube::{is_cube_folder, CubeSource};
+use crate::spectral::Illuminant;
 
 /// Prefix of built-in stimulus specs (`stimulus:rainbow`).
 pub const STIMULUS_PREFIX: &str = "stimulus:";
@@ -31,6 +34,9 @@ pub struct InputOptions {
     pub duration_s: f64,
     /// `--resize-fit`: how `resize` treats another aspect ratio (default: stretch).
     pub fit: Fit,
+    /// `--illuminant`: render a chart stimulus spectrally under this light, or light a cube
+    /// folder's reflectances (see [`crate::spectral`]).
+    pub illuminant: Option<Illuminant>,
     /// Stimulus frame rate in frames per second when `fps` is not given (default 1000, so
     /// events from the analytic stimuli are finely timed; at 32 × 32 that is ~1 Mpixel per
     /// simulated second).
@@ -44,6 +50,7 @@ impl Default for InputOptions {
             resize: None,
             size: (32, 32),
             duration_s: 1.0,
+            illuminant: None,
             fit: Fit::Stretch,
             stimulus_fps: 1000.0,
         }
@@ -54,6 +61,8 @@ impl Default for InputOptions {
 ///
 /// * `stimulus:NAME` (NAME in [`STIMULUS_NAMES`]) → [`StimulusSource`] at `opts.size` (or
 ///   `opts.resize`), `opts.duration_s`, `opts.fps` or else `opts.stimulus_fps`;
+/// * with `opts.illuminant`, a chart stimulus → [`SpectralChartSource`];
+/// * a directory with `wavelengths.txt` → [`CubeSource`] (hyperspectral cubes);
 /// * a directory → [`FolderSource`] (times from `opts.fps` or its `timestamps.txt`);
 /// * a file ending in `.gif` (any case) → [`GifSource`];
 /// * any other file → [`VideoSource`] through ffmpeg.
@@ -64,6 +73,16 @@ pub fn open_input(spec: &str, opts: &InputOptions) -> Result<Box<dyn FrameSource
     if let Some(name) = spec.strip_prefix(STIMULUS_PREFIX) {
         let (w, h) = opts.resize.unwrap_or(opts.size);
         let fps = opts.fps.unwrap_or(opts.stimulus_fps);
+        if let Some(light) = opts.illuminant {
+            return Ok(Box::new(SpectralChartSource::new(
+                name,
+                w,
+                h,
+                light,
+                opts.duration_s,
+                fps,
+            )?));
+        }
         return Ok(Box::new(StimulusSource::new(name, w, h, opts.duration_s, fps)?));
     }
     let path = Path::new(spec);
@@ -87,6 +106,22 @@ pub fn open_input(spec: &str, opts: &InputOptions) -> Result<Box<dyn FrameSource
             Error::io(path, e)
         }
     })?;
+    if meta.is_dir() && is_cube_folder(path) {
+        let src = CubeSource::open(path, opts.fps, opts.illuminant)?;
+        return Ok(match opts.resize {
+            Some((w, h)) => Box::new(Resized::with_fit(src, w, h, opts.fit)?),
+            None => Box::new(src),
+        });
+    }
+    if opts.illuminant.is_some() {
+        return Err(Error::param(
+            "--illuminant",
+            format!(
+                "{} is not spectral; --illuminant applies to stimulus:checker, stimulus:checker-wave and cube folders (with wavelengths.txt)",
+                path.display()
+            ),
+        ));
+    }
     if meta.is_dir() {
         let src = FolderSource::open(path, opts.fps)?;
         return Ok(match opts.resize {

@@ -107,6 +107,7 @@ pub fn resample(frame: &Frame, w1: usize, h1: usize) -> Vec<f32> {
         Pixels::Rgb8(v) => horizontal(v, |x| x as f32 / 255.0, w0, &tx, &mut mid),
         Pixels::Rgb16(v) => horizontal(v, |x| x as f32 / 65535.0, w0, &tx, &mut mid),
         Pixels::RgbF32(v) => horizontal(v, |x| x, w0, &tx, &mut mid),
+        Pixels::Spectral(p) => horizontal(&p.display_srgb(), |x| x, w0, &tx, &mut mid),
     }
     // Vertical.
     let mut out = vec![0f32; h1 * w1 * 3];
@@ -249,6 +250,15 @@ impl<S: FrameSource> FrameSource for Resized<S> {
         };
         if (f.width, f.height) == (self.width, self.height) {
             return Ok(Some(f));
+        }
+        if matches!(f.pixels, Pixels::Spectral(_)) {
+            return Err(Error::param(
+                "--resize",
+                format!(
+                    "spectral frames are not resampled ({}x{} to {}x{}); give cubes at the size to simulate",
+                    f.width, f.height, self.width, self.height
+                ),
+            ));
         }
         let to = (self.width, self.height);
         let scaled = self.fit.scaled_size((f.width, f.height), to);

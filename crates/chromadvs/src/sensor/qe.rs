@@ -21,6 +21,14 @@ pub const SDAVIS192_QE_CSV: &str = include_str!("data/sdavis192_qe.csv");
 /// The curve of the `mono` preset, shaped so the default primaries mix as BT.601 luma.
 pub const MONO_QE_CSV: &str = include_str!("data/mono_luma_qe.csv");
 
+/// Width parameter s of the IR-cut filter's edge, nm (see [`QeCurves::with_ir_cut`]).
+pub const IR_CUT_EDGE_NM: f64 = 4.55;
+
+/// Transmission of the IR-cut filter of [`QeCurves::with_ir_cut`] at `nm`.
+pub fn ir_cut_transmission(nm: f64, cut_nm: f64) -> f64 {
+    1.0 / (1.0 + ((nm - cut_nm) / IR_CUT_EDGE_NM).exp())
+}
+
 /// QE curves for some or all of the four channels on a shared wavelength grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct QeCurves {
@@ -188,6 +196,35 @@ impl QeCurves {
         v[i - 1] + f * (v[i] - v[i - 1])
     }
 
+    /// The curves seen through an IR-cut (hot mirror) filter that passes light below `cut_nm`
+    /// and blocks it above: transmission T(λ) = 1 / (1 + e^((λ − cut) / s)), s = [`IR_CUT_EDGE_NM`]
+    /// (50 % at the cut, 10 % to 90 % over 4.4 s ≈ 20 nm, like a commercial hot mirror; no
+    /// ripple, no absorption in the pass band). Resampled on a 1 nm grid so the edge is kept.
+    pub fn with_ir_cut(&self, cut_nm: f64) -> Result<QeCurves> {
+        if !(QE_MIN_NM..=QE_MAX_NM).contains(&cut_nm) {
+            return Err(Error::param(
+                "--ir-cut",
+                format!("{cut_nm} nm: the cut-off must lie within {QE_MIN_NM}–{QE_MAX_NM} nm"),
+            ));
+        }
+        let (lo, hi) = (
+            self.wavelengths_nm[0],
+            self.wavelengths_nm[self.wavelengths_nm.len() - 1],
+        );
+        let wl: Vec<f64> = (0..=((hi - lo).floor() as usize)).map(|i| lo + i as f64).collect();
+        let curves = Channel::ALL.map(|c| {
+            self.has(c).then(|| {
+                wl.iter()
+                    .map(|&nm| self.value(c, nm) * ir_cut_transmission(nm, cut_nm))
+                    .collect()
+            })
+        });
+        Ok(QeCurves {
+            wavelengths_nm: wl,
+            curves,
+        })
+    }
+
     /// Writes the table as CSV (the same layout [`QeCurves::from_csv`] reads).
     pub fn to_csv(&self) -> String {
         let chans: Vec<Channel> = Channel::ALL.into_iter().filter(|&c| self.has(c)).collect();
@@ -254,6 +291,21 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("bad.csv") && e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn ir_cut_passes_below_and_blocks_above() {
+        let q = QeCurves::sdavis192();
+        let cut = q.with_ir_cut(700.0).unwrap();
+        for c in Channel::ALL {
+            assert!((cut.value(c, 500.0) - q.value(c, 500.0)).abs() < 1e-6 * q.value(c, 500.0).max(1e-9));
+            assert!((cut.value(c, 700.0) - 0.5 * q.value(c, 700.0)).abs() < 1e-12);
+            assert!(cut.value(c, 800.0) < 1e-9);
+        }
+        // 10 % to 90 % across about 20 nm.
+        let t = |nm| ir_cut_transmission(nm, 700.0);
+        assert!((t(690.0) - 0.9).abs() < 0.01 && (t(710.0) - 0.1).abs() < 0.01);
+        assert!(q.with_ir_cut(1200.0).unwrap_err().to_string().contains("--ir-cut"));
     }
 
     #[test]

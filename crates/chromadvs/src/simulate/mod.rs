@@ -357,15 +357,20 @@ impl Simulator {
                 format!("frame {} has the wrong number of values", self.frame_index),
             ));
         }
-        if let Pixels::RgbF32(v) = &frame.pixels {
+        let floats = match &frame.pixels {
+            Pixels::RgbF32(v) => Some((v, 3)),
+            Pixels::Spectral(p) => Some((&p.weights, p.basis.len())),
+            _ => None,
+        };
+        if let Some((v, per_pixel)) = floats {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Err(Error::param(
                     "frame",
                     format!(
                         "frame {} has a non-finite value at pixel ({}, {})",
                         self.frame_index,
-                        (i / 3) % w,
-                        i / 3 / w
+                        (i / per_pixel) % w,
+                        i / per_pixel / w
                     ),
                 ));
             }

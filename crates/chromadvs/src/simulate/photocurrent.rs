@@ -3,6 +3,8 @@
 
 use crate::frames::Pixels;
 use crate::sensor::{Channel, InputGamma, Sensor};
+use crate::spectral::{SpectralBasis, SpectralPlane};
+use std::sync::Arc;
 
 /// Per-row-phase tables that turn one row of RGB values into per-pixel photocurrents.
 pub(crate) struct Photocurrent {
@@ -17,6 +19,11 @@ pub(crate) struct Photocurrent {
     lut8: Vec<f32>,
     /// 16-bit value → linear light, built on first use.
     lut16: Vec<f32>,
+    /// For spectral frames: the basis they were built for and, per channel, what each basis
+    /// spectrum at weight 1 gives ([`crate::spectral::SpectralBasis::channel_weights`]).
+    spectral: Option<(Arc<SpectralBasis>, [Vec<f32>; 4])>,
+    /// The sensor, for the spectral weights of a new basis.
+    sensor: Sensor,
 }
 
 impl Photocurrent {
@@ -48,13 +55,29 @@ impl Photocurrent {
             weight_planes,
             lut8,
             lut16: Vec::new(),
+            spectral: None,
+            sensor: sensor.clone(),
         }
     }
 
     /// Makes sure the tables needed for `pixels` exist (the 16-bit table is 256 KiB, built lazily).
+    /// A spectral frame's basis weights are integrated once per basis.
     pub fn prepare(&mut self, pixels: &Pixels) {
         if matches!(pixels, Pixels::Rgb16(_)) && self.lut16.is_empty() {
             self.lut16 = (0..65536).map(|v| self.gamma.decode(v as f32 / 65535.0)).collect();
+        }
+        if let Pixels::Spectral(p) = pixels {
+            let same = self
+                .spectral
+                .as_ref()
+                .is_some_and(|(b, _)| Arc::ptr_eq(b, &p.basis) || **b == *p.basis);
+            if !same {
+                let w = p
+                    .basis
+                    .channel_weights(&self.sensor)
+                    .map(|v| v.iter().map(|&x| x as f32).collect());
+                self.spectral = Some((p.basis.clone(), w));
+            }
         }
     }
 
@@ -78,6 +101,10 @@ impl Photocurrent {
         let [wr, wg, wb] = &self.weight_planes[y % self.weight_planes.len()];
         let (wr, wg, wb) = (&wr[..w], &wg[..w], &wb[..w]);
         let out = &mut out[..w];
+        if let Pixels::Spectral(p) = pixels {
+            self.spectral_row(p, y, out, offset);
+            return;
+        }
         let start = y * w * 3;
         match pixels {
             Pixels::Rgb8(v) => {
@@ -116,6 +143,20 @@ impl Photocurrent {
                     InputGamma::Linear => weighted(out, [wr, wg, wb], 0, offset, |i| self.gamma.decode(row[i])),
                 }
             }
+            Pixels::Spectral(_) => unreachable!("handled above"),
+        }
+    }
+
+    /// Row `y` of a spectral frame: I = Σ_m a_m · w_c[m] for the pixel's channel c, plus `offset`
+    /// (the input gamma does not apply: the weights are radiance).
+    fn spectral_row(&self, p: &SpectralPlane, y: usize, out: &mut [f32], offset: f32) {
+        let (_, weights) = self.spectral.as_ref().expect("prepare() saw this basis");
+        let m = p.basis.len();
+        let channels = self.channels(y);
+        let row = &p.weights[y * self.width * m..(y + 1) * self.width * m];
+        for ((o, a), &c) in out[..self.width].iter_mut().zip(row.chunks_exact(m)).zip(channels) {
+            let wc = &weights[c as usize];
+            *o = a.iter().zip(wc).map(|(a, w)| a * w).sum::<f32>() + offset;
         }
     }
 }
@@ -126,5 +167,47 @@ impl Photocurrent {
 fn weighted(out: &mut [f32], [wr, wg, wb]: [&[f32]; 3], x0: usize, offset: f32, decode: impl Fn(usize) -> f32) {
     for x in x0..out.len() {
         out[x] = wr[x] * decode(3 * x) + wg[x] * decode(3 * x + 1) + wb[x] * decode(3 * x + 2) + offset;
+    }
+}
+
+#[cfg(test)]
+mod spectral_tests {
+    use super::*;
+    use crate::sensor::presets::preset;
+    use crate::spectral::basis::tents;
+    use crate::spectral::{SpectralBasis, Spectrum};
+
+    /// A narrow line (a 2 nm tent at 650 nm in a cube with bands at 649, 650 and 651 nm) gives each
+    /// channel a photocurrent in the ratio of its QE at 650 nm, and a flat white (1 in every band)
+    /// gives the most sensitive channel exactly 1.
+    #[test]
+    fn spectral_pixels_integrate_against_the_qe() {
+        let sensor = preset("sdavis192").unwrap().with_size(2, 2);
+        let bands = [300.0, 649.0, 650.0, 651.0, 1100.0];
+        let basis = Arc::new(SpectralBasis::new("test", tents(&bands), Spectrum::flat(1.0)));
+        let line: Vec<f32> = [0.0, 0.0, 1.0, 0.0, 0.0].repeat(4);
+        let white: Vec<f32> = vec![1.0; 20];
+        let mut p = Photocurrent::new(&sensor, InputGamma::Linear);
+        let plane = |weights| {
+            Pixels::Spectral(SpectralPlane {
+                basis: basis.clone(),
+                weights,
+            })
+        };
+        let (l, w) = (plane(line), plane(white));
+        p.prepare(&l);
+        let mut row0 = [0f32; 2];
+        let mut row1 = [0f32; 2];
+        p.row(&l, 0, &mut row0);
+        p.row(&l, 1, &mut row1);
+        // RG/BW: (0,0) R, (1,0) G, (0,1) B, (1,1) W.
+        let qe = |c| sensor.qe.value(c, 650.0);
+        let ratio = |a: f32, b: f32| a as f64 / b as f64;
+        assert!((ratio(row0[1], row0[0]) - qe(Channel::G) / qe(Channel::R)).abs() < 1e-3);
+        assert!((ratio(row1[0], row0[0]) - qe(Channel::B) / qe(Channel::R)).abs() < 1e-3);
+        assert!((ratio(row1[1], row0[0]) - qe(Channel::W) / qe(Channel::R)).abs() < 1e-3);
+        p.prepare(&w);
+        p.row(&w, 1, &mut row1);
+        assert!((row1[1] - 1.0).abs() < 1e-6, "W sees white as 1: {row1:?}");
     }
 }

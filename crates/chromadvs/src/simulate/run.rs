@@ -95,7 +95,7 @@ impl TruthWriter {
 }
 
 /// Writes a frame as PNG: 8-bit frames as 8-bit, 16-bit and float frames as 16-bit (floats clamped
-/// to 0..1).
+/// to 0..1), spectral frames as their display sRGB in 16 bits.
 pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
     let (w, h) = (frame.width as u32, frame.height as u32);
     let mut bytes = Vec::new();
@@ -107,7 +107,16 @@ pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
             let b: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();
             enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
         }
-        Pixels::RgbF32(v) => {
+        Pixels::RgbF32(_) | Pixels::Spectral(_) => {
+            let display;
+            let v = match &frame.pixels {
+                Pixels::Spectral(p) => {
+                    display = p.display_srgb();
+                    &display
+                }
+                Pixels::RgbF32(v) => v,
+                _ => unreachable!("matched above"),
+            };
             let b: Vec<u8> = v
                 .iter()
                 .flat_map(|x| ((x.clamp(0.0, 1.0) * 65535.0).round() as u16).to_ne_bytes())
