@@ -188,6 +188,11 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "DIR")]
     save_frames: Option<PathBuf>,
 
+    /// Write what made each event to FILE.npy, one byte per event in the event file's order:
+    /// 0 signal, 1 shot noise, 2 leak, 3 hot pixel (for `chromadvs filter --labels`).
+    #[arg(long, value_name = "FILE.npy")]
+    noise_labels: Option<PathBuf>,
+
     /// APS (intensity) frame rate, frames/s [default with --aps-dir: 25].
     #[arg(long, value_name = "F")]
     aps_fps: Option<f64>,
@@ -253,6 +258,7 @@ impl SimulateArgs {
             duration: self.duration,
             threads: self.threads,
             save_frames: self.save_frames.clone(),
+            noise_labels: self.noise_labels.clone(),
             aps_fps: self.aps_fps,
             aps_exposure_us: self.aps_exposure_us,
             aps_read_noise: self.aps_read_noise,

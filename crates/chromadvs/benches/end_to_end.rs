@@ -43,6 +43,7 @@ fn run_once(dir: &std::path::Path) -> u64 {
         &mut sim,
         Box::new(CountingSink::default()),
         None,
+        None,
         &mut |_| {},
     )
     .expect("end-to-end run");

@@ -56,6 +56,7 @@ use crate::formats::{self, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::resize::Fit;
 use crate::frames::FrameSource;
+use crate::io::labels::LabelWriter;
 use crate::io::output::Outputs;
 use crate::io::output_dir::{Layout, OutputDir};
 use crate::limits::Limits;
@@ -261,6 +262,8 @@ pub struct SimulateOptions {
     pub threads: Option<usize>,
     /// `--save-frames DIR`: write the ground truth the sensor saw.
     pub save_frames: Option<PathBuf>,
+    /// `--noise-labels FILE.npy`: write what made each event ([`crate::io::labels`]).
+    pub noise_labels: Option<PathBuf>,
     /// `--aps-fps F`: APS frame rate (default 25 when `aps_dir` is given).
     pub aps_fps: Option<f64>,
     /// `--aps-exposure-us` (default 10000).
@@ -308,6 +311,7 @@ impl SimulateOptions {
             anchor(&mut o.output);
             anchor(&mut o.qe);
             anchor(&mut o.save_frames);
+            anchor(&mut o.noise_labels);
             anchor(&mut o.aps_dir);
             anchor(&mut o.summary_json);
             let anchor_spec = |s: &mut Option<String>, keep: &dyn Fn(&str) -> bool| {
@@ -336,7 +340,7 @@ impl SimulateOptions {
             input, output, format, compression, sensor, qe, ir_cut_nm, illuminant, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
             sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
             hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, resize_fit, size,
-            duration, threads, save_frames, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
+            duration, threads, save_frames, noise_labels, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
             summary_json, overwrite,
         )
     }
@@ -610,6 +614,7 @@ impl SimulateOptions {
             format,
             compression: self.compression.clone(),
             save_frames: self.save_frames.clone(),
+            noise_labels: self.noise_labels.clone(),
             aps_dir: self.aps_dir.clone(),
             summary_json: self.summary_json.clone(),
             threads,
@@ -700,6 +705,8 @@ pub struct PreparedSimulation {
     pub compression: Option<String>,
     /// `--save-frames` folder.
     pub save_frames: Option<PathBuf>,
+    /// `--noise-labels` file.
+    pub noise_labels: Option<PathBuf>,
     /// `--aps-dir` folder.
     pub aps_dir: Option<PathBuf>,
     /// `--summary-json` file, written with the other outputs.
@@ -841,6 +848,7 @@ impl PreparedSimulation {
             outputs: outputs.clone(),
         };
         let (output, save_frames, aps_dir) = (&self.output, &self.save_frames, &self.aps_dir);
+        let noise_labels = &self.noise_labels;
         let work = move || -> Result<RunSummary> {
             let mut sim = sim;
             let truth = save_frames
@@ -851,7 +859,11 @@ impl PreparedSimulation {
             if let Some(dir) = aps_dir {
                 sink = Box::new(ApsDirSink::new(sink, dir, &sink_opts.outputs)?);
             }
-            run::run(source.as_mut(), &mut sim, sink, truth, progress)
+            let labels = noise_labels
+                .as_deref()
+                .map(|p| LabelWriter::create(p, &sink_opts.outputs))
+                .transpose()?;
+            run::run(source.as_mut(), &mut sim, sink, truth, labels, progress)
         };
         let summary = match &pool {
             Some(pool) => pool.install(work)?,

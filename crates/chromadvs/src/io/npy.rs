@@ -221,15 +221,24 @@ impl Parser<'_> {
     }
 }
 
-/// Reads a `.npy` file of little-endian float32 (`<f4`) or float64 (`<f8`, converted to f32) in
-/// C order. Returns (shape, values in C order).
-///
-/// The header is validated before any data is allocated: magic, version (1.0, 2.0, 3.0), header
-/// length within the file, dict syntax, dtype, C order, and that the shape's byte size equals the
-/// rest of the file exactly. Errors name the file and the problem.
-pub fn read_npy_f32(path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
+/// A parsed `.npy` header.
+pub(crate) struct NpyHeader {
+    /// The dtype string, e.g. `<f4`.
+    pub descr: String,
+    /// Fortran order.
+    pub fortran: bool,
+    /// The shape.
+    pub shape: Vec<usize>,
+    /// Byte offset of the data.
+    pub data_start: u64,
+    /// Length of the file, bytes.
+    pub file_len: u64,
+}
+
+/// Reads and checks the header of the `.npy` file `f` (at its start): magic, version (1.0, 2.0,
+/// 3.0), header length within the file and dict syntax. Errors name `path`.
+pub(crate) fn read_header(f: &mut File, path: &Path) -> Result<NpyHeader> {
     let bad = |place: &str, problem: String| Error::format(path, place, problem);
-    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
     let file_len = f.metadata().map_err(|e| Error::io(path, e))?.len();
 
     let mut prefix = [0u8; 8];
@@ -266,6 +275,31 @@ pub fn read_npy_f32(path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
         return Err(bad("header", "header is not ASCII".into()));
     }
     let (descr, fortran, shape) = Parser { s: &header, i: 0 }.dict().map_err(|p| bad("header", p))?;
+    Ok(NpyHeader {
+        descr,
+        fortran,
+        shape,
+        data_start,
+        file_len,
+    })
+}
+
+/// Reads a `.npy` file of little-endian float32 (`<f4`) or float64 (`<f8`, converted to f32) in
+/// C order. Returns (shape, values in C order).
+///
+/// The header is validated before any data is allocated: magic, version (1.0, 2.0, 3.0), header
+/// length within the file, dict syntax, dtype, C order, and that the shape's byte size equals the
+/// rest of the file exactly. Errors name the file and the problem.
+pub fn read_npy_f32(path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
+    let bad = |place: &str, problem: String| Error::format(path, place, problem);
+    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let NpyHeader {
+        descr,
+        fortran,
+        shape,
+        data_start,
+        file_len,
+    } = read_header(&mut f, path)?;
     let item = match descr.as_str() {
         "<f4" => 4u64,
         "<f8" => 8u64,

@@ -24,7 +24,7 @@ use crate::event::EventBatch;
 use crate::frames::{Frame, Pixels};
 use crate::sensor::{Channel, InputGamma, PixelParams, Sensor};
 use kernel::{Band, BandBuffers, ChannelModel, ChannelTable, IntervalCtx, Isa, PixelRows, ThetaRows};
-use order::{BoundaryHold, KeyCodec, Orderer};
+use order::{BoundaryHold, KeyCodec, LabelsFrom, Orderer};
 use photocurrent::Photocurrent;
 use pixel::Interval;
 use rayon::prelude::*;
@@ -144,6 +144,8 @@ pub struct Simulator {
     orderer: Orderer,
     /// Instruction set of the pixel kernel (the widest the CPU has).
     isa: Isa,
+    /// With [`Simulator::record_labels`]: the labels of the events emitted and not yet taken.
+    labels: Option<Vec<u8>>,
 }
 
 /// Number of distinct microsecond times, counted from floor(t0), that the rounded event times of
@@ -283,6 +285,7 @@ impl Simulator {
             boundary: BoundaryHold::new(),
             orderer: Orderer::default(),
             isa: Isa::detect(),
+            labels: None,
             queued: None,
             spare_bands: Vec::new(),
             sensor,
@@ -552,10 +555,11 @@ impl Simulator {
         buffers.resize_with(n_bands, BandBuffers::default);
         let queued = self.queued.take();
         let (orderer, boundary, key) = (&mut self.orderer, &mut self.boundary, self.key);
+        let labels = self.labels.as_mut();
         rayon::join(
             || {
                 if let Some(q) = &queued {
-                    q.emit(orderer, boundary, key, out);
+                    q.emit(orderer, boundary, key, out, labels);
                 }
             },
             || {
@@ -587,10 +591,31 @@ impl Simulator {
     /// (already counted). Call once after the last frame.
     pub fn finish(&mut self, out: &mut EventBatch) {
         if let Some(q) = self.queued.take() {
-            q.emit(&mut self.orderer, &mut self.boundary, self.key, out);
+            q.emit(
+                &mut self.orderer,
+                &mut self.boundary,
+                self.key,
+                out,
+                self.labels.as_mut(),
+            );
             self.spare_bands = q.bands;
         }
-        self.boundary.flush(out, self.key);
+        self.boundary.flush(out, self.labels.as_mut(), self.key);
+    }
+
+    /// From now on, records the [`crate::io::labels::EventLabel`] of every event emitted (what
+    /// made it: signal, shot noise, leak, hot pixel); [`Simulator::take_labels`] hands them out.
+    /// Call before the first frame.
+    pub fn record_labels(&mut self) {
+        self.labels.get_or_insert_with(Vec::new);
+    }
+
+    /// Appends the labels of the events emitted since the last call to `out`, one per event in the
+    /// order of the events (nothing without [`Simulator::record_labels`]).
+    pub fn take_labels(&mut self, out: &mut Vec<u8>) {
+        if let Some(l) = &mut self.labels {
+            out.append(l);
+        }
     }
 }
 
@@ -609,11 +634,32 @@ struct QueuedInterval {
 impl QueuedInterval {
     /// Orders the events into `out` after the events held back at the last boundary, and holds
     /// back those at this interval's end.
-    fn emit(&self, orderer: &mut Orderer, boundary: &mut BoundaryHold, key: KeyCodec, out: &mut EventBatch) {
+    /// `labels`, when recorded, are appended in step with `out`.
+    fn emit(
+        &self,
+        orderer: &mut Orderer,
+        boundary: &mut BoundaryHold,
+        key: KeyCodec,
+        out: &mut EventBatch,
+        labels: Option<&mut Vec<u8>>,
+    ) {
         let start = out.len();
         let at = start + boundary.held();
-        orderer.order_into(&self.bands, key, self.base_us, self.slice_shift, out, at);
-        boundary.settle(out, start, self.end_us, key);
+        let mut new_labels = Vec::new();
+        let rec = labels.is_some();
+        let l = rec.then_some(LabelsFrom {
+            v: &mut new_labels,
+            start,
+        });
+        orderer.order_into(&self.bands, key, self.base_us, self.slice_shift, out, at, l);
+        let l = rec.then_some(LabelsFrom {
+            v: &mut new_labels,
+            start,
+        });
+        boundary.settle(out, start, self.end_us, key, l);
+        if let Some(l) = labels {
+            l.append(&mut new_labels);
+        }
     }
 }
 

@@ -99,8 +99,20 @@ pub(crate) fn whole_thresholds(d: f64, theta: f64) -> f64 {
     }
 }
 
+/// What made an event ([`crate::io::labels::EventLabel`] values): a crossing of the scene's
+/// brightness change.
+pub(crate) const SIGNAL: u8 = 0;
+/// A shot-noise event.
+pub(crate) const SHOT: u8 = 1;
+/// A crossing that the brightness change alone would not have made within the interval (from the
+/// reference as last set, without this interval's leak): the reference's leak made it.
+pub(crate) const LEAK: u8 = 2;
+/// An extra event of a hot pixel.
+pub(crate) const HOT: u8 = 3;
+
 /// Runs one pixel through one interval. `l0`, `l1` are the brightness at the interval ends; `state`
-/// is updated in place; each event is passed to `emit(s, on)` in time order.
+/// is updated in place; each event is passed to `emit(s, on, label)` in time order, `label` one of
+/// [`SIGNAL`], [`SHOT`], [`LEAK`].
 ///
 /// Each crossing is decided by the brightness at the end of the current segment (the interval's
 /// end, or the next noise event), so that one that falls exactly on the frame is not lost to the
@@ -113,7 +125,7 @@ pub(crate) fn step(
     iv: &Interval,
     noise: &[NoiseReset],
     state: &mut PixelState,
-    mut emit: impl FnMut(f64, bool),
+    mut emit: impl FnMut(f64, bool, u8),
 ) {
     let slope_l = l1 - l0;
     let g = slope_l + model.leak_drop; // slope of d(s)
@@ -144,6 +156,14 @@ pub(crate) fn step(
         }
         let seg_end = noise.get(next_noise).map_or(1.0, |n| n.s);
         let l_end = brightness(seg_end);
+        // Leak lowers the reference, so it adds ON crossings: of a segment's ON crossings, the
+        // first `budget` are the ones the brightness alone would have made by `seg_end` from the
+        // reference as set at the segment's start; the rest are the leak's.
+        let budget_from = |s: f64, rbase: f64| {
+            let rise = brightness(s).max(l_end) - (rbase - model.leak_drop * s);
+            (rise / model.theta_on).floor() as i64
+        };
+        let mut budget = budget_from(s_cur, rbase);
         // Signal crossings up to seg_end.
         loop {
             let d = l0 - rbase + g * s_cur;
@@ -168,7 +188,17 @@ pub(crate) fn step(
                 Some(level) if level == d_end => seg_end,
                 Some(level) => ((level + rbase - l0) * inv_g).clamp(s_cur, seg_end),
             };
-            emit(s_x, on);
+            let label = if on && model.leak_drop > 0.0 {
+                budget -= 1;
+                if budget >= 0 {
+                    SIGNAL
+                } else {
+                    LEAK
+                }
+            } else {
+                SIGNAL
+            };
+            emit(s_x, on, label);
             if on {
                 rbase += model.theta_on;
             } else {
@@ -187,6 +217,7 @@ pub(crate) fn step(
                 if s_cur > seg_end {
                     break; // the noise event at seg_end is inside the blind period
                 }
+                budget = budget_from(s_cur, rbase);
             }
         }
         let Some(n) = noise.get(next_noise) else {
@@ -196,7 +227,7 @@ pub(crate) fn step(
         if n.s < s_cur {
             continue;
         }
-        emit(n.s, n.on);
+        emit(n.s, n.on, SHOT);
         s_cur = n.s;
         rbase = brightness(n.s) + model.leak_drop * n.s;
         if model.refractory_frac > 0.0 {
@@ -233,7 +264,7 @@ mod tests {
 
     fn run(l0: f64, l1: f64, m: &PixelModel, noise: &[NoiseReset], st: &mut PixelState) -> Vec<(i64, bool)> {
         let mut ev = Vec::new();
-        step(l0, l1, m, &IV, noise, st, |s, on| ev.push((IV.time_us(s), on)));
+        step(l0, l1, m, &IV, noise, st, |s, on, _| ev.push((IV.time_us(s), on)));
         ev
     }
 
@@ -320,6 +351,35 @@ mod tests {
         assert_eq!(ev, vec![(1200, true), (1900, true)]);
         // Blind again until 1900 + 500 = 2400 µs, into the next interval.
         assert!((st.blind_until_us - 2400.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn labels_say_what_made_each_event() {
+        let labelled = |l0: f64, l1: f64, m: &PixelModel, noise: &[NoiseReset]| {
+            let mut st = fresh(0.0);
+            let mut ev = Vec::new();
+            step(l0, l1, m, &IV, noise, &mut st, |_, _, l| ev.push(l));
+            ev
+        };
+        let leaky = PixelModel {
+            leak_drop: 0.5,
+            ..ideal(0.2)
+        };
+        // A static pixel: both crossings are the leak's.
+        assert_eq!(labelled(0.0, 0.0, &leaky, &[]), [LEAK, LEAK]);
+        // A rise of 0.7 alone makes 3 crossings of 0.2; with a leak of 0.45 the difference grows by
+        // 1.15, 5 crossings: the first 3 are the scene's, the other 2 the leak's.
+        let leakier = PixelModel {
+            leak_drop: 0.45,
+            ..ideal(0.2)
+        };
+        assert_eq!(labelled(0.0, 0.7, &leakier, &[]), [SIGNAL, SIGNAL, SIGNAL, LEAK, LEAK]);
+        // A shot-noise reset is labelled shot noise; a fall makes OFF events, never leak's.
+        assert_eq!(
+            labelled(0.0, 0.0, &ideal(0.2), &[NoiseReset { s: 0.5, on: true }]),
+            [SHOT]
+        );
+        assert_eq!(labelled(0.0, -1.0, &leaky, &[]), [SIGNAL, SIGNAL]);
     }
 
     #[test]

@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::EventSink;
 use crate::frames::{Frame, FrameSource, Pixels};
+use crate::io::labels::LabelWriter;
 use crate::io::npy::write_npy_f32;
 use crate::io::output::{write_new, Outputs};
 use crate::io::output_dir::{Layout, OutputDir};
@@ -139,15 +140,35 @@ pub struct Progress {
     pub events: u64,
 }
 
-/// Runs `source` through `sim` into `sink`; `truth` records ground truth; `progress` is called after
-/// each frame. The sink is finished (file renamed into place) only when everything succeeded.
+/// Runs `source` through `sim` into `sink`; `truth` records ground truth; `labels` gets what made
+/// each event, in the order of the events; `progress` is called after each frame. The sink is
+/// finished (file renamed into place) only when everything succeeded.
 pub fn run(
     source: &mut dyn FrameSource,
     sim: &mut Simulator,
     mut sink: Box<dyn EventSink>,
     mut truth: Option<TruthWriter>,
+    mut labels: Option<LabelWriter>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunSummary> {
+    if labels.is_some() {
+        sim.record_labels();
+    }
+    let mut label_buf = Vec::new();
+    let mut write_labels = |sim: &mut Simulator, n: usize| -> Result<()> {
+        if let Some(w) = labels.as_mut() {
+            label_buf.clear();
+            sim.take_labels(&mut label_buf);
+            if label_buf.len() != n {
+                return Err(Error::External(format!(
+                    "internal: {} labels for {n} events",
+                    label_buf.len()
+                )));
+            }
+            w.write(&label_buf)?;
+        }
+        Ok(())
+    };
     let start = Instant::now();
     let total = source.len_hint().map(|n| n as u64);
     let mut batch = EventBatch::default();
@@ -167,6 +188,7 @@ pub fn run(
         aps.clear();
         sim.process_frame(&frame, &mut batch, &mut aps)?;
         sink.write_batch(&batch)?;
+        write_labels(sim, batch.len())?;
         for f in &aps {
             sink.write_aps_frame(f)?;
         }
@@ -198,7 +220,11 @@ pub fn run(
     batch.clear();
     sim.finish(&mut batch);
     sink.write_batch(&batch)?;
+    write_labels(sim, batch.len())?;
     sink.finish()?;
+    if let Some(w) = labels {
+        w.finish()?;
+    }
     if let Some(t) = truth {
         t.finish()?;
     }

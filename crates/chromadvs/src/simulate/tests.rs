@@ -669,3 +669,92 @@ fn ideal_output_is_identical_for_any_thread_count_with_many_events_per_interval(
         assert_eq!(run(threads), one, "{threads} threads");
     }
 }
+
+/// Events and their labels, recorded.
+fn simulate_labelled(sim: &mut Simulator, frames: &[Frame]) -> (Vec<Event>, Vec<u8>) {
+    sim.record_labels();
+    let mut out = EventBatch::default();
+    let (mut aps, mut labels) = (Vec::new(), Vec::new());
+    for f in frames {
+        sim.process_frame(f, &mut out, &mut aps).unwrap();
+        sim.take_labels(&mut labels);
+        assert_eq!(labels.len(), out.len());
+    }
+    sim.finish(&mut out);
+    sim.take_labels(&mut labels);
+    (out.iter().collect(), labels)
+}
+
+/// Each noise source alone on a static scene makes only events of its own label; with all of them
+/// on a moving scene the events are the same as without labels, one label each, and the static
+/// part of the scene has no signal events.
+#[test]
+fn labels_name_the_source_of_every_event() {
+    use crate::io::labels::EventLabel;
+    let (w, h) = (30, 20);
+    let still: Vec<Frame> = (0..=100).map(|k| grey(k as f64 / 100.0, w, h, |_, _| 0.3)).collect();
+    for (p, want) in [
+        (
+            PixelParams {
+                shot_hz: 5.0,
+                ..PixelParams::default()
+            },
+            EventLabel::Shot,
+        ),
+        (
+            PixelParams {
+                leak_hz: 3.0,
+                ..PixelParams::default()
+            },
+            EventLabel::Leak,
+        ),
+        (
+            PixelParams {
+                hot_pixel_fraction: 0.02,
+                hot_pixel_hz: 100.0,
+                ..PixelParams::default()
+            },
+            EventLabel::Hot,
+        ),
+    ] {
+        let mut s = mono(w, h);
+        s.pixel = p;
+        let mut sim = Simulator::new(s, linear()).unwrap();
+        let (ev, labels) = simulate_labelled(&mut sim, &still);
+        assert!(ev.len() > 100, "{want:?}: {}", ev.len());
+        assert!(labels.iter().all(|&l| l == want as u8), "{want:?}");
+    }
+    // Moving bars on the left half, a still right half; every non-ideality on.
+    let s = typical(&preset("davis346-color").unwrap().with_size(w, h));
+    let frames: Vec<Frame> = (0..200)
+        .map(|k| {
+            grey(k as f64 * 0.005, w, h, |x, _| {
+                if x < w / 2 {
+                    0.1 + 0.8 * ((x + k / 2) % 6 < 3) as u8 as f32
+                } else {
+                    0.3
+                }
+            })
+        })
+        .collect();
+    let cfg = SimulationConfig { seed: 5, ..linear() };
+    let plain = simulate(&mut Simulator::new(s.clone(), cfg.clone()).unwrap(), &frames);
+    let (ev, labels) = simulate_labelled(&mut Simulator::new(s, cfg).unwrap(), &frames);
+    assert_eq!(ev, plain);
+    assert_eq!(labels.len(), ev.len());
+    let still_signal = ev
+        .iter()
+        .zip(&labels)
+        .filter(|(e, &l)| e.x as usize >= w / 2 && l == EventLabel::Signal as u8)
+        .count();
+    assert_eq!(still_signal, 0);
+    let moving_signal = ev
+        .iter()
+        .zip(&labels)
+        .filter(|(e, &l)| (e.x as usize) < w / 2 && l == EventLabel::Signal as u8)
+        .count();
+    assert!(moving_signal > 1000, "{moving_signal}");
+    for l in [EventLabel::Shot, EventLabel::Leak] {
+        assert!(labels.contains(&(l as u8)), "{l:?}");
+    }
+}

@@ -29,9 +29,9 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
     }
     let chans = photo.channels(y);
     let (iv, base) = (ctx.iv, ctx.base_us);
-    let emit = |keys: &mut Vec<u64>, x: usize, s: f64, on: bool| {
+    let emit = |keys: &mut Vec<u64>, x: usize, s: f64, on: bool, label: u8| {
         let rel = (iv.time_us(s) - base).max(0) as u64;
-        keys.push(key.encode(rel, x, y, on));
+        keys.push(key.encode_labelled(rel, x, y, on, label));
     };
     let reference = &mut *st.reference;
     let signal = &mut *st.signal;
@@ -121,8 +121,8 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
             &iv,
             noise,
             &mut state,
-            |s, on| {
-                emit(keys, x, s, on);
+            |s, on, label| {
+                emit(keys, x, s, on, label);
                 count(counts, ci, on);
             },
         );
@@ -143,14 +143,15 @@ pub(super) fn row(ctx: &IntervalCtx<'_>, y: usize, st: &mut PixelRows<'_>, out: 
         let k = rng::poisson_inverse(lambda, rng::unit(rng::draw(ctx.hot_stream, p as u64, 0)));
         for j in 0..k as u64 {
             let s = rng::unit(rng::draw(ctx.hot_stream, p as u64, j + 1));
-            emit(keys, x, s, true);
+            emit(keys, x, s, true, pixel::HOT);
             count(counts, ci, true);
             any_hot = true;
         }
     }
     if any_hot {
         // Restore the row's x order; the stable sort keeps each pixel's events in time order.
-        keys.sort_by_key(|&k| key.place(k));
+        // Labels do not take part: the order is the one without them.
+        keys.sort_by_key(|&k| key.unlabelled(key.place(k)));
     }
     file_row(slices, keys, key, ctx.slice_shift);
 }
