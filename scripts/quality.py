@@ -250,6 +250,10 @@ def write_report(a, rows, total_s):
                 cells.append("–" if v is None else f"{v:.1f}")
             L.append(f"| {i + 1} {patch['name']} | " + " | ".join(cells) + " |")
         L.append("")
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    import denoise_quality
+    counts, drows = denoise_quality.measure(a.chromadvs, pathlib.Path(a.work) / "denoise", 1.0, a.seed)
+    L.extend(denoise_quality.markdown(counts, drows, 1.0, a.seed))
     out = pathlib.Path(a.output)
     tmp = out.with_suffix(".md.tmp")
     tmp.write_text("\n".join(L))

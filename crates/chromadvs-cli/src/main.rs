@@ -12,6 +12,7 @@
 mod convert;
 mod demo;
 mod eval;
+mod filter;
 mod info;
 mod plot;
 mod reconstruct;
@@ -34,6 +35,7 @@ Examples:
   chromadvs simulate frames/ --fps 240 -o events.txt
   chromadvs simulate clip.mp4 --realism typical -o events.txt
   chromadvs convert recording.raw events.h5
+  chromadvs filter events.aedat4 -o clean.aedat4
   chromadvs info recording.aedat4 --json
   chromadvs sensors
   chromadvs sensors show sdavis192 > my_sensor.toml
@@ -65,6 +67,8 @@ enum Command {
     CalibrateColor(reconstruct::CalibrateArgs),
     /// Compare reconstructed frames with ground truth: MSE, PSNR, SSIM, CIEDE2000.
     Eval(eval::EvalArgs),
+    /// Remove noise events (background activity, refractory, hot pixels), any format to any format.
+    Filter(Box<filter::FilterArgs>),
     /// Convert an event file to another format (AEDAT 2/3.1/4, EVT 2/3, DAT, HDF5, NumPy, text).
     Convert(convert::ConvertArgs),
     /// Show what an event file holds: format, sensor, CFA, counts per channel, times, rates.
@@ -215,6 +219,7 @@ fn main() -> ExitCode {
         Command::Reconstruct(args) => reconstruct::run_reconstruct(*args),
         Command::CalibrateColor(args) => reconstruct::run_calibrate(args),
         Command::Eval(args) => eval::run(args),
+        Command::Filter(args) => filter::run(*args),
         Command::Convert(args) => convert::run(args),
         Command::Info(args) => info::run(args),
         Command::Render(args) => render::run(args),

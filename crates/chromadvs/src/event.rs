@@ -89,6 +89,25 @@ impl EventBatch {
         self.p.clear();
     }
 
+    /// Appends events `range` of `other`.
+    pub fn extend_from(&mut self, other: &EventBatch, range: std::ops::Range<usize>) {
+        self.t.extend_from_slice(&other.t[range.clone()]);
+        self.x.extend_from_slice(&other.x[range.clone()]);
+        self.y.extend_from_slice(&other.y[range.clone()]);
+        self.p.extend_from_slice(&other.p[range]);
+    }
+
+    /// Appends the events of `other` whose `keep` entry is true, in order.
+    pub fn extend_kept(&mut self, other: &EventBatch, keep: &[bool]) {
+        fn pick<T: Copy>(out: &mut Vec<T>, src: &[T], keep: &[bool]) {
+            out.extend(src.iter().zip(keep).filter(|(_, &k)| k).map(|(v, _)| *v));
+        }
+        pick(&mut self.t, &other.t, keep);
+        pick(&mut self.x, &other.x, keep);
+        pick(&mut self.y, &other.y, keep);
+        pick(&mut self.p, &other.p, keep);
+    }
+
     /// The `i`-th event.
     pub fn get(&self, i: usize) -> Event {
         Event {
@@ -138,5 +157,9 @@ mod tests {
         let b: EventBatch = events.iter().copied().collect();
         assert_eq!(b.len(), 2);
         assert_eq!(b.iter().collect::<Vec<_>>(), events);
+        let mut c = EventBatch::default();
+        c.extend_from(&b, 1..2);
+        c.extend_kept(&b, &[true, false]);
+        assert_eq!(c.iter().collect::<Vec<_>>(), [events[1], events[0]]);
     }
 }

@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod demo;
+pub mod denoise;
 pub mod error;
 pub mod evaluate;
 pub mod event;

@@ -1,0 +1,100 @@
+//! End-to-end tests of `chromadvs filter` and `simulate --noise-labels`: the simulator labels every
+//! event, the filters are scored against those labels, metadata survives, and bad input fails with
+//! a one-line error.
+
+mod common;
+
+use common::{ok, run, s};
+
+/// A `--realism typical` moving ColorChecker: every event labelled; the default filters keep most
+/// of its signal and remove most of its noise (the simulator's truth, not the filter's own say),
+/// and the output keeps the sensor's CFA.
+#[test]
+fn filter_scores_against_the_simulators_labels_and_keeps_metadata() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (ev, labels, out) = (d.join("ev.txt"), d.join("labels.npy"), d.join("clean.aedat4"));
+    ok(&run(&[
+        "simulate",
+        "stimulus:checker",
+        "--sensor",
+        "davis346-color",
+        "--size",
+        "96x72",
+        "--duration",
+        "0.5",
+        "--realism",
+        "typical",
+        "--seed",
+        "3",
+        "--noise-labels",
+        s(&labels),
+        "-o",
+        s(&ev),
+        "-q",
+    ]));
+    let bytes = std::fs::read(&labels).unwrap();
+    let head = String::from_utf8_lossy(&bytes[..128]);
+    assert!(head.contains("'descr': '|u1'"), "{head}");
+    let o = run(&["filter", s(&ev), "-o", s(&out), "--labels", s(&labels), "--json", "-q"]);
+    ok(&o);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let classes = r["labels"]["classes"].as_array().unwrap();
+    let total: u64 = classes.iter().map(|c| c["events"].as_u64().unwrap()).sum();
+    assert_eq!(total, r["events_read"].as_u64().unwrap(), "one label per event");
+    assert_eq!(bytes.len() as u64 - 128, total);
+    let noise: u64 = classes[1..].iter().map(|c| c["events"].as_u64().unwrap()).sum();
+    assert!(
+        noise > 0 && classes[0]["events"].as_u64().unwrap() > noise,
+        "{classes:?}"
+    );
+    let kept = r["labels"]["signal_kept_fraction"].as_f64().unwrap();
+    let removed = r["labels"]["noise_removed_fraction"].as_f64().unwrap();
+    assert!(kept > 0.9 && removed > 0.5, "kept {kept}, removed {removed}");
+    let info = run(&["info", s(&out), "--json"]);
+    ok(&info);
+    let j: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(j["cfa"], "RG/GB");
+    assert_eq!(j["events"], r["events_written"]);
+}
+
+#[test]
+fn bad_filter_input_fails_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let ev = d.join("ev.txt");
+    ok(&run(&[
+        "simulate",
+        "stimulus:blobs",
+        "--size",
+        "32x24",
+        "--duration",
+        "0.05",
+        "-o",
+        s(&ev),
+        "-q",
+    ]));
+    let o = run(&["filter", s(&ev), "-o", s(&d.join("o.txt")), "--method", "median"]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("median") && e.lines().count() == 1, "{e}");
+    // Labels of another simulation: refused, naming the file.
+    let other = d.join("other.npy");
+    ok(&run(&[
+        "simulate",
+        "stimulus:blobs",
+        "--size",
+        "32x24",
+        "--duration",
+        "0.1",
+        "--noise-labels",
+        s(&other),
+        "-o",
+        s(&d.join("other.txt")),
+        "-q",
+    ]));
+    let o = run(&["filter", s(&ev), "-o", s(&d.join("o.txt")), "--labels", s(&other)]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("other.npy") && e.lines().count() == 1, "{e}");
+}
