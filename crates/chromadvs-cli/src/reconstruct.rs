@@ -8,6 +8,7 @@ use chromadvs::io::atomic::write_atomic;
 use chromadvs::io::output::Outputs;
 use chromadvs::reconstruct::calibrate::{read_ccm, write_ccm};
 use chromadvs::reconstruct::complementary::Anchor;
+use chromadvs::reconstruct::pipeline::FrameTimes;
 use chromadvs::reconstruct::poisson::PoissonOptions;
 use chromadvs::reconstruct::{
     calibrate, reconstruct, CalibrateOptions, Ccm, DemosaicMethod, InitSpec, Method, ReconSensor, ReconstructOptions,
@@ -23,7 +24,8 @@ OUT is a folder (frames/NNNNNN.png in sRGB, log/NNNNNN.npy with the reconstructe
 brightness before demosaicking, timestamps.txt: the layout of simulate --save-frames), an animated
 .gif, or a video (.mp4, .mkv, .mov, .avi) written through the system ffmpeg.
 
-Methods:
+Methods (default complementary from a mid-grey start: the best we have for events alone; a known
+start, --init FILE or --init aps, gives more):
   naive          the paper's direct integration (Sec. III.A): bin, scale by the thresholds, integrate
                  from --init, exponentiate, undo each channel's QE, demosaic, white balance
   poisson        the paper's computational approach (Sec. III.B): events without a neighbour within
@@ -35,8 +37,13 @@ Methods:
                  the APS frames with --init aps)
 
 The CFA and thresholds come from the event file's header; --sensor fills in what it lacks, and
---theta-on/--theta-off override it. Frames are at T0 + k * bin, T0 the multiple of the bin at or
-before the first event (or --start), so they line up with simulated ground truth.
+--theta-on/--theta-off override it. Frames are at T0 + k * bin (each time rounded to the µs on its
+own, so 33.3666667 ms bins do not drift), T0 the last multiple of the bin before the first event (or
+--start), so they line up with simulated ground truth; or at the times of --frame-times FILE. Frame k
+holds every event with T(k-1) < t <= T(k); events at or before T0 precede the initial frame.
+
+Denoising: --denoise LIST runs the filters of `chromadvs filter` on the events first (hot pixels
+found by a first pass are also masked in the frames: filled from their same-channel neighbours).
 
 Colour: --white-balance paper applies grey world (Eq. 2) and, with W pixels, the W scaling (Eq. 3);
 --ccm FILE applies a matrix from calibrate-color after it; --ccm sensor inverts the sensor model's
@@ -44,8 +51,10 @@ channel crosstalk exactly (use it with --white-balance none).
 
 Examples:
   chromadvs reconstruct events.txt -o recon/
+  chromadvs reconstruct noisy.aedat4 -o recon/ --denoise default
   chromadvs reconstruct events.txt -o recon.gif --method poisson --auto-thresholds
   chromadvs reconstruct events.txt -o recon/ --init truth/log/000000.npy --white-balance none --ccm sensor
+  chromadvs reconstruct video.aedat4 -o recon/ --frame-times truth/timestamps.txt
   chromadvs reconstruct rec.aedat4 -o rec.mp4 --method complementary --init aps --cutoff-hz 1
   chromadvs reconstruct old.txt -o recon/ --sensor davis346-color --theta-on 0.2 --theta-off 0.2
 
@@ -68,13 +77,18 @@ pub struct ReconstructArgs {
     #[arg(short = 'o', long = "output", value_name = "OUT")]
     output: PathBuf,
 
-    /// naive, poisson or complementary.
-    #[arg(long, value_name = "M", default_value = "naive")]
-    method: String,
+    /// naive, poisson or complementary [default: the best method for events alone, complementary].
+    #[arg(long, value_name = "M")]
+    method: Option<String>,
 
-    /// Bin length, ms: one output frame per bin.
-    #[arg(long, value_name = "MS", default_value_t = 2.0)]
-    bin_ms: f64,
+    /// Bin length, ms: one output frame per bin (need not be a whole number of µs) [default: 2].
+    #[arg(long, value_name = "MS")]
+    bin_ms: Option<f64>,
+
+    /// One output frame at each time of FILE (seconds, one per line, e.g. a truth timestamps.txt),
+    /// events binned between them, instead of --bin-ms.
+    #[arg(long, value_name = "FILE", conflicts_with = "bin_ms")]
+    frame_times: Option<PathBuf>,
 
     /// Time of the initial frame, s [default: the bin holding the first event; with --init aps the
     /// middle of the first APS exposure].
@@ -95,9 +109,18 @@ pub struct ReconstructArgs {
     balance: f64,
 
     /// Initial frame: white, gray, aps (the file's first APS frame), or FILE (a .npy log mosaic, e.g.
-    /// truth/log/000000.npy, or an image).
-    #[arg(long, value_name = "white|gray|FILE|aps", default_value = "white")]
-    init: String,
+    /// truth/log/000000.npy, or an image) [default: gray, the guess for events alone].
+    #[arg(long, value_name = "white|gray|FILE|aps")]
+    init: Option<String>,
+
+    /// Denoise the events first: a filter list as for `chromadvs filter --method` (hot, refractory,
+    /// activity; default = hot,activity; none) [default: none].
+    #[arg(long, value_name = "LIST")]
+    denoise: Option<String>,
+
+    // The --denoise filters' settings, as for `chromadvs filter`.
+    #[command(flatten)]
+    denoise_flags: crate::filter::DenoiseFlags,
 
     /// bilinear, malvar (Bayer) or rgbw (RGBW 2x2) [default: malvar for Bayer, rgbw for RGBW, else
     /// bilinear].
@@ -129,7 +152,8 @@ pub struct ReconstructArgs {
     #[arg(long, value_name = "K")]
     shrink: Option<f64>,
 
-    /// poisson: support window of the time-surface noise test, ms (0: keep every event).
+    /// poisson: support window of the time-surface noise test, ms (0: keep every event) [default:
+    /// two output frame intervals, at least 1 ms].
     #[arg(long, value_name = "MS")]
     support_ms: Option<f64>,
 
@@ -202,9 +226,12 @@ impl ReconstructArgs {
             if !(ms >= 0.0 && ms.is_finite()) {
                 return Err(chromadvs::Error::param("--support-ms", format!("{ms} (must be >= 0)")).into());
             }
-            poisson.support_us = (ms * 1000.0).round() as i64;
+            poisson.support_us = Some((ms * 1000.0).round() as i64);
         }
-        let method = Method::parse(&self.method)?;
+        let method = match &self.method {
+            Some(m) => Method::parse(m)?,
+            None => Method::blind_default(),
+        };
         let only = |set: bool, flag: &str, m: Method| -> Result<(), CliError> {
             if set && method != m {
                 return Err(chromadvs::Error::param(flag, format!("applies to --method {} only", m.name())).into());
@@ -227,12 +254,20 @@ impl ReconstructArgs {
         )?;
         Ok(ReconstructOptions {
             method,
-            bin_ms: self.bin_ms,
+            bin_ms: self.bin_ms.unwrap_or(ReconstructOptions::default().bin_ms),
+            frame_times: self.frame_times.clone().map(FrameTimes::File),
             start_s: self.start,
             end_s: self.end,
             auto_thresholds: self.auto_thresholds,
             balance: self.balance,
-            init: InitSpec::parse(&self.init)?,
+            init: match &self.init {
+                Some(i) => InitSpec::parse(i)?,
+                None => InitSpec::blind_default(),
+            },
+            init_defaulted: self.init.is_none(),
+            denoise: self
+                .denoise_flags
+                .options(self.denoise.as_deref().unwrap_or("none"), "--denoise")?,
             demosaic: self.demosaic.as_deref().map(DemosaicMethod::parse).transpose()?,
             white_balance: WhiteBalance::parse(&self.white_balance)?,
             ccm: None,

@@ -56,6 +56,43 @@ fn filter_scores_against_the_simulators_labels_and_keeps_metadata() {
     let j: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
     assert_eq!(j["cfa"], "RG/GB");
     assert_eq!(j["events"], r["events_written"]);
+    // The same filters as a reconstruction stage, with the events each removed in the summary.
+    let recon = d.join("recon");
+    let summary = d.join("summary.json");
+    ok(&run(&[
+        "reconstruct",
+        s(&ev),
+        "-o",
+        s(&recon),
+        "--denoise",
+        "default",
+        "--bin-ms",
+        "50",
+        "--summary-json",
+        s(&summary),
+        "-q",
+    ]));
+    let rj: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap();
+    let removed: u64 = rj["denoise"]["removed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["events"].as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        removed,
+        r["events_read"].as_u64().unwrap() - r["events_written"].as_u64().unwrap()
+    );
+    let dropped: u64 = rj["dropped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["events"].as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        rj["events_used"].as_u64().unwrap() + dropped,
+        rj["events_read"].as_u64().unwrap()
+    );
 }
 
 #[test]

@@ -258,3 +258,53 @@ fn help_shows_examples() {
         assert!(text.contains("Examples:") && text.contains(cmd), "{cmd}");
     }
 }
+
+/// With neither --method nor --init, reconstruct uses the events-only default and says that a
+/// known start gives more; with --frame-times it writes one frame at each truth time, so eval pairs
+/// every truth frame; and every event read is either used or counted as left out by a stage (the
+/// Poisson support test included).
+#[test]
+fn blind_default_frame_times_and_every_event_accounted_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "stimulus:blobs", "48x40", "0.1", &["--realism", "typical"]);
+    let (ev, truth) = (d.join("events.txt"), d.join("truth"));
+    let stamps = truth.join("timestamps.txt");
+    for method in [None, Some("poisson")] {
+        let recon = d.join(format!("recon-{}", method.unwrap_or("default")));
+        let summary = recon.with_extension("json");
+        let mut args = vec!["reconstruct", s(&ev), "-o", s(&recon), "--frame-times", s(&stamps)];
+        args.extend(["--summary-json", s(&summary), "-q"]);
+        if let Some(m) = method {
+            args.extend(["--method", m]);
+        }
+        ok(&run(&args));
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap();
+        assert_eq!(j["method"], method.unwrap_or("complementary"));
+        assert_eq!(j["init"], "gray");
+        assert_eq!(j["init_is_guess"], true);
+        let notes = j["notes"].to_string();
+        assert!(notes.contains("--init aps"), "{notes}");
+        assert_eq!(times(&recon), times(&truth));
+        let dropped = j["dropped"].as_array().unwrap();
+        let left_out: u64 = dropped.iter().map(|x| x["events"].as_u64().unwrap()).sum();
+        assert_eq!(
+            j["events_used"].as_u64().unwrap() + left_out,
+            j["events_read"].as_u64().unwrap()
+        );
+        if method == Some("poisson") {
+            let support = dropped
+                .iter()
+                .find(|x| x["stage"].as_str().unwrap().starts_with("poisson"));
+            assert!(
+                support.is_some_and(|x| x["events"].as_u64().unwrap() > 0),
+                "{dropped:?}"
+            );
+        }
+        let o = run(&["eval", "--truth", s(&truth), "--recon", s(&recon), "--json", "-q"]);
+        ok(&o);
+        let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(e["overall"]["frames_unmatched"], 0);
+        assert_eq!(e["overall"]["frames_matched"], e["overall"]["truth_frames"]);
+    }
+}

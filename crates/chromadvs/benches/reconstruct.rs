@@ -91,7 +91,7 @@ fn bench(c: &mut Criterion) {
                     rgb: Vec::new(),
                     frames: 0,
                 };
-                let mut binner = Binner::new(TimeGrid::new(0, BIN_US).unwrap(), i64::MAX);
+                let mut binner = Binner::new(TimeGrid::new(0, BIN_US as f64).unwrap(), i64::MAX);
                 binner.push(&ev, &mut n).unwrap();
                 binner.finish(Some(bins as i64 * BIN_US), &mut n).unwrap();
                 n.frames
@@ -121,6 +121,7 @@ fn bench(c: &mut Criterion) {
         init.clone(),
         Thresholds::nominal(&model),
         &PoissonOptions::default(),
+        BIN_US as f64,
     )
     .unwrap();
     state.events(&ev, 0..ev.len());

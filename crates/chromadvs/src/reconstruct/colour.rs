@@ -11,7 +11,10 @@
 //!    * `none`: the input-referred values as they are.
 //!
 //!    Channel means R_m, G_m, B_m, W_m are the means of each channel's own samples in the frame
-//!    (per frame, as the paper writes "of a reconstructed frame").
+//!    (per frame, as the paper writes "of a reconstructed frame"), winsorised in log space at each
+//!    channel's 1 % and 99 % quantiles ([`super::robust`]), so that a few hot pixels cannot set
+//!    the gains; pixels of a hot-pixel mask are first replaced by their same-channel neighbours'
+//!    median ([`Renderer::set_mask`]).
 //! 4. An optional 3 × 3 colour-correction matrix ([`Ccm`], `--ccm`) on linear RGB.
 //! 5. sRGB encoding (IEC 61966-2-1) to 8 bits, clipped to [0, 1].
 //!
@@ -20,6 +23,7 @@
 use super::demosaic::{Demosaicker, Planes};
 use super::integrate::LinearMosaic;
 use super::model::ReconSensor;
+use super::robust::{LogBounds, PixelMask};
 use super::simd::multiversion;
 use crate::error::{Error, Result};
 use crate::sensor::{linear_to_srgb, Channel};
@@ -223,6 +227,21 @@ pub struct Renderer {
     linear: Vec<f32>,
     planes: Planes,
     zeros: Vec<f32>,
+    bounds: LogBounds,
+    mask: PixelMask,
+    /// The log mosaic with the masked pixels replaced.
+    masked_log: Vec<f32>,
+}
+
+/// `log`, or with a non-empty `mask` a copy in `scratch` with the masked pixels replaced.
+fn masked<'a>(mask: &PixelMask, scratch: &'a mut Vec<f32>, log: &'a [f32]) -> &'a [f32] {
+    if mask.is_empty() {
+        return log;
+    }
+    scratch.clear();
+    scratch.extend_from_slice(log);
+    mask.apply(scratch);
+    scratch
 }
 
 impl Renderer {
@@ -243,12 +262,28 @@ impl Renderer {
             linear: vec![0.0; model.pixels()],
             planes: Planes::default(),
             zeros: vec![0.0; model.width],
+            bounds: LogBounds::new(&model.cfa, model.width, model.height),
+            mask: PixelMask::default(),
+            masked_log: Vec::new(),
         }
+    }
+
+    /// Pixels to replace by the median of their same-channel neighbours in every frame (known hot
+    /// pixels), as indices y · width + x.
+    pub fn set_mask(&mut self, pixels: Vec<u32>) {
+        self.mask = PixelMask::new(&self.model.cfa, self.model.width, self.model.height, pixels);
+    }
+
+    /// Step 1 for `log` (masked): the linear mosaic and each channel's winsorised sum.
+    fn linearise(&mut self, log: &[f32]) -> [f64; 4] {
+        let log = masked(&self.mask, &mut self.masked_log, log);
+        let clamp = (self.white_balance != WhiteBalance::None).then(|| self.bounds.bounds(log));
+        self.linear_pass.run(log, &mut self.linear, clamp.as_ref())
     }
 
     /// Steps 1–3 for `log`: the demosaicked planes and the balance gains.
     fn prepare(&mut self, log: &[f32]) -> FrameColour {
-        let sums = self.linear_pass.run(log, &mut self.linear);
+        let sums = self.linearise(log);
         self.demosaic.run(&self.linear, &mut self.planes);
         self.colour_of(sums)
     }
@@ -310,6 +345,8 @@ impl Renderer {
     /// 8-bit sRGB of the mosaic `log`, interleaved, into `out`.
     pub fn srgb(&mut self, log: &[f32], out: &mut Vec<u8>) -> FrameColour {
         out.resize(self.model.pixels() * 3, 0);
+        let sums = self.linearise(log);
+        let info = self.colour_of(sums);
         let ccm = self.ccm.map(|m| m.0.map(|r| r.map(|v| v as f32)));
         let enc = &self.encoder;
         let encode = |row: &mut [u8], [r, g, b]: [&[f32]; 3], k: [f32; 3]| match &ccm {
@@ -323,8 +360,6 @@ impl Renderer {
                 }
             }
         };
-        let sums = self.linear_pass.run(log, &mut self.linear);
-        let info = self.colour_of(sums);
         // Malvar on Bayer: each row is encoded as soon as it is demosaicked, in the same pass (the gains
         // come from the linear mosaic, so they are known before). Same values as the two-pass path.
         let k = info.gains.map(|v| v as f32);
@@ -415,6 +450,46 @@ mod tests {
             if wb == WhiteBalance::Paper {
                 // All gains scale to W_m / mean(R_m, G_m, B_m); the level is max/mean · W_m, close to v.
                 assert!(px[1] > 0.4 && px[1] < 0.7, "{px:?}");
+            }
+        }
+    }
+
+    /// Hot pixels at L = +20 (what naive integration of a hot pixel's events reaches under
+    /// `--realism typical`) on a uniform grey scene: with plain channel means they alone would set
+    /// the grey-world gains; the winsorised means keep the scene neutral, and a mask of them makes
+    /// them render like their neighbours.
+    #[test]
+    fn hot_pixels_do_not_decide_the_white_balance() {
+        let (w, h) = (40, 30);
+        let s = preset("davis346-color").unwrap().with_size(w, h);
+        let m = ReconSensor::from_sensor(&s, 1e-3);
+        let mut log = super::super::integrate::uniform_log(&m, 0.2);
+        // 0.25 % of the pixels, in R and G: 1 R (x, y even) and 2 G.
+        let hot = [4 * w + 6, 7 * w + 10, 20 * w + 12];
+        for &k in &hot {
+            log[k] = 20.0;
+        }
+        let neutral = |lin: &[f32], k: usize| {
+            let px = &lin[3 * k..3 * k + 3];
+            (px[0] - px[1]).abs() < 0.01 * px[1] && (px[2] - px[1]).abs() < 0.01 * px[1]
+        };
+        for wb in [WhiteBalance::GreyWorld, WhiteBalance::Paper] {
+            let d = Demosaicker::new(DemosaicMethod::Bilinear, &m.cfa, w, h).unwrap();
+            let mut r = Renderer::new(&m, d, wb, None);
+            let mut lin = Vec::new();
+            r.linear_rgb(&log, &mut lin);
+            let far = 25 * w + 30;
+            assert!(neutral(&lin, far), "{wb:?}: {:?}", &lin[3 * far..3 * far + 3]);
+            r.set_mask(hot.iter().map(|&k| k as u32).collect());
+            let mut masked = Vec::new();
+            r.linear_rgb(&log, &mut masked);
+            for &k in &hot {
+                assert!(
+                    neutral(&masked, k),
+                    "{wb:?} masked {k}: {:?}",
+                    &masked[3 * k..3 * k + 3]
+                );
+                assert!((masked[3 * k + 1] - masked[3 * far + 1]).abs() < 1e-3 * masked[3 * far + 1]);
             }
         }
     }

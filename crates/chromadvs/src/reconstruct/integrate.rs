@@ -55,6 +55,12 @@ impl InitSpec {
         }
     }
 
+    /// The start used when none is named: with nothing known, mid-grey (the least wrong guess for
+    /// a natural scene; white puts every pixel at full scale, so the first frames are pink or white).
+    pub fn blind_default() -> InitSpec {
+        InitSpec::Gray
+    }
+
     /// The name as given on the command line.
     pub fn describe(&self) -> String {
         match self {
@@ -252,10 +258,29 @@ impl LinearMosaic {
         }
     }
 
-    /// Converts `log` into `out`; returns the sum of each channel's values (R, G, B, W).
-    pub fn run(&self, log: &[f32], out: &mut [f32]) -> [f64; 4] {
+    /// Converts `log` into `out`; returns the sum of each channel's values (R, G, B, W), each value
+    /// first clamped to its channel's `clamp` bounds on L when given (a winsorised sum: see
+    /// [`super::robust`]).
+    pub fn run(&self, log: &[f32], out: &mut [f32], clamp: Option<&[Option<(f32, f32)>; 4]>) -> [f64; 4] {
         let (w, tw, eps) = (self.width.max(1), self.tile_width, self.eps);
         let th = self.inv_rows.len();
+        // Bounds on the linear value of each tile row's column phase (exp is monotone, so clamping
+        // L and clamping (e^L − ε) · inv are the same).
+        let bounds: Vec<Vec<(f32, f32)>> = (0..th)
+            .map(|r| {
+                (0..tw)
+                    .map(|cx| {
+                        let c = self.phase_channels[r][cx] as usize & 3;
+                        let inv = self.inv_rows[r][cx];
+                        let lin = |l: f32| ((l as f64).exp() as f32 - eps) * inv;
+                        match clamp.and_then(|b| b[c]) {
+                            Some((lo, hi)) => (lin(lo).max(0.0), lin(hi).max(0.0)),
+                            None => (0.0, f32::INFINITY),
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
         out.par_chunks_mut(w)
             .zip(log.par_chunks(w))
             .enumerate()
@@ -263,14 +288,17 @@ impl LinearMosaic {
                 exp_row(l, &self.inv_rows[y % th], eps, o);
                 let mut sums = [0.0f64; 4];
                 let phases = &self.phase_channels[y % th];
+                let bounds = &bounds[y % th];
                 if 8 % tw == 0 {
                     // Eight independent lanes (lane k holds column phase k mod tw) vectorise.
+                    let lo: [f32; 8] = std::array::from_fn(|k| bounds[k % tw].0);
+                    let hi: [f32; 8] = std::array::from_fn(|k| bounds[k % tw].1);
                     let mut lanes = [0.0f32; 8];
                     let chunks = o.chunks_exact(8);
                     let rest = chunks.remainder();
                     for c in chunks {
                         for k in 0..8 {
-                            lanes[k] += c[k];
+                            lanes[k] += c[k].max(lo[k]).min(hi[k]);
                         }
                     }
                     for (k, &v) in lanes.iter().enumerate() {
@@ -278,11 +306,13 @@ impl LinearMosaic {
                     }
                     let base = o.len() - rest.len();
                     for (k, &v) in rest.iter().enumerate() {
-                        sums[phases[(base + k) % tw] as usize & 3] += v as f64;
+                        let (lo, hi) = bounds[(base + k) % tw];
+                        sums[phases[(base + k) % tw] as usize & 3] += v.max(lo).min(hi) as f64;
                     }
                 } else {
                     for (cx, &c) in phases.iter().enumerate() {
-                        let s: f32 = o.iter().skip(cx).step_by(tw).sum();
+                        let (lo, hi) = bounds[cx];
+                        let s: f32 = o.iter().skip(cx).step_by(tw).map(|v| v.max(lo).min(hi)).sum();
                         sums[c as usize & 3] += s as f64;
                     }
                 }
@@ -308,7 +338,7 @@ multiversion! {
 /// Input-referred linear value of every pixel: (e^L − ε) / attenuation of its channel, at least 0
 /// (a one-off use of [`LinearMosaic`]).
 pub fn linear_mosaic(log: &[f32], model: &ReconSensor, out: &mut [f32]) {
-    LinearMosaic::new(model).run(log, out);
+    LinearMosaic::new(model).run(log, out, None);
 }
 
 #[cfg(test)]

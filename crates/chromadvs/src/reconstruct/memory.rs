@@ -38,11 +38,7 @@ impl EventSource for MemorySource {
 
     fn read_batch(&mut self, out: &mut EventBatch, max: usize) -> Result<usize> {
         let end = (self.pos + max.max(1)).min(self.events.len());
-        let r = self.pos..end;
-        out.t.extend_from_slice(&self.events.t[r.clone()]);
-        out.x.extend_from_slice(&self.events.x[r.clone()]);
-        out.y.extend_from_slice(&self.events.y[r.clone()]);
-        out.p.extend_from_slice(&self.events.p[r]);
+        out.extend_from(&self.events, self.pos..end);
         let n = end - self.pos;
         self.pos = end;
         Ok(n)

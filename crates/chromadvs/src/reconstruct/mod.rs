@@ -12,6 +12,7 @@
 //! | [`integrate`] | step 3: the initial frame (`--init`), log integration, exponentiation, attenuation |
 //! | [`demosaic`] | step 4: bilinear, Malvar–He–Cutler (Bayer), gradient-corrected RGBW |
 //! | [`colour`] | steps 5–7: monochromatic primaries, grey world Eq. (2), W scaling Eq. (3), CCM, sRGB |
+//! | [`robust`] | robust frame statistics: winsorised channel means, hot-pixel masking |
 //! | [`timesurface`] | per-pixel event times and the spatio-temporal support of each event |
 //! | [`poisson`] | the computational method: DCT Poisson solves per CFA sub-lattice |
 //! | [`complementary`] | the per-pixel complementary (high-pass) filter |
@@ -35,6 +36,7 @@ pub mod model;
 pub mod pipeline;
 pub mod poisson;
 mod report;
+pub mod robust;
 mod simd;
 mod state;
 mod stream;
@@ -76,6 +78,12 @@ impl Method {
                 format!("'{s}' (use naive, poisson or complementary)"),
             )),
         }
+    }
+
+    /// The method used when none is named: the best events-only method measured (QUALITY.md,
+    /// natural video from a blind start). The learned network takes this place once it exists.
+    pub fn blind_default() -> Method {
+        Method::Complementary
     }
 
     /// The name as written on the command line.

@@ -21,14 +21,16 @@ use super::model::{ReconSensor, SensorFallback};
 use super::poisson::PoissonOptions;
 use super::state::State;
 use super::stream::{Lead, Run, Sink};
-use super::thresholds::{BalanceReport, EventCounts, Thresholds};
+use super::thresholds::{BalanceReport, Thresholds};
 use super::Method;
+use crate::denoise::{DenoiseOptions, Denoiser, PixelCounts};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::{open_source, EventSource, SourceOptions, StreamInfo};
+use crate::frames::folder::parse_timestamps;
 use crate::io::frames_out::{open_writer, output_kind, OutputKind, WriterOptions, GIF_MAX_FPS};
 use crate::io::output::Outputs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use super::memory::MemorySource;
@@ -44,19 +46,27 @@ pub const MAX_EVENTS_BEFORE_APS: usize = 1 << 26;
 pub struct ReconstructOptions {
     /// `--method`.
     pub method: Method,
-    /// `--bin-ms`: bin length t_b, ms (default 2: 500 frames/s).
+    /// `--bin-ms`: bin length t_b, ms (default 2: 500 frames/s); need not be a whole number of µs.
     pub bin_ms: f64,
+    /// `--frame-times`: one output frame at each of these times instead of the regular bins (frame 0,
+    /// the initial frame, at the first).
+    pub frame_times: Option<FrameTimes>,
     /// `--start`: time of the initial frame, s (default: the bin holding the first event, on a grid
     /// of multiples of t_b; with `--init aps`, the middle of the first APS exposure).
     pub start_s: Option<f64>,
     /// `--end`: last time reconstructed, s (default: the last event).
     pub end_s: Option<f64>,
+    /// `--denoise`: filters run on the events before the bins (no filter by default).
+    pub denoise: DenoiseOptions,
     /// `--auto-thresholds`.
     pub auto_thresholds: bool,
     /// `--balance`: factor on θ_OFF.
     pub balance: f64,
     /// `--init`.
     pub init: InitSpec,
+    /// True when the caller named no start (`--init`) and `init` is [`InitSpec::blind_default`]:
+    /// the summary says so.
+    pub init_defaulted: bool,
     /// `--demosaic` (None: Malvar for Bayer, gradient-corrected for RGBW, else bilinear).
     pub demosaic: Option<DemosaicMethod>,
     /// `--white-balance`.
@@ -86,11 +96,17 @@ impl Default for ReconstructOptions {
         ReconstructOptions {
             method: Method::Naive,
             bin_ms: 2.0,
+            frame_times: None,
             start_s: None,
             end_s: None,
+            denoise: DenoiseOptions {
+                filters: Vec::new(),
+                ..DenoiseOptions::default()
+            },
             auto_thresholds: false,
             balance: 1.0,
             init: InitSpec::White,
+            init_defaulted: false,
             demosaic: None,
             white_balance: WhiteBalance::Paper,
             ccm: None,
@@ -118,6 +134,38 @@ pub fn bytes_per_pixel(method: Method) -> u64 {
     }
 }
 
+/// Where `--frame-times` come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FrameTimes {
+    /// A text file, one time in seconds per line (a `timestamps.txt`; `#` comments and blank lines
+    /// skipped).
+    File(PathBuf),
+    /// Times in seconds.
+    Seconds(Vec<f64>),
+}
+
+impl FrameTimes {
+    /// The times in µs, rounded to the event clock; errors name the file and line.
+    pub fn read_us(&self) -> Result<Vec<i64>> {
+        let secs = match self {
+            FrameTimes::File(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                parse_timestamps(p, &text)?
+            }
+            FrameTimes::Seconds(v) => v.clone(),
+        };
+        secs.iter().map(|&s| us_of(s, "--frame-times")).collect()
+    }
+
+    /// For messages: the file, or how many times were given.
+    pub fn describe(&self) -> String {
+        match self {
+            FrameTimes::File(p) => p.display().to_string(),
+            FrameTimes::Seconds(v) => format!("{} times", v.len()),
+        }
+    }
+}
+
 /// A progress report after each frame.
 #[derive(Clone, Copy, Debug)]
 pub struct Progress {
@@ -131,8 +179,10 @@ pub struct Progress {
 pub(super) struct Checked {
     /// What `output` is.
     pub kind: OutputKind,
-    /// `--bin-ms`, µs.
-    pub bin_us: i64,
+    /// `--bin-ms`, µs (not necessarily whole).
+    pub bin_us: f64,
+    /// `--frame-times`, µs.
+    pub frame_times_us: Option<Vec<i64>>,
     /// `--start`, µs.
     pub start_us: Option<i64>,
     /// `--end`, µs.
@@ -146,11 +196,18 @@ impl Checked {
         if !(opts.bin_ms > 0.0 && opts.bin_ms.is_finite()) {
             return Err(Error::param("--bin-ms", format!("{} (must be > 0)", opts.bin_ms)));
         }
-        let bin_us = (opts.bin_ms * 1000.0).round() as i64;
-        if bin_us < 1 {
+        let bin_us = opts.bin_ms * 1000.0;
+        if bin_us < 1.0 {
             return Err(Error::param(
                 "--bin-ms",
                 format!("{} ms is below the 1 µs time resolution", opts.bin_ms),
+            ));
+        }
+        let frame_times_us = opts.frame_times.as_ref().map(FrameTimes::read_us).transpose()?;
+        if frame_times_us.is_some() && (opts.start_s.is_some() || opts.end_s.is_some()) {
+            return Err(Error::param(
+                "--frame-times",
+                "cannot be combined with --start or --end (the list sets every frame time)",
             ));
         }
         let start_us = opts.start_s.map(|s| us_of(s, "--start")).transpose()?;
@@ -167,6 +224,7 @@ impl Checked {
             ));
         }
         opts.poisson.validate()?;
+        opts.denoise.validate()?;
         if let (Some(Anchor::Frames), false) = (opts.anchor, opts.init == InitSpec::Aps) {
             return Err(Error::param(
                 "--anchor",
@@ -176,6 +234,7 @@ impl Checked {
         Ok(Checked {
             kind,
             bin_us,
+            frame_times_us,
             start_us,
             end_us,
         })
@@ -250,14 +309,21 @@ pub fn reconstruct_stream(
     if opts.white_balance == WhiteBalance::Paper && !model.cfa.channels().contains(&crate::sensor::Channel::W) {
         notes.push("no W pixels: the paper's white balance applies grey world (Eq. 2) only".into());
     }
-    let (thresholds, balance) = thresholds(&mut source, open, &model, opts, &checked)?;
+    let (thresholds, balance, counts) = first_pass(&mut source, open, &model, opts, &checked)?;
+    let denoiser = (!opts.denoise.filters.is_empty())
+        .then(|| Denoiser::new(&opts.denoise, model.width, model.height, &model.cfa, counts.as_ref()))
+        .transpose()?;
     let lead = Lead::read(&mut *source, opts.init == InitSpec::Aps)?;
     let (init_log, grid) = initial_frame(&lead, opts, &model, &checked)?;
     let anchor = Checked::anchor(opts);
-    let state = State::new(opts, &model, init_log, thresholds, anchor, grid.origin_us)?;
+    let state = State::new(opts, &model, init_log, thresholds, anchor, &grid)?;
+    let mut renderer = Renderer::new(&model, demosaicker, opts.white_balance, opts.ccm);
+    if let Some(d) = &denoiser {
+        renderer.set_mask(d.hot_pixels().to_vec());
+    }
     let playback = match opts.playback_fps {
         Some(f) => f,
-        None => (1000.0 / opts.bin_ms).min(GIF_MAX_FPS),
+        None => (1e6 / grid.bin_us().max(1.0)).min(GIF_MAX_FPS),
     };
     let writer = open_writer(
         output,
@@ -272,15 +338,16 @@ pub fn reconstruct_stream(
     let run = Run {
         sink: Sink {
             state,
-            renderer: Renderer::new(&model, demosaicker, opts.white_balance, opts.ccm),
+            renderer,
             writer,
             write_log: checked.kind == OutputKind::Folder,
-            grid,
+            grid: grid.clone(),
             rgb: Vec::new(),
             events_read: lead.events_read,
             progress,
         },
-        binner: Binner::new(grid, checked.end_us.unwrap_or(i64::MAX)),
+        denoiser,
+        binner: Binner::new(grid.clone(), checked.end_us.unwrap_or(i64::MAX)),
         model: &model,
         use_aps: anchor == Anchor::Frames && opts.method == Method::Complementary,
         end_us: checked.end_us,
@@ -328,39 +395,45 @@ fn reserve_memory(info: &StreamInfo, opts: &ReconstructOptions) -> Result<()> {
         })
 }
 
-/// Step 2: the nominal thresholds, or with `--auto-thresholds` those balanced by a counting pass
-/// over the window (after which `source` is opened again); then `--balance`.
-fn thresholds(
+/// Step 2: the nominal thresholds, or with `--auto-thresholds` those balanced by a first pass
+/// over the window, then `--balance`. The same pass counts events per pixel for hot-pixel removal
+/// (`--denoise hot`). After a first pass `source` is opened again.
+fn first_pass(
     source: &mut Box<dyn EventSource>,
     open: &mut dyn FnMut() -> Result<Box<dyn EventSource>>,
     model: &ReconSensor,
     opts: &ReconstructOptions,
     checked: &Checked,
-) -> Result<(Thresholds, Option<BalanceReport>)> {
+) -> Result<(Thresholds, Option<BalanceReport>, Option<PixelCounts>)> {
     let mut thresholds = Thresholds::nominal(model);
     let mut balance = None;
-    if opts.auto_thresholds {
-        let mut counts = EventCounts::new(model.width, model.height);
+    let mut counts = None;
+    if opts.auto_thresholds || opts.denoise.needs_counts() {
+        let mut c = PixelCounts::new(model.width, model.height);
         let mut b = EventBatch::with_capacity(BATCH_EVENTS);
-        let (lo, hi) = (checked.start_us.unwrap_or(i64::MIN), checked.end_us.unwrap_or(i64::MAX));
+        let (after, until) = (checked.start_us.unwrap_or(i64::MIN), checked.end_us.unwrap_or(i64::MAX));
         loop {
             b.clear();
             if source.read_batch(&mut b, BATCH_EVENTS)? == 0 {
                 break;
             }
-            counts.add(&b, lo, hi);
+            c.add(&b, after, until);
         }
-        let (t, r) = Thresholds::balanced(model, &counts);
-        thresholds = t;
-        balance = Some(r);
+        if opts.auto_thresholds {
+            let (t, r) = Thresholds::balanced(model, &c);
+            thresholds = t;
+            balance = Some(r);
+        }
+        counts = Some(c);
         *source = open()?;
     }
-    Ok((thresholds.with_balance(opts.balance)?, balance))
+    Ok((thresholds.with_balance(opts.balance)?, balance, counts))
 }
 
-/// The initial log frame and the time grid: from the first APS frame (`--init aps`, the grid at the
-/// middle of its exposure unless `--start`), or from `--init` with the grid at `--start` or aligned
-/// to the first event.
+/// The initial log frame and the time grid. The grid: `--frame-times`; else with `--init aps` at
+/// the middle of the first APS exposure unless `--start`; else at `--start` or aligned to the first
+/// event. The frame: the first APS frame (`--init aps`, taken as the state at the grid's first
+/// time), or `--init`.
 fn initial_frame(
     lead: &Lead,
     opts: &ReconstructOptions,
@@ -368,27 +441,27 @@ fn initial_frame(
     checked: &Checked,
 ) -> Result<(Vec<f32>, TimeGrid)> {
     let bin_us = checked.bin_us;
-    Ok(match opts.init {
-        InitSpec::Aps => {
-            let f = lead
-                .aps_first
+    let aps = match opts.init {
+        InitSpec::Aps => Some(
+            lead.aps_first
                 .as_ref()
-                .ok_or_else(|| Error::param("--init aps", "the event file holds no APS frames"))?;
-            let mid = (f.t_start_us + f.t_end_us) / 2;
-            let origin = checked.start_us.unwrap_or(mid);
-            check_end(checked.end_us, origin)?;
-            (log_from_aps(f, model)?, TimeGrid::new(origin, bin_us)?)
-        }
-        _ => {
-            let grid = match (checked.start_us, lead.pending.t.first()) {
-                (Some(s), _) => TimeGrid::new(s, bin_us)?,
-                (None, Some(&t0)) => TimeGrid::aligned(t0, bin_us)?,
-                (None, None) => return Err(Error::param("input", "the event file holds no events to reconstruct")),
-            };
-            check_end(checked.end_us, grid.origin_us)?;
-            (initial_log(&opts.init, model)?, grid)
-        }
-    })
+                .ok_or_else(|| Error::param("--init aps", "the event file holds no APS frames"))?,
+        ),
+        _ => None,
+    };
+    let grid = match (&checked.frame_times_us, aps, checked.start_us, lead.pending.t.first()) {
+        (Some(times), ..) => TimeGrid::from_times(times.clone(), "--frame-times")?,
+        (None, _, Some(s), _) => TimeGrid::new(s, bin_us)?,
+        (None, Some(f), None, _) => TimeGrid::new((f.t_start_us + f.t_end_us) / 2, bin_us)?,
+        (None, None, None, Some(&t0)) => TimeGrid::aligned(t0, bin_us)?,
+        (None, None, None, None) => return Err(Error::param("input", "the event file holds no events to reconstruct")),
+    };
+    check_end(checked.end_us, grid.origin_us)?;
+    let init = match aps {
+        Some(f) => log_from_aps(f, model)?,
+        None => initial_log(&opts.init, model)?,
+    };
+    Ok((init, grid))
 }
 
 /// Refuses an `--end` at or before the grid's origin: nothing would be reconstructed.

@@ -8,8 +8,9 @@
 //!
 //! 1. The noisy estimate I₀: events are integrated from the initial frame as in the naive method, but
 //!    only events supported by the time surface ([`super::timesurface`]): an event counts when a
-//!    neighbouring pixel fired within `--support-ms` of it, so shot noise, leak events and hot pixels,
-//!    which fire alone, are left out.
+//!    neighbouring pixel fired within `--support-ms` of it (by default two output frame intervals),
+//!    so shot noise, leak events and hot pixels, which fire alone, are left out; the events it
+//!    leaves out are counted in the run's summary.
 //! 2. The gradient G₀ = ∇I₀ (forward differences), the paper's gradient "computed from the event
 //!    time surface", containing the noise that survived step 1.
 //! 3. Iterate (`--iterations N`, `--blend b`): clean G by soft-thresholding each component at
@@ -33,13 +34,18 @@
 
 use super::model::ReconSensor;
 use super::thresholds::Thresholds;
-use super::timesurface::{SupportFilter, DEFAULT_SUPPORT_US};
+use super::timesurface::SupportFilter;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use rayon::prelude::*;
 use rustdct::{DctPlanner, TransformType2And3};
 use std::ops::Range;
 use std::sync::Arc;
+
+/// Default support window in output frame intervals.
+pub const SUPPORT_BINS: f64 = 2.0;
+/// Shortest default support window, µs.
+pub const MIN_SUPPORT_US: i64 = 1_000;
 
 /// Settings of the computational method.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,8 +59,9 @@ pub struct PoissonOptions {
     /// `--shrink`: soft threshold of the gradient cleaning, in units of the channel's mean threshold
     /// (θ_ON + θ_OFF) / 2 (0: no cleaning).
     pub shrink: f64,
-    /// `--support-ms` as µs: window of the time-surface support test (0: keep every event).
-    pub support_us: i64,
+    /// `--support-ms` as µs: window of the time-surface support test (0: keep every event; None:
+    /// [`SUPPORT_BINS`] output frame intervals, see [`PoissonOptions::support_for`]).
+    pub support_us: Option<i64>,
 }
 
 impl Default for PoissonOptions {
@@ -64,7 +71,7 @@ impl Default for PoissonOptions {
             blend: 0.5,
             screen: 0.2,
             shrink: 0.5,
-            support_us: DEFAULT_SUPPORT_US,
+            support_us: None,
         }
     }
 }
@@ -87,10 +94,19 @@ impl PoissonOptions {
         if !(self.shrink >= 0.0 && self.shrink.is_finite()) {
             return Err(Error::param("--shrink", format!("{} (must be >= 0)", self.shrink)));
         }
-        if self.support_us < 0 {
+        if self.support_us.is_some_and(|w| w < 0) {
             return Err(Error::param("--support-ms", "must be >= 0"));
         }
         Ok(())
+    }
+
+    /// The support window, µs, for output frames `frame_us` apart: `--support-ms`, or by default
+    /// [`SUPPORT_BINS`] frame intervals, at least [`MIN_SUPPORT_US`]. A scene's change between two
+    /// video frames reaches neighbouring pixels anywhere within that interval, so a fixed window
+    /// shorter than it drops real events (10 ms dropped 7.8 % of an ideal 30 frames/s video).
+    pub fn support_for(&self, frame_us: f64) -> i64 {
+        self.support_us
+            .unwrap_or_else(|| ((SUPPORT_BINS * frame_us).round() as i64).max(MIN_SUPPORT_US))
     }
 }
 
@@ -294,12 +310,14 @@ pub struct PoissonState {
 }
 
 impl PoissonState {
-    /// Starts from `init` with per-pixel `thresholds`.
+    /// Starts from `init` with per-pixel `thresholds`, for output frames `frame_us` apart (the
+    /// default support window follows them).
     pub fn new(
         model: &ReconSensor,
         init: Vec<f32>,
         thresholds: Thresholds,
         opts: &PoissonOptions,
+        frame_us: f64,
     ) -> Result<PoissonState> {
         opts.validate()?;
         let (w, h) = (model.width, model.height);
@@ -336,7 +354,10 @@ impl PoissonState {
             thresholds,
             out: init.clone(),
             log: init,
-            filter: (opts.support_us > 0).then(|| SupportFilter::new(w, h, opts.support_us)),
+            filter: {
+                let window = opts.support_for(frame_us);
+                (window > 0).then(|| SupportFilter::new(w, h, window))
+            },
             lattices,
             tile: (tw, th),
         })
@@ -386,9 +407,15 @@ impl PoissonState {
         &self.out
     }
 
-    /// Events kept and discarded by the support test.
+    /// Events kept and discarded by the support test (those still waiting for support count as
+    /// discarded).
     pub fn support_counts(&self) -> (u64, u64) {
         self.filter.as_ref().map_or((0, 0), |f| f.counts())
+    }
+
+    /// The support test's window, µs (0: off).
+    pub fn support_window_us(&self) -> i64 {
+        self.filter.as_ref().map_or(0, |f| f.window_us())
     }
 }
 

@@ -1,10 +1,21 @@
 //! The summary of a finished reconstruction ([`ReconstructReport`]), built from the resolved setup
 //! and what the streaming loop did, and its text form for the terminal.
 
+use super::integrate::InitSpec;
 use super::pipeline::{ReconstructOptions, Resolved};
 use super::stream::RunOutcome;
 use super::thresholds::BalanceReport;
+use crate::denoise::DenoiseReport;
 use crate::io::frames_out::OutputKind;
+
+/// Events one stage left out.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct StageDropped {
+    /// The stage.
+    pub stage: String,
+    /// Events it left out.
+    pub events: u64,
+}
 
 /// What a finished reconstruction did.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -27,20 +38,30 @@ pub struct ReconstructReport {
     pub white_balance: &'static str,
     /// Initial frame.
     pub init: String,
+    /// True when the initial frame is a guess (`white`, `gray`) rather than known (a file, APS).
+    pub init_is_guess: bool,
     /// Frames written.
     pub frames: u64,
     /// Time of the first and last frame, s.
     pub t_first_s: f64,
     /// Time of the last frame, s.
     pub t_last_s: f64,
-    /// Bin length, ms.
+    /// Bin length, ms (with `--frame-times`, the mean interval).
     pub bin_ms: f64,
+    /// Where the frame times came from (`--frame-times`), if not from the bins.
+    pub frame_times: Option<String>,
     /// Events read from the file.
     pub events_read: u64,
-    /// Events used.
+    /// Events the method used: read, less every event a stage left out.
     pub events_used: u64,
-    /// Events before the initial frame or after `--end`.
+    /// Events read but not used: the sum of `dropped`.
     pub events_dropped: u64,
+    /// Events each stage left out, in order: `denoise: FILTER` (`--denoise`), `outside the time
+    /// window` (at or before the initial frame, after `--end` or the last `--frame-times`), the
+    /// method's own (the Poisson support test).
+    pub dropped: Vec<StageDropped>,
+    /// The `--denoise` filters and what each removed.
+    pub denoise: Option<DenoiseReport>,
     /// Events whose time went backwards (kept).
     pub events_out_of_order: u64,
     /// Nominal θ_ON, θ_OFF per channel (R, G, B, W).
@@ -67,6 +88,21 @@ impl ReconstructReport {
             balance,
             mut notes,
         } = setup;
+        let guess = matches!(opts.init, InitSpec::White | InitSpec::Gray);
+        if opts.init_defaulted {
+            notes.push(format!(
+                "no --init: started from the default for events alone ({}, method {})",
+                opts.init.describe(),
+                opts.method.name()
+            ));
+        }
+        if guess {
+            notes.push(format!(
+                "the initial frame is a guess ({}): events carry only changes, so what never changes is \
+                 not recovered; a known start (--init FILE, e.g. a first frame, or --init aps) gives more",
+                opts.init.describe()
+            ));
+        }
         if outcome.events_out_of_order > 0 {
             notes.push(format!(
                 "{} events came earlier than the event before them; they were kept in the bin being filled",
@@ -87,13 +123,24 @@ impl ReconstructReport {
             demosaic: demosaic.name(),
             white_balance: opts.white_balance.name(),
             init: opts.init.describe(),
+            init_is_guess: guess,
             frames: outcome.frames,
             t_first_s: grid.time_s(0),
             t_last_s: grid.time_s(outcome.frames.saturating_sub(1)),
-            bin_ms: grid.bin_us as f64 / 1000.0,
+            bin_ms: grid.bin_us() / 1000.0,
+            frame_times: opts.frame_times.as_ref().map(|f| f.describe()),
             events_read: outcome.events_read,
             events_used: outcome.events_used,
-            events_dropped: outcome.events_dropped,
+            events_dropped: outcome.dropped.iter().map(|d| d.1).sum(),
+            dropped: outcome
+                .dropped
+                .iter()
+                .map(|(stage, events)| StageDropped {
+                    stage: stage.clone(),
+                    events: *events,
+                })
+                .collect(),
+            denoise: outcome.denoise.clone(),
             events_out_of_order: outcome.events_out_of_order,
             theta_on: model.theta_on,
             theta_off: model.theta_off,
@@ -105,8 +152,12 @@ impl ReconstructReport {
 
     /// A few lines for the terminal.
     pub fn to_text(&self) -> String {
+        let spacing = match &self.frame_times {
+            Some(f) => format!("at the times of {f} (mean interval {:.4} ms)", self.bin_ms),
+            None => format!("every {} ms", self.bin_ms),
+        };
         let mut s = format!(
-            "{}: {} frames of {}x{} ({} CFA, {} demosaic, {} white balance) from {:.6} s to {:.6} s every {} ms; \
+            "{}: {} frames of {}x{} ({} CFA, {} demosaic, {} white balance) from {:.6} s to {:.6} s {spacing}; \
              init {}\n",
             self.method,
             self.frames,
@@ -117,13 +168,28 @@ impl ReconstructReport {
             self.white_balance,
             self.t_first_s,
             self.t_last_s,
-            self.bin_ms,
             self.init
         );
         s.push_str(&format!(
-            "events: {} read ({}), {} used, {} outside the time window",
-            self.events_read, self.input_format, self.events_used, self.events_dropped
+            "events: {} read ({}), {} used",
+            self.events_read, self.input_format, self.events_used
         ));
+        let left_out: Vec<String> = self
+            .dropped
+            .iter()
+            .filter(|d| d.events > 0)
+            .map(|d| {
+                format!(
+                    "{} {} ({:.2} %)",
+                    d.events,
+                    d.stage,
+                    100.0 * d.events as f64 / self.events_read.max(1) as f64
+                )
+            })
+            .collect();
+        if !left_out.is_empty() {
+            s.push_str(&format!("; left out: {}", left_out.join(", ")));
+        }
         if self.events_out_of_order > 0 {
             s.push_str(&format!(", {} out of time order", self.events_out_of_order));
         }
@@ -132,6 +198,16 @@ impl ReconstructReport {
             self.wall_s,
             self.frames as f64 / self.wall_s.max(1e-9)
         ));
+        if let Some(d) = &self.denoise {
+            s.push_str(&format!("denoise: {}", d.filters));
+            if d.hot_pixels > 0 {
+                s.push_str(&format!(
+                    "; {} hot pixels removed and filled from their neighbours",
+                    d.hot_pixels
+                ));
+            }
+            s.push('\n');
+        }
         if let Some(b) = &self.balance {
             s.push_str("auto thresholds: theta_off/theta_on pooled per channel");
             for (k, ch) in ["R", "G", "B", "W"].iter().enumerate() {

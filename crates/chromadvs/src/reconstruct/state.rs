@@ -2,6 +2,7 @@
 //! options by [`State::new`]; the streaming loop ([`super::stream`]) only calls its three methods.
 //! A new method is one variant here and one arm in each match.
 
+use super::binning::TimeGrid;
 use super::complementary::{Anchor, Complementary};
 use super::integrate::Integrator;
 use super::model::ReconSensor;
@@ -21,18 +22,26 @@ pub(super) enum State {
 }
 
 impl State {
-    /// The state of `opts.method` for `model`, starting from `init` (one L per pixel) at `t0_us`.
+    /// The state of `opts.method` for `model`, starting from `init` (one L per pixel) at the first
+    /// time of `grid`.
     pub fn new(
         opts: &ReconstructOptions,
         model: &ReconSensor,
         init: Vec<f32>,
         thresholds: Thresholds,
         anchor: Anchor,
-        t0_us: i64,
+        grid: &TimeGrid,
     ) -> Result<State> {
+        let t0_us = grid.origin_us();
         Ok(match opts.method {
             Method::Naive => State::Naive(Integrator::new(init, thresholds, model.width)),
-            Method::Poisson => State::Poisson(Box::new(PoissonState::new(model, init, thresholds, &opts.poisson)?)),
+            Method::Poisson => State::Poisson(Box::new(PoissonState::new(
+                model,
+                init,
+                thresholds,
+                &opts.poisson,
+                grid.bin_us(),
+            )?)),
             Method::Complementary => State::Complementary(Box::new(Complementary::new(
                 model,
                 init,
@@ -57,6 +66,17 @@ impl State {
     pub fn aps(&mut self, log: &[f32], t_us: i64) {
         if let State::Complementary(s) = self {
             s.set_anchor(log, t_us);
+        }
+    }
+
+    /// Events the method was given but left out, by stage (the Poisson support test's).
+    pub fn dropped(&self) -> Vec<(String, u64)> {
+        match self {
+            State::Poisson(s) if s.support_window_us() > 0 => vec![(
+                format!("poisson support test ({} ms)", s.support_window_us() as f64 / 1000.0),
+                s.support_counts().1,
+            )],
+            _ => Vec::new(),
         }
     }
 

@@ -8,6 +8,7 @@ use super::integrate::log_from_aps;
 use super::model::ReconSensor;
 use super::pipeline::{Progress, BATCH_EVENTS, MAX_EVENTS_BEFORE_APS};
 use super::state::State;
+use crate::denoise::{DenoiseReport, Denoiser};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::EventSource;
@@ -108,6 +109,8 @@ impl EventConsumer for Sink<'_> {
 /// The streaming loop.
 pub(super) struct Run<'a> {
     pub sink: Sink<'a>,
+    /// The `--denoise` stage, before the bins.
+    pub denoiser: Option<Denoiser>,
     pub binner: Binner,
     /// The sensor model (to read APS anchor frames).
     pub model: &'a ReconSensor,
@@ -123,10 +126,13 @@ pub(super) struct RunOutcome {
     pub frames: u64,
     /// Events read from the file.
     pub events_read: u64,
-    /// Events given to the method.
+    /// Events the method used.
     pub events_used: u64,
-    /// Events before the initial frame or after `--end`.
-    pub events_dropped: u64,
+    /// Events left out, by stage, in the order of the stages: denoising, the time window, the
+    /// method's own.
+    pub dropped: Vec<(String, u64)>,
+    /// What the `--denoise` stage did.
+    pub denoise: Option<DenoiseReport>,
     /// Events whose time went backwards (kept).
     pub events_out_of_order: u64,
 }
@@ -139,6 +145,7 @@ impl Run<'_> {
         } = lead;
         self.binner.start(&mut self.sink)?;
         let mut batch = pending;
+        let mut filtered = EventBatch::default();
         loop {
             if self.use_aps {
                 // Anchor frames: each takes effect at the middle of its exposure, so the events up to
@@ -146,11 +153,19 @@ impl Run<'_> {
                 aps_later.extend(source.take_frames());
                 aps_later.sort_by_key(|f| f.t_start_us);
             }
-            if !batch.is_empty() {
+            let kept = match &mut self.denoiser {
+                Some(d) => {
+                    filtered.clear();
+                    d.filter(&batch, &mut filtered);
+                    &filtered
+                }
+                None => &batch,
+            };
+            if !kept.is_empty() {
                 if self.use_aps && !aps_later.is_empty() {
-                    push_with_anchors(&mut self.binner, &batch, &mut aps_later, self.model, &mut self.sink)?;
+                    push_with_anchors(&mut self.binner, kept, &mut aps_later, self.model, &mut self.sink)?;
                 } else {
-                    self.binner.push(&batch, &mut self.sink)?;
+                    self.binner.push(kept, &mut self.sink)?;
                 }
             }
             crate::io::interrupt::check()?;
@@ -164,11 +179,21 @@ impl Run<'_> {
         self.binner.finish(self.end_us, &mut self.sink)?;
         let frames = self.sink.writer.frames();
         self.sink.writer.finish()?;
+        let denoise = self.denoiser.as_ref().map(|d| d.report());
+        let mut dropped: Vec<(String, u64)> = denoise
+            .iter()
+            .flat_map(|d| d.removed.iter().map(|r| (format!("denoise: {}", r.filter), r.events)))
+            .collect();
+        dropped.push(("outside the time window".into(), self.binner.events_dropped()));
+        let by_method = self.sink.state.dropped();
+        let method_dropped: u64 = by_method.iter().map(|d| d.1).sum();
+        dropped.extend(by_method);
         Ok(RunOutcome {
             frames,
             events_read: self.sink.events_read,
-            events_used: self.binner.events_used(),
-            events_dropped: self.binner.events_dropped(),
+            events_used: self.binner.events_used() - method_dropped,
+            dropped,
+            denoise,
             events_out_of_order: self.binner.events_out_of_order(),
         })
     }
@@ -206,11 +231,7 @@ fn push_range(binner: &mut Binner, batch: &EventBatch, r: Range<usize>, sink: &m
     if r.start == 0 && r.end == batch.len() {
         return binner.push(batch, sink);
     }
-    let part = EventBatch {
-        t: batch.t[r.clone()].to_vec(),
-        x: batch.x[r.clone()].to_vec(),
-        y: batch.y[r.clone()].to_vec(),
-        p: batch.p[r].to_vec(),
-    };
+    let mut part = EventBatch::with_capacity(r.len());
+    part.extend_from(batch, r);
     binner.push(&part, sink)
 }

@@ -294,7 +294,7 @@ fn explore_quality() {
                 ReconstructOptions {
                     method: Method::Poisson,
                     poisson: poisson::PoissonOptions {
-                        support_us: support,
+                        support_us: Some(support),
                         shrink,
                         screen,
                         iterations: it,

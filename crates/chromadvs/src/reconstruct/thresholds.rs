@@ -15,8 +15,8 @@
 //!   any). F > 1 makes OFF events count more.
 
 use super::model::ReconSensor;
+use crate::denoise::PixelCounts;
 use crate::error::{Error, Result};
-use crate::event::EventBatch;
 use crate::sensor::Channel;
 
 /// Fewest ON and fewest OFF events a pixel needs for its own balance estimate.
@@ -31,47 +31,6 @@ pub struct Thresholds {
     pub on: Vec<f32>,
     /// θ_OFF per pixel (positive).
     pub off: Vec<f32>,
-}
-
-/// ON and OFF event counts per pixel: the statistics `--auto-thresholds` needs, gathered in a first
-/// pass over the events (memory: two counters per pixel).
-#[derive(Clone, Debug)]
-pub struct EventCounts {
-    width: usize,
-    /// ON events per pixel.
-    pub on: Vec<u32>,
-    /// OFF events per pixel.
-    pub off: Vec<u32>,
-}
-
-impl EventCounts {
-    /// Zero counts for a `width × height` sensor.
-    pub fn new(width: usize, height: usize) -> EventCounts {
-        EventCounts {
-            width,
-            on: vec![0; width * height],
-            off: vec![0; width * height],
-        }
-    }
-
-    /// Counts the events of `batch` whose time lies in `[start_us, stop_us)`.
-    pub fn add(&mut self, batch: &EventBatch, start_us: i64, stop_us: i64) {
-        let w = self.width;
-        for i in 0..batch.len() {
-            let t = batch.t[i];
-            if t < start_us || t >= stop_us {
-                continue;
-            }
-            let k = batch.y[i] as usize * w + batch.x[i] as usize;
-            if let (Some(on), Some(off)) = (self.on.get_mut(k), self.off.get_mut(k)) {
-                if batch.p[i] {
-                    *on = on.saturating_add(1);
-                } else {
-                    *off = off.saturating_add(1);
-                }
-            }
-        }
-    }
 }
 
 /// What the balance estimate found, per channel (index [`Channel::index`]).
@@ -96,7 +55,7 @@ impl Thresholds {
     }
 
     /// Thresholds balanced per pixel from `counts` (see the module docs).
-    pub fn balanced(model: &ReconSensor, counts: &EventCounts) -> (Thresholds, BalanceReport) {
+    pub fn balanced(model: &ReconSensor, counts: &PixelCounts) -> (Thresholds, BalanceReport) {
         let map = model.channel_map();
         let mut sums = [[0u64; 2]; 4];
         for (k, &c) in map.iter().enumerate() {
@@ -150,7 +109,7 @@ impl Thresholds {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::event::{Event, Polarity};
+    use crate::event::{Event, EventBatch, Polarity};
     use crate::sensor::presets::preset;
 
     fn model() -> ReconSensor {
@@ -181,7 +140,7 @@ mod tests {
         ev(2, 0, true, 10, &mut b);
         ev(2, 0, false, 20, &mut b);
         ev(1, 0, true, 3, &mut b);
-        let mut c = EventCounts::new(4, 2);
+        let mut c = PixelCounts::new(4, 2);
         c.add(&b, i64::MIN, i64::MAX);
         let (t, r) = Thresholds::balanced(&m, &c);
         for k in [0usize, 2] {

@@ -8,15 +8,13 @@
 //! edge reaches is not penalised. An event without support yet is held as *pending*; a neighbour's
 //! event within the window releases it, otherwise it is discarded once the window has passed.
 //!
-//! The filter integrates supported steps into a log image of its own, so its memory is four numbers
-//! per pixel.
+//! The filter integrates supported steps into a log image of its own, so its memory is five numbers
+//! per pixel. It counts every event it keeps and discards; events still pending when the stream
+//! ends never found support and count as discarded ([`SupportFilter::counts`]).
 
 use super::thresholds::Thresholds;
 use crate::event::EventBatch;
 use std::ops::Range;
-
-/// Default support window, µs.
-pub const DEFAULT_SUPPORT_US: i64 = 10_000;
 
 /// Per-pixel event times and the integration of supported events.
 #[derive(Clone, Debug)]
@@ -30,6 +28,8 @@ pub struct SupportFilter {
     pending: Vec<f32>,
     /// Time of the pixel's latest pending event, µs.
     pending_t: Vec<i64>,
+    /// Number of the pixel's pending events.
+    pending_n: Vec<u32>,
     /// Events kept, and events discarded as unsupported.
     kept: u64,
     discarded: u64,
@@ -48,9 +48,15 @@ impl SupportFilter {
             last: vec![NEVER; n],
             pending: vec![0.0; n],
             pending_t: vec![NEVER; n],
+            pending_n: vec![0; n],
             kept: 0,
             discarded: 0,
         }
+    }
+
+    /// The window, µs.
+    pub fn window_us(&self) -> i64 {
+        self.window_us
     }
 
     /// The time surface: each pixel's last event time, µs (a very negative value where none).
@@ -58,9 +64,11 @@ impl SupportFilter {
         &self.last
     }
 
-    /// Events kept and discarded so far.
+    /// Events kept, and events discarded or still pending (those have found no support yet; at the
+    /// end of the stream they never will).
     pub fn counts(&self) -> (u64, u64) {
-        (self.kept, self.discarded)
+        let pending: u64 = self.pending_n.iter().map(|&n| n as u64).sum();
+        (self.kept, self.discarded + pending)
     }
 
     /// Processes events `range` of `batch`, adding the steps of supported events to `log`.
@@ -75,9 +83,10 @@ impl SupportFilter {
             let k = y * w + x;
             let step = if batch.p[i] { th.on[k] } else { -th.off[k] };
             // An old pending step at this pixel never found support: discard it.
-            if self.pending[k] != 0.0 && t - self.pending_t[k] > win {
+            if self.pending_n[k] > 0 && t - self.pending_t[k] > win {
+                self.discarded += self.pending_n[k] as u64;
                 self.pending[k] = 0.0;
-                self.discarded += 1;
+                self.pending_n[k] = 0;
             }
             let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
             let (y0, y1) = (y.saturating_sub(1), (y + 1).min(h - 1));
@@ -92,23 +101,23 @@ impl SupportFilter {
                         supported = true;
                     }
                     // This event supports a neighbour's pending events.
-                    if self.pending[q] != 0.0 && t - self.pending_t[q] <= win {
+                    if self.pending_n[q] > 0 && t - self.pending_t[q] <= win {
                         log[q] += self.pending[q];
+                        self.kept += self.pending_n[q] as u64;
                         self.pending[q] = 0.0;
-                        self.kept += 1;
+                        self.pending_n[q] = 0;
                     }
                 }
             }
             if supported {
                 log[k] += step + self.pending[k];
-                if self.pending[k] != 0.0 {
-                    self.kept += 1;
-                }
+                self.kept += 1 + self.pending_n[k] as u64;
                 self.pending[k] = 0.0;
-                self.kept += 1;
+                self.pending_n[k] = 0;
             } else {
                 self.pending[k] += step;
                 self.pending_t[k] = t;
+                self.pending_n[k] += 1;
             }
             self.last[k] = t;
         }
@@ -154,7 +163,35 @@ mod tests {
         let b: EventBatch = [ev(9000, 0, 0, true)].into_iter().collect();
         f.events(&b, 0..1, &t, &mut log);
         assert_eq!(log[0], 0.0);
-        assert_eq!(f.counts(), (2, 1));
+        // Kept: (4, 4) and (3, 4); discarded: the first (0, 0); the second is still pending and
+        // counts as discarded too.
+        assert_eq!(f.counts(), (2, 2));
         assert_eq!(f.time_surface()[0], 9000);
+    }
+
+    /// Every event is counted once, as kept or discarded, even when a pixel's pending events sum
+    /// to zero (an ON and an OFF of equal thresholds) or several are released at once.
+    #[test]
+    fn every_event_is_counted_kept_or_discarded() {
+        let mut f = SupportFilter::new(4, 1, 100);
+        let t = Thresholds {
+            on: vec![0.2; 4],
+            off: vec![0.2; 4],
+        };
+        let mut log = vec![0.0f32; 4];
+        let b: EventBatch = [
+            ev(0, 0, 0, true),
+            ev(10, 0, 0, false),
+            ev(20, 0, 0, true),
+            ev(50, 1, 0, true),
+            ev(1000, 3, 0, true),
+        ]
+        .into_iter()
+        .collect();
+        f.events(&b, 0..5, &t, &mut log);
+        // (1, 0) supports all three pending events of (0, 0) and itself; (3, 0) stays alone.
+        let (kept, discarded) = f.counts();
+        assert_eq!((kept, discarded), (4, 1));
+        assert!((log[0] - 0.2).abs() < 1e-6 && (log[1] - 0.2).abs() < 1e-6);
     }
 }
