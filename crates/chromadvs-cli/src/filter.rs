@@ -4,6 +4,7 @@ use crate::{print_stderr, print_stdout, CliError};
 use chromadvs::config::{load_sensor, parse_size};
 use chromadvs::denoise::{filter_file, DenoiseOptions, FilterOptions, HotOptions, Neighbourhood};
 use chromadvs::formats::{SinkOptions, SourceOptions};
+use chromadvs::io::output::Outputs;
 use clap::Args;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -29,7 +30,11 @@ Examples:
   chromadvs filter events.h5 -o clean.raw --method hot,refractory,activity --ba-window-ms 5
   chromadvs filter events.txt -o clean.txt --labels labels.npy --json
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error.";
+An existing OUT is an error unless --overwrite is given; OUT may never be IN. OUT is written under a
+temporary name and renamed into place when complete.
+
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
+(130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]
@@ -69,6 +74,9 @@ pub struct FilterArgs {
     /// No summary.
     #[arg(short, long)]
     quiet: bool,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 /// Milliseconds to whole µs, checked.
@@ -143,10 +151,12 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
             format: args.input_format.clone(),
             sensor_size,
             cfa,
+            ..Default::default()
         },
         sink: SinkOptions {
             format: args.format.clone(),
             compression: args.compression.clone(),
+            outputs: Outputs::new(args.overwrite),
         },
         denoise: args.filters.options(&args.method, "--method")?,
         labels: args.labels.clone(),

@@ -304,6 +304,9 @@ fn convert_refuses_to_write_its_input() {
         let o = run(&["convert", s(&input), out, "--overwrite", "--end-us", "1000", "-q"]);
         fails(&o, 1, &["input of this run"]);
         assert_eq!(std::fs::read(&input).unwrap(), before, "{out}");
+        let o = run(&["filter", s(&input), "-o", out, "--overwrite", "-q"]);
+        fails(&o, 1, &["input of this run"]);
+        assert_eq!(std::fs::read(&input).unwrap(), before, "{out}");
     }
 }
 
@@ -337,6 +340,8 @@ fn existing_outputs_need_overwrite_everywhere() {
     );
     keep(&file);
     refused(&["convert", s(&ev), s(&file), "-q"], &file);
+    keep(&file);
+    refused(&["filter", s(&ev), "-o", s(&file), "-q"], &file);
     let gif = d.join("r.gif");
     keep(&gif);
     refused(&["render", s(&ev), "-o", s(&gif), "-q"], &gif);

@@ -57,6 +57,12 @@ pub fn filter_file(
 ) -> Result<FilterReport> {
     opts.denoise.validate()?;
     let out_format = sink_format(output, opts.sink.format.as_deref())?;
+    // The input is never written over; an existing output is refused before the work, not after it.
+    let sink_opts = SinkOptions {
+        outputs: opts.sink.outputs.clone().protect(input),
+        ..opts.sink.clone()
+    };
+    sink_opts.outputs.check_file(output)?;
     let mut labels = opts.labels.as_deref().map(LabelReader::open).transpose()?;
     let mut src = open_source(input, &opts.source)?;
     let mut info = src.info().clone();
@@ -77,7 +83,7 @@ pub fn filter_file(
     };
     let mut denoiser = Denoiser::new(&opts.denoise, info.width, info.height, &info.cfa, counts.as_ref())?;
     info.params.push(("denoise".into(), opts.denoise.describe()));
-    let mut sink = create_sink(output, &opts.sink, &info)?;
+    let mut sink = create_sink(output, &sink_opts, &info)?;
     let mut report = FilterReport {
         input_format: src.format().to_string(),
         output_format: out_format.to_string(),

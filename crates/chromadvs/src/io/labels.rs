@@ -202,7 +202,7 @@ mod tests {
     fn labels_round_trip_and_the_header_is_numpys() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("l.npy");
-        let mut w = LabelWriter::create(&p).unwrap();
+        let mut w = LabelWriter::create(&p, &Outputs::default()).unwrap();
         w.write(&[0, 1, 2]).unwrap();
         w.write(&[3, 0]).unwrap();
         assert!(!p.exists());
@@ -237,7 +237,7 @@ mod tests {
         crate::io::npy::write_npy_f32(&p, &[3], &[0.0; 3]).unwrap();
         assert!(LabelReader::open(&p).unwrap_err().to_string().contains("dtype"));
         // A value that is no label.
-        let mut w = LabelWriter::create(&p).unwrap();
+        let mut w = LabelWriter::create(&p, &Outputs::default()).unwrap();
         w.write(&[0, 7]).unwrap();
         w.finish().unwrap();
         let mut r = LabelReader::open(&p).unwrap();

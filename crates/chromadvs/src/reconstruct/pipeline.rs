@@ -456,7 +456,7 @@ fn initial_frame(
         (None, None, None, Some(&t0)) => TimeGrid::aligned(t0, bin_us)?,
         (None, None, None, None) => return Err(Error::param("input", "the event file holds no events to reconstruct")),
     };
-    check_end(checked.end_us, grid.origin_us)?;
+    check_end(checked.end_us, grid.origin_us())?;
     let init = match aps {
         Some(f) => log_from_aps(f, model)?,
         None => initial_log(&opts.init, model)?,
