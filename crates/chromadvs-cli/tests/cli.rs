@@ -362,6 +362,7 @@ fn resize_to_another_aspect_ratio_is_noted_or_kept() {
         "sensor",
         "-o",
         s(&out),
+        "--overwrite",
     ];
     let o = run(&base);
     ok(&o);

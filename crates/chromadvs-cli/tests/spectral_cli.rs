@@ -102,7 +102,7 @@ fn hyperspectral_cubes_are_an_input() {
     assert!(w_counts.values().all(|&n| n == 8), "{w_counts:?}");
     // A cube with the wrong number of bands is named.
     chromadvs::io::npy::write_npy_f32(&cubes.join("000004.npy"), &[6, 8, 2], &[0.1; 96]).unwrap();
-    let o = run(&["simulate", s(&cubes), "--fps", "100", "-o", s(&out)]);
+    let o = run(&["simulate", s(&cubes), "--fps", "100", "-o", s(&out), "--overwrite"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("000004.npy") && err.contains("3 bands"), "{err}");

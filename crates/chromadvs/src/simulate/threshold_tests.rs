@@ -126,7 +126,8 @@ fn check_against_exact(
 
 /// Thresholds to try: the issue's, a sweep with f32-awkward values, small and large.
 fn thetas() -> Vec<f32> {
-    let mut t = vec![0.1, 0.2, 0.25, 0.3, 0.15, 0.35, 0.45, 0.01, 0.7, 1.0];
+    // 0.013: near the 0.01 floor (THETA_FLOOR), which its OFF threshold at 0.8 × ON (0.0104) still passes.
+    let mut t = vec![0.1, 0.2, 0.25, 0.3, 0.15, 0.35, 0.45, 0.013, 0.7, 1.0];
     t.extend((0..24).map(|k| 0.05 + 0.0173 * k as f32));
     t
 }
