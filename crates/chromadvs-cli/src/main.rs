@@ -15,6 +15,7 @@ mod eval;
 mod filter;
 mod info;
 mod plot;
+mod qe;
 mod reconstruct;
 mod render;
 mod sensors;
@@ -79,6 +80,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// List the built-in sensor presets, or print one as TOML or its QE curves as CSV.
     Sensors(sensors::SensorsArgs),
+    /// Turn a monochromator sweep (pixel and reference-diode photocurrents) into a QE table for --qe.
+    Qe(qe::QeArgs),
 }
 
 /// A failure of the command, with its exit code.
@@ -225,6 +228,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Sensors(args) => sensors::run(args),
+        Command::Qe(args) => qe::run(args),
     };
     let interrupted = chromadvs::io::interrupt::requested();
     match (result, interrupted) {

@@ -52,30 +52,39 @@ enum SensorsAction {
 pub fn run(args: SensorsArgs) -> Result<(), CliError> {
     match args.action.unwrap_or(SensorsAction::List) {
         SensorsAction::List => {
-            let mut rows = vec![["NAME".to_string(), "SIZE".into(), "CFA".into(), "DESCRIPTION".into()]];
+            let mut rows = vec![[
+                "NAME".to_string(),
+                "SIZE".into(),
+                "CFA".into(),
+                "QE".into(),
+                "DESCRIPTION".into(),
+            ]];
             for name in PRESET_NAMES {
                 let s = preset(name)?;
                 rows.push([
                     s.name.clone(),
                     format!("{}x{}", s.width, s.height),
                     s.cfa.to_string(),
+                    s.qe_source.clone(),
                     s.description.clone(),
                 ]);
             }
-            let w: Vec<usize> = (0..3)
+            let w: Vec<usize> = (0..4)
                 .map(|i| rows.iter().map(|r| r[i].chars().count()).max().unwrap_or(0))
                 .collect();
             let mut out = String::new();
             for r in &rows {
                 out.push_str(&format!(
-                    "{:<w0$}  {:<w1$}  {:<w2$}  {}\n",
+                    "{:<w0$}  {:<w1$}  {:<w2$}  {:<w3$}  {}\n",
                     r[0],
                     r[1],
                     r[2],
                     r[3],
+                    r[4],
                     w0 = w[0],
                     w1 = w[1],
-                    w2 = w[2]
+                    w2 = w[2],
+                    w3 = w[3]
                 ));
             }
             out.push_str("\n'chromadvs sensors show NAME' prints one as TOML for --sensor FILE.toml.\n");

@@ -277,6 +277,7 @@ fn sensor_toml_round_trip_gives_identical_output() {
         "davis346-color",
         "346x260",
         "RG/GB",
+        "QE borrowed from SDAVIS192",
         "mono",
     ] {
         assert!(list.contains(want), "{want} missing from:\n{list}");

@@ -11,6 +11,7 @@ pub mod presets;
 pub mod qe;
 #[cfg(test)]
 mod qe_facts;
+pub mod qe_sweep;
 
 pub use cfa::{Cfa, Channel};
 pub use params::{ChannelOverrides, PixelOverrides, PixelParams};

@@ -7,8 +7,9 @@
 //!   unfiltered W pixel. The paper reports weaker ON than OFF sensitivity for this sensor (Sec. IV.A),
 //!   so θ_ON = 0.25 and θ_OFF = 0.20 (the ratio is our assumption: the paper gives no numbers).
 //! * `davis346-color` — 346 × 260, Bayer RGGB with R at even x, even y in top-left image coordinates
-//!   (jAER, libcaer and the CED dataset), the SDAVIS192 QE curves for R, G, B (no published curves
-//!   for the DAVIS346 colour filters), θ = 0.2.
+//!   (jAER, libcaer and the CED dataset), θ = 0.2. **Its QE is borrowed**: it uses the SDAVIS192
+//!   curves for R, G, B (its W curve is unused), because no QE of the DAVIS346 colour filters is
+//!   published; its description and `chromadvs sensors` say so. Measure your own with `chromadvs qe`.
 //! * `mono` — 346 × 260, no CFA; one W channel whose QE makes the default primaries mix as BT.601
 //!   luma (0.299 R + 0.587 G + 0.114 B), the gray conversion ESIM, v2e and evlib apply, so with
 //!   `--input-gamma linear` the model is exactly ESIM's ln(v/v_max + ε).
@@ -41,7 +42,9 @@ pub fn preset(name: &str) -> Result<Sensor> {
         },
         "davis346-color" => Sensor {
             name: name.into(),
-            description: "DAVIS346 colour (Bayer RGGB, R at even x and even y)".into(),
+            description: "DAVIS346 colour (Bayer RGGB, R at even x and even y); QE borrowed from SDAVIS192 \
+                (no published DAVIS346 colour QE)"
+                .into(),
             width: 346,
             height: 260,
             cfa: Cfa::parse("RG/GB")?,
@@ -89,6 +92,18 @@ mod tests {
         assert_eq!(s.channel_at(1, 0), Channel::G);
         assert_eq!(s.channel_at(0, 1), Channel::G);
         assert_eq!(s.channel_at(1, 1), Channel::B);
+    }
+
+    /// The DAVIS346 colour preset uses the SDAVIS192 curves, and says so wherever it is described.
+    #[test]
+    fn davis346_color_says_its_qe_is_borrowed() {
+        let s = preset("davis346-color").unwrap();
+        assert_eq!(s.qe, QeCurves::sdavis192());
+        assert!(
+            s.description.contains("QE borrowed from SDAVIS192"),
+            "{}",
+            s.description
+        );
     }
 
     #[test]
