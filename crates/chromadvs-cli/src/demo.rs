@@ -8,10 +8,11 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 
 const AFTER_HELP: &str = "\
-Simulates the built-in stimuli on the SDAVIS192 model, reconstructs them with every method, scores the
-reconstructions and writes DIR/index.html (open it in a browser; it needs no network) with the paper's
-Fig. 2, 3 and 4, single-pixel traces and a table of the measured numbers. DIR/data holds the events,
-ground truth and reconstructions; DIR/results.json the numbers.
+Simulates the built-in stimuli on the SDAVIS192 model, reconstructs them with every method from a
+known, a white and a grey start, scores the reconstructions and writes DIR/index.html (open it in a
+browser; it needs no network) with the paper's Fig. 2, 3 and 4, single-pixel traces, the colour
+selectivity with and without an IR cut and tables of the measured numbers. DIR/data holds the
+events, ground truth and reconstructions; DIR/results.json the numbers.
 
 Examples:
   chromadvs demo

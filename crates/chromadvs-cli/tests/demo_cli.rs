@@ -76,6 +76,25 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
     ] {
         assert!(text.contains(&format!("img/{fig}")), "missing {fig}");
     }
+    // Animations and stills are labelled as such, and each protocol has its own table whose every
+    // number comes from a reconstruction with that start.
+    assert!(text.contains("(animation)") && text.contains("(still)"));
+    let tables = Selector::parse("h4 + table").unwrap();
+    let heads = Selector::parse("h4").unwrap();
+    let starts: Vec<String> = doc.select(&heads).map(|h| h.text().collect()).collect();
+    assert_eq!(starts.len(), 3, "{starts:?}");
+    let cell = Selector::parse("td.metric").unwrap();
+    let protocols = [("known", "true first frame"), ("white", "white"), ("blind", "grey")];
+    for (table, (head, (start, words))) in doc.select(&tables).zip(starts.iter().zip(protocols)) {
+        assert!(head.contains(words), "{head}");
+        let mut n = 0;
+        for td in table.select(&cell) {
+            let recon = td.value().attr("data-recon").unwrap();
+            assert!(recon.ends_with(&format!("_{start}")), "{recon} in the {start} table");
+            n += 1;
+        }
+        assert!(n >= 4 * 3 * 3, "{start}: {n} numbers");
+    }
     // The selectivity table shows both filter settings.
     assert!(text.contains("IR cut") && text.contains("700 nm"));
     let links = Selector::parse("a[href]").unwrap();
@@ -110,7 +129,7 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
         }
         checked += 1;
     }
-    assert!(checked >= 40, "only {checked} numbers checked");
+    assert!(checked >= 120, "only {checked} numbers checked");
 
     // A real browser loads every image.
     let Some(chrome) = chromium() else { return };
@@ -130,6 +149,7 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
     let o = Command::new(&chrome)
         .args(flags)
         .arg(format!("--user-data-dir={}", s(&profile)))
+        .arg("--window-size=1280,3000")
         .arg("--dump-dom")
         .arg(&url)
         .output()
@@ -144,6 +164,22 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
         total.is_some() && total == loaded,
         "browser loaded {loaded:?} of {total:?} images; stderr: {}",
         String::from_utf8_lossy(&o.stderr)
+    );
+    // Layout at a 1280 px window: nothing scrolls sideways and every image lies within the column.
+    assert_eq!(
+        attr("data-overflow-px"),
+        Some(0),
+        "the page is wider than a 1280 px window"
+    );
+    let outside = dom
+        .split("data-outside-list=\"")
+        .nth(1)
+        .and_then(|r| r.split('"').next())
+        .unwrap_or("?");
+    assert_eq!(
+        attr("data-images-outside"),
+        Some(0),
+        "images outside the column: {outside}"
     );
     let shot = dir.path().join("screenshot.png");
     let o = Command::new(&chrome)

@@ -14,12 +14,13 @@ pub mod scene;
 use crate::error::{Error, Result};
 use crate::io::output::Outputs;
 use crate::io::output_dir::{Layout, OutputDir};
+use crate::reconstruct::Method;
 use crate::rendering::{qe_plot, render, PixelTraceOptions, RenderMode, RenderOptions, Window};
 use crate::sensor::presets::preset;
 use crate::spectral::selectivity::selectivity;
 use crate::spectral::Illuminant;
 use images::gif_and_still;
-use scene::{SceneResult, SceneSpec, METHODS};
+use scene::{recon_dir, SceneResult, SceneSpec, Start, METHODS};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -133,6 +134,8 @@ fn scale_for(spec: &SceneSpec) -> usize {
 
 /// Playback rate of the report's GIFs (the scenes are 200 frames/s: 8× slow motion).
 pub const GIF_FPS: f64 = 25.0;
+/// Size of the single-pixel trace plots as the page shows them, CSS pixels (the PNG has twice as many).
+pub const TRACE_SIZE: (u32, u32) = (560, 380);
 /// Cut-off of the IR-cut filter the report's selectivity table compares, nm.
 pub const IR_CUT_NM: f64 = 700.0;
 /// Time of the still frames, s.
@@ -163,7 +166,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
     let specs = scenes();
     let mut steps = Steps {
         done: 0,
-        total: specs.len() * (1 + METHODS.len()) + 8,
+        total: specs.len() * (1 + METHODS.len() * Start::ALL.len()) + 8,
         progress,
     };
     let mut results = Vec::new();
@@ -171,9 +174,16 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
         steps.step(&format!("simulating {}", spec.name))?;
         let (dir, simulation) = scene::simulate(spec, root)?;
         let mut methods = Vec::new();
-        for m in METHODS {
-            steps.step(&format!("{}: {} reconstruction", spec.name, m.name()))?;
-            methods.push(scene::reconstruct_and_score(spec, &dir, m)?);
+        for start in Start::ALL {
+            for m in METHODS {
+                steps.step(&format!(
+                    "{}: {} reconstruction, {} start",
+                    spec.name,
+                    m.name(),
+                    start.name()
+                ))?;
+                methods.push(scene::reconstruct_and_score(spec, &dir, m, start)?);
+            }
         }
         results.push(SceneResult {
             spec: spec.clone(),
@@ -234,14 +244,20 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
             let colour = r.dir.join("color_events");
             render(&events, &colour, &render_opts(RenderMode::Color), &mut |_| {})?;
             panel("B", &colour, false, &mut pictures)?;
-            panel("C", &r.dir.join("naive"), false, &mut pictures)?;
-            panel("D", &r.dir.join("poisson"), false, &mut pictures)?;
+            let start = scene::figure_start(&r.spec);
+            panel("C", &recon_dir(&r.dir, Method::Naive, start), false, &mut pictures)?;
+            panel("D", &recon_dir(&r.dir, Method::Poisson, start), false, &mut pictures)?;
         } else {
             panel("B", &r.dir.join("truth"), true, &mut pictures)?;
             let hist = r.dir.join("histogram");
             render(&events, &hist, &render_opts(RenderMode::Histogram), &mut |_| {})?;
             panel("C", &hist, false, &mut pictures)?;
-            panel("D", &r.dir.join("naive"), false, &mut pictures)?;
+            panel(
+                "D",
+                &recon_dir(&r.dir, Method::Naive, scene::figure_start(&r.spec)),
+                false,
+                &mut pictures,
+            )?;
         }
     }
     // Fig. 3.
@@ -256,7 +272,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
     let rainbow = &results[0];
     for (x, y) in [(0usize, 0usize), (1, 0), (0, 1), (1, 1)] {
         let ch = sdavis.cfa.channel_at(x, y).letter();
-        let plot = crate::rendering::pixel_trace_plot(
+        let mut plot = crate::rendering::pixel_trace_plot(
             &rainbow.dir.join("events.txt"),
             &PixelTraceOptions {
                 x,
@@ -265,6 +281,8 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
                 ..Default::default()
             },
         )?;
+        // Drawn at the size the page shows it (two per row), so its 14 px labels stay 14 px.
+        plot.size = TRACE_SIZE;
         let path = img.join(format!("trace_{ch}.png"));
         plot.save(&path, &Outputs::default())?;
         add(

@@ -23,11 +23,44 @@ pub struct SceneSpec {
     pub fps: f64,
     /// Length, s.
     pub duration_s: f64,
-    /// Start the naive method from full-scale white (Fig. 4, the paper's protocol) instead of the true
-    /// first frame (Fig. 2).
+    /// The start the figures show: white for Fig. 4 (the paper's protocol), the true first frame for Fig. 2.
     pub init_white: bool,
     /// Score the 24 ColorChecker patches.
     pub checker: bool,
+}
+
+/// How a reconstruction starts: one protocol per table of the report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// From the true first frame (`--init truth/log/000000.npy`).
+    Known,
+    /// From full-scale white (`--init white`), the paper's protocol for Fig. 4.
+    White,
+    /// From mid-grey (`--init gray`): nothing known about the scene.
+    Blind,
+}
+
+impl Start {
+    /// Every protocol, in the report's order.
+    pub const ALL: [Start; 3] = [Start::Known, Start::White, Start::Blind];
+
+    /// Short name, used in folder names (`naive_white`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Start::Known => "known",
+            Start::White => "white",
+            Start::Blind => "blind",
+        }
+    }
+
+    /// The `--init` it stands for, in words.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Start::Known => "from the true first frame (--init truth/log/000000.npy)",
+            Start::White => "from full-scale white (--init white)",
+            Start::Blind => "from mid-grey, knowing nothing of the scene (--init gray)",
+        }
+    }
 }
 
 /// One method's result on a scene.
@@ -35,6 +68,8 @@ pub struct SceneSpec {
 pub struct MethodResult {
     /// The method.
     pub method: Method,
+    /// How it started.
+    pub start: Start,
     /// Its frame folder.
     pub dir: PathBuf,
     /// What the reconstruction did.
@@ -85,13 +120,27 @@ pub fn simulate(spec: &SceneSpec, root: &Path) -> Result<(PathBuf, SimulationRep
     Ok((dir, report))
 }
 
-/// Reconstructs the scene with `method` into `DIR/METHOD/` and scores it.
-pub fn reconstruct_and_score(spec: &SceneSpec, dir: &Path, method: Method) -> Result<MethodResult> {
-    let out = dir.join(method.name());
-    let init = if spec.init_white || method == Method::Complementary {
-        InitSpec::White
+/// The start a scene's figures show.
+pub fn figure_start(spec: &SceneSpec) -> Start {
+    if spec.init_white {
+        Start::White
     } else {
-        InitSpec::File(dir.join("truth/log/000000.npy"))
+        Start::Known
+    }
+}
+
+/// Folder of one reconstruction, `DIR/METHOD_START`.
+pub fn recon_dir(dir: &Path, method: Method, start: Start) -> PathBuf {
+    dir.join(format!("{}_{}", method.name(), start.name()))
+}
+
+/// Reconstructs the scene with `method` from `start` into `DIR/METHOD_START/` and scores it.
+pub fn reconstruct_and_score(spec: &SceneSpec, dir: &Path, method: Method, start: Start) -> Result<MethodResult> {
+    let out = recon_dir(dir, method, start);
+    let init = match start {
+        Start::Known => InitSpec::File(dir.join("truth/log/000000.npy")),
+        Start::White => InitSpec::White,
+        Start::Blind => InitSpec::Gray,
     };
     let opts = ReconstructOptions {
         method,
@@ -110,6 +159,7 @@ pub fn reconstruct_and_score(spec: &SceneSpec, dir: &Path, method: Method) -> Re
     let eval = evaluate(&eval_opts, &|_, _| {})?;
     Ok(MethodResult {
         method,
+        start,
         dir: out,
         reconstruction,
         eval,
