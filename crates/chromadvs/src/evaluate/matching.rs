@@ -4,8 +4,9 @@
 //! the earlier truth frame, as in EVREAL's `get_closest_frame_index`), and the pair is kept when
 //! the two times differ by at most the tolerance (default [`DEFAULT_TOLERANCE_S`], EVREAL's
 //! `ts_tol_ms` = 1 ms). Reconstruction frames with no truth frame that close are left out and
-//! counted. A truth frame may serve several reconstruction frames when the tolerance is wider
-//! than half the reconstruction's frame interval.
+//! counted. Matching is one to one: when several reconstruction frames fall within the tolerance of
+//! the same truth frame, only the nearest one (the earlier on a tie) is paired with it, so no truth
+//! frame is scored twice.
 //!
 //! Times are seconds; `timestamps.txt` stores them to the nanosecond, so the comparison allows
 //! [`TIME_SLACK_S`] on top of the tolerance to absorb the decimal-to-binary rounding of two
@@ -47,19 +48,28 @@ pub fn nearest(sorted: &[f64], t: f64) -> Option<usize> {
 /// Pairs every reconstruction time in `recon` with the nearest time in `truth` (non-decreasing)
 /// within `tolerance_s` seconds. Returns the pairs in reconstruction order.
 pub fn match_by_time(truth: &[f64], recon: &[f64], tolerance_s: f64) -> Vec<FramePair> {
-    recon
-        .iter()
-        .enumerate()
-        .filter_map(|(r, &t)| {
-            let k = nearest(truth, t)?;
-            let dt = t - truth[k];
-            (dt.abs() <= tolerance_s + TIME_SLACK_S).then_some(FramePair {
-                recon: r,
-                truth: k,
-                dt_s: dt,
-            })
+    let candidates = recon.iter().enumerate().filter_map(|(r, &t)| {
+        let k = nearest(truth, t)?;
+        let dt = t - truth[k];
+        (dt.abs() <= tolerance_s + TIME_SLACK_S).then_some(FramePair {
+            recon: r,
+            truth: k,
+            dt_s: dt,
         })
-        .collect()
+    });
+    // Times are sorted, so the candidates of one truth frame are consecutive: keep the nearest.
+    let mut out: Vec<FramePair> = Vec::new();
+    for p in candidates {
+        match out.last_mut() {
+            Some(last) if last.truth == p.truth => {
+                if p.dt_s.abs() < last.dt_s.abs() {
+                    *last = p;
+                }
+            }
+            _ => out.push(p),
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -105,6 +115,27 @@ mod tests {
         let m = match_by_time(&[0.002], &[0.003, 0.0031], 0.001);
         assert_eq!(m.len(), 1);
         assert_eq!(m[0].recon, 0);
+    }
+
+    /// Two reconstruction frames within the tolerance of one truth frame: only the nearer is
+    /// scored, so 120 truth frames are matched at most 120 times.
+    #[test]
+    fn one_to_one() {
+        let m = match_by_time(&[0.010, 0.020], &[0.0095, 0.0101, 0.0199, 0.0204], 0.001);
+        assert_eq!(
+            m.iter().map(|p| (p.recon, p.truth)).collect::<Vec<_>>(),
+            vec![(1, 0), (2, 1)]
+        );
+        // A tie goes to the earlier reconstruction frame.
+        let m = match_by_time(&[0.5], &[0.25, 0.75], 0.3);
+        assert_eq!(m.len(), 1);
+        assert_eq!(m[0].recon, 0);
+        let truth: Vec<f64> = (0..120).map(|k| k as f64 / 30.0).collect();
+        let recon: Vec<f64> = (0..122).map(|k| k as f64 * (119.0 / 30.0) / 121.0).collect();
+        let m = match_by_time(&truth, &recon, 0.02);
+        assert!(m.len() <= 120);
+        let mut seen = std::collections::HashSet::new();
+        assert!(m.iter().all(|p| seen.insert(p.truth)));
     }
 
     #[test]

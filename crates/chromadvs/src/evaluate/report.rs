@@ -94,7 +94,8 @@ pub struct OverallReport {
     pub recon_frames: usize,
     /// Reconstruction frames matched with a truth frame (the frames scored).
     pub frames_matched: usize,
-    /// Reconstruction frames with no truth frame within the tolerance (not scored).
+    /// Reconstruction frames not scored: no truth frame within the tolerance, or their truth frame
+    /// went to a nearer reconstruction frame (matching is one to one).
     pub frames_unmatched: usize,
     /// Matching tolerance, seconds.
     pub tolerance_s: f64,
