@@ -99,8 +99,17 @@ impl EventBatch {
 
     /// Appends the events of `other` whose `keep` entry is true, in order.
     pub fn extend_kept(&mut self, other: &EventBatch, keep: &[bool]) {
-        fn pick<T: Copy>(out: &mut Vec<T>, src: &[T], keep: &[bool]) {
-            out.extend(src.iter().zip(keep).filter(|(_, &k)| k).map(|(v, _)| *v));
+        // Branchless compaction: every event is written at the next free place, which advances
+        // only past a kept one.
+        fn pick<T: Copy + Default>(out: &mut Vec<T>, src: &[T], keep: &[bool]) {
+            let start = out.len();
+            out.resize(start + src.len().min(keep.len()), T::default());
+            let mut j = start;
+            for (&v, &k) in src.iter().zip(keep) {
+                out[j] = v;
+                j += k as usize;
+            }
+            out.truncate(j);
         }
         pick(&mut self.t, &other.t, keep);
         pick(&mut self.x, &other.x, keep);

@@ -13,9 +13,11 @@
 //! scene's noise (QUALITY.md) this raises the noise removed from 77.6 % to 86.8 % at a 2 ms window
 //! and keeps 98.9 % of the signal instead of 99.1 %.
 //!
-//! State: the time of each pixel's last event (8 bytes per pixel, per polarity with
-//! `same_polarity`), laid out with a border of never-fired pixels so that the neighbour reads need
-//! no bounds checks.
+//! State: the time of each pixel's last event (4 bytes per pixel, per polarity with
+//! `same_polarity`: µs since an origin that is moved on when the stream gets 2^30 µs away from it,
+//! so any time stamp works), laid out with a border of never-fired pixels so that the neighbour
+//! reads need no bounds checks. Four bytes, not eight, because the neighbour reads are the filter's
+//! cost: at 346 × 260 the state of both polarities (720 KB) then stays in the cache.
 
 use super::bands::{Band, Bands};
 use super::neighbours::{Neighbourhood, Offsets};
@@ -29,7 +31,13 @@ pub const DEFAULT_SUPPORT: usize = 1;
 /// Default: only a neighbour's event of the same polarity supports an event.
 pub const DEFAULT_SAME_POLARITY: bool = true;
 
-const NEVER: i64 = i64::MIN / 2;
+/// Longest window, µs: times are kept as i32 µs, so a window must stay far inside their range.
+pub const MAX_WINDOW_US: i64 = 60_000_000;
+
+/// A pixel that has not fired (within 2^30 µs, about 18 minutes, of the current time).
+const NEVER: i32 = -(1 << 30);
+/// Stored times are rebased when an event lies this far (µs) from their origin.
+const REBASE_AT: i64 = 1 << 30;
 
 /// Keeps events with a recent event among their neighbours.
 pub struct Activity {
@@ -53,32 +61,56 @@ struct ActivityBand {
     offsets: Vec<Vec<isize>>,
     /// Neighbours that must have fired within the window.
     support: usize,
-    /// The time of each pixel's last event: one plane, or per polarity (OFF, ON) with
-    /// [`ActivitySettings::same_polarity`] (the second plane is empty otherwise).
-    last: [Vec<i64>; 2],
+    /// The time of each pixel's last event, µs since `base` ([`NEVER`]: long ago): one plane, or
+    /// per polarity (OFF, ON) with [`ActivitySettings::same_polarity`] (the second plane is empty
+    /// otherwise).
+    last: [Vec<i32>; 2],
+    /// Origin of the times in `last`, µs.
+    base: i64,
+}
+
+impl ActivityBand {
+    /// Moves the origin of the stored times to `t`; times more than [`REBASE_AT`] before it
+    /// become [`NEVER`] (they are far outside any window).
+    fn rebase(&mut self, t: i64) {
+        let shift = t - self.base;
+        for plane in &mut self.last {
+            for v in plane.iter_mut() {
+                *v = (*v as i64 - shift).clamp(NEVER as i64, REBASE_AT - 1) as i32;
+            }
+        }
+        self.base = t;
+    }
 }
 
 impl Band for ActivityBand {
     fn run(&mut self, batch: &EventBatch, keep: &[bool], removed: &mut Vec<u32>) {
         let (w, (px, py), stride, win) = (self.width, self.pad, self.stride, self.window_us);
+        let (s0, s1, y0, y1) = (self.s0, self.s1, self.y0, self.y1);
         let (tw, th) = self.tile;
+        // Tile phases by bit mask where the tile is a power of two (every preset), else by `%`.
+        let (mx, my) = (tw.is_power_of_two(), th.is_power_of_two());
         let need = self.support;
         let by_polarity = !self.last[1].is_empty();
-        for (i, &k) in keep.iter().enumerate() {
-            let y = batch.y[i] as usize;
-            if !k || y < self.s0 || y >= self.s1 {
+        let win = win as i32;
+        let events = batch.t.iter().zip(&batch.x).zip(&batch.y).zip(&batch.p);
+        for (i, ((((&t, &x), &y), &on), &k)) in events.zip(keep).enumerate() {
+            let (x, y) = (x as usize, y as usize);
+            if !k || y < s0 || y >= s1 || x >= w {
                 continue;
             }
-            let x = batch.x[i] as usize;
-            if x >= w {
-                continue;
+            if (t - self.base).abs() >= REBASE_AT {
+                self.rebase(t);
             }
-            let j = (y - self.s0 + py) * stride + x + px;
-            let t = batch.t[i];
-            let last = &mut self.last[(by_polarity && batch.p[i]) as usize];
-            if y >= self.y0 && y < self.y1 {
-                let offs = &self.offsets[(y % th) * tw + x % tw];
-                let recent = |o: &isize| t - last[(j as isize + o) as usize] <= win;
+            // In (NEVER, REBASE_AT): differences with stored times fit an i32.
+            let t = (t - self.base) as i32;
+            let j = (y - s0 + py) * stride + x + px;
+            let last = &mut self.last[(by_polarity && on) as usize];
+            if y >= y0 && y < y1 {
+                let fx = if mx { x & (tw - 1) } else { x % tw };
+                let fy = if my { y & (th - 1) } else { y % th };
+                let offs = &self.offsets[fy * tw + fx];
+                let recent = |o: &isize| t - last[j.wrapping_add_signed(*o)] <= win;
                 let supported = if need == 1 {
                     offs.iter().any(recent)
                 } else {
@@ -143,6 +175,7 @@ impl Activity {
                         let plane = || vec![NEVER; (s1 - s0 + 2 * ry) * stride];
                         [plane(), if same_polarity { plane() } else { Vec::new() }]
                     },
+                    base: 0,
                 }
             }),
         }
@@ -248,6 +281,67 @@ mod tests {
         let mut keep = vec![false, true];
         f.run(&b, &mut keep);
         assert_eq!(keep, [false, false]);
+    }
+
+    /// The i32 times give the decisions of the definition written plainly with i64 times, also
+    /// for absolute time stamps (µs since 1970) and gaps that move the times' origin.
+    #[test]
+    fn decisions_match_the_definition_across_rebases() {
+        let cfa = Cfa::parse("RG/GB").unwrap();
+        let (w, h) = (16usize, 12usize);
+        let mut s = 3u64;
+        let mut rand = |m: u64| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 33) % m
+        };
+        let mut t = 1_766_400_000_000_000i64;
+        let b: EventBatch = (0..30_000)
+            .map(|i| {
+                t += if i % 7_000 == 6_999 {
+                    3 * REBASE_AT / 2
+                } else {
+                    rand(400) as i64
+                };
+                Event {
+                    t,
+                    x: rand(w as u64) as u16,
+                    y: rand(h as u64) as u16,
+                    p: if rand(2) == 1 { Polarity::On } else { Polarity::Off },
+                }
+            })
+            .collect();
+        for same_polarity in [false, true] {
+            let set = ActivitySettings {
+                neighbourhood: Neighbourhood::SameChannel,
+                window_us: 1500,
+                support: 2,
+                same_polarity,
+            };
+            let mut keep = vec![true; b.len()];
+            Activity::new(w, h, &cfa, set).run(&b, &mut keep);
+            let offsets = Offsets::new(set.neighbourhood, &cfa);
+            let mut last = vec![[i64::MIN; 2]; w * h];
+            let want: Vec<bool> = b
+                .iter()
+                .map(|e| {
+                    let (x, y, p) = (e.x as isize, e.y as isize, (same_polarity && e.p.is_on()) as usize);
+                    let phase = (e.y as usize % 2) * 2 + e.x as usize % 2;
+                    let n = offsets.by_phase[phase]
+                        .iter()
+                        .map(|&(dx, dy)| (x + dx, y + dy))
+                        .filter(|&(nx, ny)| nx >= 0 && ny >= 0 && nx < w as isize && ny < h as isize)
+                        .filter(|&(nx, ny)| {
+                            let l = last[ny as usize * w + nx as usize][p];
+                            l != i64::MIN && e.t - l <= 1500
+                        })
+                        .count();
+                    last[e.y as usize * w + e.x as usize][p] = e.t;
+                    n >= 2
+                })
+                .collect();
+            assert!(want.iter().any(|&k| k) && want.iter().any(|&k| !k));
+            assert_eq!(keep, want, "same polarity {same_polarity}");
+        }
     }
 
     /// The band split must not change any decision: compare one band with as many as the pool

@@ -30,23 +30,23 @@ impl PixelCounts {
     /// between those frame times uses).
     pub fn add(&mut self, batch: &EventBatch, after_us: i64, until_us: i64) {
         let w = self.width;
-        for i in 0..batch.len() {
-            let t = batch.t[i];
-            if t <= after_us || t > until_us {
+        let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+        let events = batch.t.iter().zip(&batch.x).zip(batch.y.iter().zip(&batch.p));
+        for ((&t, &x), (&y, &on)) in events {
+            let k = y as usize * w + x as usize;
+            if t <= after_us || t > until_us || k >= self.on.len() {
                 continue;
             }
-            let k = batch.y[i] as usize * w + batch.x[i] as usize;
-            if let (Some(on), Some(off)) = (self.on.get_mut(k), self.off.get_mut(k)) {
-                if batch.p[i] {
-                    *on = on.saturating_add(1);
-                } else {
-                    *off = off.saturating_add(1);
-                }
-                self.span_us = Some(match self.span_us {
-                    None => (t, t),
-                    Some((a, b)) => (a.min(t), b.max(t)),
-                });
-            }
+            let c = if on { &mut self.on[k] } else { &mut self.off[k] };
+            *c = c.saturating_add(1);
+            lo = lo.min(t);
+            hi = hi.max(t);
+        }
+        if lo <= hi {
+            self.span_us = Some(match self.span_us {
+                None => (lo, hi),
+                Some((a, b)) => (a.min(lo), b.max(hi)),
+            });
         }
     }
 

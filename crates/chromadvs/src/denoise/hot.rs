@@ -128,8 +128,8 @@ impl HotPixelFilter {
             return 0;
         }
         let mut removed = 0;
-        for (i, k) in keep.iter_mut().enumerate() {
-            let p = batch.y[i] as usize * self.width + batch.x[i] as usize;
+        for ((k, &x), &y) in keep.iter_mut().zip(&batch.x).zip(&batch.y) {
+            let p = y as usize * self.width + x as usize;
             if *k && self.hot.get(p).copied().unwrap_or(false) {
                 *k = false;
                 removed += 1;

@@ -152,8 +152,15 @@ impl DenoiseOptions {
 
     /// Checks ranges.
     pub fn validate(&self) -> Result<()> {
-        if self.window_us < 1 {
-            return Err(Error::param("--ba-window-ms", "must be at least 1 µs"));
+        if !(1..=activity::MAX_WINDOW_US).contains(&self.window_us) {
+            return Err(Error::param(
+                "--ba-window-ms",
+                format!(
+                    "{} ms (must be from 1 µs to {} s)",
+                    self.window_us as f64 / 1000.0,
+                    activity::MAX_WINDOW_US / 1_000_000
+                ),
+            ));
         }
         if !(1..=8).contains(&self.support) {
             return Err(Error::param(

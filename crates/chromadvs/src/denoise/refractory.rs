@@ -26,22 +26,18 @@ struct RefractoryBand {
 
 impl Band for RefractoryBand {
     fn run(&mut self, batch: &EventBatch, keep: &[bool], removed: &mut Vec<u32>) {
-        let (w, p) = (self.width, self.period_us);
-        for (i, &k) in keep.iter().enumerate() {
-            let y = batch.y[i] as usize;
-            if !k || y < self.y0 || y >= self.y1 {
+        let (w, p, y0, y1) = (self.width, self.period_us, self.y0, self.y1);
+        let events = batch.t.iter().zip(&batch.x).zip(&batch.y);
+        for (i, (((&t, &x), &y), &k)) in events.zip(keep).enumerate() {
+            let (x, y) = (x as usize, y as usize);
+            if !k || y < y0 || y >= y1 || x >= w {
                 continue;
             }
-            let x = batch.x[i] as usize;
-            if x >= w {
-                continue;
-            }
-            let j = (y - self.y0) * w + x;
-            let t = batch.t[i];
-            if t - self.last[j] < p {
+            let last = &mut self.last[(y - y0) * w + x];
+            if t - *last < p {
                 removed.push(i as u32);
             } else {
-                self.last[j] = t;
+                *last = t;
             }
         }
     }
