@@ -3,6 +3,7 @@
 
 use crate::{print_stderr, CliError};
 use chromadvs::io::atomic::write_atomic;
+use chromadvs::io::output::Outputs;
 use chromadvs::sensor::qe_sweep::{load_sweep, SweepAreas};
 use chromadvs::sensor::Channel;
 use clap::Args;
@@ -26,6 +27,8 @@ Examples:
   chromadvs qe sweep.csv --pixel-area-um2 342.25 --fill-factor 0.212 --ref-area-mm2 100 -o qe.csv
   target/release/chromadvs simulate stimulus:checker --sensor sdavis192 --qe qe.csv -o events.txt
 
+An existing output is an error unless --overwrite is given.
+
 Exit status: 0 success, 2 bad parameter, 1 input/output/format error.";
 
 /// Options of `chromadvs qe`.
@@ -46,6 +49,9 @@ pub struct QeArgs {
     /// Reference photodiode's active area, mm².
     #[arg(long, value_name = "MM2")]
     ref_area_mm2: f64,
+    /// Replace the output file if it exists.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: QeArgs) -> Result<(), CliError> {
@@ -54,8 +60,10 @@ pub fn run(args: QeArgs) -> Result<(), CliError> {
         fill_factor: args.fill_factor,
         reference_mm2: args.ref_area_mm2,
     };
+    let outputs = Outputs::new(args.overwrite).protect(&args.sweep);
+    outputs.check_file(&args.output)?;
     let qe = load_sweep(&args.sweep, &areas)?;
-    write_atomic(&args.output, qe.to_csv().as_bytes())?;
+    write_atomic(&args.output, qe.to_csv().as_bytes(), &outputs)?;
     let wl = qe.wavelengths_nm();
     let peaks: Vec<String> = Channel::ALL
         .into_iter()

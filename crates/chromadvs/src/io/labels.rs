@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::io::atomic::AtomicFile;
-use crate::io::output::Outputs;
 use crate::io::npy::{read_header, NpyHeader};
+use crate::io::output::Outputs;
 
 /// What made an event.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -237,7 +237,7 @@ mod tests {
         crate::io::npy::write_npy_f32(&p, &[3], &[0.0; 3]).unwrap();
         assert!(LabelReader::open(&p).unwrap_err().to_string().contains("dtype"));
         // A value that is no label.
-        let mut w = LabelWriter::create(&p, &Outputs::default()).unwrap();
+        let mut w = LabelWriter::create(&p, &Outputs::new(true)).unwrap();
         w.write(&[0, 7]).unwrap();
         w.finish().unwrap();
         let mut r = LabelReader::open(&p).unwrap();

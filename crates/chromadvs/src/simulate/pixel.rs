@@ -305,7 +305,9 @@ mod tests {
                     let l1 = if on { r0 + n as f64 * t } else { r0 - n as f64 * t };
                     let mut st = fresh(r0);
                     let mut ev = Vec::new();
-                    step(r0, l1, &ideal(theta as f64), &IV, &[], &mut st, |s, p, _| ev.push((s, p)));
+                    step(r0, l1, &ideal(theta as f64), &IV, &[], &mut st, |s, p, _| {
+                        ev.push((s, p))
+                    });
                     assert_eq!(ev.len(), n, "θ {theta}, n {n}, on {on}");
                     assert!(ev.iter().all(|e| e.1 == on));
                     assert_eq!(
