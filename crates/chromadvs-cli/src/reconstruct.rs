@@ -153,7 +153,7 @@ pub struct ReconstructArgs {
     shrink: Option<f64>,
 
     /// poisson: support window of the time-surface noise test, ms (0: keep every event) [default:
-    /// two output frame intervals, at least 1 ms].
+    /// two output frame intervals, at least 10 ms].
     #[arg(long, value_name = "MS")]
     support_ms: Option<f64>,
 

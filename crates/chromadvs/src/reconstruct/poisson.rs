@@ -8,7 +8,8 @@
 //!
 //! 1. The noisy estimate I₀: events are integrated from the initial frame as in the naive method, but
 //!    only events supported by the time surface ([`super::timesurface`]): an event counts when a
-//!    neighbouring pixel fired within `--support-ms` of it (by default two output frame intervals),
+//!    neighbouring pixel fired within `--support-ms` of it (by default two output frame intervals,
+//!    at least 10 ms),
 //!    so shot noise, leak events and hot pixels, which fire alone, are left out; the events it
 //!    leaves out are counted in the run's summary.
 //! 2. The gradient G₀ = ∇I₀ (forward differences), the paper's gradient "computed from the event
@@ -44,8 +45,9 @@ use std::sync::Arc;
 
 /// Default support window in output frame intervals.
 pub const SUPPORT_BINS: f64 = 2.0;
-/// Shortest default support window, µs.
-pub const MIN_SUPPORT_US: i64 = 1_000;
+/// Shortest default support window, µs: the fixed window of before, which suits short bins
+/// (at 2 ms bins, 4 ms left out 6.2 % of an ideal moving scene's events and cost 3.4 dB PSNR).
+pub const MIN_SUPPORT_US: i64 = 10_000;
 
 /// Settings of the computational method.
 #[derive(Clone, Debug, PartialEq)]
@@ -422,6 +424,21 @@ impl PoissonState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The default window follows the output frame interval, never below the old fixed 10 ms; a
+    /// window given is used as it is (0: off).
+    #[test]
+    fn the_default_support_window_follows_the_frame_interval() {
+        let d = PoissonOptions::default();
+        assert_eq!(d.support_for(2_000.0), 10_000);
+        assert_eq!(d.support_for(1e6 / 29.97), 66_733);
+        let set = |ms: i64| PoissonOptions {
+            support_us: Some(ms * 1000),
+            ..PoissonOptions::default()
+        };
+        assert_eq!(set(0).support_for(1e6 / 29.97), 0);
+        assert_eq!(set(3).support_for(1e6 / 29.97), 3_000);
+    }
 
     fn field(nx: usize, ny: usize) -> Vec<f32> {
         (0..nx * ny)
