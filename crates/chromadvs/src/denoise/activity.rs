@@ -69,18 +69,16 @@ struct ActivityBand {
     base: i64,
 }
 
-impl ActivityBand {
-    /// Moves the origin of the stored times to `t`; times more than [`REBASE_AT`] before it
-    /// become [`NEVER`] (they are far outside any window).
-    fn rebase(&mut self, t: i64) {
-        let shift = t - self.base;
-        for plane in &mut self.last {
-            for v in plane.iter_mut() {
-                *v = (*v as i64 - shift).clamp(NEVER as i64, REBASE_AT - 1) as i32;
-            }
+/// Moves the origin `base` of the stored times to `t`; times more than [`REBASE_AT`] before it
+/// become [`NEVER`] (they are far outside any window).
+fn rebase(planes: &mut [Vec<i32>; 2], base: &mut i64, t: i64) {
+    let shift = t - *base;
+    for plane in planes {
+        for v in plane.iter_mut() {
+            *v = (*v as i64 - shift).clamp(NEVER as i64, REBASE_AT - 1) as i32;
         }
-        self.base = t;
     }
+    *base = t;
 }
 
 impl Band for ActivityBand {
@@ -93,19 +91,20 @@ impl Band for ActivityBand {
         let need = self.support;
         let by_polarity = !self.last[1].is_empty();
         let win = win as i32;
+        let (planes, mut base) = (&mut self.last, self.base);
         let events = batch.t.iter().zip(&batch.x).zip(&batch.y).zip(&batch.p);
         for (i, ((((&t, &x), &y), &on), &k)) in events.zip(keep).enumerate() {
             let (x, y) = (x as usize, y as usize);
             if !k || y < s0 || y >= s1 || x >= w {
                 continue;
             }
-            if (t - self.base).abs() >= REBASE_AT {
-                self.rebase(t);
+            if (t - base).abs() >= REBASE_AT {
+                rebase(planes, &mut base, t);
             }
             // In (NEVER, REBASE_AT): differences with stored times fit an i32.
-            let t = (t - self.base) as i32;
+            let t = (t - base) as i32;
             let j = (y - s0 + py) * stride + x + px;
-            let last = &mut self.last[(by_polarity && on) as usize];
+            let last = &mut planes[(by_polarity && on) as usize];
             if y >= y0 && y < y1 {
                 let fx = if mx { x & (tw - 1) } else { x % tw };
                 let fy = if my { y & (th - 1) } else { y % th };
@@ -122,6 +121,7 @@ impl Band for ActivityBand {
             }
             last[j] = t;
         }
+        self.base = base;
     }
 }
 
