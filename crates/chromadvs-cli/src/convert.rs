@@ -12,8 +12,9 @@ use std::time::Instant;
 
 const AFTER_HELP: &str = "\
 The input format is detected from the file's content; the output format comes from OUT's extension
-(.txt .csv .aedat4 .raw (EVT 3.0) .dat .h5 .npy .npz) or --format (txt, csv, aedat2, aedat3, aedat4, evt2,
-evt3, dat, h5, h5-v2e, h5-dsec, npy, npz). A .aedat output needs --format aedat2 or aedat3.
+(.txt .csv .aedat4 .raw (EVT 3.0) .dat .h5 .npy .npz) or --format (txt, csv, aedat2, aedat3,
+aedat4, evt2, evt3, dat, h5, h5-v2e, h5-dsec, npy, npz). A .aedat output needs --format aedat2 or
+aedat3.
 
 Examples:
   chromadvs convert recording.raw events.h5

@@ -251,3 +251,34 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod help_tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// Help is wrapped at 100 columns when the terminal width is unknown; a longer line of a
+    /// command's hand-formatted notes would be re-wrapped mid-sentence, so none may be longer.
+    #[test]
+    fn after_help_lines_fit_100_columns() {
+        let cli = Cli::command();
+        let mut cmds: Vec<&clap::Command> = vec![&cli];
+        let mut i = 0;
+        while i < cmds.len() {
+            cmds.extend(cmds[i].get_subcommands());
+            i += 1;
+        }
+        for c in cmds {
+            if let Some(text) = c.get_after_help() {
+                for line in text.to_string().lines() {
+                    assert!(
+                        line.chars().count() <= 100,
+                        "{}: {} columns: {line}",
+                        c.get_name(),
+                        line.chars().count()
+                    );
+                }
+            }
+        }
+    }
+}

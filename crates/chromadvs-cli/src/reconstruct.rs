@@ -24,17 +24,18 @@ OUT is a folder (frames/NNNNNN.png in sRGB, log/NNNNNN.npy with the reconstructe
 brightness before demosaicking, timestamps.txt: the layout of simulate --save-frames), an animated
 .gif, or a video (.mp4, .mkv, .mov, .avi) written through the system ffmpeg.
 
-Methods (default complementary from a mid-grey start: the best we have for events alone; a known
-start, --init FILE or --init aps, gives more):
-  naive          the paper's direct integration (Sec. III.A): bin, scale by the thresholds, integrate
-                 from --init, exponentiate, undo each channel's QE, demosaic, white balance
-  poisson        the paper's computational approach (Sec. III.B): events without a neighbour within
-                 --support-ms are dropped, then per CFA sub-lattice the gradient is cleaned (--shrink),
-                 integrated by a DCT Poisson solve (screened by --screen), re-derived and blended
-                 (--iterations, --blend)
-  complementary  per-pixel complementary filter (Scheerlinck et al. 2018): events high-passed at
-                 --cutoff-hz, relaxing towards --anchor (the spatial median of the estimate by default,
-                 the APS frames with --init aps)
+Methods (default complementary from a mid-grey start: the best we have for events alone; a
+known start, --init FILE or --init aps, gives more):
+  naive          the paper's direct integration (Sec. III.A): bin, scale by the thresholds,
+                 integrate from --init, exponentiate, undo each channel's QE, demosaic, white
+                 balance
+  poisson        the paper's computational approach (Sec. III.B): events without a neighbour
+                 within --support-ms are dropped, then per CFA sub-lattice the gradient is
+                 cleaned (--shrink), integrated by a DCT Poisson solve (screened by --screen),
+                 re-derived and blended (--iterations, --blend)
+  complementary  per-pixel complementary filter (Scheerlinck et al. 2018): events high-passed
+                 at --cutoff-hz, relaxing towards --anchor (the spatial median of the estimate by
+                 default, the APS frames with --init aps)
 
 The CFA and thresholds come from the event file's header; --sensor fills in what it lacks, and
 --theta-on/--theta-off override it. Frames are at T0 + k * bin (each time rounded to the µs on its
@@ -53,7 +54,8 @@ Examples:
   chromadvs reconstruct events.txt -o recon/
   chromadvs reconstruct noisy.aedat4 -o recon/ --denoise default
   chromadvs reconstruct events.txt -o recon.gif --method poisson --auto-thresholds
-  chromadvs reconstruct events.txt -o recon/ --init truth/log/000000.npy --white-balance none --ccm sensor
+  chromadvs reconstruct events.txt -o recon/ --init truth/log/000000.npy \\
+      --white-balance none --ccm sensor
   chromadvs reconstruct video.aedat4 -o recon/ --frame-times truth/timestamps.txt
   chromadvs reconstruct rec.aedat4 -o rec.mp4 --method complementary --init aps --cutoff-hz 1
   chromadvs reconstruct old.txt -o recon/ --sensor davis346-color --theta-on 0.2 --theta-off 0.2

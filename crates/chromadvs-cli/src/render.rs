@@ -12,23 +12,24 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 const AFTER_HELP: &str = "\
-Modes: histogram (ON white, OFF black, no event grey: the paper's DVS 2D histogram), color (an ON event in
-its CFA channel's colour R, G, B or W, every OFF event black), time-surface (exp(-dt/tau) since each
-pixel's last event, brighter for ON, darker for OFF). Colours follow the CFA recorded in the file
-(else --sensor). OUT is a folder (frames/NNNNNN.png, counts/NNNNNN.npy with the ON and OFF count of
-every pixel, timestamps.txt), a .gif, or an .mp4 through the system ffmpeg.
+Modes: histogram (ON white, OFF black, no event grey: the paper's DVS 2D histogram), color (an ON
+event in its CFA channel's colour R, G, B or W, every OFF event black), time-surface (exp(-dt/tau)
+since each pixel's last event, brighter for ON, darker for OFF). Colours follow the CFA recorded in
+the file (else --sensor). OUT is a folder (frames/NNNNNN.png, counts/NNNNNN.npy with the ON and OFF
+count of every pixel, timestamps.txt), a .gif, or an .mp4 through the system ffmpeg.
 
 Examples:
   chromadvs render events.txt -o frames/ --mode histogram --bin-ms 10
   chromadvs render events.aedat4 -o events.gif --mode color --scale 4
-  chromadvs render recording.raw -o ts.mp4 --mode time-surface --window events --events-per-frame 20000
+  chromadvs render recording.raw -o ts.mp4 --mode time-surface --window events \\
+      --events-per-frame 20000
 
-An existing output (a file, or a folder with content) is an error unless --overwrite is given; a folder is
-replaced only when it holds nothing but an earlier render's files. The output is built under a temporary
-name and renamed into place when complete.
+An existing output (a file, or a folder with content) is an error unless --overwrite is given; a
+folder is replaced only when it holds nothing but an earlier render's files. The output is built
+under a temporary name and renamed into place when complete.
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
-(130 for SIGINT).";
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by
+signal N (130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]

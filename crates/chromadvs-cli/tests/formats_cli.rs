@@ -221,3 +221,52 @@ fn simulator_writes_every_format_with_its_cfa() {
         }
     }
 }
+
+/// `info` lists the channels in the order `simulate` prints them (R G B W), and times meant to the
+/// microsecond print as such (3.970536, not 3.9705359999999996).
+#[test]
+fn info_channel_order_and_microsecond_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("e.txt");
+    ok(&run(&[
+        "simulate",
+        "stimulus:checker",
+        "--size",
+        "24x24",
+        "--duration",
+        "0.2",
+        "-q",
+        "-o",
+        s(&out),
+    ]));
+    let o = run(&["info", s(&out), "--json"]);
+    ok(&o);
+    let text = String::from_utf8(o.stdout).unwrap();
+    let pos = |k: &str| {
+        text.find(&format!("\"{k}\": {{"))
+            .unwrap_or_else(|| panic!("{k} in {text}"))
+    };
+    assert!(
+        pos("R") < pos("G") && pos("G") < pos("B") && pos("B") < pos("W"),
+        "{text}"
+    );
+    let j: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let d = j["duration_s"].as_f64().unwrap();
+    let us = (j["t_max_us"].as_i64().unwrap() - j["t_min_us"].as_i64().unwrap()) as f64;
+    assert_eq!(d, us / 1e6);
+    let printed = text
+        .split("\"duration_s\": ")
+        .nth(1)
+        .unwrap()
+        .split([',', '\n'])
+        .next()
+        .unwrap();
+    assert!(printed.split('.').nth(1).unwrap_or("").len() <= 6, "{printed}");
+    let o = run(&["info", s(&out)]);
+    let t = String::from_utf8(o.stdout).unwrap();
+    let line = |c: &str| t.find(&format!("  {c}: ")).unwrap_or_else(|| panic!("{c} in {t}"));
+    assert!(
+        line("R") < line("G") && line("G") < line("B") && line("B") < line("W"),
+        "{t}"
+    );
+}

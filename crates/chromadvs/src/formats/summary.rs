@@ -55,8 +55,9 @@ pub struct FileSummary {
     pub peak_rate_hz: f64,
     /// Number of times an event's time is earlier than the one before it.
     pub backward_steps: u64,
-    /// Counts per CFA channel letter.
-    pub per_channel: BTreeMap<String, ChannelCounts>,
+    /// Counts per CFA channel, in the order R, G, B, W (as `simulate` prints them; JSON keys are
+    /// the letters).
+    pub per_channel: BTreeMap<Channel, ChannelCounts>,
     /// Largest x and y seen.
     pub x_max: Option<u16>,
     /// Largest y seen.
@@ -150,7 +151,9 @@ pub fn summarize_source(path: &Path, src: &mut dyn EventSource) -> Result<FileSu
         s.t_max_us = Some(tmax);
         s.x_max = Some(xmax);
         s.y_max = Some(ymax);
-        s.duration_s = (tmax - tmin) as f64 * 1e-6;
+        // Divided, not multiplied by 1e-6: the quotient is the double nearest the exact number of
+        // seconds, so it prints as µs (3.970536, not 3.9705359999999996).
+        s.duration_s = (tmax - tmin) as f64 / 1e6;
         s.mean_rate_hz = if tmax > tmin {
             s.events as f64 / s.duration_s
         } else {
@@ -162,7 +165,7 @@ pub fn summarize_source(path: &Path, src: &mut dyn EventSource) -> Result<FileSu
         for tx in 0..tw {
             let ch: Channel = cfa.channel_at(tx, ty);
             let [on, off] = tile_counts[ty * tw + tx];
-            let e = s.per_channel.entry(ch.letter().to_string()).or_default();
+            let e = s.per_channel.entry(ch).or_default();
             e.on += on;
             e.off += off;
             e.events += on + off;

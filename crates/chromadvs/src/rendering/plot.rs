@@ -79,8 +79,46 @@ impl LinePlot {
             (lo - margin * span, hi + margin * span)
         };
         let x = self.x_range.unwrap_or_else(|| fit(pts().map(|p| p.0).collect(), 0.0));
-        let y = self.y_range.unwrap_or_else(|| fit(pts().map(|p| p.1).collect(), 0.05));
+        let y = self
+            .y_range
+            .unwrap_or_else(|| self.clear_legend(x, fit(pts().map(|p| p.1).collect(), 0.05)));
         (x, y)
+    }
+
+    /// The plotting area's size in pixels (the drawing less caption, margins and label areas, as
+    /// [`LinePlot::draw`] lays them out), and the legend box's (upper right), both estimated from
+    /// the fonts: 14 px labels, a 20 px row per series.
+    fn layout_px(&self) -> ((f64, f64), (f64, f64)) {
+        let (w, h) = (self.size.0 as f64, self.size.1 as f64);
+        let area = (w - 12.0 - 28.0 - 64.0, h - 2.0 * 12.0 - 30.0 - 44.0);
+        let longest = self.series.iter().map(|s| s.name.chars().count()).max().unwrap_or(0) as f64;
+        // 10 px from the plot's corner, an entry's symbol, its text, and padding.
+        let legend = (
+            10.0 + 30.0 + 8.0 * longest + 10.0,
+            10.0 + 20.0 * self.series.len() as f64 + 10.0,
+        );
+        (area, legend)
+    }
+
+    /// Raises the top of the fitted y range `(lo, hi)` just enough that no point under the legend's
+    /// columns (the plot's upper right) is drawn behind the legend box: a point at y lies
+    /// (top − y) / (top − lo) · H pixels below the top, which must be at least the box height L,
+    /// so top ≥ (y − f·lo) / (1 − f) with f = L / H.
+    fn clear_legend(&self, (x0, x1): (f64, f64), (lo, hi): (f64, f64)) -> (f64, f64) {
+        let ((aw, ah), (lw, lh)) = self.layout_px();
+        if self.series.is_empty() || aw <= lw || ah <= 2.0 * lh {
+            return (lo, hi);
+        }
+        let f = lh / ah;
+        let x_left = x1 - lw / aw * (x1 - x0);
+        let top = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter())
+            .filter(|p| p.0 >= x_left)
+            .map(|p| (p.1 - f * lo) / (1.0 - f))
+            .fold(hi, f64::max);
+        (lo, top)
     }
 
     /// The plot as SVG text.
@@ -194,6 +232,40 @@ fn tick(v: f64, span: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A curve that rises to its maximum at the right edge (as the single-pixel traces often do)
+    /// would pass behind the upper-right legend; the fitted range leaves the legend's rows free:
+    /// every point under the legend's columns is at least the legend's height below the top.
+    #[test]
+    fn data_stays_clear_of_the_legend() {
+        let mut p = LinePlot::new("trace", "time (s)", "L");
+        p.size = (560, 380);
+        for (name, k) in [
+            ("true brightness L", 1.0),
+            ("memorised reference", 0.9),
+            ("ON events", 0.8),
+        ] {
+            p.series.push(Series {
+                name: name.into(),
+                color: (0, 0, 0),
+                style: SeriesStyle::Line,
+                points: (0..=100).map(|i| (i as f64 / 100.0, k * i as f64 / 100.0)).collect(),
+            });
+        }
+        let ((x0, x1), (y0, y1)) = p.ranges();
+        let ((aw, ah), (lw, lh)) = p.layout_px();
+        let below_top_px = |y: f64| (y1 - y) / (y1 - y0) * ah;
+        let right_px = |x: f64| (x1 - x) / (x1 - x0) * aw;
+        for s in &p.series {
+            for &(x, y) in &s.points {
+                if right_px(x) <= lw {
+                    assert!(below_top_px(y) >= lh - 1e-9, "({x}, {y}) is behind the legend");
+                }
+            }
+        }
+        // Without the legend the range is the data's with a 5 % margin.
+        assert!(y1 > 1.05 && (y0 + 0.05).abs() < 1e-12);
+    }
 
     #[test]
     fn svg_has_title_axes_and_legend() {
