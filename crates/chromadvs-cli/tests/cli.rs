@@ -474,15 +474,26 @@ fn truncated_and_unreadable_images_in_folder() {
     let o = run(&["simulate", s(&frames), "--fps", "10", "-o", s(&out)]);
     assert_fails(&o, 1, "f1.png", &out);
 
-    // No read permission (not testable as root, who may read anything).
+    // No read permission. Root may read anything, so as root the command runs as user nobody
+    // (setpriv, util-linux), for whom the mode-000 file is unreadable.
     std::fs::write(&f1, &bytes).unwrap();
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&f1, std::fs::Permissions::from_mode(0o000)).unwrap();
-    if std::fs::read(&f1).is_ok() {
-        eprintln!("skipping the permission case: this user can read a mode-000 file");
+    let args = ["simulate", s(&frames), "--fps", "10", "-o", s(&out)];
+    let o = if std::fs::read(&f1).is_err() {
+        run(&args)
+    } else if Path::new("/usr/bin/setpriv").exists() {
+        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
+        Command::new("/usr/bin/setpriv")
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(env!("CARGO_BIN_EXE_chromadvs"))
+            .args(args)
+            .output()
+            .expect("setpriv runs")
+    } else {
+        chromadvs::test_skips::skip("the permission case: this user can read a mode-000 file and setpriv is missing");
         return;
-    }
-    let o = run(&["simulate", s(&frames), "--fps", "10", "-o", s(&out)]);
+    };
     assert_fails(&o, 1, "f1.png", &out);
 }
 
@@ -653,16 +664,16 @@ fn shared() -> Option<PathBuf> {
 #[test]
 fn carphone_video() {
     let Some(shared) = shared() else {
-        eprintln!("skipping: no shared data folder next to the repository");
+        chromadvs::test_skips::skip("skipping: no shared data folder next to the repository");
         return;
     };
     let video = shared.join("data/video/carphone_pristine.mp4");
     if !video.is_file() {
-        eprintln!("skipping: {} is missing", video.display());
+        chromadvs::test_skips::skip(&format!("skipping: {} is missing", video.display()));
         return;
     }
     if Command::new("ffmpeg").arg("-version").output().is_err() {
-        eprintln!("skipping: ffmpeg is not installed (apt-get install ffmpeg)");
+        chromadvs::test_skips::skip("skipping: ffmpeg is not installed (apt-get install ffmpeg)");
         return;
     }
     let dir = tempfile::tempdir().unwrap();

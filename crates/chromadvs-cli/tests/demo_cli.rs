@@ -34,7 +34,7 @@ fn chromium() -> Option<PathBuf> {
     if std::env::var("CHROMADVS_REQUIRE_BROWSER").as_deref() == Ok("1") {
         panic!("CHROMADVS_REQUIRE_BROWSER=1 but chromium is not installed");
     }
-    eprintln!("skipping the browser check: chromium not installed");
+    chromadvs::test_skips::skip("skipping the browser check: chromium not installed");
     None
 }
 

@@ -84,11 +84,11 @@ fn eval_agrees_with_skimage_and_colour_science() {
             py.display(),
             String::from_utf8_lossy(&peer.stderr).trim()
         );
-        eprintln!(
+        chromadvs::test_skips::skip(&format!(
             "skipping: {} lacks the eval peers (scikit-image, colour-science): {}",
             py.display(),
             String::from_utf8_lossy(&peer.stderr).trim()
-        );
+        ));
         return;
     }
     assert!(

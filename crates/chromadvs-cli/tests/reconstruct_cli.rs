@@ -149,7 +149,7 @@ fn every_method_writes_folder_gif_and_video() {
         ok(&run(&["reconstruct", s(&ev), "-o", s(&mp4), "-q", "--scale", "3"]));
         assert!(std::fs::metadata(&mp4).unwrap().len() > 100);
     } else {
-        eprintln!("note: ffmpeg missing; video output not tested");
+        chromadvs::test_skips::skip("note: ffmpeg missing; video output not tested");
     }
 }
 

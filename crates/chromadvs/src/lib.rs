@@ -21,6 +21,8 @@ pub mod rendering;
 pub mod sensor;
 pub mod simulate;
 pub mod spectral;
+#[doc(hidden)]
+pub mod test_skips;
 
 pub use error::{Error, Result};
 pub use event::{Event, EventBatch, Polarity};

@@ -36,7 +36,7 @@ pub fn real_sample(name: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("skipping: {} not found", p.display());
+        chromadvs::test_skips::skip(&format!("skipping: {} not found", p.display()));
         None
     }
 }
@@ -57,7 +57,9 @@ pub fn peer_python() -> Option<PathBuf> {
             candidate.display()
         );
     }
-    eprintln!("skipping peer test: no Python with the peer packages (run .ci/run or set CHROMADVS_PEER_PYTHON)");
+    chromadvs::test_skips::skip(
+        "skipping peer test: no Python with the peer packages (run .ci/run or set CHROMADVS_PEER_PYTHON)",
+    );
     None
 }
 

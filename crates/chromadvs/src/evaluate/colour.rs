@@ -377,7 +377,7 @@ mod tests {
     fn colorchecker_srgb_matches_published_lab_d50() {
         let csv = std::path::Path::new("/work/shared/data/colorchecker/colorchecker24_srgb.csv");
         let Ok(text) = std::fs::read_to_string(csv) else {
-            eprintln!("note: {} not present; skipping", csv.display());
+            crate::test_skips::skip(&format!("note: {} not present; skipping", csv.display()));
             return;
         };
         let mut sum = 0.0;

@@ -920,7 +920,7 @@ pub(crate) mod test_support {
         match std::fs::read(&p) {
             Ok(b) => Some(b),
             Err(_) => {
-                eprintln!("skipping: {} not found", p.display());
+                crate::test_skips::skip(&format!("skipping: {} not found", p.display()));
                 None
             }
         }

@@ -61,7 +61,7 @@ fn real_recordings_decode_then_survive_truncation_and_corruption() {
     ];
     let dir = real_dir();
     if !dir.exists() {
-        eprintln!("skipping: {} not found", dir.display());
+        crate::test_skips::skip(&format!("skipping: {} not found", dir.display()));
         return;
     }
     for (i, (name, count)) in samples.iter().enumerate() {

@@ -427,7 +427,7 @@ mod tests {
         if ok("ffmpeg") && ok("ffprobe") {
             true
         } else {
-            eprintln!("note: ffmpeg/ffprobe not on PATH; skipping video test");
+            crate::test_skips::skip("note: ffmpeg/ffprobe not on PATH; skipping video test");
             false
         }
     }
@@ -486,7 +486,7 @@ mod tests {
         if p.exists() {
             Some(p)
         } else {
-            eprintln!("note: {CARPHONE} not present; skipping video test");
+            crate::test_skips::skip(&format!("note: {CARPHONE} not present; skipping video test"));
             None
         }
     }

@@ -237,7 +237,7 @@ mod tests {
             assert_eq!(src.size(), (88, 72));
             assert!(src.describe().starts_with("video "));
         } else {
-            eprintln!("note: ffmpeg or the test video is missing; skipping the video part");
+            crate::test_skips::skip("note: ffmpeg or the test video is missing; skipping the video part");
         }
     }
 }

@@ -705,7 +705,7 @@ mod tests {
             .status()
             .is_err()
         {
-            eprintln!("note: ffmpeg not on PATH; skipping");
+            crate::test_skips::skip("note: ffmpeg not on PATH; skipping");
             return;
         }
         let dir = tempfile::tempdir().unwrap();

@@ -21,7 +21,7 @@ fn real(name: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("skipping: {} not found", p.display());
+        crate::test_skips::skip(&format!("skipping: {} not found", p.display()));
         None
     }
 }

@@ -341,7 +341,7 @@ mod tests {
     fn constants_match_shared_csv() {
         let csv = std::path::Path::new("/work/shared/data/colorchecker/colorchecker24_srgb.csv");
         let Ok(text) = std::fs::read_to_string(csv) else {
-            eprintln!("note: {} not present; skipping", csv.display());
+            crate::test_skips::skip(&format!("note: {} not present; skipping", csv.display()));
             return;
         };
         for (i, line) in text.lines().skip(1).enumerate() {
