@@ -137,9 +137,31 @@ impl Photocurrent {
             Pixels::RgbF32(v) => {
                 let row = &v[start..start + 3 * w];
                 match self.gamma {
-                    InputGamma::Srgb => weighted(out, [wr, wg, wb], 0, offset, |i| {
-                        super::fastmath::srgb_to_linear(row[i])
-                    }),
+                    InputGamma::Srgb => {
+                        // Blocks of 16 pixels decoded into a local array first, so the branch-free
+                        // decode vectorises (it was three quarters of a stimulus's simulation time);
+                        // the values and their weighting are those of the scalar loop.
+                        const B: usize = 16;
+                        let blocks = w / B;
+                        for i in 0..blocks {
+                            let o = i * B;
+                            let px: &[f32; 3 * B] = row[3 * o..3 * (o + B)].try_into().unwrap();
+                            let mut lin = [0.0f32; 3 * B];
+                            for (l, &v) in lin.iter_mut().zip(px) {
+                                *l = super::fastmath::srgb_to_linear(v);
+                            }
+                            weighted(
+                                &mut out[o..o + B],
+                                [&wr[o..o + B], &wg[o..o + B], &wb[o..o + B]],
+                                0,
+                                offset,
+                                |k| lin[k],
+                            );
+                        }
+                        weighted(out, [wr, wg, wb], blocks * B, offset, |i| {
+                            super::fastmath::srgb_to_linear(row[i])
+                        })
+                    }
                     InputGamma::Linear => weighted(out, [wr, wg, wb], 0, offset, |i| self.gamma.decode(row[i])),
                 }
             }

@@ -1,6 +1,6 @@
 //! The spectral ColorChecker: `stimulus:checker` or `stimulus:checker-wave` with real spectra. The
 //! geometry and motion are those of [`crate::frames::stimulus::checker`]; each pixel's light is the
-//! area-weighted mix ([`coverage`]) of 26 radiance spectra: the 24 patch reflectances
+//! area-weighted mix ([`crate::frames::stimulus::checker::coverage`]) of 26 radiance spectra: the 24 patch reflectances
 //! ([`super::reflectance`]), the gaps' and the white background's flat reflectances, each times the
 //! illuminant. Truth frames show the chart as an eye adapted to the illuminant would see it
 //! ([`super::colorimetry`]).
@@ -9,7 +9,7 @@ use super::basis::{SpectralBasis, SpectralPlane};
 use super::reflectance::{colorchecker, GAP_REFLECTANCE};
 use super::{Illuminant, Spectrum};
 use crate::error::{Error, Result};
-use crate::frames::stimulus::checker::{coverage, Motion};
+use crate::frames::stimulus::checker::{coverage_in, Layout, Motion};
 use crate::frames::{Frame, FrameSource, Pixels};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -87,9 +87,10 @@ impl SpectralChartSource {
     pub fn render(&self, t_s: f64) -> SpectralPlane {
         let (w, h, m) = (self.width, self.height, self.basis.len());
         let mut weights = vec![0f32; w * h * m];
+        let layout = Layout::moving(w, h, self.motion, t_s);
         weights.par_chunks_mut(w * m).enumerate().for_each(|(y, row)| {
             for (x, px) in row.chunks_exact_mut(m).enumerate() {
-                let c = coverage(x, y, w, h, self.motion, t_s);
+                let c = coverage_in(&layout, x, y);
                 px[BACKGROUND] = c.background as f32;
                 px[GAP] = c.gap as f32;
                 for &(i, a) in &c.patches[..c.n] {

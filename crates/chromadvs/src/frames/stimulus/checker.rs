@@ -186,6 +186,20 @@ impl Layout {
         (x0, y0, x0 + side, y0 + side)
     }
 
+    /// The pixel columns and rows `(x0..x1, y0..y1)` that the chart body touches, clipped to a
+    /// `width` × `height` frame: every pixel outside them is pure background.
+    pub fn body_pixels(&self, width: usize, height: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let span = |a: f64, len: f64, n: usize| {
+            let lo = a.floor().clamp(0.0, n as f64) as usize;
+            let hi = (a + len).ceil().clamp(0.0, n as f64) as usize;
+            lo..hi.max(lo)
+        };
+        (
+            span(self.x0, COLS as f64 * self.pitch + self.gap, width),
+            span(self.y0, ROWS as f64 * self.pitch + self.gap, height),
+        )
+    }
+
     /// Whether patch `i` lies wholly inside a `width` × `height` frame.
     pub fn in_view(&self, i: usize, width: usize, height: usize) -> bool {
         let (x0, y0, x1, y1) = self.patch(i);
@@ -259,7 +273,12 @@ impl Coverage {
 /// `t_s`: the chart is piecewise constant on axis-aligned rectangles, so a box-filtered pixel is the
 /// area-weighted sum of the patch, gap and background colours.
 pub fn coverage(x: usize, y: usize, width: usize, height: usize, motion: Motion, t_s: f64) -> Coverage {
-    let l = Layout::moving(width, height, motion, t_s);
+    coverage_in(&Layout::moving(width, height, motion, t_s), x, y)
+}
+
+/// [`coverage`] for a layout computed once per frame (rendering a whole frame this way is several
+/// times faster than calling [`coverage`] per pixel, with identical values).
+pub fn coverage_in(l: &Layout, x: usize, y: usize) -> Coverage {
     let (x0, y0) = (x as f64, y as f64);
     let (x1, y1) = (x0 + 1.0, y0 + 1.0);
     let body_w = COLS as f64 * l.pitch + l.gap;
@@ -302,7 +321,12 @@ pub fn coverage(x: usize, y: usize, width: usize, height: usize, motion: Motion,
 /// time (no sub-pixel quantisation of the motion); a pixel wholly inside a patch gets exactly the
 /// patch colour.
 pub fn pixel(x: usize, y: usize, width: usize, height: usize, motion: Motion, t_s: f64) -> [f32; 3] {
-    coverage(x, y, width, height, motion, t_s)
+    pixel_in(&Layout::moving(width, height, motion, t_s), x, y)
+}
+
+/// [`pixel`] for a layout computed once per frame.
+pub fn pixel_in(l: &Layout, x: usize, y: usize) -> [f32; 3] {
+    coverage_in(l, x, y)
         .mix([BACKGROUND; 3], [GAP_LEVEL; 3], |i| patch_rgb(i).map(|v| v as f64))
         .map(|v| v as f32)
 }

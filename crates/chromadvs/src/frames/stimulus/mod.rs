@@ -134,33 +134,72 @@ impl Stimulus {
         if let Some(motion) = self.kind.chart_motion() {
             return checker::pixel(x, y, self.width, self.height, motion, t_s);
         }
-        let n = SUPERSAMPLE;
         let (w, h) = (self.width as f64, self.height as f64);
-        let mut acc = [0f64; 3];
-        for j in 0..n {
-            let v = (y as f64 + (j as f64 + 0.5) / n as f64) / h;
-            for i in 0..n {
-                let u = (x as f64 + (i as f64 + 0.5) / n as f64) / w;
-                let c = self.rgb(u, v, t_s);
-                for k in 0..3 {
-                    acc[k] += c[k] as f64;
-                }
+        match self.kind {
+            StimulusKind::Blobs => {
+                let b = blobs::BlobFrame::at(self.width, self.height, t_s);
+                supersample(x, y, |sx, sy| b.rgb(sx, sy))
             }
+            _ => supersample(x, y, |sx, sy| self.rgb(sx / w, sy / h, t_s).map(|c| c as f64)),
         }
-        acc.map(|a| (a / (n * n) as f64) as f32)
     }
 
-    /// Renders the whole frame at `t_s` as interleaved RGB f32 (rows in parallel).
+    /// Renders the whole frame at `t_s` as interleaved RGB f32 (rows in parallel), with the values
+    /// of [`Stimulus::pixel`]: what depends only on the frame (the blobs' centres, the chart's
+    /// layout) is computed once, and the rainbow, which does not vary down the frame, renders one
+    /// row and copies it.
     pub fn render(&self, t_s: f64) -> Vec<f32> {
         let w = self.width;
         let mut out = vec![0f32; w * self.height * 3];
+        if self.kind == StimulusKind::Rainbow {
+            let row: Vec<f32> = (0..w).flat_map(|x| self.pixel(x, 0, t_s)).collect();
+            out.par_chunks_mut(w * 3).for_each(|r| r.copy_from_slice(&row));
+            return out;
+        }
+        let blobs = (self.kind == StimulusKind::Blobs).then(|| blobs::BlobFrame::at(self.width, self.height, t_s));
+        let chart = self
+            .kind
+            .chart_motion()
+            .map(|m| checker::Layout::moving(self.width, self.height, m, t_s));
+        // Outside the chart body a pixel is the background, exactly (coverage 1, nothing else).
+        let body = chart.as_ref().map(|l| l.body_pixels(self.width, self.height));
+        let background = [checker::BACKGROUND as f32; 3];
         out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                px.copy_from_slice(&self.pixel(x, y, t_s));
+                if let Some((bx, by)) = &body {
+                    if !by.contains(&y) || !bx.contains(&x) {
+                        px.copy_from_slice(&background);
+                        continue;
+                    }
+                }
+                let v = match (&blobs, &chart) {
+                    (Some(b), _) => supersample(x, y, |sx, sy| b.rgb(sx, sy)),
+                    (_, Some(l)) => checker::pixel_in(l, x, y),
+                    _ => self.pixel(x, y, t_s),
+                };
+                px.copy_from_slice(&v);
             }
         });
         out
     }
+}
+
+/// The mean of `f` (at pixel coordinates) over [`SUPERSAMPLE`]² points on a regular grid inside
+/// pixel (`x`, `y`), accumulated in f64.
+#[inline]
+fn supersample(x: usize, y: usize, f: impl Fn(f64, f64) -> [f64; 3]) -> [f32; 3] {
+    let n = SUPERSAMPLE;
+    let mut acc = [0f64; 3];
+    for j in 0..n {
+        let sy = y as f64 + (j as f64 + 0.5) / n as f64;
+        for i in 0..n {
+            let c = f(x as f64 + (i as f64 + 0.5) / n as f64, sy);
+            for k in 0..3 {
+                acc[k] += c[k];
+            }
+        }
+    }
+    acc.map(|a| (a / (n * n) as f64) as f32)
 }
 
 /// A built-in stimulus as a frame source: [`Pixels::RgbF32`] frames at t = k / fps seconds for
@@ -301,6 +340,24 @@ mod tests {
         assert!(StimulusSource::new("rainbow", 32, 32, -1.0, 100.0).is_err());
         assert!(StimulusSource::new("rainbow", 32, 32, 1.0, 0.0).is_err());
         assert!(StimulusSource::new("rainbow", 32, 32, f64::NAN, 10.0).is_err());
+    }
+
+    /// The fast whole-frame paths (per-frame blob centres and chart layout, the rainbow's one
+    /// row) give exactly the values of the per-pixel definition.
+    #[test]
+    fn render_equals_the_per_pixel_definition() {
+        for &name in STIMULUS_NAMES {
+            let s = Stimulus::new(name, 37, 23).unwrap();
+            for t in [0.0, 0.013, 0.37, 0.9] {
+                let frame = s.render(t);
+                for y in 0..23 {
+                    for x in 0..37 {
+                        let i = (y * 37 + x) * 3;
+                        assert_eq!(&frame[i..i + 3], &s.pixel(x, y, t)[..], "{name} ({x}, {y}) t={t}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
