@@ -308,3 +308,47 @@ fn blind_default_frame_times_and_every_event_accounted_for() {
         assert_eq!(e["overall"]["frames_matched"], e["overall"]["truth_frames"]);
     }
 }
+
+/// A GIF of 2 ms bins played in real time (GIFs show at most 50 frames/s) holds every 10th bin,
+/// and the summary says so and still counts every bin; with --playback-fps every bin is stored.
+#[test]
+fn gif_of_fine_bins_plays_in_real_time() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "stimulus:checker-wave", "24x16", "0.5", &[]);
+    let ev = dir.path().join("events.txt");
+    let gif_frames = |p: &Path| {
+        use image::AnimationDecoder;
+        let f = std::io::BufReader::new(std::fs::File::open(p).unwrap());
+        image::codecs::gif::GifDecoder::new(f).unwrap().into_frames().count()
+    };
+    let fast = dir.path().join("fast.gif");
+    let o = run(&["reconstruct", s(&ev), "-o", s(&fast), "--bin-ms", "2", "--start", "0"]);
+    ok(&o);
+    let err = stderr(&o);
+    let bins: usize = err
+        .split(" frames of ")
+        .next()
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(bins >= 240, "{err}");
+    assert!(
+        err.contains("every 10th bin of 2 ms, in real time at 50.0 frames/s"),
+        "{err}"
+    );
+    assert_eq!(gif_frames(&fast), bins.div_ceil(10));
+    let slow = dir.path().join("slow.gif");
+    ok(&run(&[
+        "reconstruct",
+        s(&ev),
+        "-o",
+        s(&slow),
+        "--bin-ms",
+        "2",
+        "--start",
+        "0",
+        "--playback-fps",
+        "25",
+    ]));
+    assert_eq!(gif_frames(&slow), bins);
+}

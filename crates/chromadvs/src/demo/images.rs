@@ -153,6 +153,7 @@ pub fn gif_and_still(
                         playback_fps: fps,
                         scale,
                         outputs: Default::default(),
+                        gif_stride: 1,
                     },
                 )?)
             }

@@ -50,7 +50,8 @@ pub trait FrameWriter {
     /// Appends one frame. Frame times must increase.
     fn write(&mut self, frame: &OutFrame) -> Result<()>;
 
-    /// Frames written so far.
+    /// Frames given to [`FrameWriter::write`] so far (a GIF with `gif_stride` k stores only every
+    /// k-th of them).
     fn frames(&self) -> u64;
 
     /// Completes the output (renames temporary files into place, waits for the encoder).
@@ -59,6 +60,11 @@ pub trait FrameWriter {
     /// For a folder output, the folder being written (under its temporary name), where a caller may add
     /// files of the same layout (e.g. `counts/`).
     fn folder(&self) -> Option<&Path> {
+        None
+    }
+
+    /// Bytes written so far, where the output is one seekable file (a GIF); flushes its buffer.
+    fn bytes_written(&mut self) -> Option<u64> {
         None
     }
 }
@@ -117,6 +123,9 @@ pub struct WriterOptions {
     pub scale: usize,
     /// Whether an existing output may be replaced, and whether it commits with the run's other outputs.
     pub outputs: Outputs,
+    /// GIF only: write every `gif_stride`-th frame (1 = all), so a long or finely binned clip
+    /// stays a sensible size.
+    pub gif_stride: usize,
 }
 
 /// Opens the writer for `path` (see the module docs for the choice).
@@ -300,6 +309,9 @@ pub struct GifWriter {
     encoder: gif::Encoder<AtomicFile>,
     delay_cs: u16,
     index: u64,
+    seen: u64,
+    /// Frames still to pass over before the next stored one.
+    skip: usize,
 }
 
 impl GifWriter {
@@ -324,13 +336,22 @@ impl GifWriter {
             encoder,
             delay_cs,
             index: 0,
+            seen: 0,
+            skip: 0,
         })
     }
 }
 
 impl FrameWriter for GifWriter {
     fn write(&mut self, frame: &OutFrame) -> Result<()> {
-        check_frame(frame, &self.opts, &self.path, self.index)?;
+        check_frame(frame, &self.opts, &self.path, self.seen)?;
+        self.seen += 1;
+        // Every gif_stride-th frame is stored, starting with the first.
+        if self.skip > 0 {
+            self.skip -= 1;
+            return Ok(());
+        }
+        self.skip = self.opts.gif_stride.max(1) - 1;
         let s = self.opts.scale;
         let big = magnify(frame.rgb, self.opts.width, self.opts.height, s);
         // Speed 10 is the gif crate's recommended balance of NeuQuant quality and time.
@@ -344,7 +365,12 @@ impl FrameWriter for GifWriter {
     }
 
     fn frames(&self) -> u64 {
-        self.index
+        self.seen
+    }
+
+    fn bytes_written(&mut self) -> Option<u64> {
+        use std::io::Seek;
+        self.encoder.get_mut().stream_position().ok()
     }
 
     fn finish(self: Box<Self>) -> Result<()> {
@@ -530,6 +556,7 @@ mod tests {
             playback_fps: 25.0,
             scale: 1,
             outputs: Outputs::default(),
+            gif_stride: 1,
         }
     }
 

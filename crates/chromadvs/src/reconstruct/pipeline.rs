@@ -321,10 +321,7 @@ pub fn reconstruct_stream(
     if let Some(d) = &denoiser {
         renderer.set_mask(d.hot_pixels().to_vec());
     }
-    let playback = match opts.playback_fps {
-        Some(f) => f,
-        None => (1e6 / grid.bin_us().max(1.0)).min(GIF_MAX_FPS),
-    };
+    let (playback, gif_stride) = playback(opts, grid.bin_us(), checked.kind, &mut notes);
     let writer = open_writer(
         output,
         &WriterOptions {
@@ -333,6 +330,7 @@ pub fn reconstruct_stream(
             playback_fps: playback,
             scale: opts.scale,
             outputs: opts.outputs.clone(),
+            gif_stride,
         },
     )?;
     let run = Run {
@@ -353,6 +351,9 @@ pub fn reconstruct_stream(
         end_us: checked.end_us,
     };
     let outcome = run.run(&mut *source, lead)?;
+    if let Some(note) = size_note(output, outcome.bytes_written) {
+        notes.push(note);
+    }
     let setup = Resolved {
         model,
         demosaic,
@@ -393,6 +394,43 @@ fn reserve_memory(info: &StreamInfo, opts: &ReconstructOptions) -> Result<()> {
                  a crop of the events first",
             )
         })
+}
+
+/// GIF files above this size get a note in the summary, bytes.
+pub const GIF_LARGE_BYTES: u64 = 20_000_000;
+
+/// Playback rate and GIF frame stride. Without `--playback-fps` a GIF plays in real time: when the
+/// bins are shorter than a GIF frame can be ([`GIF_MAX_FPS`]), every k-th bin is written (with a
+/// note) instead of playing 2 ms bins in 10× slow motion, which made a 4 s clip a 53 MB GIF.
+/// Videos play at the bin rate, at most [`GIF_MAX_FPS`].
+fn playback(opts: &ReconstructOptions, bin_us: f64, kind: OutputKind, notes: &mut Vec<String>) -> (f64, usize) {
+    let real = 1e6 / bin_us.max(1.0);
+    match (opts.playback_fps, kind) {
+        (Some(f), _) => (f, 1),
+        (None, OutputKind::Gif) if real > GIF_MAX_FPS => {
+            let stride = (real / GIF_MAX_FPS).ceil() as usize;
+            notes.push(format!(
+                "GIF: every {stride}th bin of {} ms, in real time at {:.1} frames/s (--playback-fps F writes every bin, in slow motion)",
+                bin_us / 1000.0,
+                real / stride as f64
+            ));
+            (real / stride as f64, stride)
+        }
+        _ => (real.min(GIF_MAX_FPS), 1),
+    }
+}
+
+/// A note when a GIF came out larger than [`GIF_LARGE_BYTES`] (`bytes` is what its writer wrote:
+/// the file itself is still under its temporary name until the run's outputs are committed).
+fn size_note(output: &Path, bytes: Option<u64>) -> Option<String> {
+    let len = bytes?;
+    (len > GIF_LARGE_BYTES).then(|| {
+        format!(
+            "{} is {:.0} MB; a shorter window (--start/--end), --scale 1 or an .mp4 is smaller",
+            output.display(),
+            len as f64 / 1e6
+        )
+    })
 }
 
 /// Step 2: the nominal thresholds, or with `--auto-thresholds` those balanced by a first pass
@@ -477,5 +515,31 @@ fn check_end(end_us: Option<i64>, origin_us: i64) -> Result<()> {
             ),
         )),
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod playback_tests {
+    use super::*;
+
+    /// 2 ms bins are 500 per second: a GIF gets every 10th, playing in real time at 50 frames/s;
+    /// with --playback-fps every bin is written; a folder or video keeps every bin.
+    #[test]
+    fn gifs_play_in_real_time_by_default() {
+        let mut notes = Vec::new();
+        let opts = ReconstructOptions {
+            bin_ms: 2.0,
+            ..Default::default()
+        };
+        assert_eq!(playback(&opts, 2000.0, OutputKind::Gif, &mut notes), (50.0, 10));
+        assert!(notes[0].contains("every 10th bin"), "{notes:?}");
+        let slow = ReconstructOptions {
+            playback_fps: Some(25.0),
+            ..opts.clone()
+        };
+        assert_eq!(playback(&slow, 2000.0, OutputKind::Gif, &mut notes), (25.0, 1));
+        assert_eq!(playback(&opts, 2000.0, OutputKind::Folder, &mut notes), (50.0, 1));
+        let coarse = ReconstructOptions { bin_ms: 40.0, ..opts };
+        assert_eq!(playback(&coarse, 40_000.0, OutputKind::Gif, &mut notes), (25.0, 1));
     }
 }

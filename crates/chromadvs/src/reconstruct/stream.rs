@@ -124,6 +124,8 @@ pub(super) struct Run<'a> {
 pub(super) struct RunOutcome {
     /// Frames written (the initial frame included).
     pub frames: u64,
+    /// Bytes of a single-file output (a GIF), where its writer knows them.
+    pub bytes_written: Option<u64>,
     /// Events read from the file.
     pub events_read: u64,
     /// Events the method used.
@@ -178,6 +180,7 @@ impl Run<'_> {
         }
         self.binner.finish(self.end_us, &mut self.sink)?;
         let frames = self.sink.writer.frames();
+        let bytes_written = self.sink.writer.bytes_written();
         self.sink.writer.finish()?;
         let denoise = self.denoiser.as_ref().map(|d| d.report());
         let mut dropped: Vec<(String, u64)> = denoise
@@ -190,6 +193,7 @@ impl Run<'_> {
         dropped.extend(by_method);
         Ok(RunOutcome {
             frames,
+            bytes_written,
             events_read: self.sink.events_read,
             events_used: self.binner.events_used() - method_dropped,
             dropped,

@@ -140,6 +140,7 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
             playback_fps: opts.playback_fps,
             scale: opts.scale,
             outputs: opts.outputs.clone().protect(events),
+            gif_stride: 1,
         },
     )?;
     let counts_dir = match writer.folder() {
