@@ -12,7 +12,8 @@ Simulates the built-in stimuli on the SDAVIS192 model, reconstructs them with ev
 known, a white and a grey start, scores the reconstructions and writes DIR/index.html (open it in a
 browser; it needs no network) with the paper's Fig. 2, 3 and 4, single-pixel traces, the colour
 selectivity with and without an IR cut and tables of the measured numbers. DIR/data holds the
-events, ground truth and reconstructions; DIR/results.json the numbers.
+events, ground truth and reconstructions; DIR/results.json the numbers. Prints each scene's events
+per channel and Mpixel/s.
 
 Examples:
   chromadvs demo
@@ -61,12 +62,30 @@ pub fn run(args: DemoArgs) -> Result<(), CliError> {
     pb.finish_and_clear();
     let report = result?;
     let index = std::fs::canonicalize(&report.index).unwrap_or(report.index.clone());
-    print_stderr(&format!(
+    let mut text = String::new();
+    for s in &report.scenes {
+        let sim = &s.simulation;
+        let counts: Vec<String> = sim
+            .channels
+            .iter()
+            .map(|c| format!("{} {}/{}", c.channel, c.on, c.off))
+            .collect();
+        text.push_str(&format!(
+            "{:<14} {:<7} {:<7}  events ON/OFF per channel: {}  {:.1} Mpixel/s\n",
+            s.spec.name,
+            format!("{}x{}", sim.width, sim.height),
+            s.spec.realism,
+            counts.join(", "),
+            sim.mpixels_per_s
+        ));
+    }
+    text.push_str(&format!(
         "demo written in {:.1} s: {} pictures, {} scenes\nopen {}\n",
         report.wall_s,
         report.pictures.len(),
         report.scenes.len(),
         index.display()
     ));
+    print_stderr(&text);
     Ok(())
 }

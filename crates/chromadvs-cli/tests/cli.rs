@@ -695,3 +695,47 @@ fn carphone_video() {
     assert!(ev.events.len() > 100, "{} events", ev.events.len());
     assert!(ev.events.last().unwrap().0 - ev.events[0].0 <= 0.5 + 1e-6);
 }
+
+/// Every command the README shows runs as written after its quick start: the quick start puts the
+/// built binary on PATH, and every `chromadvs SUBCOMMAND` in its code (inline code and sh blocks)
+/// names a real subcommand (its --help runs).
+#[test]
+fn readme_commands_exist() {
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../README.md")).unwrap();
+    assert!(readme.contains("export PATH=\"$PWD/target/release:$PATH\""));
+    let mut commands: Vec<String> = Vec::new();
+    let mut in_sh = false;
+    for line in readme.lines() {
+        if line.starts_with("```") {
+            in_sh = line == "```sh";
+            continue;
+        }
+        let code: Vec<&str> = if in_sh {
+            vec![line.trim()]
+        } else {
+            line.split('`').skip(1).step_by(2).collect()
+        };
+        for c in code {
+            if let Some(rest) = c.strip_prefix("chromadvs ") {
+                let word: String = rest
+                    .chars()
+                    .take_while(|ch| ch.is_ascii_lowercase() || *ch == '-')
+                    .collect();
+                if !word.is_empty() {
+                    commands.push(word);
+                }
+            }
+        }
+    }
+    commands.sort();
+    commands.dedup();
+    assert!(commands.len() >= 10, "{commands:?}");
+    for w in &commands {
+        let o = run(&[w, "--help"]);
+        assert!(
+            o.status.success(),
+            "README shows `chromadvs {w}`, which is not a command: {}",
+            stderr(&o)
+        );
+    }
+}

@@ -43,7 +43,20 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("report");
     let started = std::time::Instant::now();
-    ok(&run(&["demo", "-o", s(&out), "--quiet"]));
+    let o = run(&["demo", "-o", s(&out), "--quiet"]);
+    ok(&o);
+    // What the README says the demo prints: per-channel ON/OFF counts and Mpixel/s for each scene.
+    let err = String::from_utf8_lossy(&o.stderr);
+    for scene in ["rainbow", "blobs", "checker", "checker_noisy"] {
+        let line = err
+            .lines()
+            .find(|l| l.starts_with(&format!("{scene} ")))
+            .unwrap_or_else(|| panic!("{err}"));
+        assert!(
+            line.contains("R ") && line.contains("W ") && line.ends_with("Mpixel/s"),
+            "{line}"
+        );
+    }
     eprintln!("demo took {:.1} s", started.elapsed().as_secs_f64());
 
     let text = std::fs::read_to_string(out.join("index.html")).unwrap();
