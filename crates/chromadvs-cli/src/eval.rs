@@ -31,6 +31,8 @@ Metrics, per frame and overall (overall: mean over the frames; PSNR: that of the
                   a patch is scored only in frames where it is wholly in view
   --raw           max_abs_log_error, mean_abs_log_error: |L_recon - L_truth| of log/NNNNNN.npy,
                   log units
+  --fit-luma      luma_fit: gain a, offset b, and mse, psnr, ssim of a * Y_recon + b, (a, b) the
+                  least-squares fit to Y_truth in each frame (not clipped); colour is not refitted
 
 Examples:
   chromadvs simulate stimulus:checker --size 64x64 --save-frames truth/ -o events.txt
@@ -72,6 +74,10 @@ pub struct EvalArgs {
     /// Pixels to leave out at each patch edge with --checker [default: 15% of the patch].
     #[arg(long, value_name = "PX")]
     checker_margin: Option<usize>,
+    /// Also score the luma after a per-frame least-squares gain and offset fit to the truth (for
+    /// outputs known only up to an affine map of intensity, e.g. from a guessed start).
+    #[arg(long)]
+    fit_luma: bool,
     /// Add one table row per frame (the JSON always has every frame).
     #[arg(long)]
     per_frame: bool,
@@ -94,6 +100,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         raw: args.raw,
         tolerance_s: args.tolerance_ms * 1e-3,
         checker_margin: args.checker_margin,
+        fit_luma: args.fit_luma,
         ..EvalOptions::new(&args.truth, &args.recon)
     };
     let pb = if args.quiet || !std::io::stderr().is_terminal() {

@@ -421,3 +421,32 @@ fn fig4_protocol_checker_wave_from_white() {
         "{de_default} vs blank {de_blank}"
     );
 }
+
+/// BT.601 luma is linear in the sRGB code values, so a copy whose codes are all halved and raised
+/// by 0.2 has luma Y/2 + 0.2 (up to the 16-bit rounding): `--fit-luma` must find gain 2 and offset
+/// −0.4 and score the fitted luma as perfect, while the raw metrics see the change.
+#[test]
+fn fit_luma_undoes_a_gain_and_offset() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = simulate_truth(dir.path());
+    let recon = dir.path().join("recon");
+    copy_with(
+        &truth,
+        &recon,
+        |_, v| v.iter_mut().for_each(|x| *x = *x / 2.0 + 0.2),
+        |_| {},
+        |t| t,
+    );
+    let plain = eval_json(&truth, &recon, &[]);
+    assert!(plain["overall"].get("luma_fit").is_none());
+    let v = eval_json(&truth, &recon, &["--fit-luma"]);
+    let o = &v["overall"];
+    assert!(num(o, "ssim") < 0.95, "{o}");
+    let fit = &o["luma_fit"];
+    assert!((num(fit, "gain") - 2.0).abs() < 1e-3, "{fit}");
+    assert!((num(fit, "offset") + 0.4).abs() < 1e-3, "{fit}");
+    assert!(num(fit, "mse") < 1e-8 && num(fit, "ssim") > 0.9999, "{fit}");
+    for f in v["frames"].as_array().unwrap() {
+        assert!((num(&f["luma_fit"], "gain") - 2.0).abs() < 1e-3, "{f}");
+    }
+}

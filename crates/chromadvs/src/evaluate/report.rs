@@ -3,7 +3,8 @@
 //! JSON layout: `{"truth": DIR, "recon": DIR, "overall": {...}, "frames": [{...}, ...]}`. Both the
 //! overall object and each frame carry `mse`, `psnr`, `ssim` and `delta_e00_mean`; with `--checker`
 //! also `patches` (24 entries in chart order) and `patches_delta_e00_mean`; with `--raw`
-//! `max_abs_log_error` and `mean_abs_log_error`. Keys of options not asked for are absent.
+//! `max_abs_log_error` and `mean_abs_log_error`; with `--fit-luma` `luma_fit` (`gain`, `offset`,
+//! `mse`, `psnr`, `ssim`). Keys of options not asked for are absent.
 //!
 //! Units and definitions:
 //! - `mse`, `psnr`, `ssim`: on the BT.601 luma of the sRGB frames, 0..=1 (EVREAL's grey frames).
@@ -52,6 +53,21 @@ pub struct PatchSummary {
     pub frames: usize,
 }
 
+/// With `--fit-luma`: the luma metrics after the least-squares gain and offset ([`super::fit`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LumaFit {
+    /// The gain a (per frame; overall: the mean over the frames).
+    pub gain: f64,
+    /// The offset b (per frame; overall: the mean over the frames).
+    pub offset: f64,
+    /// MSE of the fitted luma (overall: the mean over the frames).
+    pub mse: f64,
+    /// PSNR of that MSE, dB; null when infinite.
+    pub psnr: Option<f64>,
+    /// SSIM of the fitted luma (overall: the mean over the frames).
+    pub ssim: f64,
+}
+
 /// The metrics of one matched frame pair.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameReport {
@@ -83,6 +99,9 @@ pub struct FrameReport {
     /// With `--raw`: mean |ΔL|, log units.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_abs_log_error: Option<f64>,
+    /// With `--fit-luma`: the luma metrics after this frame's gain and offset fit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub luma_fit: Option<LumaFit>,
 }
 
 /// The metrics over all matched frames.
@@ -119,6 +138,10 @@ pub struct OverallReport {
     /// With `--raw`: mean of the frames' mean |ΔL|, log units.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mean_abs_log_error: Option<f64>,
+    /// With `--fit-luma`: means over the frames of their fitted metrics (PSNR: that of the mean
+    /// fitted MSE).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub luma_fit: Option<LumaFit>,
 }
 
 /// The whole result of an evaluation.
@@ -158,6 +181,18 @@ impl OverallReport {
         let mse = mean(frames.iter().map(|f| f.mse)).unwrap_or(0.0);
         let checker = frames.first().is_some_and(|f| f.patches.is_some());
         let raw = frames.first().is_some_and(|f| f.max_abs_log_error.is_some());
+        let fits: Vec<&LumaFit> = frames.iter().filter_map(|f| f.luma_fit.as_ref()).collect();
+        let luma_fit = (!fits.is_empty()).then(|| {
+            let m = |g: fn(&LumaFit) -> f64| mean(fits.iter().map(|f| g(f))).unwrap_or(0.0);
+            let mse = m(|f| f.mse);
+            LumaFit {
+                gain: m(|f| f.gain),
+                offset: m(|f| f.offset),
+                mse,
+                psnr: finite_psnr(mse),
+                ssim: m(|f| f.ssim),
+            }
+        });
         let patches = checker.then(|| {
             (0..24)
                 .map(|i| {
@@ -194,6 +229,7 @@ impl OverallReport {
             } else {
                 None
             },
+            luma_fit,
         }
     }
 }
@@ -216,6 +252,7 @@ mod tests {
             patches_delta_e00_mean: None,
             max_abs_log_error: Some(mse),
             mean_abs_log_error: Some(mse / 2.0),
+            luma_fit: None,
         }
     }
 

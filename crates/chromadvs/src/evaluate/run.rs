@@ -9,11 +9,12 @@ use rayon::prelude::*;
 
 use super::checker::measure_patches;
 use super::ciede2000::mean_delta_e00_srgb;
+use super::fit;
 use super::folder::FrameFolder;
 use super::matching::{match_by_time, FramePair, DEFAULT_TOLERANCE_S};
 use super::mse::mse;
 use super::raw::compare_log;
-use super::report::{finite_psnr, EvalReport, FrameReport, OverallReport};
+use super::report::{finite_psnr, EvalReport, FrameReport, LumaFit, OverallReport};
 use super::ssim::ssim;
 use crate::error::{Error, Result};
 use crate::frames::stimulus::checker::Motion;
@@ -34,6 +35,8 @@ pub struct EvalOptions {
     pub tolerance_s: f64,
     /// Patch margin in pixels for `checker`; None: [`super::checker::MARGIN_FRACTION`] of the patch.
     pub checker_margin: Option<usize>,
+    /// Also score the luma after a per-frame gain and offset fit ([`super::fit`]).
+    pub fit_luma: bool,
 }
 
 impl EvalOptions {
@@ -46,6 +49,7 @@ impl EvalOptions {
             raw: false,
             tolerance_s: DEFAULT_TOLERANCE_S,
             checker_margin: None,
+            fit_luma: false,
         }
     }
 }
@@ -133,7 +137,21 @@ fn score_pair(truth: &FrameFolder, recon: &FrameFolder, p: FramePair, opts: &Eva
         patches_delta_e00_mean: None,
         max_abs_log_error: None,
         mean_abs_log_error: None,
+        luma_fit: None,
     };
+    if opts.fit_luma {
+        let (a, b) = fit::gain_offset(&yt, &yr);
+        let fitted = fit::apply(&yr, (a, b));
+        let fit_mse = mse(&yt, &fitted);
+        report.luma_fit = Some(LumaFit {
+            gain: a,
+            offset: b,
+            mse: fit_mse,
+            psnr: finite_psnr(fit_mse),
+            ssim: ssim(&yt, &fitted, t.width, t.height)
+                .map_err(|e| Error::format(truth.frame_path(p.truth), format!("frame {}", p.truth), e.to_string()))?,
+        });
+    }
     if let Some(motion) = opts.checker {
         let patches = measure_patches(&t, &r, motion, truth.times[p.truth], opts.checker_margin);
         let measured: Vec<f64> = patches.iter().filter_map(|q| q.delta_e00).collect();

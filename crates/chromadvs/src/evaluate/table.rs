@@ -88,6 +88,17 @@ pub fn render_table(r: &EvalReport, per_frame: bool) -> String {
         o.max_abs_log_error,
         o.mean_abs_log_error,
     );
+    if let Some(f) = &o.luma_fit {
+        let _ = writeln!(
+            s,
+            "after a per-frame gain/offset fit of luma (mean gain {:.4}, offset {:.4}): MSE {:.6}, PSNR {}, SSIM {:.5}",
+            f.gain,
+            f.offset,
+            f.mse,
+            psnr_text(f.psnr),
+            f.ssim
+        );
+    }
     if let Some(patches) = &o.patches {
         let _ = writeln!(s);
         let _ = writeln!(s, "{:>2} {:<16} {:>8} {:>7}", "#", "patch", "ΔE00", "frames");
