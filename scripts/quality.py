@@ -24,6 +24,19 @@ and then, for each method (naive, poisson, complementary) and each of three star
     chromadvs eval --truth truth/ --recon recon/ --json [--checker]
 
 and tabulates PSNR, SSIM (EVREAL's), mean CIEDE2000 and, for the chart, the per-patch CIEDE2000.
+
+Natural video: ../shared/data/video/carphone_pristine.mp4 (176x144, 29.97 frames/s, 120 frames) on
+davis346-color, ideal and typical pixels, blind start, every method (and `learned` when the built
+chromadvs has it), each without and with the default denoising:
+
+    chromadvs simulate carphone_pristine.mp4 --sensor davis346-color --realism R --seed N \
+        --save-frames truth/ -o events.aedat4
+    chromadvs reconstruct events.aedat4 -o recon/ --method M --init gray \
+        --frame-times truth/timestamps.txt [--denoise default]
+    chromadvs eval --truth truth/ --recon recon/ --json --fit-luma
+
+raw and after a per-frame gain/offset fit of luma (`--fit-luma`), with a grid of example frames
+(quality/carphone.png). Then the denoising table of scripts/denoise_quality.py.
 Everything is seeded, so a rerun gives the same table.
 """
 
@@ -34,6 +47,7 @@ import subprocess
 import sys
 import time
 
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 SCENES = ["rainbow", "blobs", "checker"]
 SENSORS = {"sdavis192": "188x192", "davis346-color": "346x260"}
 REALISMS = ["ideal", "typical"]
@@ -46,6 +60,13 @@ PROTOCOLS = {
     "blind": lambda truth, method: ["--init", "gray"],
 }
 APS_FPS = 20
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+VIDEO = ROOT.parent / "shared" / "data" / "video" / "carphone_pristine.mp4"
+VIDEO_SENSOR = "davis346-color"
+VIDEO_VARIANTS = [("none", []), ("default", ["--denoise", "default"])]
+# Frames shown in the example grid (indices into the truth's 120 frames).
+GRID_FRAMES = [60]
+GRID = "quality/carphone.png"
 
 def run(cmd, what):
     t0 = time.perf_counter()
@@ -53,6 +74,65 @@ def run(cmd, what):
     if p.returncode != 0:
         sys.exit(f"quality.py: {what} failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr.strip()}")
     return p.stdout, time.perf_counter() - t0
+
+
+def video_report(L, a, rows):
+    """The natural-video section of QUALITY.md."""
+    L.append("## Natural video, blind start: carphone\n")
+    L.append(f"`../shared/data/video/carphone_pristine.mp4` (176×144, 29.97 frames/s, 120 frames: real colour "
+             f"video, never used to tune anything) simulated on {VIDEO_SENSOR} (RGGB), seed {a.seed}, then "
+             "reconstructed from events alone: `--init gray` (nothing known), one output frame at each truth "
+             "time (`--frame-times truth/timestamps.txt`), the paper's colour pipeline (grey world), without "
+             "and with `--denoise default`. Scored by `chromadvs eval --fit-luma` on all 120 frames: SSIM and "
+             "PSNR of luma and mean ΔE00 as they are, and SSIM and PSNR again after a per-frame least-squares "
+             "gain and offset of the reconstruction's luma (`luma_fit`: events carry only changes, so from a "
+             "guessed start the intensity scale is not known). \"left out\" is what the run's summary lists: "
+             "events removed by denoising and by the Poisson support test, as a share of the events read.\n")
+    L.append("| pixels | method | `--denoise` | SSIM | PSNR dB | ΔE00 | SSIM, fitted | PSNR dB, fitted | mean fitted gain | "
+             "events | left out |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        out = sum(r["left_out"].values())
+        L.append(f"| {r['realism']} | {r['method']} | {r['denoise']} | {r['ssim']:.3f} | {fmt(r['psnr'], 2)} | "
+                 f"{r['de']:.2f} | {r['fit']['ssim']:.3f} | {fmt(r['fit']['psnr'], 2)} | {r['fit']['gain']:.2f} | "
+                 f"{r['events']:,} | {100 * out / max(r['events'], 1):.1f} % |")
+    L.append("")
+    cols = ["truth"] + [f"{r['method']}{' + denoise' if r['denoise'] != 'none' else ''}"
+                        for r in grid_columns([r for r in rows if r["realism"] == REALISMS[0]])]
+    if any(r["method"] != x["method"] or r["denoise"] != x["denoise"] for r, x in zip(
+            grid_columns([r for r in rows if r["realism"] == REALISMS[0]]),
+            grid_columns([r for r in rows if r["realism"] == REALISMS[-1]]))):
+        cols.append("(the denoised column is each row's best denoised method)")
+    L.append(f"Example frames ({GRID}): frame {', '.join(str(k) for k in GRID_FRAMES)} (t = "
+             f"{', '.join(f'{k / 29.97:.2f} s' for k in GRID_FRAMES)}); rows: {', '.join(REALISMS)} pixels; "
+             f"columns: {', '.join(cols)}.\n")
+    L.append(f"![carphone: truth and each method, blind start]({GRID})\n")
+    best = {}
+    for realism in REALISMS:
+        mine = [r for r in rows if r["realism"] == realism]
+        b = max(mine, key=lambda r: r["ssim"])
+        best[realism] = b
+    for realism in REALISMS:
+        pairs = [(r, x) for r in rows for x in rows if r["realism"] == x["realism"] == realism
+                 and r["method"] == x["method"] and r["denoise"] == "none" and x["denoise"] != "none"]
+        if not pairs:
+            continue
+        share = [sum(v for k, v in x["left_out"].items() if k.startswith("denoise")) / max(x["events"], 1)
+                 for _, x in pairs]
+        up = [r["method"] for r, x in pairs if x["ssim"] > r["ssim"]]
+        de = [r["method"] for r, x in pairs if x["de"] < r["de"]]
+        span = f"{100 * min(share):.1f}" + (f"–{100 * max(share):.1f}" if max(share) - min(share) >= 5e-4 else "")
+        L.append(f"{realism} pixels: `--denoise default` removes {span} % of "
+                 f"the events; it raises raw SSIM for {', '.join(up) or 'no method'} and lowers ΔE00 for "
+                 f"{', '.join(de) or 'no method'}.")
+    L.append("")
+    L.append("Ideal pixels emit no noise, so whatever denoising removes there is signal: a 29.97 frames/s video is "
+             "simulated by interpolating each pixel between frames 33 ms apart, so the events of neighbouring "
+             "pixels for one change are often further apart than the filter's 5 ms window (the table of the "
+             "next section, on a 1000 frames/s stimulus, is the case the defaults were chosen for).\n")
+    L.append("Best by raw SSIM: " + "; ".join(
+        f"{k}: {b['method']}{' with denoising' if b['denoise'] != 'none' else ''} (SSIM {b['ssim']:.3f}, "
+        f"ΔE00 {b['de']:.2f})" for k, b in best.items()) + ".\n")
 
 
 def fmt(v, digits):
@@ -73,7 +153,8 @@ def main():
     work = pathlib.Path(a.work)
     if a.report_only:
         saved = json.loads((work / "results.json").read_text())
-        write_report(a, saved["rows"], saved["total_s"])
+        d = saved["denoise"]
+        write_report(a, saved["rows"], saved["total_s"], saved["video_rows"], (d["counts"], d["rows"]))
         return
     exe = a.chromadvs
     if not pathlib.Path(exe).exists():
@@ -116,13 +197,75 @@ def main():
                         print(f"{scene:8} {sensor:15} {realism:8} {protocol:6} {method:14} "
                               f"PSNR {fmt(o['psnr'], 2):>6} SSIM {o['ssim']:.3f} dE00 {o['delta_e00_mean']:.2f}",
                               file=sys.stderr)
+    video_rows = natural_video(a, exe, work)
+    import denoise_quality
+    counts, drows = denoise_quality.measure(exe, work / "denoise", 1.0, a.seed)
     total_s = time.perf_counter() - t_start
     (work / "results.json").write_text(json.dumps({"rows": rows, "total_s": total_s, "seed": a.seed,
-                                                   "duration": a.duration}, indent=1))
-    write_report(a, rows, total_s)
+                                                   "duration": a.duration, "video_rows": video_rows,
+                                                   "denoise": {"counts": counts, "rows": drows}}, indent=1))
+    write_report(a, rows, total_s, video_rows, (counts, drows))
 
 
-def write_report(a, rows, total_s):
+def methods_of(exe):
+    """The reconstruction methods the built chromadvs has: the analytic three, and `learned` once it
+    exists (issue 13, part 3)."""
+    out, _ = run([exe, "reconstruct", "--help"], "reconstruct --help")
+    return METHODS + (["learned"] if "learned" in out else [])
+
+
+def grid_columns(rows):
+    """The runs shown in the example grid: every method as it is, and the method with the best raw
+    SSIM among the denoised runs (all of them would make the picture too large to commit)."""
+    plain = [r for r in rows if r["denoise"] == "none"]
+    denoised = [r for r in rows if r["denoise"] != "none"]
+    return plain + ([max(denoised, key=lambda r: r["ssim"])] if denoised else [])
+
+
+def natural_video(a, exe, work):
+    """Carphone, blind start, every method without and with denoising; one dict per run."""
+    if not VIDEO.exists():
+        sys.exit(f"quality.py: {VIDEO} not found (the shared data, ../shared relative to the repository)")
+    rows = []
+    for realism in REALISMS:
+        case = work / f"carphone-{realism}"
+        truth, events = case / "truth", case / "events.aedat4"
+        _, sim_s = run([exe, "simulate", str(VIDEO), "--sensor", VIDEO_SENSOR, "--realism", realism,
+                        "--seed", str(a.seed), "--save-frames", str(truth), "-o", str(events), "-q"], "simulate")
+        for method in methods_of(exe):
+            for variant, flags in VIDEO_VARIANTS:
+                recon = case / f"{method}-{variant}"
+                summary = case / f"{method}-{variant}.json"
+                _, rec_s = run([exe, "reconstruct", str(events), "-o", str(recon), "--method", method,
+                                "--init", "gray", "--frame-times", str(truth / "timestamps.txt"), *flags,
+                                "--summary-json", str(summary), "-q"], "reconstruct")
+                out, _ = run([exe, "eval", "--truth", str(truth), "--recon", str(recon), "--json", "-q",
+                              "--fit-luma"], "eval")
+                o = json.loads(out)["overall"]
+                rep = json.loads(summary.read_text())
+                left_out = {d["stage"]: d["events"] for d in rep["dropped"] if d["events"]}
+                rows.append(dict(realism=realism, method=method, denoise=variant, psnr=o["psnr"],
+                                 ssim=o["ssim"], de=o["delta_e00_mean"], fit=o["luma_fit"],
+                                 frames=o["frames_matched"], truth_frames=o["truth_frames"],
+                                 events=rep["events_read"], used=rep["events_used"], left_out=left_out,
+                                 rec_s=rec_s, sim_s=sim_s, recon=str(recon), truth=str(truth)))
+                print(f"carphone {realism:8} {method:14} denoise {variant:8} SSIM {o['ssim']:.3f} "
+                      f"dE00 {o['delta_e00_mean']:.2f} fitted SSIM {o['luma_fit']['ssim']:.3f}", file=sys.stderr)
+    grid_cells = []
+    for realism in REALISMS:
+        mine = grid_columns([r for r in rows if r["realism"] == realism])
+        for k in GRID_FRAMES:
+            name = f"frames/{k:06d}.png"
+            grid_cells.append([str(pathlib.Path(mine[0]["truth"]) / name)]
+                              + [str(pathlib.Path(r["recon"]) / name) for r in mine])
+    out = ROOT / GRID
+    out.parent.mkdir(exist_ok=True)
+    import pngrid
+    pngrid.grid(out, grid_cells)
+    return rows
+
+
+def write_report(a, rows, total_s, video_rows, denoise):
     L = []
     L.append("# Reconstruction quality\n")
     L.append("Produced by `scripts/quality.py` (after `cargo build --release`); rerunning it rewrites this file")
@@ -250,10 +393,9 @@ def write_report(a, rows, total_s):
                 cells.append("–" if v is None else f"{v:.1f}")
             L.append(f"| {i + 1} {patch['name']} | " + " | ".join(cells) + " |")
         L.append("")
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    video_report(L, a, video_rows)
     import denoise_quality
-    counts, drows = denoise_quality.measure(a.chromadvs, pathlib.Path(a.work) / "denoise", 1.0, a.seed)
-    L.extend(denoise_quality.markdown(counts, drows, 1.0, a.seed))
+    L.extend(denoise_quality.markdown(*denoise, 1.0, a.seed))
     out = pathlib.Path(a.output)
     tmp = out.with_suffix(".md.tmp")
     tmp.write_text("\n".join(L))
