@@ -23,11 +23,11 @@ Examples:
   chromadvs convert old.raw events.npy --sensor-size 640x480
   chromadvs convert events.txt events.h5 --format h5-dsec
 
-An existing output is an error unless --overwrite is given; the output is written under a temporary name
-and renamed into place when complete. OUT may never be IN.
+An existing output is an error unless --overwrite is given; the output is written under a temporary
+name and renamed into place when complete. OUT may never be IN.
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
-(130 for SIGINT).";
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by
+signal N (130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]

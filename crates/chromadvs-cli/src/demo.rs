@@ -20,8 +20,8 @@ Examples:
   chromadvs demo -o /tmp/report && xdg-open /tmp/report/index.html
   chromadvs demo --overwrite                       replace the report of an earlier run
 
-The folder is built under a temporary name and renamed into place when the report is complete; an existing
-report is replaced only with --overwrite.";
+The folder is built under a temporary name and renamed into place when the report is complete; an
+existing report is replaced only with --overwrite.";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]

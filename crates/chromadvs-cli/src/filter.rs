@@ -11,8 +11,9 @@ use std::time::Instant;
 
 const AFTER_HELP: &str = "\
 Filters (--method, run in the order given):
-  hot         hot pixels: a pixel firing --hot-factor times more than its second-busiest same-channel
-              neighbour (+1) and at least --hot-min-hz loses all its events (needs a first pass)
+  hot         hot pixels: a pixel firing --hot-factor times more than its second-busiest
+              same-channel neighbour (+1) and at least --hot-min-hz loses all its events (needs a
+              first pass)
   refractory  events within --refractory-ms of the same pixel's last kept event are removed
   activity    background activity (spatio-temporal correlation): an event is kept when
               --ba-support of its neighbours fired an event of the same polarity (--ba-polarity
@@ -33,8 +34,8 @@ Examples:
 An existing OUT is an error unless --overwrite is given; OUT may never be IN. OUT is written under a
 temporary name and renamed into place when complete.
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
-(130 for SIGINT).";
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by
+signal N (130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP)]

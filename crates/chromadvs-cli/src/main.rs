@@ -268,17 +268,18 @@ mod help_tests {
             cmds.extend(cmds[i].get_subcommands());
             i += 1;
         }
+        let mut long = Vec::new();
         for c in cmds {
             if let Some(text) = c.get_after_help() {
-                for line in text.to_string().lines() {
-                    assert!(
-                        line.chars().count() <= 100,
-                        "{}: {} columns: {line}",
-                        c.get_name(),
-                        line.chars().count()
-                    );
+                for line in text.to_string().lines().filter(|l| l.chars().count() > 100) {
+                    long.push(format!("{}: {} columns: {line}", c.get_name(), line.chars().count()));
                 }
             }
         }
+        assert!(
+            long.is_empty(),
+            "after-help lines over 100 columns:\n{}",
+            long.join("\n")
+        );
     }
 }

@@ -40,8 +40,8 @@ known start, --init FILE or --init aps, gives more):
 The CFA and thresholds come from the event file's header; --sensor fills in what it lacks, and
 --theta-on/--theta-off override it. Frames are at T0 + k * bin (each time rounded to the µs on its
 own, so 33.3666667 ms bins do not drift), T0 the last multiple of the bin before the first event (or
---start), so they line up with simulated ground truth; or at the times of --frame-times FILE. Frame k
-holds every event with T(k-1) < t <= T(k); events at or before T0 precede the initial frame.
+--start), so they line up with simulated ground truth; or at the times of --frame-times FILE. Frame
+k holds every event with T(k-1) < t <= T(k); events at or before T0 precede the initial frame.
 
 Denoising: --denoise LIST runs the filters of `chromadvs filter` on the events first (hot pixels
 found by a first pass are also masked in the frames: filled from their same-channel neighbours).
@@ -60,12 +60,13 @@ Examples:
   chromadvs reconstruct rec.aedat4 -o rec.mp4 --method complementary --init aps --cutoff-hz 1
   chromadvs reconstruct old.txt -o recon/ --sensor davis346-color --theta-on 0.2 --theta-off 0.2
 
-Outputs: an existing output (a file, or a folder with content) is an error unless --overwrite is given; a
-folder is replaced only when it holds nothing but an earlier reconstruction's files. OUT and
---summary-json are built under temporary names and renamed into place together when the run succeeded.
+Outputs: an existing output (a file, or a folder with content) is an error unless --overwrite is
+given; a folder is replaced only when it holds nothing but an earlier reconstruction's files. OUT
+and --summary-json are built under temporary names and renamed into place together when the run
+succeeded.
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
-(130 for SIGINT).";
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by
+signal N (130 for SIGINT).";
 
 /// Options of `chromadvs reconstruct`.
 #[derive(Args, Debug)]

@@ -41,12 +41,12 @@ Examples:
   chromadvs simulate stimulus:checker --aps-fps 50 --aps-dir aps/ -o events.txt
   chromadvs simulate --config run.toml
 
-Outputs: an existing output (file or folder) is an error unless --overwrite is given; every output is
-written under a temporary name beside it and all are renamed into place together when the run succeeded.
-On SIGINT, SIGTERM or SIGHUP the run stops and removes what it wrote.
+Outputs: an existing output (file or folder) is an error unless --overwrite is given; every output
+is written under a temporary name beside it and all are renamed into place together when the run
+succeeded. On SIGINT, SIGTERM or SIGHUP the run stops and removes what it wrote.
 
-Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by signal N
-(130 for SIGINT).";
+Exit status: 0 success, 2 bad usage or parameter, 1 input/output/format error, 128+N stopped by
+signal N (130 for SIGINT).";
 
 #[derive(Args, Debug)]
 #[command(after_help = AFTER_HELP, allow_negative_numbers = true)]

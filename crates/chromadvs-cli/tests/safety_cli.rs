@@ -94,7 +94,7 @@ fn mkfifo(path: &Path) -> Option<()> {
     match Command::new("mkfifo").arg(path).status() {
         Ok(st) if st.success() => Some(()),
         _ => {
-            eprintln!("SKIP: mkfifo is not available here; the FIFO checks did not run");
+            chromadvs::test_skips::skip("mkfifo is not available here; the FIFO checks did not run");
             None
         }
     }
@@ -115,7 +115,7 @@ fn a_device_node_at_the_output_is_written_not_replaced() {
         .stderr(Stdio::null())
         .status();
     if !made.is_ok_and(|st| st.success()) {
-        eprintln!("SKIP: mknod needs root here; the device-node check did not run");
+        chromadvs::test_skips::skip("mknod needs root here; the device-node check did not run");
         return;
     }
     ok(&run(&["simulate", "stimulus:checker", "-q", "-o", s(&x)]));
@@ -232,7 +232,12 @@ fn two_runs_writing_one_output_never_mix() {
     for (trial, overwrite) in [(0, false), (1, false), (2, false), (3, true), (4, true), (5, true)] {
         let same = d.join(format!("same{trial}.raw"));
         let extra: &[&str] = if overwrite { &["--overwrite"] } else { &[] };
-        let first = bin().args(args("stimulus:checker", &same, extra)).spawn().unwrap();
+        let first = bin()
+            .args(args("stimulus:checker", &same, extra))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
         let second = bin().args(args("stimulus:rainbow", &same, extra)).output().unwrap();
         let first = first.wait_with_output().unwrap();
         let got = std::fs::read(&same).unwrap();
