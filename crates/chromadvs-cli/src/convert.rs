@@ -2,12 +2,12 @@
 
 use crate::{print_stderr, report_warning, CliError};
 use chromadvs::config::{load_sensor, parse_size};
-use chromadvs::formats::{convert, ConvertOptions, SinkOptions, SourceOptions};
+use chromadvs::formats::{convert, ConvertOptions, ConvertReport, SinkOptions, SourceOptions};
 use chromadvs::io::output::Outputs;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 const AFTER_HELP: &str = "\
@@ -89,15 +89,7 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         start_us: args.start_us,
         end_us: args.end_us,
     };
-    let pb = if args.quiet || !std::io::stderr().is_terminal() {
-        ProgressBar::hidden()
-    } else {
-        let pb = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
-        if let Ok(style) = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}") {
-            pb.set_style(style);
-        }
-        pb
-    };
+    let pb = event_progress(args.quiet);
     let start = Instant::now();
     let bar = pb.clone();
     let result = convert(&args.input, &args.output, &opts, &mut |n| {
@@ -105,16 +97,7 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
     });
     pb.finish_and_clear();
     let r = result?;
-    for w in &r.warnings {
-        report_warning(w);
-    }
-    if !r.dropped.is_empty() {
-        report_warning(&format!(
-            "{}: not carried over: {}",
-            args.output.display(),
-            r.dropped.join(", ")
-        ));
-    }
+    warn_unheld(&r, &args.output);
     if !args.quiet {
         let wall = start.elapsed().as_secs_f64();
         let mut msg = format!(
@@ -142,4 +125,30 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         print_stderr(&msg);
     }
     Ok(())
+}
+
+/// A spinner on stderr counting events read, hidden with `quiet` or when stderr is not a terminal.
+pub fn event_progress(quiet: bool) -> ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+    if let Ok(style) = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}") {
+        pb.set_style(style);
+    }
+    pb
+}
+
+/// Warns (also under --quiet) what `output`'s format cannot record and what was not carried over.
+pub fn warn_unheld(r: &ConvertReport, output: &Path) {
+    for w in &r.warnings {
+        report_warning(w);
+    }
+    if !r.dropped.is_empty() {
+        report_warning(&format!(
+            "{}: not carried over: {}",
+            output.display(),
+            r.dropped.join(", ")
+        ));
+    }
 }

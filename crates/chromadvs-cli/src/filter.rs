@@ -163,21 +163,29 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
         labels: args.labels.clone(),
     };
     let start = Instant::now();
-    let r = filter_file(&args.input, &args.output, &opts, &mut |_| {})?;
+    let pb = crate::convert::event_progress(args.quiet);
+    let bar = pb.clone();
+    let result = filter_file(&args.input, &args.output, &opts, &mut |n| {
+        bar.set_message(format!("{n} events read"))
+    });
+    pb.finish_and_clear();
+    let r = result?;
     let wall = start.elapsed().as_secs_f64();
+    crate::convert::warn_unheld(&r.convert, &args.output);
     if args.json {
         let text = serde_json::to_string_pretty(&r).map_err(|e| chromadvs::Error::param("--json", e.to_string()))?;
         print_stdout(&format!("{text}\n"))?;
     }
     if !args.quiet {
+        let c = &r.convert;
         let mut msg = format!(
             "{} ({}) -> {} ({}): {} of {} events kept; {}",
             args.input.display(),
-            r.input_format,
+            c.input_format,
             args.output.display(),
-            r.output_format,
-            r.events_written,
-            r.events_read,
+            c.output_format,
+            c.events_written,
+            c.events_read,
             r.denoise.filters
         );
         for s in &r.denoise.removed {
@@ -186,12 +194,18 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
         if r.denoise.hot_pixels > 0 {
             msg.push_str(&format!("; {} hot pixels", r.denoise.hot_pixels));
         }
-        if r.frames_dropped > 0 {
-            msg.push_str(&format!("; {} APS frames dropped", r.frames_dropped));
+        for (n, what) in [
+            (c.frames_written, "APS frames"),
+            (c.imu_written, "IMU samples"),
+            (c.triggers_written, "triggers"),
+        ] {
+            if n > 0 {
+                msg.push_str(&format!("; {n} {what} carried"));
+            }
         }
         msg.push_str(&format!(
             " in {wall:.2} s ({:.1} M events/s)\n",
-            r.events_read as f64 / wall.max(1e-9) / 1e6
+            c.events_read as f64 / wall.max(1e-9) / 1e6
         ));
         if let Some(l) = &r.labels {
             msg.push_str(&l.to_text());

@@ -135,3 +135,84 @@ fn bad_filter_input_fails_with_one_line() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("other.npy") && e.lines().count() == 1, "{e}");
 }
+
+/// `filter` is a conversion with the denoiser as its stage: IMU samples and triggers are carried
+/// into a format that holds them, and what an output cannot hold is named with its count. A pixel
+/// firing every 400 µs under a 1 ms refractory period keeps every third event (0, 1200, 2400 µs
+/// after its first), derived here from the rule itself.
+#[test]
+fn filter_carries_imu_and_triggers_and_says_what_it_drops() {
+    use chromadvs::formats::{
+        create_sink, open_source, read_all, ImuSample, SinkOptions, SourceOptions, StreamInfo, Trigger,
+    };
+    use chromadvs::EventBatch;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let src = d.join("src.aedat4");
+    let mut b = EventBatch::default();
+    for i in 0..300i64 {
+        b.t.push(1000 + 10 * i);
+        b.x.push((i % 8) as u16);
+        b.y.push((i % 5) as u16);
+        b.p.push(i % 2 == 0);
+    }
+    let imu: Vec<ImuSample> = (0..40)
+        .map(|k| ImuSample {
+            t_us: 1000 + 70 * k,
+            temperature_c: 30.0,
+            accel_g: [0.5, -1.0, k as f32],
+            gyro_dps: [1.5, 2.5, -3.5],
+            mag_ut: [0.0, 0.25, 7.0],
+        })
+        .collect();
+    let triggers: Vec<Trigger> = (0..7)
+        .map(|k| Trigger {
+            t_us: 1500 + 300 * k,
+            kind: 1,
+        })
+        .collect();
+    {
+        let mut sink = create_sink(&src, &SinkOptions::default(), &StreamInfo::mono(8, 5)).unwrap();
+        sink.write_batch(&b).unwrap();
+        sink.write_imu(&imu).unwrap();
+        sink.write_triggers(&triggers).unwrap();
+        sink.finish().unwrap();
+    }
+    let mut last_kept = std::collections::HashMap::new();
+    let mut want = EventBatch::default();
+    for e in b.iter() {
+        let prev = last_kept.get(&(e.x, e.y)).copied();
+        if prev.is_none_or(|p: i64| e.t - p >= 1000) {
+            last_kept.insert((e.x, e.y), e.t);
+            want.push(e);
+        }
+    }
+    let out = d.join("out.aedat4");
+    let args = ["--method", "refractory", "--refractory-ms", "1", "--json", "-q"];
+    let o = run(&[&["filter", s(&src), "-o", s(&out)][..], &args].concat());
+    ok(&o);
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["imu_written"], 40, "{r}");
+    assert_eq!(r["triggers_written"], 7, "{r}");
+    assert_eq!(r["events_written"].as_u64().unwrap(), want.len() as u64, "{r}");
+    let mut back = open_source(
+        &out,
+        &SourceOptions {
+            side_streams: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(read_all(back.as_mut()).unwrap(), want);
+    assert_eq!((back.take_imu(), back.take_triggers()), (imu, triggers));
+    // Text holds neither: the run says so, with the counts, even under -q.
+    let txt = d.join("out.txt");
+    let o = run(&[&["filter", s(&src), "-o", s(&txt)][..], &args].concat());
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("not carried over") && err.contains("40 IMU samples"),
+        "{err}"
+    );
+    assert!(err.contains("7 triggers"), "{err}");
+}

@@ -641,7 +641,7 @@ fn header_sizes_are_checked_against_the_memory_budget() {
     files.push(aedat4);
     for f in &files {
         let name = f.file_name().unwrap().to_str().unwrap();
-        for (cmd, out) in [("render", "r"), ("reconstruct", "c")] {
+        for (cmd, out) in [("render", "r"), ("reconstruct", "c"), ("filter", "f.txt")] {
             let o = run_limited(&[cmd, s(f), "-o", s(&d.join(out)), "-q"], LIMIT);
             clean_refusal(
                 &o,

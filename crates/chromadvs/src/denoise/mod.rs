@@ -49,7 +49,7 @@ pub mod score;
 pub use counts::PixelCounts;
 pub use hot::HotOptions;
 pub use neighbours::Neighbourhood;
-pub use run::{filter_file, FilterOptions, FilterReport};
+pub use run::{filter_file, reserve_state, FilterOptions, FilterReport, STATE_BYTES_PER_PIXEL};
 pub use score::LabelScore;
 
 use crate::error::{Error, Result};

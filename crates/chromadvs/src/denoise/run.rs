@@ -1,18 +1,25 @@
-//! `chromadvs filter`: events from any format through the filters to any format, streaming, with
-//! the file's metadata and APS frames kept (where the output format holds frames) and a `denoise`
-//! entry added to the metadata. With hot-pixel removal the input is read twice, the first time to
-//! count events per pixel. With the simulator's labels of the input (`--labels`), every kept and
-//! removed event is scored against truth ([`LabelScore`]).
+//! `chromadvs filter`: events from any format through the filters to any format, streaming. It is a
+//! conversion ([`crate::formats::convert_through`]) with the [`Denoiser`] as its stage, so the file's
+//! metadata, APS frames, IMU samples and triggers are carried where the output holds them, and what it
+//! cannot hold is reported; a `denoise` entry is added to the metadata. With hot-pixel removal the
+//! input is read twice, the first time to count events per pixel. With the simulator's labels of the
+//! input (`--labels`), every kept and removed event is scored against truth ([`LabelScore`]).
 
 use super::{DenoiseOptions, DenoiseReport, Denoiser, LabelScore, PixelCounts};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::formats::{create_sink, open_source, sink_format, SinkOptions, SourceOptions};
+use crate::formats::{convert_through, open_source, ConvertOptions, ConvertReport, EventStage, SinkOptions};
+use crate::formats::{SourceOptions, StreamInfo};
 use crate::io::labels::LabelReader;
 use std::path::{Path, PathBuf};
 
-/// Events read per batch.
+/// Events read per batch of the counting pass.
 const BATCH_EVENTS: usize = 1 << 16;
+
+/// Bytes of filter state per pixel, for the memory budget: per-pixel counts (2 × u32), the
+/// refractory filter's last time (i64), the background-activity filter's two i32 time planes and the
+/// hot-pixel mask, rounded up for the activity filter's halo rows.
+pub const STATE_BYTES_PER_PIXEL: u64 = 32;
 
 /// What to filter and how.
 #[derive(Clone, Debug, Default)]
@@ -27,25 +34,54 @@ pub struct FilterOptions {
     pub labels: Option<PathBuf>,
 }
 
-/// What a filter run did.
+/// What a filter run did: the conversion's report (events read and written, frames, IMU samples and
+/// triggers carried or dropped) and the filters'.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct FilterReport {
-    /// Input format.
-    pub input_format: String,
-    /// Output format.
-    pub output_format: String,
-    /// Events read.
-    pub events_read: u64,
-    /// Events written.
-    pub events_written: u64,
-    /// APS frames written.
-    pub frames_written: u64,
-    /// APS frames the output format cannot hold.
-    pub frames_dropped: u64,
+    /// The conversion: what was read, written and not carried over.
+    #[serde(flatten)]
+    pub convert: ConvertReport,
     /// What each filter removed.
     pub denoise: DenoiseReport,
     /// Kept and removed events per class, with `--labels`.
     pub labels: Option<LabelScore>,
+}
+
+/// Reserves the filters' state for the sensor `info` gives against the run's memory budget.
+pub fn reserve_state(info: &StreamInfo, source: &SourceOptions, what: &str) -> Result<()> {
+    source
+        .limits
+        .reserve(
+            (info.width * info.height) as u64 * STATE_BYTES_PER_PIXEL,
+            format!("{what}: denoising its {}x{} sensor", info.width, info.height),
+        )
+        .map_err(|e| e.with_hint("if the file's header gives the wrong size, pass the real one with --sensor-size WxH"))
+}
+
+/// The denoiser as a conversion stage, scoring its decisions against the labels.
+struct DenoiseStage {
+    denoiser: Denoiser,
+    /// The filters and their settings, for the output's metadata.
+    described: String,
+    labels: Option<(LabelReader, LabelScore)>,
+    label_buf: Vec<u8>,
+    events_in: u64,
+}
+
+impl EventStage for DenoiseStage {
+    fn params(&self) -> Vec<(String, String)> {
+        vec![("denoise".into(), self.described.clone())]
+    }
+
+    fn apply(&mut self, batch: &EventBatch, out: &mut EventBatch) -> Result<()> {
+        self.events_in += batch.len() as u64;
+        self.denoiser.filter(batch, out);
+        if let Some((reader, score)) = &mut self.labels {
+            reader.read(batch.len(), &mut self.label_buf)?;
+            score.add(&self.label_buf, self.denoiser.decisions());
+        }
+        Ok(())
+    }
 }
 
 /// Filters `input` into `output`. `progress` gets the number of events read so far.
@@ -56,88 +92,66 @@ pub fn filter_file(
     progress: &mut dyn FnMut(u64),
 ) -> Result<FilterReport> {
     opts.denoise.validate()?;
-    let out_format = sink_format(output, opts.sink.format.as_deref())?;
-    // The input is never written over; an existing output is refused before the work, not after it.
-    let sink_opts = SinkOptions {
-        outputs: opts.sink.outputs.clone().protect(input),
-        ..opts.sink.clone()
+    // Usage errors (the output's format, an output that exists or is the input) come before the
+    // counting pass reads the whole input.
+    crate::formats::sink_format(output, opts.sink.format.as_deref())?;
+    opts.sink.outputs.clone().protect(input).check_file(output)?;
+    let labels = opts.labels.as_deref().map(LabelReader::open).transpose()?;
+    let (info, counts) = count_pass(input, opts)?;
+    let mut stage = DenoiseStage {
+        denoiser: Denoiser::new(&opts.denoise, info.width, info.height, &info.cfa, counts.as_ref())?,
+        described: opts.denoise.describe(),
+        labels: labels.map(|r| (r, LabelScore::default())),
+        label_buf: Vec::new(),
+        events_in: 0,
     };
-    sink_opts.outputs.check_file(output)?;
-    let mut labels = opts.labels.as_deref().map(LabelReader::open).transpose()?;
-    let mut src = open_source(input, &opts.source)?;
-    let mut info = src.info().clone();
-    let mut batch = EventBatch::with_capacity(BATCH_EVENTS);
-    let counts = if opts.denoise.needs_counts() {
-        let mut c = PixelCounts::new(info.width, info.height);
-        loop {
-            batch.clear();
-            if src.read_batch(&mut batch, BATCH_EVENTS)? == 0 {
-                break;
-            }
-            c.add(&batch, i64::MIN, i64::MAX);
-        }
-        src = open_source(input, &opts.source)?;
-        Some(c)
-    } else {
-        None
+    let convert_opts = ConvertOptions {
+        source: opts.source.clone(),
+        sink: opts.sink.clone(),
+        ..Default::default()
     };
-    let mut denoiser = Denoiser::new(&opts.denoise, info.width, info.height, &info.cfa, counts.as_ref())?;
-    info.params.push(("denoise".into(), opts.denoise.describe()));
-    let mut sink = create_sink(output, &sink_opts, &info)?;
-    let mut report = FilterReport {
-        input_format: src.format().to_string(),
-        output_format: out_format.to_string(),
-        events_read: 0,
-        events_written: 0,
-        frames_written: 0,
-        frames_dropped: 0,
-        denoise: denoiser.report(),
-        labels: labels.as_ref().map(|_| LabelScore::default()),
-    };
-    let mut kept = EventBatch::with_capacity(BATCH_EVENTS);
-    let mut label_buf = Vec::new();
-    loop {
-        batch.clear();
-        let n = src.read_batch(&mut batch, BATCH_EVENTS)?;
-        for f in src.take_frames() {
-            if sink.supports_frames() {
-                sink.write_aps_frame(&f)?;
-                report.frames_written += 1;
-            } else {
-                report.frames_dropped += 1;
-            }
-        }
-        if n == 0 {
-            break;
-        }
-        report.events_read += n as u64;
-        kept.clear();
-        denoiser.filter(&batch, &mut kept);
-        if let (Some(r), Some(score)) = (labels.as_mut(), report.labels.as_mut()) {
-            r.read(n, &mut label_buf)?;
-            score.add(&label_buf, denoiser.decisions());
-        }
-        if !kept.is_empty() {
-            sink.write_batch(&kept)?;
-            report.events_written += kept.len() as u64;
-        }
-        progress(report.events_read);
-    }
-    if let Some(r) = &labels {
-        if r.left() > 0 {
+    let convert = convert_through(input, output, &convert_opts, Some(&mut stage), progress)?;
+    let labels = match stage.labels {
+        Some((reader, _)) if reader.left() > 0 => {
             return Err(Error::format(
                 opts.labels.as_deref().unwrap_or(Path::new("labels")),
                 "end",
                 format!(
                     "{} labels but {} events in {}: the labels must come from the same simulation",
-                    r.total(),
-                    report.events_read,
+                    reader.total(),
+                    stage.events_in,
                     input.display()
                 ),
-            ));
+            ))
         }
+        Some((_, score)) => Some(score),
+        None => None,
+    };
+    Ok(FilterReport {
+        convert,
+        denoise: stage.denoiser.report(),
+        labels,
+    })
+}
+
+/// The input's description, with the filters' state reserved, and with hot-pixel removal the
+/// per-pixel counts of a first pass over the whole file.
+fn count_pass(input: &Path, opts: &FilterOptions) -> Result<(StreamInfo, Option<PixelCounts>)> {
+    let mut src = open_source(input, &opts.source)?;
+    let info = src.info().clone();
+    reserve_state(&info, &opts.source, &input.display().to_string())?;
+    if !opts.denoise.needs_counts() {
+        return Ok((info, None));
     }
-    sink.finish()?;
-    report.denoise = denoiser.report();
-    Ok(report)
+    let mut counts = PixelCounts::new(info.width, info.height);
+    let mut batch = EventBatch::with_capacity(BATCH_EVENTS);
+    loop {
+        crate::io::interrupt::check()?;
+        batch.clear();
+        if src.read_batch(&mut batch, BATCH_EVENTS)? == 0 {
+            break;
+        }
+        counts.add(&batch, i64::MIN, i64::MAX);
+    }
+    Ok((info, Some(counts)))
 }

@@ -3,11 +3,27 @@
 //!
 //! The output is never the input: a path that names the input file (also through a link, by device and
 //! inode) is refused before anything is read.
+//!
+//! [`convert_through`] puts an [`EventStage`] between reading and writing (`chromadvs filter`'s
+//! denoiser), so a stage that drops events still carries frames, IMU samples and triggers and reports
+//! what the output could not hold, through this one loop.
 
 use super::{create_sink, open_source, EventSink, EventSource, SinkOptions, SourceOptions};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use std::path::Path;
+
+/// A stage between reading and writing: it sees every event inside the window, in file order, batch by
+/// batch, and passes on the ones to write.
+pub trait EventStage {
+    /// Entries the stage adds to the output's metadata (`StreamInfo::params`).
+    fn params(&self) -> Vec<(String, String)> {
+        Vec::new()
+    }
+
+    /// Writes into `out` (empty) the events of `batch` to keep.
+    fn apply(&mut self, batch: &EventBatch, out: &mut EventBatch) -> Result<()>;
+}
 
 /// What to convert.
 #[derive(Clone, Debug, Default)]
@@ -69,6 +85,17 @@ pub fn convert(
     opts: &ConvertOptions,
     progress: &mut dyn FnMut(u64),
 ) -> Result<ConvertReport> {
+    convert_through(input, output, opts, None, progress)
+}
+
+/// [`convert`], with the events inside the window passed through `stage` before they are written.
+pub fn convert_through(
+    input: &Path,
+    output: &Path,
+    opts: &ConvertOptions,
+    mut stage: Option<&mut dyn EventStage>,
+    progress: &mut dyn FnMut(u64),
+) -> Result<ConvertReport> {
     if let (Some(s), Some(e)) = (opts.start_us, opts.end_us) {
         if e <= s {
             return Err(Error::param(
@@ -92,7 +119,10 @@ pub fn convert(
         ..opts.source.clone()
     };
     let mut src = open_source(input, &source_opts)?;
-    let info = src.info().clone();
+    let mut info = src.info().clone();
+    if let Some(st) = &stage {
+        info.params.extend(st.params());
+    }
     let mut sink = create_sink(output, &sink_opts, &info)?;
     let mut report = ConvertReport {
         input_format: src.format().to_string(),
@@ -109,6 +139,7 @@ pub fn convert(
     let keep = |t: i64| opts.start_us.is_none_or(|s| t >= s) && opts.end_us.is_none_or(|e| t < e);
     let mut batch = EventBatch::with_capacity(1 << 16);
     let mut kept = EventBatch::with_capacity(1 << 16);
+    let mut staged = EventBatch::default();
     let (mut imu, mut triggers) = (SideCount::default(), SideCount::default());
     loop {
         crate::io::interrupt::check()?;
@@ -120,26 +151,31 @@ pub fn convert(
         }
         report.events_read += n as u64;
         progress(report.events_read);
-        let all_in = keep(batch.t[0]) && keep(batch.t[n - 1]) && batch.t.windows(2).all(|w| w[0] <= w[1]);
-        if all_in {
-            sink.write_batch(&batch)?;
-            report.events_written += n as u64;
-        } else {
+        let ordered = batch.t.windows(2).all(|w| w[0] <= w[1]);
+        let all_in = keep(batch.t[0]) && keep(batch.t[n - 1]) && ordered;
+        if !all_in {
             kept.clear();
-            for i in 0..n {
-                if keep(batch.t[i]) {
-                    kept.push(batch.get(i));
-                }
+            for i in (0..n).filter(|&i| keep(batch.t[i])) {
+                kept.push(batch.get(i));
             }
-            if !kept.is_empty() {
-                sink.write_batch(&kept)?;
-                report.events_written += kept.len() as u64;
+        }
+        let inside = if all_in { &batch } else { &kept };
+        let written = match stage.as_mut() {
+            Some(st) => {
+                staged.clear();
+                st.apply(inside, &mut staged)?;
+                &staged
             }
-            // Past the end of the window in a time-ordered file: stop reading.
-            if let Some(e) = opts.end_us {
-                if batch.t.windows(2).all(|w| w[0] <= w[1]) && batch.t[n - 1] >= e && kept.is_empty() {
-                    break;
-                }
+            None => inside,
+        };
+        if !written.is_empty() {
+            sink.write_batch(written)?;
+            report.events_written += written.len() as u64;
+        }
+        // Past the end of the window in a time-ordered file: stop reading.
+        if let Some(e) = opts.end_us {
+            if !all_in && ordered && batch.t[n - 1] >= e && kept.is_empty() {
+                break;
             }
         }
     }

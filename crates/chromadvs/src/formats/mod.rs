@@ -41,7 +41,7 @@ use crate::simulate::ApsFrame;
 use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 
-pub use convert::{convert, ConvertOptions, ConvertReport};
+pub use convert::{convert, convert_through, ConvertOptions, ConvertReport, EventStage};
 pub use counting::CountingSink;
 pub use side::{ImuSample, Trigger};
 pub use summary::{summarize, FileSummary};

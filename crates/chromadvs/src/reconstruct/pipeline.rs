@@ -375,8 +375,14 @@ pub fn reconstruct_stream(
 /// `opts.source.limits`, before anything sized by the header is allocated.
 fn reserve_memory(info: &StreamInfo, opts: &ReconstructOptions) -> Result<()> {
     let scale = opts.scale.clamp(1, 64) as u64;
-    let per_pixel =
-        bytes_per_pixel(opts.method) + crate::rendering::render::RENDER_BYTES_PER_OUTPUT_PIXEL * scale * scale;
+    let denoise = if opts.denoise.filters.is_empty() {
+        0
+    } else {
+        crate::denoise::STATE_BYTES_PER_PIXEL
+    };
+    let per_pixel = bytes_per_pixel(opts.method)
+        + denoise
+        + crate::rendering::render::RENDER_BYTES_PER_OUTPUT_PIXEL * scale * scale;
     opts.source
         .limits
         .reserve(
