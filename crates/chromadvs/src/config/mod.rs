@@ -457,7 +457,7 @@ impl SimulateOptions {
             .output
             .clone()
             .ok_or_else(|| Error::param("-o/--output", "missing (the event file to write, e.g. -o events.txt)"))?;
-        let format = formats::sink_format(&output, self.format.as_deref())?.to_string();
+        let format = formats::sink_format(&output, self.format.as_deref())?;
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
         }
@@ -599,7 +599,7 @@ impl SimulateOptions {
         if let Some(f) = &self.summary_json {
             outputs.check_file(f)?;
         }
-        let warnings: Vec<String> = formats::unrecorded(&format, &stream_info_of(&sensor))
+        let warnings: Vec<String> = formats::unrecorded(format, &stream_info_of(&sensor))
             .into_iter()
             .map(|w| format!("{}: {w}", output.display()))
             .collect();
@@ -699,8 +699,8 @@ pub struct PreparedSimulation {
     pub input_description: String,
     /// The event file.
     pub output: PathBuf,
-    /// The output format (`txt`, `null`, ...).
-    pub format: String,
+    /// The output format.
+    pub format: formats::Format,
     /// Output compression, where the format has a choice.
     pub compression: Option<String>,
     /// `--save-frames` folder.
@@ -843,7 +843,7 @@ impl PreparedSimulation {
         };
         let source = &mut self.source;
         let sink_opts = SinkOptions {
-            format: Some(self.format.clone()),
+            format: Some(self.format.name().to_string()),
             compression: self.compression.clone(),
             outputs: outputs.clone(),
         };

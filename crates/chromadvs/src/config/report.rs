@@ -75,7 +75,7 @@ impl SimulationReport {
             cfa: p.sensor.cfa.to_string(),
             input: p.input_description.clone(),
             output: p.output.to_string_lossy().into_owned(),
-            format: p.format.clone(),
+            format: p.format.to_string(),
             events_on: run.counts.on.iter().sum(),
             events_off: run.counts.off.iter().sum(),
             events_total: run.counts.total(),

@@ -792,8 +792,8 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
 }
 
 impl EventSource for Aedat2Source {
-    fn format(&self) -> &'static str {
-        "aedat2"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Aedat2
     }
 
     fn info(&self) -> &StreamInfo {

@@ -377,8 +377,8 @@ impl Aedat3Source {
 }
 
 impl EventSource for Aedat3Source {
-    fn format(&self) -> &'static str {
-        "aedat3"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Aedat3
     }
 
     fn info(&self) -> &StreamInfo {

@@ -111,7 +111,7 @@ pub fn convert_through(
         outputs: opts.sink.outputs.clone().protect(input),
         ..opts.sink.clone()
     };
-    if out_format != "null" {
+    if out_format != super::Format::Null {
         sink_opts.outputs.check_file(output)?;
     }
     let source_opts = SourceOptions {

@@ -130,8 +130,8 @@ pub struct DatSource {
 }
 
 impl EventSource for DatSource {
-    fn format(&self) -> &'static str {
-        "dat"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Dat
     }
 
     fn info(&self) -> &StreamInfo {

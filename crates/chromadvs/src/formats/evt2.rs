@@ -111,8 +111,8 @@ impl State {
 }
 
 impl EventSource for Evt2Source {
-    fn format(&self) -> &'static str {
-        "evt2"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Evt2
     }
 
     fn info(&self) -> &StreamInfo {

@@ -541,8 +541,8 @@ impl Evt3Source {
 }
 
 impl EventSource for Evt3Source {
-    fn format(&self) -> &'static str {
-        "evt3"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Evt3
     }
 
     fn info(&self) -> &StreamInfo {

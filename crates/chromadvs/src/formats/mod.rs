@@ -10,8 +10,9 @@
 //! the byte offset and the problem.
 //!
 //! Adding a format: one new file here with an `open` function returning a `Box<dyn EventSource>` and/or a
-//! `create` function returning a `Box<dyn EventSink>`, plus one entry in [`FORMATS`] and the two `match`es
-//! below.
+//! `create` function returning a `Box<dyn EventSink>`, and one variant of [`Format`] (format.rs): the
+//! compiler then points at every `match` that must say what the new format does (its name, extensions,
+//! signatures, and [`create_sink`] / [`open_input`]).
 
 pub mod aedat2;
 pub mod aedat3;
@@ -21,6 +22,7 @@ pub mod counting;
 pub mod dat;
 pub mod evt2;
 pub mod evt3;
+pub mod format;
 pub mod fuzzing;
 pub mod hdf5;
 pub mod npy;
@@ -38,6 +40,8 @@ use crate::io::output::Outputs;
 use crate::limits::Limits;
 use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
 use crate::simulate::ApsFrame;
+use format::extension;
+pub use format::Format;
 use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 
@@ -162,8 +166,8 @@ impl Extras {
 
 /// Where events come from: a decoder over one file.
 pub trait EventSource: Send {
-    /// Canonical format name, one of [`FORMATS`] (e.g. `"evt3"`).
-    fn format(&self) -> &'static str;
+    /// The format read.
+    fn format(&self) -> Format;
 
     /// Geometry, CFA and whatever metadata the file holds. Files with no CFA metadata report a mono CFA.
     fn info(&self) -> &StreamInfo;
@@ -282,149 +286,10 @@ pub struct SinkOptions {
     pub outputs: Outputs,
 }
 
-/// Every format name, with what it is and whether this build reads and writes it.
-pub const FORMATS: &[FormatSpec] = &[
-    FormatSpec::new("txt", "text, `t x y p` per line (t in seconds), `#` header", true, true),
-    FormatSpec::new("csv", "CSV with a header row `t,x,y,p` (t in microseconds)", true, true),
-    FormatSpec::new("aedat2", "jAER AEDAT 2.0 (.aedat)", true, true),
-    FormatSpec::new("aedat3", "AEDAT 3.1 (.aedat)", true, true),
-    FormatSpec::new("aedat4", "DV AEDAT 4.0 (.aedat4)", true, true),
-    FormatSpec::new("evt2", "Prophesee EVT 2.0 (.raw)", true, true),
-    FormatSpec::new("evt3", "Prophesee EVT 3.0 (.raw)", true, true),
-    FormatSpec::new("dat", "Prophesee DAT, version 2 (.dat)", true, true),
-    FormatSpec::new(
-        "h5",
-        "HDF5, chromadvs layout: /events/{t,x,y,p} with sensor attributes",
-        true,
-        true,
-    ),
-    FormatSpec::new("h5-v2e", "HDF5, v2e layout: /events (N,4) uint32 [t,x,y,p]", true, true),
-    FormatSpec::new(
-        "h5-dsec",
-        "HDF5, DSEC layout: /events/{p,t,x,y}, /ms_to_idx, /t_offset",
-        true,
-        true,
-    ),
-    FormatSpec::new("npy", "NumPy structured array x, y, t, p (tonic's dtype)", true, true),
-    FormatSpec::new(
-        "npz",
-        "NumPy .npz archive holding the events array and sensor metadata",
-        true,
-        true,
-    ),
-    FormatSpec::new(
-        "null",
-        "nothing written: count only (benchmarks, dry runs)",
-        false,
-        true,
-    ),
-];
-
-/// One entry of [`FORMATS`].
-#[derive(Clone, Copy, Debug)]
-pub struct FormatSpec {
-    /// Canonical name, as given to `--format`.
-    pub name: &'static str,
-    /// One-line description.
-    pub description: &'static str,
-    /// Readable.
-    pub read: bool,
-    /// Writable.
-    pub write: bool,
-}
-
-impl FormatSpec {
-    const fn new(name: &'static str, description: &'static str, read: bool, write: bool) -> FormatSpec {
-        FormatSpec {
-            name,
-            description,
-            read,
-            write,
-        }
-    }
-}
-
-/// Names of the formats this build writes (for messages).
-pub fn sink_format_names() -> Vec<&'static str> {
-    FORMATS.iter().filter(|f| f.write).map(|f| f.name).collect()
-}
-
-/// Canonical name for a `--format` value (accepting a few aliases), or an error listing the choices.
-pub fn canonical_format(name: &str) -> Result<&'static str> {
-    let n = name.to_ascii_lowercase();
-    let alias = match n.as_str() {
-        "text" => "txt",
-        "hdf5" => "h5",
-        "v2e" => "h5-v2e",
-        "dsec" => "h5-dsec",
-        "evt2.0" => "evt2",
-        "evt3.0" => "evt3",
-        "aedat3.1" => "aedat3",
-        other => other,
-    };
-    FORMATS.iter().map(|f| f.name).find(|&f| f == alias).ok_or_else(|| {
-        Error::param(
-            "--format",
-            format!(
-                "'{name}' (known: {})",
-                FORMATS.iter().map(|f| f.name).collect::<Vec<_>>().join(", ")
-            ),
-        )
-    })
-}
-
-fn extension(path: &Path) -> Option<String> {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-}
-
-/// The format to write `path` in: `format` if given, else from the extension. `.aedat` is ambiguous
-/// (2.0 or 3.1) and needs `--format`; `.raw` means EVT 3.0, Metavision's current default.
-pub fn sink_format(path: &Path, format: Option<&str>) -> Result<&'static str> {
-    if path.is_dir() {
-        // Said first: "is a folder" says more than "cannot tell the format" from a folder's name.
-        return Err(Error::io(path, std::io::Error::other("is a folder; give a file name")));
-    }
-    if let Some(f) = format {
-        let f = canonical_format(f)?;
-        if !FORMATS.iter().any(|s| s.name == f && s.write) {
-            return Err(Error::param("--format", format!("'{f}' cannot be written")));
-        }
-        return Ok(f);
-    }
-    let ext = extension(path);
-    let f = match ext.as_deref() {
-        Some("txt") => "txt",
-        Some("csv") => "csv",
-        Some("aedat") => {
-            return Err(Error::param(
-                "output",
-                format!(
-                    "{}: .aedat is either AEDAT 2.0 or 3.1; pass --format aedat2 or --format aedat3",
-                    path.display()
-                ),
-            ))
-        }
-        Some("aedat4") => "aedat4",
-        Some("raw") => "evt3",
-        Some("dat") => "dat",
-        Some("h5") | Some("hdf5") => "h5",
-        Some("npy") => "npy",
-        Some("npz") => "npz",
-        _ => {
-            return Err(Error::param(
-                "output",
-                format!(
-                    "{}: cannot tell the format from the extension; use .txt, .csv, .aedat4, .raw, .dat, .h5, \
-                     .npy or .npz, or pass --format ({})",
-                    path.display(),
-                    sink_format_names().join(", ")
-                ),
-            ))
-        }
-    };
-    Ok(f)
+/// The format to write `path` in: `format` if given, else from the extension (see
+/// [`Format::for_output`]).
+pub fn sink_format(path: &Path, format: Option<&str>) -> Result<Format> {
+    Format::for_output(path, format)
 }
 
 /// Creates the sink for `path` (format from `opts.format` or the extension).
@@ -433,34 +298,40 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
     check_geometry(info)?;
     check_compression(f, opts.compression.as_deref())?;
     Ok(match f {
-        "txt" => Box::new(TextSink::create(path, info, &opts.outputs)?),
-        "csv" => text::create_csv(path, info, &opts.outputs)?,
-        "aedat2" => aedat2::create(path, info, opts)?,
-        "aedat3" => aedat3::create(path, info, opts)?,
-        "aedat4" => aedat4::create(path, info, opts)?,
-        "evt2" => evt2::create(path, info, opts)?,
-        "evt3" => evt3::create(path, info, opts)?,
-        "dat" => dat::create(path, info, opts)?,
-        "h5" | "h5-v2e" | "h5-dsec" => hdf5::create(path, f, info, opts)?,
-        "npy" => npy::create_npy(path, info, opts)?,
-        "npz" => npy::create_npz(path, info, opts)?,
-        "null" => Box::new(CountingSink::default()),
-        other => unreachable!("format table and dispatch disagree on {other}"),
+        Format::Txt => Box::new(TextSink::create(path, info, &opts.outputs)?),
+        Format::Csv => text::create_csv(path, info, &opts.outputs)?,
+        Format::Aedat2 => aedat2::create(path, info, opts)?,
+        Format::Aedat3 => aedat3::create(path, info, opts)?,
+        Format::Aedat4 => aedat4::create(path, info, opts)?,
+        Format::Evt2 => evt2::create(path, info, opts)?,
+        Format::Evt3 => evt3::create(path, info, opts)?,
+        Format::Dat => dat::create(path, info, opts)?,
+        Format::H5 | Format::H5V2e | Format::H5Dsec => hdf5::create(path, f.name(), info, opts)?,
+        Format::Npy => npy::create_npy(path, info, opts)?,
+        Format::Npz => npy::create_npz(path, info, opts)?,
+        Format::Null => Box::new(CountingSink::default()),
+        Format::Memory => return Err(Error::param("--format", "'memory' cannot be written")),
     })
 }
 
 /// `--compression` for a format without a choice: only `none` (or nothing) is accepted; the formats with a
 /// choice check their own values.
-fn check_compression(format: &str, compression: Option<&str>) -> Result<()> {
-    let choices = matches!(format, "aedat4" | "h5" | "h5-v2e" | "h5-dsec" | "npy" | "npz");
+fn check_compression(format: Format, compression: Option<&str>) -> Result<()> {
     match compression {
-        Some(c) if !choices && !c.eq_ignore_ascii_case("none") => Err(Error::param(
-            "--compression",
-            format!(
-                "'{c}': {format} output is never compressed; --compression applies to aedat4 (lz4, zstd, none), \
-                 h5, h5-v2e and h5-dsec (gzip, none, blosc-zstd, blosc-lz4) and npz (none, deflate)"
-            ),
-        )),
+        Some(c) if format.compressions().is_empty() && !c.eq_ignore_ascii_case("none") => {
+            let choices: Vec<String> = Format::ALL
+                .iter()
+                .filter(|f| f.compressions().len() > 1)
+                .map(|f| format!("{f} ({})", f.compressions().join(", ")))
+                .collect();
+            Err(Error::param(
+                "--compression",
+                format!(
+                    "'{c}': {format} output is never compressed; --compression applies to {}",
+                    choices.join(", ")
+                ),
+            ))
+        }
         _ => Ok(()),
     }
 }
@@ -492,15 +363,11 @@ pub(crate) fn check_side_of(path: &Path, w: usize, h: usize) -> Result<()> {
 }
 
 /// Signatures of the binary event formats, with their format and a name for messages.
-const MAGICS: &[(&[u8], &str, &str)] = &[
-    (b"#!AER-DAT2", "aedat2", "AEDAT 2.0"),
-    (b"#!AER-DAT3", "aedat3", "AEDAT 3.1"),
-    (b"#!AER-DAT4", "aedat4", "AEDAT 4"),
-    (b"\x89HDF\r\n\x1a\n", "h5", "HDF5"),
-    (b"\x93NUMPY", "npy", ".npy"),
-    (b"PK\x03\x04", "npz", ".npz (zip)"),
-    (b"PK\x05\x06", "npz", ".npz (zip)"),
-];
+fn signatures() -> impl Iterator<Item = (&'static [u8], Format, &'static str)> {
+    Format::ALL
+        .into_iter()
+        .flat_map(|f| f.signatures().iter().map(move |&(magic, name)| (magic, f, name)))
+}
 
 /// Signatures of common files that are not event files, with what they are and what to do instead.
 fn not_events(head: &[u8]) -> Option<(&'static str, &'static str)> {
@@ -568,29 +435,24 @@ fn preview(head: &[u8]) -> String {
 
 /// Formats this build reads, for messages.
 fn readable_names() -> String {
-    FORMATS
-        .iter()
-        .filter(|f| f.read)
-        .map(|f| f.name)
-        .collect::<Vec<_>>()
-        .join(", ")
+    format::names(Format::can_read)
 }
 
 /// Tells the format of an input from its content: a binary format's signature, the `%` header of
 /// Prophesee files, else text (our `t x y p` text, or CSV when the first line that is not a `#` comment
 /// has commas), whatever the extension. An empty file, a file that ends inside a signature, and a binary
 /// file with no known signature are errors, except a headerless `.raw` (EVT 3.0) or `.dat`.
-pub fn detect_format(path: &Path, head: &[u8]) -> Result<&'static str> {
+pub fn detect_format(path: &Path, head: &[u8]) -> Result<Format> {
     let fail = |problem: String| Err(Error::format(path, "byte 0", problem));
     if head.is_empty() {
         return fail("the file is empty (0 bytes): it holds no events and no header".into());
     }
-    if let Some((_, format, _)) = MAGICS.iter().find(|(m, _, _)| head.starts_with(m)) {
+    if let Some((_, format, _)) = signatures().find(|(m, _, _)| head.starts_with(m)) {
         return Ok(format);
     }
     let mut cut: Vec<&str> = Vec::new();
-    for (magic, _, name) in MAGICS {
-        if head.len() < magic.len() && magic.starts_with(head) && !cut.contains(name) {
+    for (magic, _, name) in signatures() {
+        if head.len() < magic.len() && magic.starts_with(head) && !cut.contains(&name) {
             cut.push(name);
         }
     }
@@ -634,13 +496,13 @@ pub fn detect_format(path: &Path, head: &[u8]) -> Result<&'static str> {
             .map(|l| l.trim_ascii())
             .find(|l| !l.is_empty() && !l.starts_with(b"#"));
         return Ok(match first {
-            Some(l) if l.contains(&b',') => "csv",
-            _ => "txt",
+            Some(l) if l.contains(&b',') => Format::Csv,
+            _ => Format::Txt,
         });
     }
     match ext.as_deref() {
-        Some("raw") => Ok("evt3"), // a .raw without a header: Metavision's current default encoding
-        Some("dat") => Ok("dat"),
+        Some("raw") => Ok(Format::Evt3), // a .raw without a header: Metavision's current default encoding
+        Some("dat") => Ok(Format::Dat),
         Some(e) => {
             let expected = match e {
                 "aedat4" => Some("AEDAT 4 (#!AER-DAT4.0)"),
@@ -686,7 +548,7 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
         check_geometry(&StreamInfo::mono(w, h))?;
     }
     let f = match &opts.format {
-        Some(f) => canonical_format(f)?,
+        Some(f) => Format::parse(f)?,
         None => {
             let mut head = Vec::with_capacity(DETECT_BYTES);
             (&mut input.reader)
@@ -702,18 +564,18 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
     };
     let path = input.path.clone();
     let source = match f {
-        "txt" => text::open_text(input, opts),
-        "csv" => text::open_csv(input, opts),
-        "aedat2" => aedat2::open(input, opts),
-        "aedat3" => aedat3::open(input, opts),
-        "aedat4" => aedat4::open(input, opts),
-        "evt2" => evt2::open(input, opts),
-        "evt3" => evt3::open(input, opts),
-        "dat" => dat::open(input, opts),
-        "h5" | "h5-v2e" | "h5-dsec" => hdf5::open(input, opts),
-        "npy" => npy::open_npy(input, opts),
-        "npz" => npy::open_npz(input, opts),
-        other => Err(Error::param("--format", format!("'{other}' cannot be read"))),
+        Format::Txt => text::open_text(input, opts),
+        Format::Csv => text::open_csv(input, opts),
+        Format::Aedat2 => aedat2::open(input, opts),
+        Format::Aedat3 => aedat3::open(input, opts),
+        Format::Aedat4 => aedat4::open(input, opts),
+        Format::Evt2 => evt2::open(input, opts),
+        Format::Evt3 => evt3::open(input, opts),
+        Format::Dat => dat::open(input, opts),
+        Format::H5 | Format::H5V2e | Format::H5Dsec => hdf5::open(input, opts),
+        Format::Npy => npy::open_npy(input, opts),
+        Format::Npz => npy::open_npz(input, opts),
+        Format::Null | Format::Memory => Err(Error::param("--format", format!("'{f}' cannot be read"))),
     }?;
     let info = source.info();
     check_side_of(&path, info.width, info.height)?;
@@ -751,8 +613,8 @@ pub fn apply_overrides(mut info: StreamInfo, opts: &SourceOptions, header_has_cf
 /// file is written, or None when the format records it all. `csv` and `npy` hold only t, x, y and p: a
 /// reader sees a mono sensor without thresholds (and infers the size from the events) unless told with
 /// `--sensor` and `--sensor-size`.
-pub fn unrecorded(format: &str, info: &StreamInfo) -> Option<String> {
-    if !matches!(format, "csv" | "npy") {
+pub fn unrecorded(format: Format, info: &StreamInfo) -> Option<String> {
+    if format.records_sensor() {
         return None;
     }
     let mut lost = Vec::new();

@@ -28,7 +28,8 @@
 //! options, else `sensor_size`, else a scan as for `.npy`.
 
 use super::{
-    apply_overrides, off_sensor, EventSink, EventSource, Input, ReadSeek, SinkOptions, SourceOptions, StreamInfo,
+    apply_overrides, off_sensor, EventSink, EventSource, Format, Input, ReadSeek, SinkOptions, SourceOptions,
+    StreamInfo,
 };
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -1277,7 +1278,7 @@ enum Body {
 
 /// A `.npy` event array, or the event array of an `.npz`, being read.
 pub struct NpySource {
-    format: &'static str,
+    format: crate::formats::Format,
     path: PathBuf,
     info: StreamInfo,
     body: Body,
@@ -1424,7 +1425,7 @@ impl NpySource {
 }
 
 impl EventSource for NpySource {
-    fn format(&self) -> &'static str {
+    fn format(&self) -> crate::formats::Format {
         self.format
     }
 
@@ -1449,7 +1450,7 @@ pub fn open_npy(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventS
     let (layout, count) =
         check_events_header(&header, input.len - header.data_start).map_err(|p| Error::format(&path, "byte 0", p))?;
     let mut src = NpySource {
-        format: "npy",
+        format: Format::Npy,
         path,
         info: StreamInfo::mono(0, 0),
         body: Body::Plain(input.reader),
@@ -1692,7 +1693,7 @@ pub fn open_npz(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         ));
     };
     let mut src = NpySource {
-        format: "npz",
+        format: Format::Npz,
         place: format!("{} ", member.entry.name),
         path,
         info: StreamInfo::mono(0, 0),

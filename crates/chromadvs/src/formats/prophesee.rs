@@ -573,12 +573,12 @@ pub fn unwrap_step(prev: u64, new: u64, bits: u32) -> i64 {
 }
 
 /// Which Prophesee format a file starting with `%` is (from its header, else its extension).
-pub fn detect(path: &Path, head: &[u8], ext: Option<&str>) -> Result<&'static str> {
+pub fn detect(path: &Path, head: &[u8], ext: Option<&str>) -> Result<super::Format> {
     // `head` may end inside the header: take what it holds.
     let h = parse_header(head);
     match h.encoding(path)? {
-        Some(Encoding::Evt2) => return Ok("evt2"),
-        Some(Encoding::Evt3) => return Ok("evt3"),
+        Some(Encoding::Evt2) => return Ok(super::Format::Evt2),
+        Some(Encoding::Evt3) => return Ok(super::Format::Evt3),
         Some(Encoding::Evt21) => {
             return Err(Error::format(
                 path,
@@ -589,16 +589,16 @@ pub fn detect(path: &Path, head: &[u8], ext: Option<&str>) -> Result<&'static st
         None => {}
     }
     if h.looks_like_dat() || ext == Some("dat") {
-        return Ok("dat");
+        return Ok(super::Format::Dat);
     }
     if let Some(e) = h.implied_encoding() {
         return Ok(match e {
-            Encoding::Evt2 => "evt2",
-            _ => "evt3",
+            Encoding::Evt2 => super::Format::Evt2,
+            _ => super::Format::Evt3,
         });
     }
     match ext {
-        Some("raw") => Ok("evt3"),
+        Some("raw") => Ok(super::Format::Evt3),
         _ => Err(Error::format(
             path,
             "byte 0",

@@ -22,7 +22,7 @@
 //! Reading parses bytes in place from a 1 MiB window (no allocation per line); every error names the line
 //! number.
 
-use super::{apply_overrides, off_sensor, EventSink, EventSource, Input, ReadSeek, SourceOptions, StreamInfo};
+use super::{apply_overrides, off_sensor, EventSink, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
@@ -719,7 +719,7 @@ fn snippet(s: &[u8], start: usize) -> String {
 
 /// A text or CSV event file being read.
 pub struct TextSource {
-    format: &'static str,
+    format: crate::formats::Format,
     path: PathBuf,
     info: StreamInfo,
     lines: LineBuf,
@@ -810,7 +810,7 @@ impl TextSource {
 }
 
 impl EventSource for TextSource {
-    fn format(&self) -> &'static str {
+    fn format(&self) -> crate::formats::Format {
         self.format
     }
 
@@ -901,7 +901,7 @@ impl TextHeader {
 
 /// Opens a text event file (`t x y p` per line, t in seconds) over `input`.
 pub fn open_text(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut src = start(input, "txt", vec![Col::T(6), Col::X, Col::Y, Col::P], false)?;
+    let mut src = start(input, Format::Txt, vec![Col::T(6), Col::X, Col::Y, Col::P], false)?;
     // The leading comment block is the header.
     let mut hdr = TextHeader::default();
     loop {
@@ -944,7 +944,7 @@ pub fn open_text(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSour
 
 /// Opens a CSV event file with a header row naming its columns over `input`.
 pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut src = start(input, "csv", Vec::new(), true)?;
+    let mut src = start(input, Format::Csv, Vec::new(), true)?;
     // The first line that is neither blank nor a `#` comment is the header row.
     let (mut width, mut height) = (None, None);
     loop {
@@ -1029,7 +1029,7 @@ pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     finish_open(src, info, width.zip(height), false, opts)
 }
 
-fn start(mut input: Input, format: &'static str, cols: Vec<Col>, comma: bool) -> Result<TextSource> {
+fn start(mut input: Input, format: Format, cols: Vec<Col>, comma: bool) -> Result<TextSource> {
     input
         .reader
         .seek(SeekFrom::Start(0))

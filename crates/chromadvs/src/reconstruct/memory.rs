@@ -28,8 +28,8 @@ impl MemorySource {
 }
 
 impl EventSource for MemorySource {
-    fn format(&self) -> &'static str {
-        "memory"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Memory
     }
 
     fn info(&self) -> &StreamInfo {

@@ -801,8 +801,8 @@ fn frame_to_aps(f: &schema::FrameFields<'_>) -> std::result::Result<Option<ApsFr
 }
 
 impl EventSource for Aedat4Source {
-    fn format(&self) -> &'static str {
-        "aedat4"
+    fn format(&self) -> crate::formats::Format {
+        crate::formats::Format::Aedat4
     }
 
     fn info(&self) -> &StreamInfo {

@@ -162,6 +162,12 @@ pub(crate) fn open(
     let info = read_info(&mut h5, &root, opts, Some(DSEC_SIZE), &mut |_| Ok(DSEC_SIZE))?;
     let cols = [0, 1, 2, 3].map(|stream| Column { stream, col: 0 });
     Ok(Box::new(ColumnSource::new(
-        h5, "h5-dsec", info, streams, cols, t_offset, ms_index,
+        h5,
+        crate::formats::Format::H5Dsec,
+        info,
+        streams,
+        cols,
+        t_offset,
+        ms_index,
     )?))
 }

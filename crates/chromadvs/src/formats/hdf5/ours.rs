@@ -86,5 +86,13 @@ pub(crate) fn open(
         scan_extent(h5, &mut xs, Some(&mut ys))
     })?;
     let cols = [0, 1, 2, 3].map(|stream| Column { stream, col: 0 });
-    Ok(Box::new(ColumnSource::new(h5, "h5", info, streams, cols, 0, None)?))
+    Ok(Box::new(ColumnSource::new(
+        h5,
+        crate::formats::Format::H5,
+        info,
+        streams,
+        cols,
+        0,
+        None,
+    )?))
 }

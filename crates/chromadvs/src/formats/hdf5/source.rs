@@ -25,7 +25,7 @@ pub(crate) struct MsIndex {
 /// Streams events out of column datasets.
 pub(crate) struct ColumnSource {
     h5: H5,
-    format: &'static str,
+    format: crate::formats::Format,
     info: StreamInfo,
     streams: Vec<DatasetStream>,
     /// Row of each stream's current block the next event comes from.
@@ -44,7 +44,7 @@ impl ColumnSource {
     /// A source over `streams` with columns `cols` (t, x, y, p); every column must have the same length.
     pub(crate) fn new(
         h5: H5,
-        format: &'static str,
+        format: crate::formats::Format,
         info: StreamInfo,
         streams: Vec<DatasetStream>,
         cols: [Column; 4],
@@ -205,7 +205,7 @@ fn is_plain_u16(s: &DatasetStream) -> bool {
 }
 
 impl EventSource for ColumnSource {
-    fn format(&self) -> &'static str {
+    fn format(&self) -> crate::formats::Format {
         self.format
     }
 

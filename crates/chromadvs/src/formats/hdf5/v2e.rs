@@ -116,7 +116,7 @@ pub(crate) fn open(mut h5: H5, root: Object, events: Object, opts: &SourceOption
     let cols = [0, 1, 2, 3].map(|col| Column { stream: 0, col });
     Ok(Box::new(ColumnSource::new(
         h5,
-        "h5-v2e",
+        crate::formats::Format::H5V2e,
         info,
         vec![stream],
         cols,
