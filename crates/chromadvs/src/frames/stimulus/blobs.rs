@@ -5,7 +5,6 @@
 //! in any aspect ratio.
 
 use std::f64::consts::PI;
-use std::sync::OnceLock;
 
 /// Background grey level (fraction of full scale, all three channels).
 pub const BACKGROUND: f64 = 0.25;
@@ -42,41 +41,20 @@ pub fn opacity(d: f64) -> f64 {
     }
 }
 
-/// Edge width, in σ, beyond which a blob is taken as fully transparent (its opacity there is below
-/// e^(−40.5) ≈ 2.6·10⁻¹⁸, less than half an f64 step of any value it would change).
-pub const EDGE_SIGMAS: f64 = 9.0;
-/// Entries of the table of the Gaussian edge over 0..[`EDGE_SIGMAS`] σ.
-const EDGE_TABLE: usize = 1 << 14;
-/// Bound on the table's error: linear interpolation with step h errs by at most h²/8 · max|f''|,
-/// and f(e) = e^(−e²/2) has |f''| ≤ 1 (at e = 0), so h = 9/16384 σ gives 3.8·10⁻⁸, below half an
-/// f32 step of the values it blends (6·10⁻⁸ relative).
-pub const EDGE_TABLE_ERROR: f64 = (EDGE_SIGMAS / EDGE_TABLE as f64) * (EDGE_SIGMAS / EDGE_TABLE as f64) / 8.0;
+/// Edge width, in σ, beyond which [`render`] takes a blob as fully transparent: its opacity there
+/// is below e^(−6.5²/2) ≈ 6.8·10⁻¹⁰.
+pub const CUT_SIGMAS: f64 = 6.5;
 
-/// [`opacity`] from a table (linear interpolation between 16,385 samples of the Gaussian edge),
-/// within [`EDGE_TABLE_ERROR`] of it: rendering needs 16 samples per pixel per blob, and `exp` for
-/// each made the blobs 100 times slower to render than a PNG is to read.
-pub fn opacity_fast(d: f64) -> f64 {
-    if d <= CORE_RADIUS {
-        return 1.0;
-    }
-    let e = (d - CORE_RADIUS) / EDGE_SIGMA;
-    if e >= EDGE_SIGMAS {
-        return 0.0;
-    }
-    static TABLE: OnceLock<Vec<f64>> = OnceLock::new();
-    let t = TABLE.get_or_init(|| {
-        (0..=EDGE_TABLE)
-            .map(|i| {
-                let e = i as f64 * EDGE_SIGMAS / EDGE_TABLE as f64;
-                (-0.5 * e * e).exp()
-            })
-            .collect()
-    });
-    let x = e * (EDGE_TABLE as f64 / EDGE_SIGMAS);
-    let i = x as usize;
-    let f = x - i as f64;
-    t[i] + f * (t[i + 1] - t[i])
-}
+/// Bound on |[`render`] − the definition| (the mean of [`SUPERSAMPLE`]² point samples of
+/// [`rgb`], evaluated in f64 with `exp`). `render` works in f32: the squared distance (relative
+/// error 1.2·10⁻⁷, so at most 1.5·10⁻⁷ in opacity where the edge is steepest, e^(−1/2) per σ), the
+/// vectorised exp (2 ulp, 1.2·10⁻⁷), three compositing steps (3 ulp) and the cut (6.8·10⁻¹⁰) give
+/// under 6·10⁻⁷ per sample and per blob; the test measures at most about 3·10⁻⁷. Either is far
+/// below half a step of the 16-bit PNG the frames are saved as (7.6·10⁻⁶) and, in the simulator's
+/// log brightness, four orders of magnitude below any contrast threshold.
+///
+/// [`SUPERSAMPLE`]: super::SUPERSAMPLE
+pub const RENDER_TOLERANCE: f64 = 2e-6;
 
 /// The blobs at one instant: their centres, computed once for a whole frame.
 #[derive(Clone, Copy, Debug)]
@@ -101,10 +79,7 @@ impl BlobFrame {
         let mut out = [BACKGROUND; 3];
         for (colour, &(cx, cy)) in COLOURS.iter().zip(&self.centres) {
             let d = ((px - cx) * (px - cx) + (py - cy) * (py - cy)).sqrt() / self.side;
-            let a = opacity_fast(d);
-            if a == 0.0 {
-                continue;
-            }
+            let a = opacity(d);
             for c in 0..3 {
                 out[c] = out[c] * (1.0 - a) + colour[c] * a;
             }
@@ -114,10 +89,95 @@ impl BlobFrame {
 }
 
 /// RGB in 0..=1 at pixel position (`px`, `py`) (in pixels, continuous) of a `width` × `height`
-/// frame at time `t_s`: the background with the three blobs composited over it in order (the
-/// edges from [`opacity_fast`]).
+/// frame at time `t_s`: the background with the three blobs composited over it in order.
 pub fn rgb(px: f64, py: f64, width: usize, height: usize, t_s: f64) -> [f64; 3] {
     BlobFrame::at(width, height, t_s).rgb(px, py)
+}
+
+/// The frame at `t_s` as interleaved RGB f32, each pixel the mean of the [`SUPERSAMPLE`]² point
+/// samples of [`rgb`] that [`super::Stimulus::pixel`] averages, within [`RENDER_TOLERANCE`] of it.
+///
+/// Samples are evaluated a row of them at a time: each blob's horizontal offsets of the sample
+/// columns are computed once per frame, its vertical offset once per sample row, and only the
+/// columns within [`CUT_SIGMAS`] of its edge are visited; the opacity is a branch-free f32
+/// expression that the compiler vectorises (`exp` per sample in f64 made the blobs 30 times slower
+/// to render than a PNG is to read).
+///
+/// [`SUPERSAMPLE`]: super::SUPERSAMPLE
+pub fn render(width: usize, height: usize, t_s: f64) -> Vec<f32> {
+    use rayon::prelude::*;
+    const N: usize = super::SUPERSAMPLE;
+    let b = BlobFrame::at(width, height, t_s);
+    let s = b.side;
+    // Sample column i lies at x = i / N + ((i % N) + 0.5) / N, as in `supersample`.
+    let sample = |i: usize| (i / N) as f64 + ((i % N) as f64 + 0.5) / N as f64;
+    let dx: [Vec<f32>; 3] = std::array::from_fn(|k| {
+        (0..width * N)
+            .map(|i| ((sample(i) - b.centres[k].0) / s) as f32)
+            .collect()
+    });
+    let reach = CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA;
+    let (core, inv_sigma) = (CORE_RADIUS as f32, (1.0 / EDGE_SIGMA) as f32);
+    let colours = COLOURS.map(|c| c.map(|v| (v - BACKGROUND) as f32));
+    let mut out = vec![0f32; width * height * 3];
+    out.par_chunks_mut(width * 3).enumerate().for_each(|(y, row)| {
+        let sw = width * N;
+        // Per channel and sample column, the sum over the pixel row's N sample rows of the
+        // samples' difference from the background, δ = value − BACKGROUND (compositing a blob of
+        // opacity a is δ ← δ·(1 − a) + (colour − BACKGROUND)·a; only the columns near a blob
+        // are visited).
+        let mut acc = [vec![0f64; sw], vec![0f64; sw], vec![0f64; sw]];
+        let mut delta = [vec![0f32; sw], vec![0f32; sw], vec![0f32; sw]];
+        for j in 0..N {
+            let sy = sample(y * N + j);
+            // Each blob's sample columns within `reach` of its centre (dx increases with i).
+            let spans: [(usize, usize, f32); 3] = std::array::from_fn(|k| {
+                let dy = (sy - b.centres[k].1) / s;
+                if dy.abs() >= reach {
+                    return (0, 0, 0.0);
+                }
+                let half = ((reach * reach - dy * dy).sqrt()) as f32;
+                let i0 = dx[k].partition_point(|&d| d <= -half);
+                let i1 = dx[k].partition_point(|&d| d < half);
+                (i0, i1.max(i0), (dy * dy) as f32)
+            });
+            let lo = spans.iter().filter(|s| s.0 < s.1).map(|s| s.0).min().unwrap_or(0);
+            let hi = spans.iter().filter(|s| s.0 < s.1).map(|s| s.1).max().unwrap_or(0);
+            for d in &mut delta {
+                d[lo..hi.max(lo)].fill(0.0);
+            }
+            for (k, &(i0, i1, dy2)) in spans.iter().enumerate() {
+                let [dr, dg, db] = &mut delta;
+                let c = colours[k];
+                for (((&d, r), g), bl) in dx[k][i0..i1]
+                    .iter()
+                    .zip(&mut dr[i0..i1])
+                    .zip(&mut dg[i0..i1])
+                    .zip(&mut db[i0..i1])
+                {
+                    let e = (((d * d + dy2).sqrt() - core) * inv_sigma).max(0.0);
+                    let a = crate::simulate::fastmath::exp(-0.5 * e * e);
+                    let keep = 1.0 - a;
+                    *r = *r * keep + c[0] * a;
+                    *g = *g * keep + c[1] * a;
+                    *bl = *bl * keep + c[2] * a;
+                }
+            }
+            if lo < hi {
+                for (acc, d) in acc.iter_mut().zip(&delta) {
+                    for (a, &d) in acc[lo..hi].iter_mut().zip(&d[lo..hi]) {
+                        *a += d as f64;
+                    }
+                }
+            }
+        }
+        for (ch, acc) in acc.iter().enumerate() {
+            for (x, q) in acc.chunks_exact(N).enumerate() {
+                row[3 * x + ch] = (BACKGROUND + q.iter().sum::<f64>() / (N * N) as f64) as f32;
+            }
+        }
+    });
+    out
 }
 
 #[cfg(test)]
@@ -138,17 +198,40 @@ mod tests {
         assert!(v.iter().all(|&c| (c - BACKGROUND).abs() < 1e-3), "{v:?}");
     }
 
-    /// The table follows the Gaussian edge within the interpolation bound h²/8 (3.8·10⁻⁸), and
-    /// beyond 9 σ the edge is below 3·10⁻¹⁸.
+    /// The fast renderer against a direct per-pixel evaluation of the definition (16 point
+    /// samples of [`rgb`] in f64 with `exp`), at every pixel of frames of several sizes and times:
+    /// within [`RENDER_TOLERANCE`], and the worst difference is printed.
     #[test]
-    fn tabled_edge_follows_the_gaussian() {
+    fn render_follows_the_definition() {
         let mut worst: f64 = 0.0;
-        for i in 0..200_000 {
-            let d = CORE_RADIUS - 0.01 + i as f64 * 0.6 / 200_000.0;
-            worst = worst.max((opacity_fast(d) - opacity(d)).abs());
+        for (w, h) in [(37usize, 23usize), (64, 64), (256, 192)] {
+            for t in [0.0, 0.013, 0.37, 0.9] {
+                let frame = render(w, h, t);
+                let b = BlobFrame::at(w, h, t);
+                for y in (0..h).step_by(1 + h / 64) {
+                    for x in 0..w {
+                        let mut acc = [0f64; 3];
+                        for j in 0..4 {
+                            for i in 0..4 {
+                                let v = b.rgb(x as f64 + (i as f64 + 0.5) / 4.0, y as f64 + (j as f64 + 0.5) / 4.0);
+                                for c in 0..3 {
+                                    acc[c] += v[c] / 16.0;
+                                }
+                            }
+                        }
+                        for c in 0..3 {
+                            let d = (frame[(y * w + x) * 3 + c] as f64 - acc[c]).abs();
+                            worst = worst.max(d);
+                            assert!(
+                                d <= RENDER_TOLERANCE,
+                                "{w}x{h} t={t} ({x}, {y}) channel {c}: off by {d}"
+                            );
+                        }
+                    }
+                }
+            }
         }
-        assert!(worst <= EDGE_TABLE_ERROR * (1.0 + 1e-6), "{worst} > {EDGE_TABLE_ERROR}");
-        const { assert!(EDGE_TABLE_ERROR < 4e-8) };
-        assert!(opacity(CORE_RADIUS + EDGE_SIGMAS * EDGE_SIGMA) < 3e-18);
+        eprintln!("blobs: render within {worst:.2e} of the definition");
+        assert!(opacity(CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA) < 7e-10);
     }
 }

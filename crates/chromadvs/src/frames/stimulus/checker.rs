@@ -276,6 +276,16 @@ pub fn coverage(x: usize, y: usize, width: usize, height: usize, motion: Motion,
     coverage_in(&Layout::moving(width, height, motion, t_s), x, y)
 }
 
+/// The patch cells (columns, or rows) that the pixel interval [`a0`, `a1`) can overlap along an
+/// axis whose chart body starts at `origin` and has `n` cells: only those, at most 2 when a patch is
+/// wider than a pixel, can have a non-zero overlap.
+fn cell_range(l: &Layout, a0: f64, a1: f64, origin: f64, n: usize) -> std::ops::Range<usize> {
+    let side = l.pitch - l.gap;
+    let lo = ((a0 - origin - l.gap - side) / l.pitch).floor().max(0.0) as usize;
+    let hi = ((a1 - origin - l.gap) / l.pitch).floor();
+    lo..if hi < 0.0 { 0 } else { (hi as usize + 1).min(n) }
+}
+
 /// [`coverage`] for a layout computed once per frame (rendering a whole frame this way is several
 /// times faster than calling [`coverage`] per pixel, with identical values).
 pub fn coverage_in(l: &Layout, x: usize, y: usize) -> Coverage {
@@ -290,18 +300,8 @@ pub fn coverage_in(l: &Layout, x: usize, y: usize) -> Coverage {
     };
     let mut patches = 0.0;
     if body > 0.0 {
-        // Only the patches whose cells the pixel touches can overlap it (at most 2 × 2 when a patch
-        // is wider than a pixel); the others contribute zero area.
-        let side = l.pitch - l.gap;
-        let cells = |a0: f64, a1: f64, origin: f64, n: usize| {
-            let lo = ((a0 - origin - l.gap - side) / l.pitch).floor().max(0.0) as usize;
-            let hi = ((a1 - origin - l.gap) / l.pitch).floor();
-            (lo, if hi < 0.0 { 0 } else { (hi as usize + 1).min(n) })
-        };
-        let (c_lo, c_hi) = cells(x0, x1, l.x0, COLS);
-        let (r_lo, r_hi) = cells(y0, y1, l.y0, ROWS);
-        for r in r_lo..r_hi {
-            for c in c_lo..c_hi {
+        for r in cell_range(l, y0, y1, l.y0, ROWS) {
+            for c in cell_range(l, x0, x1, l.x0, COLS) {
                 let i = r * COLS + c;
                 let (px0, py0, px1, py1) = l.patch(i);
                 let a = overlap(x0, x1, px0, px1) * overlap(y0, y1, py0, py1);
@@ -315,6 +315,111 @@ pub fn coverage_in(l: &Layout, x: usize, y: usize) -> Coverage {
     }
     cov.gap = (body - patches).max(0.0);
     cov
+}
+
+/// One axis of a [`Layout`] at whole pixels: for pixel `p` (the interval [p, p + 1)), its overlap
+/// with the chart body and, for each patch column (or row) it can touch, its overlap with it.
+#[derive(Clone, Debug)]
+struct Axis {
+    body: Vec<f64>,
+    /// `cells[start[p]..start[p + 1]]`: (column or row, overlap) of pixel `p`, in increasing order.
+    cells: Vec<(usize, f64)>,
+    start: Vec<usize>,
+}
+
+impl Axis {
+    /// `n` pixels along an axis where the body starts at `origin`, is `extent` long and has
+    /// `count` cells, and cell `k`'s patch starts at `patch_start(k)`.
+    fn new(l: &Layout, n: usize, origin: f64, extent: f64, count: usize, patch_start: impl Fn(usize) -> f64) -> Axis {
+        let side = l.pitch - l.gap;
+        let mut axis = Axis {
+            body: Vec::with_capacity(n),
+            cells: Vec::new(),
+            start: Vec::with_capacity(n + 1),
+        };
+        axis.start.push(0);
+        for p in 0..n {
+            let (a0, a1) = (p as f64, p as f64 + 1.0);
+            axis.body.push(overlap(a0, a1, origin, origin + extent));
+            for k in cell_range(l, a0, a1, origin, count) {
+                let s = patch_start(k);
+                axis.cells.push((k, overlap(a0, a1, s, s + side)));
+            }
+            axis.start.push(axis.cells.len());
+        }
+        axis
+    }
+
+    fn cells(&self, p: usize) -> &[(usize, f64)] {
+        &self.cells[self.start[p]..self.start[p + 1]]
+    }
+}
+
+/// The chart's coverage of every pixel of a frame, from per-column and per-row overlaps: the chart
+/// is a set of axis-aligned rectangles, so a pixel's overlap with one is the product of its column's
+/// and its row's overlap. [`CoverageGrid::at`] gives exactly [`coverage_in`] (the same products,
+/// summed in the same order) at a few multiplications per pixel.
+#[derive(Clone, Debug)]
+pub struct CoverageGrid {
+    x: Axis,
+    y: Axis,
+}
+
+impl CoverageGrid {
+    /// The grid of a `width` × `height` frame with the chart at `l`.
+    pub fn new(l: &Layout, width: usize, height: usize) -> CoverageGrid {
+        let body_w = COLS as f64 * l.pitch + l.gap;
+        let body_h = ROWS as f64 * l.pitch + l.gap;
+        CoverageGrid {
+            x: Axis::new(l, width, l.x0, body_w, COLS, |c| l.x0 + l.gap + c as f64 * l.pitch),
+            y: Axis::new(l, height, l.y0, body_h, ROWS, |r| l.y0 + l.gap + r as f64 * l.pitch),
+        }
+    }
+
+    /// [`coverage_in`] of pixel (`x`, `y`).
+    #[inline]
+    pub fn at(&self, x: usize, y: usize) -> Coverage {
+        let body = self.x.body[x] * self.y.body[y];
+        let mut cov = Coverage {
+            background: 1.0 - body,
+            ..Coverage::default()
+        };
+        let mut patches = 0.0;
+        if body > 0.0 {
+            for &(r, oy) in self.y.cells(y) {
+                for &(c, ox) in self.x.cells(x) {
+                    let a = ox * oy;
+                    if a > 0.0 && cov.n < 4 {
+                        cov.patches[cov.n] = (r * COLS + c, a);
+                        cov.n += 1;
+                        patches += a;
+                    }
+                }
+            }
+        }
+        cov.gap = (body - patches).max(0.0);
+        cov
+    }
+
+    /// Whether the chart body touches row `y` at all.
+    #[inline]
+    pub fn row_touched(&self, y: usize) -> bool {
+        self.y.body[y] > 0.0
+    }
+
+    /// Whether the chart body touches column `x` at all.
+    #[inline]
+    pub fn column_touched(&self, x: usize) -> bool {
+        self.x.body[x] > 0.0
+    }
+
+    /// The rendered sRGB value of pixel (`x`, `y`): [`pixel_in`], exactly.
+    #[inline]
+    pub fn pixel(&self, x: usize, y: usize) -> [f32; 3] {
+        self.at(x, y)
+            .mix([BACKGROUND; 3], [GAP_LEVEL; 3], |i| patch_rgb(i).map(|v| v as f64))
+            .map(|v| v as f32)
+    }
 }
 
 /// The exact mean of [`rgb`] over pixel (`x`, `y`) at `t_s` (from [`coverage`]). Continuous in

@@ -16,6 +16,8 @@
 //! Rendered pixels are box-filtered (the mean of the stimulus over the pixel's area), so motion is
 //! smooth at sub-pixel speeds: the checker, piecewise constant on rectangles, is integrated
 //! exactly; the rainbow and blobs (smooth functions) average [`SUPERSAMPLE`]² point samples.
+//! Whole frames render at least as fast as the same frames are read from 16-bit PNG
+//! (`cargo bench --bench stimulus`; BENCHMARKS.md).
 
 pub mod blobs;
 pub mod checker;
@@ -145,42 +147,37 @@ impl Stimulus {
     }
 
     /// Renders the whole frame at `t_s` as interleaved RGB f32 (rows in parallel), with the values
-    /// of [`Stimulus::pixel`]: what depends only on the frame (the blobs' centres, the chart's
-    /// layout) is computed once, and the rainbow, which does not vary down the frame, renders one
-    /// row and copies it.
+    /// of [`Stimulus::pixel`]: the rainbow, which does not vary down the frame, renders one row
+    /// and repeats it; the chart's coverage comes from per-column and per-row overlaps
+    /// ([`checker::CoverageGrid`], the same values); the blobs are evaluated a row of samples at a
+    /// time ([`blobs::render`], within [`blobs::RENDER_TOLERANCE`] of the definition).
     pub fn render(&self, t_s: f64) -> Vec<f32> {
-        let w = self.width;
-        let mut out = vec![0f32; w * self.height * 3];
-        if self.kind == StimulusKind::Rainbow {
-            let row: Vec<f32> = (0..w).flat_map(|x| self.pixel(x, 0, t_s)).collect();
-            out.par_chunks_mut(w * 3).for_each(|r| r.copy_from_slice(&row));
-            return out;
-        }
-        let blobs = (self.kind == StimulusKind::Blobs).then(|| blobs::BlobFrame::at(self.width, self.height, t_s));
-        let chart = self
-            .kind
-            .chart_motion()
-            .map(|m| checker::Layout::moving(self.width, self.height, m, t_s));
-        // Outside the chart body a pixel is the background, exactly (coverage 1, nothing else).
-        let body = chart.as_ref().map(|l| l.body_pixels(self.width, self.height));
-        let background = [checker::BACKGROUND as f32; 3];
-        out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
-            for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                if let Some((bx, by)) = &body {
-                    if !by.contains(&y) || !bx.contains(&x) {
-                        px.copy_from_slice(&background);
-                        continue;
-                    }
-                }
-                let v = match (&blobs, &chart) {
-                    (Some(b), _) => supersample(x, y, |sx, sy| b.rgb(sx, sy)),
-                    (_, Some(l)) => checker::pixel_in(l, x, y),
-                    _ => self.pixel(x, y, t_s),
-                };
-                px.copy_from_slice(&v);
+        let (w, h) = (self.width, self.height);
+        match self.kind {
+            StimulusKind::Rainbow => {
+                let row: Vec<f32> = (0..w).flat_map(|x| self.pixel(x, 0, t_s)).collect();
+                row.repeat(h)
             }
-        });
-        out
+            StimulusKind::Blobs => blobs::render(w, h, t_s),
+            StimulusKind::Checker | StimulusKind::CheckerWave => {
+                let motion = self.kind.chart_motion().unwrap_or(checker::Motion::Oscillate);
+                let grid = checker::CoverageGrid::new(&checker::Layout::moving(w, h, motion, t_s), w, h);
+                let background = [checker::BACKGROUND as f32; 3];
+                let mut out = vec![0f32; w * h * 3];
+                out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+                    let touched = grid.row_touched(y);
+                    for (x, px) in row.chunks_exact_mut(3).enumerate() {
+                        // Outside the chart body a pixel is the background, exactly.
+                        if touched && grid.column_touched(x) {
+                            px.copy_from_slice(&grid.pixel(x, y));
+                        } else {
+                            px.copy_from_slice(&background);
+                        }
+                    }
+                });
+                out
+            }
+        }
     }
 }
 
@@ -342,18 +339,30 @@ mod tests {
         assert!(StimulusSource::new("rainbow", 32, 32, f64::NAN, 10.0).is_err());
     }
 
-    /// The fast whole-frame paths (per-frame blob centres and chart layout, the rainbow's one
-    /// row) give exactly the values of the per-pixel definition.
+    /// The fast whole-frame paths (the rainbow's one row, the chart's per-column and per-row
+    /// overlaps) give exactly the values of the per-pixel definition, and the blobs' vectorised
+    /// samples are within [`blobs::RENDER_TOLERANCE`] of it; at sizes down to a few pixels, where
+    /// a pixel spans several patches.
     #[test]
     fn render_equals_the_per_pixel_definition() {
         for &name in STIMULUS_NAMES {
-            let s = Stimulus::new(name, 37, 23).unwrap();
-            for t in [0.0, 0.013, 0.37, 0.9] {
-                let frame = s.render(t);
-                for y in 0..23 {
-                    for x in 0..37 {
-                        let i = (y * 37 + x) * 3;
-                        assert_eq!(&frame[i..i + 3], &s.pixel(x, y, t)[..], "{name} ({x}, {y}) t={t}");
+            for (w, h) in [(37, 23), (64, 48), (7, 5), (3, 3)] {
+                let s = Stimulus::new(name, w, h).unwrap();
+                for t in [0.0, 0.013, 0.2, 0.31, 0.37, 0.9] {
+                    let frame = s.render(t);
+                    for y in 0..h {
+                        for x in 0..w {
+                            let i = (y * w + x) * 3;
+                            let want = s.pixel(x, y, t);
+                            if name == "blobs" {
+                                for c in 0..3 {
+                                    let d = (frame[i + c] - want[c]).abs() as f64;
+                                    assert!(d <= blobs::RENDER_TOLERANCE, "{name} ({x}, {y}) t={t}: {d}");
+                                }
+                            } else {
+                                assert_eq!(&frame[i..i + 3], &want[..], "{name} {w}x{h} ({x}, {y}) t={t}");
+                            }
+                        }
                     }
                 }
             }
