@@ -42,16 +42,17 @@ pub fn opacity(d: f64) -> f64 {
 }
 
 /// Edge width, in σ, beyond which [`render`] takes a blob as fully transparent: its opacity there
-/// is below e^(−6.5²/2) ≈ 6.8·10⁻¹⁰.
-pub const CUT_SIGMAS: f64 = 6.5;
+/// is below e^(−5.7²/2) ≈ 8.8·10⁻⁸.
+pub const CUT_SIGMAS: f64 = 5.7;
 
 /// Bound on |[`render`] − the definition| (the mean of [`SUPERSAMPLE`]² point samples of
 /// [`rgb`], evaluated in f64 with `exp`). `render` works in f32: the squared distance (relative
 /// error 1.2·10⁻⁷, so at most 1.5·10⁻⁷ in opacity where the edge is steepest, e^(−1/2) per σ), the
-/// vectorised exp (2 ulp, 1.2·10⁻⁷), three compositing steps (3 ulp) and the cut (6.8·10⁻¹⁰) give
-/// under 6·10⁻⁷ per sample and per blob; the test measures at most about 3·10⁻⁷. Either is far
-/// below half a step of the 16-bit PNG the frames are saved as (7.6·10⁻⁶) and, in the simulator's
-/// log brightness, four orders of magnitude below any contrast threshold.
+/// vectorised exp (2 ulp, 1.2·10⁻⁷), three compositing steps (3 ulp), the cut (8.8·10⁻⁸) and the
+/// f32 sums of a sample column's 4 samples (3 ulp of at most 3) give under 10⁻⁶; the test
+/// measures about 3·10⁻⁷. Either is far below half a step of the 16-bit PNG the frames are saved
+/// as (7.6·10⁻⁶) and, in the simulator's log brightness, four orders of magnitude below any
+/// contrast threshold.
 ///
 /// [`SUPERSAMPLE`]: super::SUPERSAMPLE
 pub const RENDER_TOLERANCE: f64 = 2e-6;
@@ -98,9 +99,9 @@ pub fn rgb(px: f64, py: f64, width: usize, height: usize, t_s: f64) -> [f64; 3] 
 /// samples of [`rgb`] that [`super::Stimulus::pixel`] averages, within [`RENDER_TOLERANCE`] of it.
 ///
 /// Samples are evaluated a row of them at a time: each blob's horizontal offsets of the sample
-/// columns are computed once per frame, its vertical offset once per sample row, and only the
-/// columns within [`CUT_SIGMAS`] of its edge are visited; the opacity is a branch-free f32
-/// expression that the compiler vectorises (`exp` per sample in f64 made the blobs 30 times slower
+/// columns are computed once per frame, its vertical offset once per sample row, only the columns
+/// within [`CUT_SIGMAS`] of its edge are visited and those in its core are simply its colour; the
+/// edge's opacity is a branch-free f32 expression that the compiler vectorises (`exp` per sample in f64 made the blobs 30 times slower
 /// to render than a PNG is to read).
 ///
 /// [`SUPERSAMPLE`]: super::SUPERSAMPLE
@@ -117,67 +118,145 @@ pub fn render(width: usize, height: usize, t_s: f64) -> Vec<f32> {
             .collect()
     });
     let reach = CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA;
-    let (core, inv_sigma) = (CORE_RADIUS as f32, (1.0 / EDGE_SIGMA) as f32);
     let colours = COLOURS.map(|c| c.map(|v| (v - BACKGROUND) as f32));
+    let sw = width * N;
     let mut out = vec![0f32; width * height * 3];
-    out.par_chunks_mut(width * 3).enumerate().for_each(|(y, row)| {
-        let sw = width * N;
-        // Per channel and sample column, the sum over the pixel row's N sample rows of the
-        // samples' difference from the background, δ = value − BACKGROUND (compositing a blob of
-        // opacity a is δ ← δ·(1 − a) + (colour − BACKGROUND)·a; only the columns near a blob
-        // are visited).
-        let mut acc = [vec![0f64; sw], vec![0f64; sw], vec![0f64; sw]];
-        let mut delta = [vec![0f32; sw], vec![0f32; sw], vec![0f32; sw]];
-        for j in 0..N {
-            let sy = sample(y * N + j);
-            // Each blob's sample columns within `reach` of its centre (dx increases with i).
-            let spans: [(usize, usize, f32); 3] = std::array::from_fn(|k| {
-                let dy = (sy - b.centres[k].1) / s;
-                if dy.abs() >= reach {
-                    return (0, 0, 0.0);
+    // Per thread: per channel and sample column, the sum over the pixel row's N sample rows of the
+    // samples' difference from the background, δ = value − BACKGROUND (compositing a blob of
+    // opacity a is δ ← δ·(1 − a) + (colour − BACKGROUND)·a), and one sample row's δ. Only the
+    // columns near a blob are visited; the others stay 0, the background.
+    let scratch = || {
+        (
+            [vec![0f32; sw], vec![0f32; sw], vec![0f32; sw]],
+            [vec![0f32; sw], vec![0f32; sw], vec![0f32; sw]],
+        )
+    };
+    out.par_chunks_mut(width * 3)
+        .enumerate()
+        .for_each_init(scratch, |(acc, delta), (y, row)| {
+            let (mut lo_row, mut hi_row) = (sw, 0);
+            for j in 0..N {
+                let sy = sample(y * N + j);
+                // Each blob's sample columns within `reach` of its centre (dx increases with i),
+                // and those inside its core, where the opacity is 1.
+                let spans: [Span; 3] = std::array::from_fn(|k| {
+                    let dy = (sy - b.centres[k].1) / s;
+                    if dy.abs() >= reach {
+                        return Span::default();
+                    }
+                    let within = |r: f64| {
+                        let half = (r * r - dy * dy).max(0.0).sqrt() as f32;
+                        let i0 = dx[k].partition_point(|&d| d <= -half);
+                        (i0, dx[k].partition_point(|&d| d < half).max(i0))
+                    };
+                    let (i0, i1) = within(reach);
+                    let (c0, c1) = if dy.abs() < CORE_RADIUS {
+                        within(CORE_RADIUS)
+                    } else {
+                        (i0, i0)
+                    };
+                    Span {
+                        i0,
+                        c0,
+                        c1,
+                        i1,
+                        dy2: (dy * dy) as f32,
+                        colour: colours[k],
+                    }
+                });
+                let lo = spans.iter().filter(|s| s.i0 < s.i1).map(|s| s.i0).min().unwrap_or(0);
+                let hi = spans.iter().filter(|s| s.i0 < s.i1).map(|s| s.i1).max().unwrap_or(0);
+                if lo >= hi {
+                    continue;
                 }
-                let half = ((reach * reach - dy * dy).sqrt()) as f32;
-                let i0 = dx[k].partition_point(|&d| d <= -half);
-                let i1 = dx[k].partition_point(|&d| d < half);
-                (i0, i1.max(i0), (dy * dy) as f32)
-            });
-            let lo = spans.iter().filter(|s| s.0 < s.1).map(|s| s.0).min().unwrap_or(0);
-            let hi = spans.iter().filter(|s| s.0 < s.1).map(|s| s.1).max().unwrap_or(0);
-            for d in &mut delta {
-                d[lo..hi.max(lo)].fill(0.0);
-            }
-            for (k, &(i0, i1, dy2)) in spans.iter().enumerate() {
-                let [dr, dg, db] = &mut delta;
-                let c = colours[k];
-                for (((&d, r), g), bl) in dx[k][i0..i1]
-                    .iter()
-                    .zip(&mut dr[i0..i1])
-                    .zip(&mut dg[i0..i1])
-                    .zip(&mut db[i0..i1])
-                {
-                    let e = (((d * d + dy2).sqrt() - core) * inv_sigma).max(0.0);
-                    let a = crate::simulate::fastmath::exp(-0.5 * e * e);
-                    let keep = 1.0 - a;
-                    *r = *r * keep + c[0] * a;
-                    *g = *g * keep + c[1] * a;
-                    *bl = *bl * keep + c[2] * a;
+                for d in delta.iter_mut() {
+                    d[lo..hi].fill(0.0);
                 }
-            }
-            if lo < hi {
-                for (acc, d) in acc.iter_mut().zip(&delta) {
+                for (span, dx) in spans.iter().zip(&dx) {
+                    span.blend(dx, delta);
+                }
+                for (acc, d) in acc.iter_mut().zip(delta.iter()) {
                     for (a, &d) in acc[lo..hi].iter_mut().zip(&d[lo..hi]) {
-                        *a += d as f64;
+                        *a += d;
                     }
                 }
+                lo_row = lo_row.min(lo);
+                hi_row = hi_row.max(hi);
             }
-        }
-        for (ch, acc) in acc.iter().enumerate() {
-            for (x, q) in acc.chunks_exact(N).enumerate() {
-                row[3 * x + ch] = (BACKGROUND + q.iter().sum::<f64>() / (N * N) as f64) as f32;
+            for (ch, acc) in acc.iter_mut().enumerate() {
+                for (x, q) in acc.chunks_exact(N).enumerate() {
+                    let sum: f64 = q.iter().map(|&v| v as f64).sum();
+                    row[3 * x + ch] = (BACKGROUND + sum / (N * N) as f64) as f32;
+                }
+                if lo_row < hi_row {
+                    acc[lo_row..hi_row].fill(0.0);
+                }
             }
-        }
-    });
+        });
     out
+}
+
+/// One blob over one sample row: the sample columns `i0..i1` within its reach, of which `c0..c1`
+/// lie in its core.
+#[derive(Clone, Copy, Default)]
+struct Span {
+    i0: usize,
+    c0: usize,
+    c1: usize,
+    i1: usize,
+    /// ((sample row y − centre y) / side)².
+    dy2: f32,
+    /// The blob's colour minus the background.
+    colour: [f32; 3],
+}
+
+impl Span {
+    /// Composites the blob over the sample row's differences from the background `delta`
+    /// (δ ← δ·(1 − a) + (colour − background)·a, and δ = colour in the core, where a = 1), `dx`
+    /// being the blob's (sample x − centre x) / side: with AVX2 where the CPU has it (the same
+    /// operations in the same order, so the same values, on 8 samples at a time instead of 4).
+    fn blend(&self, dx: &[f32], delta: &mut [Vec<f32>; 3]) {
+        if self.i0 >= self.i1 {
+            return;
+        }
+        for (d, &c) in delta.iter_mut().zip(&self.colour) {
+            d[self.c0..self.c1].fill(c);
+        }
+        for (a, b) in [(self.i0, self.c0), (self.c1, self.i1)] {
+            if a >= b {
+                continue;
+            }
+            let [dr, dg, db] = delta;
+            let parts = [&mut dr[a..b], &mut dg[a..b], &mut db[a..b]];
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { edge_avx2(&dx[a..b], self.dy2, self.colour, parts) };
+                continue;
+            }
+            edge(&dx[a..b], self.dy2, self.colour, parts);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn edge_avx2(dx: &[f32], dy2: f32, c: [f32; 3], delta: [&mut [f32]; 3]) {
+    edge(dx, dy2, c, delta);
+}
+
+/// The blob's Gaussian edge over samples at `dx` of one sample row (see [`Span::blend`]).
+#[inline(always)]
+fn edge(dx: &[f32], dy2: f32, c: [f32; 3], [dr, dg, db]: [&mut [f32]; 3]) {
+    let (core, inv_sigma) = (CORE_RADIUS as f32, (1.0 / EDGE_SIGMA) as f32);
+    for (((&d, r), g), b) in dx.iter().zip(dr).zip(dg).zip(db) {
+        let e = (((d * d + dy2).sqrt() - core) * inv_sigma).max(0.0);
+        let a = crate::simulate::fastmath::exp(-0.5 * e * e);
+        let keep = 1.0 - a;
+        *r = *r * keep + c[0] * a;
+        *g = *g * keep + c[1] * a;
+        *b = *b * keep + c[2] * a;
+    }
 }
 
 #[cfg(test)]
@@ -232,6 +311,6 @@ mod tests {
             }
         }
         eprintln!("blobs: render within {worst:.2e} of the definition");
-        assert!(opacity(CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA) < 7e-10);
+        assert!(opacity(CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA) < 9e-8);
     }
 }

@@ -401,6 +401,13 @@ impl CoverageGrid {
         cov
     }
 
+    /// Whether rows `a` and `b` have the same overlaps with the body and the patch rows, and so the
+    /// same pixel values (e.g. all the rows wholly inside one row of patches).
+    #[inline]
+    pub fn rows_alike(&self, a: usize, b: usize) -> bool {
+        self.y.body[a] == self.y.body[b] && self.y.cells(a) == self.y.cells(b)
+    }
+
     /// Whether the chart body touches row `y` at all.
     #[inline]
     pub fn row_touched(&self, y: usize) -> bool {

@@ -149,7 +149,7 @@ impl Stimulus {
     /// Renders the whole frame at `t_s` as interleaved RGB f32 (rows in parallel), with the values
     /// of [`Stimulus::pixel`]: the rainbow, which does not vary down the frame, renders one row
     /// and repeats it; the chart's coverage comes from per-column and per-row overlaps
-    /// ([`checker::CoverageGrid`], the same values); the blobs are evaluated a row of samples at a
+    /// ([`checker::CoverageGrid`], the same values), and a row alike the one before is copied; the blobs are evaluated a row of samples at a
     /// time ([`blobs::render`], within [`blobs::RENDER_TOLERANCE`] of the definition).
     pub fn render(&self, t_s: f64) -> Vec<f32> {
         let (w, h) = (self.width, self.height);
@@ -163,8 +163,16 @@ impl Stimulus {
                 let motion = self.kind.chart_motion().unwrap_or(checker::Motion::Oscillate);
                 let grid = checker::CoverageGrid::new(&checker::Layout::moving(w, h, motion, t_s), w, h);
                 let background = [checker::BACKGROUND as f32; 3];
+                // A row with the same overlaps as the one before it is a copy of that row.
+                let mut first = vec![0; h];
+                for y in 1..h {
+                    first[y] = if grid.rows_alike(y, y - 1) { first[y - 1] } else { y };
+                }
                 let mut out = vec![0f32; w * h * 3];
                 out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+                    if first[y] != y {
+                        return;
+                    }
                     let touched = grid.row_touched(y);
                     for (x, px) in row.chunks_exact_mut(3).enumerate() {
                         // Outside the chart body a pixel is the background, exactly.
@@ -175,6 +183,11 @@ impl Stimulus {
                         }
                     }
                 });
+                for (y, &f) in first.iter().enumerate() {
+                    if f != y {
+                        out.copy_within(f * w * 3..(f + 1) * w * 3, y * w * 3);
+                    }
+                }
                 out
             }
         }
