@@ -18,7 +18,8 @@ and then, for each method (naive, poisson, complementary) and each of three star
     APS start:   --init aps --white-balance none --ccm sensor (complementary also --anchor frames):
                  the DAVIS case, the first 8-bit APS frame of the file (20 frames/s, 10 ms exposure,
                  read noise) starts the integration; the complementary filter is anchored to every frame
-    blind start: --init gray (nothing known; the paper's colour pipeline, grey world and W scaling)
+    blind start: --init gray (nothing known; the default colour pipeline: the sensor's crosstalk undone,
+                 then the paper's grey world and W scaling)
 
     chromadvs reconstruct events.aedat4 -o recon/ --method M ...
     chromadvs eval --truth truth/ --recon recon/ --json [--checker]
@@ -285,8 +286,9 @@ def write_report(a, rows, total_s, video_rows, denoise):
     L.append(f"- **APS start**: the event file (AEDAT 4) also holds {APS_FPS} frames/s 8-bit APS frames (10 ms "
              "exposure, 2 DN read noise); `--init aps --white-balance none --ccm sensor` starts from the first, "
              "and the complementary filter relaxes towards every frame (`--anchor frames`): the DAVIS case.")
-    L.append("- **blind start**: `--init gray`, nothing known; the paper's colour pipeline (undo QE, "
-             "monochromatic primaries, grey world Eq. 2, W scaling Eq. 3). Events only carry changes, so "
+    L.append("- **blind start**: `--init gray`, nothing known; the default colour pipeline (undo QE, the "
+             "sensor model's channel crosstalk undone, then the paper's grey world Eq. 2 and W scaling Eq. 3). "
+             "Events only carry changes, so "
              "what never changes cannot be recovered by any method: expect low numbers.\n")
 
     def table(protocol):

@@ -46,9 +46,11 @@ k holds every event with T(k-1) < t <= T(k); events at or before T0 precede the 
 Denoising: --denoise LIST runs the filters of `chromadvs filter` on the events first (hot pixels
 found by a first pass are also masked in the frames: filled from their same-channel neighbours).
 
-Colour: --white-balance paper applies grey world (Eq. 2) and, with W pixels, the W scaling (Eq. 3);
---ccm FILE applies a matrix from calibrate-color after it; --ccm sensor inverts the sensor model's
-channel crosstalk exactly (use it with --white-balance none).
+Colour: the sensor model's channel crosstalk (what each channel sees of the other primaries) is
+undone first (--crosstalk undo, the default; keep is the paper's pipeline as written); then
+--white-balance paper applies grey world (Eq. 2) and, with W pixels, the W scaling (Eq. 3); --ccm
+FILE applies a matrix from calibrate-color after it. --ccm sensor is the crosstalk inverse, which
+the default already applies (with --crosstalk keep: after the white balance, as before).
 
 Examples:
   chromadvs reconstruct events.txt -o recon/
@@ -134,8 +136,13 @@ pub struct ReconstructArgs {
     #[arg(long, value_name = "WB", default_value = "paper")]
     white_balance: String,
 
+    /// undo (default): invert the sensor model's channel crosstalk before the white balance; keep:
+    /// the paper's monochromatic assumption as written.
+    #[arg(long, value_name = "undo|keep", default_value = "undo")]
+    crosstalk: String,
+
     /// Colour-correction matrix: a TOML file from calibrate-color, or 'sensor' for the model's exact
-    /// crosstalk inverse.
+    /// crosstalk inverse (already applied by default, see --crosstalk).
     #[arg(long, value_name = "FILE|sensor")]
     ccm: Option<String>,
 
@@ -273,6 +280,13 @@ impl ReconstructArgs {
                 .options(self.denoise.as_deref().unwrap_or("none"), "--denoise")?,
             demosaic: self.demosaic.as_deref().map(DemosaicMethod::parse).transpose()?,
             white_balance: WhiteBalance::parse(&self.white_balance)?,
+            undo_crosstalk: match self.crosstalk.trim().to_ascii_lowercase().as_str() {
+                "undo" => true,
+                "keep" => false,
+                other => {
+                    return Err(chromadvs::Error::param("--crosstalk", format!("'{other}' (use undo or keep)")).into())
+                }
+            },
             ccm: None,
             poisson,
             cutoff_hz: self
@@ -323,6 +337,8 @@ pub fn run_reconstruct(args: ReconstructArgs) -> Result<(), CliError> {
     let mut opts = args.options()?;
     opts.ccm = match args.ccm.as_deref() {
         None => None,
+        // The default pipeline undoes the crosstalk already (before the white balance).
+        Some(s) if s.eq_ignore_ascii_case("sensor") && opts.undo_crosstalk => None,
         Some(s) if s.eq_ignore_ascii_case("sensor") => Some(sensor_ccm(&args, &opts)?),
         Some(path) => Some(read_ccm(std::path::Path::new(path))?),
     };

@@ -340,11 +340,14 @@ fn errors_are_one_line() {
 
 /// The paper's Fig. 4 protocol (issue 14): `stimulus:checker-wave` on ideal `sdavis192` pixels, the
 /// naive reconstruction from `--init white`. Frame 0 is pure white, so the white start is right and
-/// nothing is scored there; once patches are in view every one of the 24 is scored. Bounds: with
-/// the sensor's crosstalk undone (`--ccm sensor --white-balance none`) the mean patch ΔE00 meets the
-/// issue's target of 6; the default pipeline (grey world and W scaling, crosstalk left in) stays
-/// below 10 ("a different colour") and at most a third of a blank white reconstruction's error,
-/// which is what the old Fig. 4 (the chart in view from t = 0, started from white) amounted to.
+/// nothing is scored there; once patches are in view every one of the 24 is scored. Bounds: the
+/// default colour pipeline (the sensor model's crosstalk undone, then the paper's grey world and W
+/// scaling) meets the issue's target, mean patch ΔE00 ≤ 6; so does the crosstalk inverse without
+/// white balance (`--white-balance none`, and `--ccm sensor` says the same); the paper's pipeline as
+/// written (`--crosstalk keep`: the monochromatic assumption, the SDAVIS192's G and B pixels each
+/// seeing 0.27 of the other's primary) is worse than the default, yet below 10 ("a different
+/// colour") and at most a third of a blank white reconstruction's error, which is what the old
+/// Fig. 4 (the chart in view from t = 0, started from white) amounted to.
 #[test]
 fn fig4_protocol_checker_wave_from_white() {
     let dir = tempfile::tempdir().unwrap();
@@ -405,6 +408,10 @@ fn fig4_protocol_checker_wave_from_white() {
     assert_eq!(last.iter().filter(|p| p["delta_e00"].is_number()).count(), 24);
     let corrected = reconstruct("naive_ccm", &["--ccm", "sensor", "--white-balance", "none"]);
     let (de_ccm, _) = patch_mean(&corrected, &[]);
+    let unbalanced = reconstruct("naive_none", &["--white-balance", "none"]);
+    let (de_none, _) = patch_mean(&unbalanced, &[]);
+    let kept = reconstruct("naive_keep", &["--crosstalk", "keep"]);
+    let (de_keep, _) = patch_mean(&kept, &[]);
     let blank = dir.path().join("blank");
     copy_with(
         &truth,
@@ -414,11 +421,19 @@ fn fig4_protocol_checker_wave_from_white() {
         |t| t,
     );
     let (de_blank, _) = patch_mean(&blank, &[]);
-    eprintln!("mean patch ΔE00: default {de_default:.2}, crosstalk undone {de_ccm:.2}, blank white {de_blank:.2}");
-    assert!(de_ccm <= 6.0, "{de_ccm}");
+    eprintln!(
+        "mean patch ΔE00: default {de_default:.2}, no white balance {de_none:.2}, crosstalk kept {de_keep:.2}, \
+         blank white {de_blank:.2}"
+    );
+    assert!(de_default <= 6.0, "{de_default}");
+    assert!(de_none <= 6.0, "{de_none}");
+    assert_eq!(
+        de_ccm, de_none,
+        "--ccm sensor is the default's crosstalk inverse, not a second one"
+    );
     assert!(
-        de_default < 10.0 && de_default <= de_blank / 3.0,
-        "{de_default} vs blank {de_blank}"
+        de_default < de_keep && de_keep < 10.0 && de_keep <= de_blank / 3.0,
+        "{de_default} vs kept {de_keep} vs blank {de_blank}"
     );
 }
 

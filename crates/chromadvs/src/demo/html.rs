@@ -136,7 +136,7 @@ pub fn write_report(
         ("D", "computational (Poisson) reconstruction from a white start"),
     ];
     h.push_str("<h2>Fig. 4: the ColorChecker waved in front of a white background, 120 × 80</h2>\n");
-    h.push_str("<p>As in the paper, “objects moving in front of a white background, where the initial frame could be pure white”: every reconstruction starts from white, which is right before the chart enters. A patch is scored only in frames where it is wholly in view.</p>\n");
+    h.push_str("<p>As in the paper, “objects moving in front of a white background, where the initial frame could be pure white”: every reconstruction starts from white, which is right before the chart enters. The colour pipeline undoes the sensor model's channel crosstalk, then applies the paper's white balance (grey world and W scaling). A patch is scored only in frames where it is wholly in view.</p>\n");
     panels(&mut h, pictures, "fig4", "checker", &fig4, true);
     panels(&mut h, pictures, "fig4", "checker", &fig4, false);
     // Per-patch ΔE00.

@@ -4,7 +4,15 @@
 //! 1. Exponentiate and divide by each channel's attenuation (`linear_mosaic`): under the paper's
 //!    monochromatic assumption each of R, G, B then is the linear value of its own primary (step 5).
 //! 2. Demosaic ([`super::demosaic`]).
-//! 3. White balance (`--white-balance`):
+//! 3. Undo the sensor's channel crosstalk (`--crosstalk undo`, the default, where the CFA has R, G
+//!    and B): the sensor model says what each channel sees of each primary (its QE there), so the
+//!    values of step 1 are D⁻¹ W v for the true linear input v (W the channels' weights, D its
+//!    diagonal); [`Ccm::from_sensor`], M = W⁻¹ D, gives v back. The monochromatic assumption of
+//!    step 1 leaves W's off-diagonal part in (an SDAVIS192 B pixel sees 0.27 times as much of the green
+//!    primary as of its own, and G as much of blue), which turns yellow 17 ΔE00 away from itself in the paper's Fig. 4
+//!    protocol; the white balance then corrects what the model does not know (the illuminant and the
+//!    scene), on the input-referred values. `--crosstalk keep` is the paper's pipeline as written.
+//! 4. White balance (`--white-balance`):
 //!    * `paper`: grey world, Eq. (2), then the white-channel scaling of Eq. (3) where the CFA has W
 //!      pixels (without W, Eq. (3) has nothing to scale by and only Eq. (2) applies);
 //!    * `grey-world`: Eq. (2) only;
@@ -15,8 +23,8 @@
 //!    channel's 1 % and 99 % quantiles ([`super::robust`]), so that a few hot pixels cannot set
 //!    the gains; pixels of a hot-pixel mask are first replaced by their same-channel neighbours'
 //!    median ([`Renderer::set_mask`]).
-//! 4. An optional 3 × 3 colour-correction matrix ([`Ccm`], `--ccm`) on linear RGB.
-//! 5. sRGB encoding (IEC 61966-2-1) to 8 bits, clipped to [0, 1].
+//! 5. An optional 3 × 3 colour-correction matrix ([`Ccm`], `--ccm`) on linear RGB.
+//! 6. sRGB encoding (IEC 61966-2-1) to 8 bits, clipped to [0, 1].
 //!
 //! A mono sensor (W only) renders grey: R = G = B = W.
 
@@ -111,9 +119,9 @@ impl Ccm {
     /// The inverse of the sensor model's channel mixing: with the monochromatic assumption each of R,
     /// G, B is its photocurrent divided by its own primary's weight, x_c = (Σ_k w_ck v_k) / w_cc, i.e.
     /// x = D⁻¹ W v with W the 3 × 3 weight matrix of the R, G, B channels and D its diagonal; so
-    /// M = W⁻¹ D recovers the linear input v exactly (`--ccm sensor`). Use it with
-    /// `--white-balance none`: white balance changes x before the matrix sees it. An error when the
-    /// CFA lacks one of R, G, B or the weights are singular.
+    /// M = W⁻¹ D recovers the linear input v exactly: step 3 of the pipeline (module doc), which
+    /// [`Renderer::undo_crosstalk`] applies before the white balance. An error when the CFA lacks
+    /// one of R, G, B or the weights are singular.
     pub fn from_sensor(model: &ReconSensor) -> Result<Ccm> {
         let chans = model.cfa.channels();
         if ![Channel::R, Channel::G, Channel::B].iter().all(|c| chans.contains(c)) {
@@ -222,6 +230,8 @@ pub struct Renderer {
     counts: [usize; 4],
     demosaic: Demosaicker,
     white_balance: WhiteBalance,
+    /// Step 3: the sensor's crosstalk inverse, applied before the white balance.
+    unmix: Option<Ccm>,
     ccm: Option<Ccm>,
     encoder: SrgbEncoder,
     linear: Vec<f32>,
@@ -257,6 +267,7 @@ impl Renderer {
             model: model.clone(),
             demosaic,
             white_balance,
+            unmix: None,
             ccm,
             encoder: SrgbEncoder::default(),
             linear: vec![0.0; model.pixels()],
@@ -266,6 +277,26 @@ impl Renderer {
             mask: PixelMask::default(),
             masked_log: Vec::new(),
         }
+    }
+
+    /// Applies `m` (the sensor's crosstalk inverse, [`Ccm::from_sensor`]) to linear RGB before the
+    /// white balance, whose channel means are then those of the corrected values (the means of M·x
+    /// are M times the means of x).
+    pub fn undo_crosstalk(&mut self, m: Ccm) {
+        self.unmix = Some(m);
+    }
+
+    /// The per-frame matrix from demosaicked linear RGB x to the output's linear RGB, where one is
+    /// needed: `ccm · diag(gains) · unmix`, or None when the output is just `gains ⊙ x`.
+    fn matrix(&self, gains: [f64; 3]) -> Option<[[f32; 3]; 3]> {
+        if self.unmix.is_none() && self.ccm.is_none() {
+            return None;
+        }
+        let u = self.unmix.unwrap_or(Ccm::IDENTITY).0;
+        let c = self.ccm.unwrap_or(Ccm::IDENTITY).0;
+        Some(std::array::from_fn(|r| {
+            std::array::from_fn(|k| (0..3).map(|j| c[r][j] * gains[j] * u[j][k]).sum::<f64>() as f32)
+        }))
     }
 
     /// Pixels to replace by the median of their same-channel neighbours in every frame (known hot
@@ -290,8 +321,14 @@ impl Renderer {
 
     /// The channel means and balance gains from the linear mosaic's per-channel sums.
     fn colour_of(&self, sums: [f64; 4]) -> FrameColour {
-        let means: [Option<f64>; 4] =
+        let mut means: [Option<f64>; 4] =
             std::array::from_fn(|k| (self.counts[k] > 0).then(|| sums[k] / self.counts[k] as f64));
+        if let (Some(u), [Some(r), Some(g), Some(b), _]) = (&self.unmix, means) {
+            let m = u.0;
+            for (c, row) in m.iter().enumerate() {
+                means[c] = Some(row[0] * r + row[1] * g + row[2] * b);
+            }
+        }
         FrameColour {
             means: means.map(|m| m.unwrap_or(0.0)),
             gains: balance_gains(self.white_balance, means),
@@ -329,13 +366,13 @@ impl Renderer {
     pub fn linear_rgb(&mut self, log: &[f32], out: &mut Vec<f32>) -> FrameColour {
         let info = self.prepare(log);
         out.resize(self.model.pixels() * 3, 0.0);
-        let ccm = self.ccm;
+        let matrix = self.matrix(info.gains);
         self.rows(out, info.gains, |row, [r, g, b], k| {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                let mut v = [r[x] * k[0], g[x] * k[1], b[x] * k[2]];
-                if let Some(m) = &ccm {
-                    v = m.apply(v);
-                }
+                let v = match &matrix {
+                    None => [r[x] * k[0], g[x] * k[1], b[x] * k[2]],
+                    Some(m) => std::array::from_fn(|c| m[c][0] * r[x] + m[c][1] * g[x] + m[c][2] * b[x]),
+                };
                 px.copy_from_slice(&v);
             }
         });
@@ -347,15 +384,14 @@ impl Renderer {
         out.resize(self.model.pixels() * 3, 0);
         let sums = self.linearise(log);
         let info = self.colour_of(sums);
-        let ccm = self.ccm.map(|m| m.0.map(|r| r.map(|v| v as f32)));
+        let matrix = self.matrix(info.gains);
         let enc = &self.encoder;
-        let encode = |row: &mut [u8], [r, g, b]: [&[f32]; 3], k: [f32; 3]| match &ccm {
+        let encode = |row: &mut [u8], [r, g, b]: [&[f32]; 3], k: [f32; 3]| match &matrix {
             None => encode_row(&enc.lut, r, g, b, k, row),
             Some(m) => {
                 for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                    let v = [r[x] * k[0], g[x] * k[1], b[x] * k[2]];
                     for (c, o) in px.iter_mut().enumerate() {
-                        *o = enc.encode(m[c][0] * v[0] + m[c][1] * v[1] + m[c][2] * v[2]);
+                        *o = enc.encode(m[c][0] * r[x] + m[c][1] * g[x] + m[c][2] * b[x]);
                     }
                 }
             }
@@ -536,6 +572,56 @@ mod tests {
             assert!((back[k] as f64 - v[k]).abs() < 1e-5, "{back:?}");
         }
         assert!(Ccm::from_sensor(&ReconSensor::from_sensor(&preset("mono").unwrap(), 1e-3)).is_err());
+    }
+
+    /// A uniform frame as the sensor model sees it: channel c of each pixel at ln(Σ_k w_ck v_k + ε).
+    fn mosaic_of(m: &ReconSensor, v: [f64; 3]) -> Vec<f32> {
+        m.channel_map()
+            .iter()
+            .map(|&c| {
+                let i: f64 = (0..3).map(|k| m.weights[c as usize][k] * v[k]).sum();
+                (i + m.log_eps).ln() as f32
+            })
+            .collect()
+    }
+
+    /// With the crosstalk undone first, a saturated colour comes back as itself without white
+    /// balance, and a uniform grey as itself with the paper's (grey world and W scaling then see
+    /// equal channel means and W_m equal to their mean); with the crosstalk kept (the
+    /// monochromatic assumption) the same grey comes out neutral but at the wrong level, Eq. (3)
+    /// scaling by W_m over means that the crosstalk inflated.
+    #[test]
+    fn undoing_the_crosstalk_first_renders_colours_and_greys_as_they_are() {
+        let s = preset("sdavis192").unwrap().with_size(8, 8);
+        let m = ReconSensor::from_sensor(&s, 1e-3);
+        let render = |wb: WhiteBalance, undo: bool, v: [f64; 3]| {
+            let d = Demosaicker::new(DemosaicMethod::default_for(&m.cfa), &m.cfa, 8, 8).unwrap();
+            let mut r = Renderer::new(&m, d, wb, None);
+            if undo {
+                r.undo_crosstalk(Ccm::from_sensor(&m).unwrap());
+            }
+            let mut lin = Vec::new();
+            r.linear_rgb(&mosaic_of(&m, v), &mut lin);
+            let p = (4 * 8 + 4) * 3;
+            [lin[p] as f64, lin[p + 1] as f64, lin[p + 2] as f64]
+        };
+        let v = [0.7, 0.2, 0.05];
+        let out = render(WhiteBalance::None, true, v);
+        for k in 0..3 {
+            assert!((out[k] - v[k]).abs() < 1e-4, "{out:?}");
+        }
+        let kept = render(WhiteBalance::None, false, v);
+        assert!((kept[2] - v[2]).abs() > 0.02, "crosstalk shows when kept: {kept:?}");
+        let grey = render(WhiteBalance::Paper, true, [0.5; 3]);
+        for k in 0..3 {
+            assert!((grey[k] - 0.5).abs() < 1e-4, "{grey:?}");
+        }
+        let kept = render(WhiteBalance::Paper, false, [0.5; 3]);
+        assert!(
+            (kept[0] - kept[1]).abs() < 1e-4 && (kept[1] - kept[2]).abs() < 1e-4,
+            "{kept:?}"
+        );
+        assert!((kept[0] - 0.5).abs() > 0.01, "{kept:?}");
     }
 
     #[test]

@@ -71,6 +71,9 @@ pub struct ReconstructOptions {
     pub demosaic: Option<DemosaicMethod>,
     /// `--white-balance`.
     pub white_balance: WhiteBalance,
+    /// `--crosstalk undo` (true, the default): the sensor model's channel crosstalk is undone
+    /// before the white balance ([`super::colour`], step 3), where the CFA has R, G and B.
+    pub undo_crosstalk: bool,
     /// `--ccm`: colour-correction matrix applied after white balance.
     pub ccm: Option<Ccm>,
     /// Options of the Poisson method.
@@ -109,6 +112,7 @@ impl Default for ReconstructOptions {
             init_defaulted: false,
             demosaic: None,
             white_balance: WhiteBalance::Paper,
+            undo_crosstalk: true,
             ccm: None,
             poisson: PoissonOptions::default(),
             cutoff_hz: super::complementary::DEFAULT_CUTOFF_HZ,
@@ -318,6 +322,12 @@ pub fn reconstruct_stream(
     let anchor = Checked::anchor(opts);
     let state = State::new(opts, &model, init_log, thresholds, anchor, &grid)?;
     let mut renderer = Renderer::new(&model, demosaicker, opts.white_balance, opts.ccm);
+    if opts.undo_crosstalk {
+        // A CFA without all of R, G and B (mono) has no crosstalk among them to undo.
+        if let Ok(m) = Ccm::from_sensor(&model) {
+            renderer.undo_crosstalk(m);
+        }
+    }
     if let Some(d) = &denoiser {
         renderer.set_mask(d.hot_pixels().to_vec());
     }

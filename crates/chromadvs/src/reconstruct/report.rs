@@ -36,6 +36,9 @@ pub struct ReconstructReport {
     pub demosaic: &'static str,
     /// White balance used.
     pub white_balance: &'static str,
+    /// Whether the sensor's channel crosstalk was undone before the white balance (`--crosstalk`;
+    /// false also where the CFA lacks one of R, G, B).
+    pub crosstalk_undone: bool,
     /// Initial frame.
     pub init: String,
     /// True when the initial frame is a guess (`white`, `gray`) rather than known (a file, APS).
@@ -122,6 +125,7 @@ impl ReconstructReport {
             cfa: model.cfa.to_string(),
             demosaic: demosaic.name(),
             white_balance: opts.white_balance.name(),
+            crosstalk_undone: opts.undo_crosstalk && super::colour::Ccm::from_sensor(&model).is_ok(),
             init: opts.init.describe(),
             init_is_guess: guess,
             frames: outcome.frames,
@@ -157,7 +161,7 @@ impl ReconstructReport {
             None => format!("every {} ms", self.bin_ms),
         };
         let mut s = format!(
-            "{}: {} frames of {}x{} ({} CFA, {} demosaic, {} white balance) from {:.6} s to {:.6} s {spacing}; \
+            "{}: {} frames of {}x{} ({} CFA, {} demosaic, {}{} white balance) from {:.6} s to {:.6} s {spacing}; \
              init {}\n",
             self.method,
             self.frames,
@@ -165,6 +169,11 @@ impl ReconstructReport {
             self.height,
             self.cfa,
             self.demosaic,
+            if self.crosstalk_undone {
+                "crosstalk undone, "
+            } else {
+                ""
+            },
             self.white_balance,
             self.t_first_s,
             self.t_last_s,

@@ -210,7 +210,7 @@ fn poisson_and_complementary_beat_naive_on_noisy_data() {
             bin_ms: 10.0,
             auto_thresholds: true,
             white_balance: WhiteBalance::None,
-            ccm: Some(Ccm::from_sensor(&model).unwrap()),
+            ccm: None,
             ..Default::default()
         };
         let mut results = Vec::new();
@@ -259,7 +259,7 @@ fn aps_frames_start_and_anchor_the_reconstruction() {
                 init: InitSpec::Aps,
                 bin_ms: 10.0,
                 white_balance: WhiteBalance::None,
-                ccm: Some(Ccm::from_sensor(&model).unwrap()),
+                ccm: None,
                 ..Default::default()
             },
         );
