@@ -351,6 +351,12 @@ pub fn run_reconstruct(args: ReconstructArgs) -> Result<(), CliError> {
     let result = opts.outputs.clone().commit_together(|outputs| {
         opts.outputs = outputs.clone();
         let report = reconstruct(&args.events, &args.output, &opts, &mut |p| {
+            if let Some(w) = &p.warning {
+                if !args.quiet {
+                    bar.suspend(|| print_stderr(&format!("note: {w}\n")));
+                }
+                return;
+            }
             if p.frames % 16 == 0 {
                 bar.set_message(format!("{} frames, {} events", p.frames, p.events));
             }

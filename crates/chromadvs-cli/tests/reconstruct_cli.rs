@@ -309,6 +309,47 @@ fn blind_default_frame_times_and_every_event_accounted_for() {
     }
 }
 
+/// A GIF whose frame count is known before writing (`--end`) and whose estimated size (frames ×
+/// output pixels × 0.5 bytes) is over 20 MB is warned about before the first frame: the note comes
+/// on stderr before the run's summary line, and is among the summary's notes; a small one is not.
+#[test]
+fn huge_gif_is_warned_about_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    simulate(dir.path(), "stimulus:checker-wave", "24x16", "0.2", &[]);
+    let ev = dir.path().join("events.txt");
+    let gif = |name: &str, scale: &str| {
+        let out = dir.path().join(name);
+        let args = [
+            "reconstruct",
+            s(&ev),
+            "-o",
+            s(&out),
+            "--bin-ms",
+            "20",
+            "--start",
+            "0",
+            "--end",
+            "1",
+        ];
+        let o = run(&[&args[..], &["--scale", scale]].concat());
+        ok(&o);
+        stderr(&o)
+    };
+    // 51 frames of (24 × 48) × (16 × 48) pixels: about 22.6 MB.
+    let err = gif("big.gif", "48");
+    let warning = err
+        .find("big.gif will be about 23 MB (51 frames of 884736 pixels)")
+        .unwrap_or_else(|| panic!("{err}"));
+    let summary = err.find(": 51 frames of 24x16").unwrap_or_else(|| panic!("{err}"));
+    assert!(warning < summary, "{err}");
+    assert!(
+        err[summary..].contains("will be about 23 MB"),
+        "also a note of the summary: {err}"
+    );
+    let err = gif("small.gif", "1");
+    assert!(!err.contains("will be about"), "{err}");
+}
+
 /// A GIF of 2 ms bins played in real time (GIFs show at most 50 frames/s) holds every 10th bin,
 /// and the summary says so and still counts every bin; with --playback-fps every bin is stored.
 #[test]

@@ -170,13 +170,16 @@ impl FrameTimes {
     }
 }
 
-/// A progress report after each frame.
-#[derive(Clone, Copy, Debug)]
+/// A progress report after each frame, or (with `frames` 0) a warning before the first.
+#[derive(Clone, Debug)]
 pub struct Progress {
     /// Frames written.
     pub frames: u64,
     /// Events read.
     pub events: u64,
+    /// A warning to show now, before the output is written (also among the summary's notes): the
+    /// estimate that a GIF will be huge ([`gif_size_warning`]).
+    pub warning: Option<String>,
 }
 
 /// The options checked once, before anything is read, in the units the run works in.
@@ -332,6 +335,23 @@ pub fn reconstruct_stream(
         renderer.set_mask(d.hot_pixels().to_vec());
     }
     let (playback, gif_stride) = playback(opts, grid.bin_us(), checked.kind, &mut notes);
+    if checked.kind == OutputKind::Gif {
+        let frames = match &checked.frame_times_us {
+            Some(t) => Some(t.len() as u64),
+            None => checked
+                .end_us
+                .map(|end| ((end - grid.origin_us()) as f64 / grid.bin_us()).floor().max(0.0) as u64 + 1),
+        };
+        let pixels = (model.width * model.height * opts.scale * opts.scale) as u64;
+        if let Some(w) = frames.and_then(|n| gif_size_warning(output, n.div_ceil(gif_stride as u64), pixels)) {
+            notes.push(w.clone());
+            progress(Progress {
+                frames: 0,
+                events: lead.events_read,
+                warning: Some(w),
+            });
+        }
+    }
     let writer = open_writer(
         output,
         &WriterOptions {
@@ -436,6 +456,26 @@ fn playback(opts: &ReconstructOptions, bin_us: f64, kind: OutputKind, notes: &mu
     }
 }
 
+/// Bytes per output pixel and frame that a reconstruction's GIF takes, about: the most measured
+/// (0.48 for the naive Fig. 4 protocol at 120 × 80, 51 frames; 0.26 for carphone on davis346-color,
+/// 120 frames).
+pub const GIF_BYTES_PER_PIXEL: f64 = 0.5;
+
+/// A warning, before anything is written, when a GIF of `frames` frames of `pixels` output pixels
+/// would be larger than [`GIF_LARGE_BYTES`] (at [`GIF_BYTES_PER_PIXEL`]); the frame count is known
+/// from `--frame-times` or `--end`.
+pub fn gif_size_warning(output: &Path, frames: u64, pixels: u64) -> Option<String> {
+    let bytes = frames as f64 * pixels as f64 * GIF_BYTES_PER_PIXEL;
+    (bytes > GIF_LARGE_BYTES as f64).then(|| {
+        format!(
+            "{} will be about {:.0} MB ({frames} frames of {pixels} pixels); a shorter window (--start/--end), \
+             a larger --bin-ms, --scale 1 or an .mp4 is smaller",
+            output.display(),
+            bytes / 1e6
+        )
+    })
+}
+
 /// A note when a GIF came out larger than [`GIF_LARGE_BYTES`] (`bytes` is what its writer wrote:
 /// the file itself is still under its temporary name until the run's outputs are committed).
 fn size_note(output: &Path, bytes: Option<u64>) -> Option<String> {
@@ -537,6 +577,19 @@ fn check_end(end_us: Option<i64>, origin_us: i64) -> Result<()> {
 #[cfg(test)]
 mod playback_tests {
     use super::*;
+
+    /// The estimate is frames × pixels × 0.5 bytes, and only one over 20 MB is warned about.
+    #[test]
+    fn gif_size_warning_above_20_mb() {
+        let p = Path::new("x.gif");
+        assert!(gif_size_warning(p, 40, 1_000_000).is_none()); // 20 MB exactly
+        let w = gif_size_warning(p, 41, 1_000_000).unwrap();
+        assert!(
+            w.starts_with("x.gif will be about 20 MB (41 frames of 1000000 pixels)"),
+            "{w}"
+        );
+        assert!(gif_size_warning(p, 1987, 89_960).unwrap().contains("about 89 MB"));
+    }
 
     /// 2 ms bins are 500 per second: a GIF gets every 10th, playing in real time at 50 frames/s;
     /// with --playback-fps every bin is written; a folder or video keeps every bin.

@@ -101,6 +101,7 @@ impl EventConsumer for Sink<'_> {
         (self.progress)(Progress {
             frames: index + 1,
             events: self.events_read,
+            warning: None,
         });
         Ok(())
     }
