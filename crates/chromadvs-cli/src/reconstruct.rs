@@ -36,6 +36,9 @@ known start, --init FILE or --init aps, gives more):
   complementary  per-pixel complementary filter (Scheerlinck et al. 2018): events high-passed
                  at --cutoff-hz, relaxing towards --anchor (the spatial median of the estimate by
                  default, the APS frames with --init aps)
+  learned        a small recurrent network trained on chromadvs' own simulated events (RGGB
+                 and RGBW 2x2 CFAs): colour frames from events alone, no initial frame (so no
+                 --init); it outputs sRGB itself (--demosaic, --white-balance, --ccm do not apply)
 
 The CFA and thresholds come from the event file's header; --sensor fills in what it lacks, and
 --theta-on/--theta-off override it. Frames are at T0 + k * bin (each time rounded to the µs on its
@@ -82,7 +85,8 @@ pub struct ReconstructArgs {
     #[arg(short = 'o', long = "output", value_name = "OUT")]
     output: PathBuf,
 
-    /// naive, poisson or complementary [default: the best method for events alone, complementary].
+    /// naive, poisson, complementary or learned [default: the best method for events alone,
+    /// complementary].
     #[arg(long, value_name = "M")]
     method: Option<String>,
 
@@ -132,9 +136,10 @@ pub struct ReconstructArgs {
     #[arg(long, value_name = "D")]
     demosaic: Option<String>,
 
-    /// paper (grey world, Eq. 2, then W scaling, Eq. 3), grey-world, or none.
-    #[arg(long, value_name = "WB", default_value = "paper")]
-    white_balance: String,
+    /// paper (grey world, Eq. 2, then W scaling, Eq. 3), grey-world, or none [default: paper; not
+    /// for learned].
+    #[arg(long, value_name = "WB")]
+    white_balance: Option<String>,
 
     /// undo (default): invert the sensor model's channel crosstalk before the white balance; keep:
     /// the paper's monochromatic assumption as written.
@@ -262,6 +267,22 @@ impl ReconstructArgs {
             "--cutoff-hz/--anchor",
             Method::Complementary,
         )?;
+        if method == Method::Learned {
+            for (set, flag) in [
+                (self.init.is_some(), "--init"),
+                (self.white_balance.is_some(), "--white-balance"),
+                (self.demosaic.is_some(), "--demosaic"),
+                (self.ccm.is_some(), "--ccm"),
+            ] {
+                if set {
+                    return Err(chromadvs::Error::param(
+                        flag,
+                        "applies to --method naive, poisson or complementary (learned starts blind and outputs sRGB)",
+                    )
+                    .into());
+                }
+            }
+        }
         Ok(ReconstructOptions {
             method,
             bin_ms: self.bin_ms.unwrap_or(ReconstructOptions::default().bin_ms),
@@ -279,7 +300,7 @@ impl ReconstructArgs {
                 .denoise_flags
                 .options(self.denoise.as_deref().unwrap_or("none"), "--denoise")?,
             demosaic: self.demosaic.as_deref().map(DemosaicMethod::parse).transpose()?,
-            white_balance: WhiteBalance::parse(&self.white_balance)?,
+            white_balance: WhiteBalance::parse(self.white_balance.as_deref().unwrap_or("paper"))?,
             undo_crosstalk: match self.crosstalk.trim().to_ascii_lowercase().as_str() {
                 "undo" => true,
                 "keep" => false,

@@ -1,6 +1,6 @@
 //! Colour reconstruction from colour events: the founding paper's naive method (Sec. III.A), its
 //! computational Poisson method (Sec. III.B), a per-pixel complementary filter (Scheerlinck et al.
-//! 2018), and colour calibration.
+//! 2018), a recurrent network trained on chromadvs' own simulated events, and colour calibration.
 //!
 //! Every method keeps per-pixel state only, so memory does not depend on the recording's length:
 //!
@@ -16,6 +16,7 @@
 //! | [`timesurface`] | per-pixel event times and the spatio-temporal support of each event |
 //! | [`poisson`] | the computational method: DCT Poisson solves per CFA sub-lattice |
 //! | [`complementary`] | the per-pixel complementary (high-pass) filter |
+//! | [`learned`] | a recurrent network trained on chromadvs' own events (blind start, colour out) |
 //! | [`calibrate`](mod@calibrate) | fitting and storing a 3 × 3 colour-correction matrix from a ColorChecker |
 //! | [`pipeline`] | the run: options checked, sensor, thresholds and initial frame resolved, then streamed |
 //! | `state` | the per-pixel state of the chosen method, one variant per method |
@@ -31,6 +32,7 @@ pub mod colour;
 pub mod complementary;
 pub mod demosaic;
 pub mod integrate;
+pub mod learned;
 mod memory;
 pub mod model;
 pub mod pipeline;
@@ -64,18 +66,21 @@ pub enum Method {
     Poisson,
     /// Scheerlinck et al.'s per-pixel complementary filter.
     Complementary,
+    /// The recurrent network trained on chromadvs' own events ([`learned`]).
+    Learned,
 }
 
 impl Method {
-    /// Parses `naive`, `poisson` or `complementary`.
+    /// Parses `naive`, `poisson`, `complementary` or `learned`.
     pub fn parse(s: &str) -> Result<Method> {
         match s.trim().to_ascii_lowercase().as_str() {
             "naive" => Ok(Method::Naive),
             "poisson" => Ok(Method::Poisson),
             "complementary" | "cf" => Ok(Method::Complementary),
+            "learned" => Ok(Method::Learned),
             _ => Err(Error::param(
                 "--method",
-                format!("'{s}' (use naive, poisson or complementary)"),
+                format!("'{s}' (use naive, poisson, complementary or learned)"),
             )),
         }
     }
@@ -92,6 +97,7 @@ impl Method {
             Method::Naive => "naive",
             Method::Poisson => "poisson",
             Method::Complementary => "complementary",
+            Method::Learned => "learned",
         }
     }
 }

@@ -128,13 +128,16 @@ impl Default for ReconstructOptions {
 
 /// Memory a reconstruction needs per sensor pixel, bytes, by method: about 1.5 times the peak resident
 /// memory measured at 2000 × 1000 (`/usr/bin/time -f %M chromadvs reconstruct` of a three-event file whose
-/// header gives that size): naive 43, poisson 102, complementary 59 bytes per pixel; plus
+/// header gives that size): naive 43, poisson 102, complementary 59 bytes per pixel; learned: its
+/// input, state, activations and output come to about 200 bytes per pixel (estimated from the tensor
+/// sizes in [`super::learned`], not measured), plus the events of one bin; plus
 /// [`crate::rendering::render::RENDER_BYTES_PER_OUTPUT_PIXEL`] per pixel of a magnified GIF or video.
 pub fn bytes_per_pixel(method: Method) -> u64 {
     match method {
         Method::Naive => 64,
         Method::Poisson => 160,
         Method::Complementary => 96,
+        Method::Learned => 200,
     }
 }
 
@@ -232,6 +235,21 @@ impl Checked {
         }
         opts.poisson.validate()?;
         opts.denoise.validate()?;
+        if opts.method == Method::Learned {
+            if matches!(opts.init, InitSpec::File(_) | InitSpec::Aps) {
+                return Err(Error::param(
+                    "--init",
+                    "the learned method starts blind (from events alone); --init FILE|aps applies to naive, \
+                     poisson and complementary",
+                ));
+            }
+            if opts.ccm.is_some() || opts.demosaic.is_some() {
+                return Err(Error::param(
+                    "--ccm/--demosaic",
+                    "the learned method outputs sRGB itself; they apply to naive, poisson and complementary",
+                ));
+            }
+        }
         if let (Some(Anchor::Frames), false) = (opts.anchor, opts.init == InitSpec::Aps) {
             return Err(Error::param(
                 "--anchor",
@@ -313,7 +331,10 @@ pub fn reconstruct_stream(
     let mut notes = model.notes.clone();
     let demosaic = opts.demosaic.unwrap_or_else(|| DemosaicMethod::default_for(&model.cfa));
     let demosaicker = Demosaicker::new(demosaic, &model.cfa, model.width, model.height)?;
-    if opts.white_balance == WhiteBalance::Paper && !model.cfa.channels().contains(&crate::sensor::Channel::W) {
+    if opts.method != Method::Learned
+        && opts.white_balance == WhiteBalance::Paper
+        && !model.cfa.channels().contains(&crate::sensor::Channel::W)
+    {
         notes.push("no W pixels: the paper's white balance applies grey world (Eq. 2) only".into());
     }
     let (thresholds, balance, counts) = first_pass(&mut source, open, &model, opts, &checked)?;

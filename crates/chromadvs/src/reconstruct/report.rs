@@ -5,6 +5,7 @@ use super::integrate::InitSpec;
 use super::pipeline::{ReconstructOptions, Resolved};
 use super::stream::RunOutcome;
 use super::thresholds::BalanceReport;
+use super::Method;
 use crate::denoise::DenoiseReport;
 use crate::io::frames_out::OutputKind;
 
@@ -91,15 +92,24 @@ impl ReconstructReport {
             balance,
             mut notes,
         } = setup;
-        let guess = matches!(opts.init, InitSpec::White | InitSpec::Gray);
-        if opts.init_defaulted {
+        let learned = opts.method == Method::Learned;
+        // The learned method has no initial frame: it starts blind, which is a guess as well.
+        let guess = learned || matches!(opts.init, InitSpec::White | InitSpec::Gray);
+        if learned {
+            notes.push(
+                "learned: no initial frame; the network infers the scene from the events alone (a blind \
+                 start), so what never changes is not recovered; a known start (--method naive, poisson or \
+                 complementary with --init FILE or --init aps) gives more"
+                    .into(),
+            );
+        } else if opts.init_defaulted {
             notes.push(format!(
                 "no --init: started from the default for events alone ({}, method {})",
                 opts.init.describe(),
                 opts.method.name()
             ));
         }
-        if guess {
+        if guess && !learned {
             notes.push(format!(
                 "the initial frame is a guess ({}): events carry only changes, so what never changes is \
                  not recovered; a known start (--init FILE, e.g. a first frame, or --init aps) gives more",
@@ -123,10 +133,14 @@ impl ReconstructReport {
             width: model.width,
             height: model.height,
             cfa: model.cfa.to_string(),
-            demosaic: demosaic.name(),
-            white_balance: opts.white_balance.name(),
-            crosstalk_undone: opts.undo_crosstalk && super::colour::Ccm::from_sensor(&model).is_ok(),
-            init: opts.init.describe(),
+            demosaic: if learned { "network" } else { demosaic.name() },
+            white_balance: if learned { "network" } else { opts.white_balance.name() },
+            crosstalk_undone: !learned && opts.undo_crosstalk && super::colour::Ccm::from_sensor(&model).is_ok(),
+            init: if learned {
+                "none (blind)".into()
+            } else {
+                opts.init.describe()
+            },
             init_is_guess: guess,
             frames: outcome.frames,
             t_first_s: grid.time_s(0),

@@ -5,6 +5,7 @@
 use super::binning::TimeGrid;
 use super::complementary::{Anchor, Complementary};
 use super::integrate::Integrator;
+use super::learned::LearnedState;
 use super::model::ReconSensor;
 use super::pipeline::ReconstructOptions;
 use super::poisson::PoissonState;
@@ -19,11 +20,12 @@ pub(super) enum State {
     Naive(Integrator),
     Poisson(Box<PoissonState>),
     Complementary(Box<Complementary>),
+    Learned(Box<LearnedState>),
 }
 
 impl State {
     /// The state of `opts.method` for `model`, starting from `init` (one L per pixel) at the first
-    /// time of `grid`.
+    /// time of `grid` (the learned method starts blind: it takes no `init`).
     pub fn new(
         opts: &ReconstructOptions,
         model: &ReconSensor,
@@ -50,6 +52,7 @@ impl State {
                 anchor,
                 t0_us,
             ))),
+            Method::Learned => State::Learned(Box::new(LearnedState::new(model, rayon::current_num_threads())?)),
         })
     }
 
@@ -59,6 +62,7 @@ impl State {
             State::Naive(s) => s.add(b, r),
             State::Poisson(s) => s.events(b, r),
             State::Complementary(s) => s.events(b, r),
+            State::Learned(s) => s.events(b, r),
         }
     }
 
@@ -80,12 +84,17 @@ impl State {
         }
     }
 
-    /// The reconstructed mosaic log brightness at `t_us`.
-    pub fn frame(&mut self, t_us: i64) -> &[f32] {
-        match self {
-            State::Naive(s) => &s.log,
-            State::Poisson(s) => s.frame(t_us),
-            State::Complementary(s) => s.frame(t_us),
-        }
+    /// The reconstructed mosaic log brightness at `t_us`, and the method's own sRGB frame where
+    /// it renders its colour itself (the learned method); else the renderer makes it from the log.
+    pub fn frame(&mut self, t_us: i64) -> Result<(&[f32], Option<&[u8]>)> {
+        Ok(match self {
+            State::Naive(s) => (&s.log, None),
+            State::Poisson(s) => (s.frame(t_us), None),
+            State::Complementary(s) => (s.frame(t_us), None),
+            State::Learned(s) => {
+                s.frame(t_us)?;
+                (s.log(), Some(s.rgb()))
+            }
+        })
     }
 }

@@ -91,8 +91,16 @@ impl EventConsumer for Sink<'_> {
     }
 
     fn frame(&mut self, index: u64, t_us: i64) -> Result<()> {
-        let log = self.state.frame(t_us);
-        self.renderer.srgb(log, &mut self.rgb);
+        let (log, own) = self.state.frame(t_us)?;
+        match own {
+            Some(rgb) => {
+                self.rgb.clear();
+                self.rgb.extend_from_slice(rgb);
+            }
+            None => {
+                self.renderer.srgb(log, &mut self.rgb);
+            }
+        }
         self.writer.write(&OutFrame {
             t_s: self.grid.time_s(index),
             rgb: &self.rgb,

@@ -1,0 +1,121 @@
+//! `--method learned`: a small recurrent convolutional network, trained on chromadvs' own simulated
+//! events, that turns each output frame's events into a colour frame, from a blind start.
+//!
+//! | file | job |
+//! |---|---|
+//! | [`voxel`] | the input: per-CFA-channel voxel grids of the mosaic at half resolution |
+//! | [`net`] | the trained network (ChromaNet, embedded ONNX) run by tract, its state carried over |
+//! | `chromanet.onnx` | the weights (ONNX, embedded with `include_bytes!`) |
+//!
+//! Per frame: the window's events become the voxel tensor, one network step maps it (and the state
+//! of the frames before) to sRGB for the four pixels of every 2 × 2 tile, cropped to the sensor.
+//! The output is display sRGB: the network learned the tone and colour of the training scenes, so
+//! no white balance, demosaicking or colour matrix follows. The mosaic log brightness written beside
+//! the frames (for `eval --raw`) is the predicted colour seen through the sensor model,
+//! L = ln(Σ_k w_ck v_k + ε) with v the linear values of the prediction.
+//!
+//! The network is trained by `training/train.sh` (PyTorch on CPU, data from
+//! `training/datagen`); the library only runs it. Memory is the state and one frame's buffers: it
+//! does not grow with the recording.
+
+pub mod net;
+pub mod voxel;
+
+use super::model::ReconSensor;
+use crate::error::Result;
+use crate::event::EventBatch;
+use crate::sensor::srgb_to_linear;
+use net::Network;
+use std::ops::Range;
+use voxel::VoxelGrid;
+
+/// The learned method's per-stream state.
+pub struct LearnedState {
+    voxel: VoxelGrid,
+    net: Network,
+    width: usize,
+    height: usize,
+    /// End of the previous frame window, µs.
+    prev_us: Option<i64>,
+    /// Spectral weights of the channel at each tile position, for the log mosaic.
+    weights: [[f32; 3]; 4],
+    log_eps: f32,
+    /// sRGB of the last frame, interleaved, 8 bits.
+    rgb: Vec<u8>,
+    /// Mosaic log brightness of the last frame.
+    log: Vec<f32>,
+    /// sRGB code → linear value.
+    to_linear: [f32; 256],
+}
+
+impl LearnedState {
+    /// The state for `model`'s sensor, running the network on `threads` threads.
+    pub fn new(model: &ReconSensor, threads: usize) -> Result<LearnedState> {
+        let voxel = VoxelGrid::new(model)?;
+        let (cols, rows) = voxel.size();
+        let net = Network::new(cols, rows, threads)?;
+        let weights = std::array::from_fn(|p| {
+            let ch = model.cfa.channel_at(p % 2, p / 2).index();
+            model.weights[ch].map(|w| w as f32)
+        });
+        Ok(LearnedState {
+            voxel,
+            net,
+            width: model.width,
+            height: model.height,
+            prev_us: None,
+            weights,
+            log_eps: model.log_eps as f32,
+            rgb: vec![0; model.width * model.height * 3],
+            log: vec![0.0; model.width * model.height],
+            to_linear: std::array::from_fn(|i| srgb_to_linear(i as f32 / 255.0)),
+        })
+    }
+
+    /// Events `r` of `b`, all in the current frame window.
+    pub fn events(&mut self, b: &EventBatch, r: Range<usize>) {
+        self.voxel.push(b, r);
+    }
+
+    /// Ends the window at `t_us` (the first window, with no events before it, is the blind start)
+    /// and computes its frame: [`LearnedState::rgb`] and [`LearnedState::log`].
+    pub fn frame(&mut self, t_us: i64) -> Result<()> {
+        let t0 = self.prev_us.unwrap_or(t_us);
+        self.prev_us = Some(t_us);
+        let (cols, rows) = self.net.size();
+        let tiles = self.net.step(self.voxel.build(t0, t_us))?;
+        let plane = cols * rows;
+        for y in 0..self.height {
+            let tile_row = (y >> 1) * cols;
+            for x in 0..self.width {
+                let p = (x & 1) + 2 * (y & 1);
+                let at = tile_row + (x >> 1);
+                let i = y * self.width + x;
+                let mut lin = [0.0f32; 3];
+                for (c, l) in lin.iter_mut().enumerate() {
+                    let v = tiles[(3 * p + c) * plane + at];
+                    let code = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    self.rgb[3 * i + c] = code;
+                    *l = self.to_linear[code as usize];
+                }
+                let w = &self.weights[p];
+                let current = w[0] * lin[0] + w[1] * lin[1] + w[2] * lin[2];
+                self.log[i] = (current + self.log_eps).ln();
+            }
+        }
+        Ok(())
+    }
+
+    /// The last frame as interleaved 8-bit sRGB.
+    pub fn rgb(&self) -> &[u8] {
+        &self.rgb
+    }
+
+    /// The last frame's mosaic log brightness (the prediction through the sensor model).
+    pub fn log(&self) -> &[f32] {
+        &self.log
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,147 @@
+//! The embedded network against PyTorch, and the learned method on simulated scenes.
+
+use super::net::{Network, MODEL_ONNX};
+use super::voxel::INPUT_CHANNELS;
+use crate::formats::EventSource;
+use crate::io::npy::read_npy_f32;
+use crate::reconstruct::pipeline::reconstruct_stream;
+use crate::reconstruct::tests::{read_recon, run, simulate};
+use crate::reconstruct::{DemosaicMethod, InitSpec, MemorySource, Method, ReconstructOptions};
+use std::path::PathBuf;
+
+fn fixture(name: &str) -> (Vec<usize>, Vec<f32>) {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("src/reconstruct/learned/testdata")
+        .join(name);
+    read_npy_f32(&p).unwrap()
+}
+
+/// training/train.py export ran the exported weights in PyTorch on three frames of fixed random
+/// voxels from a zero state; tract must give the same tiles, frame by frame (so the export, the
+/// graph and the carried state agree), on one thread and on two.
+#[test]
+fn network_matches_pytorch_on_the_fixture() {
+    let (vshape, voxels) = fixture("fixture_voxels.npy");
+    let (tshape, tiles) = fixture("fixture_tiles.npy");
+    assert_eq!(vshape[2], INPUT_CHANNELS);
+    let (frames, rows, cols) = (vshape[0], vshape[3], vshape[4]);
+    assert_eq!(tshape, vec![frames, 1, 12, rows, cols]);
+    let per_in = INPUT_CHANNELS * rows * cols;
+    let per_out = 12 * rows * cols;
+    let mut outs = Vec::new();
+    for threads in [1, 2] {
+        let mut net = Network::from_onnx(MODEL_ONNX, cols, rows, threads).unwrap();
+        let mut all = Vec::new();
+        for k in 0..frames {
+            let got = net.step(&voxels[k * per_in..(k + 1) * per_in]).unwrap().to_vec();
+            let want = &tiles[k * per_out..(k + 1) * per_out];
+            let worst = got.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(
+                worst < 2e-5,
+                "frame {k}, {threads} threads: max |tract - pytorch| = {worst}"
+            );
+            all.extend(got);
+        }
+        outs.push(all);
+    }
+    assert_eq!(outs[0], outs[1], "one and two threads differ");
+}
+
+#[test]
+fn sizes_must_be_multiples_of_four() {
+    assert!(Network::from_onnx(MODEL_ONNX, 6, 8, 1).is_err());
+    assert!(Network::from_onnx(MODEL_ONNX, 0, 8, 1).is_err());
+}
+
+fn learned_opts() -> ReconstructOptions {
+    ReconstructOptions {
+        method: Method::Learned,
+        bin_ms: 10.0,
+        ..Default::default()
+    }
+}
+
+/// Through the whole pipeline, on RGGB and RGBW: one frame per bin from the grid's origin to the
+/// last event (the grid's own count, not the method's), every event read is used (no stage drops
+/// any: the window holds them all), frames are the sensor's size, and two runs give the same bytes.
+#[test]
+fn streams_one_frame_per_bin_on_both_mosaics_and_is_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    for sensor in ["davis346-color", "sdavis192"] {
+        let sim = simulate("checker", sensor, "40x28", 0.25, "ideal");
+        let mut outs = Vec::new();
+        for run_k in 0..2 {
+            let out = dir.path().join(format!("{sensor}-{run_k}"));
+            let r = run(&sim, &out, &learned_opts());
+            assert_eq!(r.method, "learned");
+            assert_eq!(r.init, "none (blind)");
+            assert!(r.init_is_guess);
+            let first = *sim.events.t.first().unwrap();
+            let last = *sim.events.t.last().unwrap();
+            // Frame 0 at the last multiple of 10 ms before the first event, then every 10 ms up to
+            // the first frame time at or after the last event.
+            let origin = (first - 1).div_euclid(10_000) * 10_000;
+            let want = 1 + (last - origin + 9_999) / 10_000;
+            assert_eq!(r.frames as i64, want, "{sensor}");
+            assert_eq!(r.events_used, r.events_read, "{sensor}: {:?}", r.dropped);
+            let frames = read_recon(&out);
+            assert_eq!(frames.len() as u64, r.frames);
+            for (_, log, rgb) in &frames {
+                assert_eq!(log.len(), 40 * 28);
+                assert_eq!(rgb.len(), 40 * 28 * 3);
+                assert!(log.iter().all(|v| v.is_finite()));
+            }
+            outs.push(frames);
+        }
+        assert_eq!(outs[0], outs[1], "{sensor}: two runs differ");
+    }
+}
+
+/// The learned method starts blind and renders its own colour: a known start or a colour matrix is
+/// refused with the flag named, before anything is read.
+#[test]
+fn refuses_what_it_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate("checker", "davis346-color", "16x16", 0.05, "ideal");
+    let mut open = || -> crate::Result<Box<dyn EventSource>> {
+        Ok(Box::new(MemorySource::new(
+            sim.info.clone(),
+            sim.events.clone(),
+            Vec::new(),
+        )))
+    };
+    for (opts, flag) in [
+        (
+            ReconstructOptions {
+                init: InitSpec::Aps,
+                ..learned_opts()
+            },
+            "--init",
+        ),
+        (
+            ReconstructOptions {
+                demosaic: Some(DemosaicMethod::Bilinear),
+                ..learned_opts()
+            },
+            "--ccm/--demosaic",
+        ),
+    ] {
+        let e = reconstruct_stream(&mut open, &dir.path().join("out"), &opts, &mut |_| {})
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains(flag), "{e}");
+    }
+}
+
+/// A mosaic without R, G, B and a second G or W in a 2 × 2 tile is refused by name.
+#[test]
+fn refuses_other_mosaics() {
+    let mut s = crate::sensor::presets::preset("davis346-color")
+        .unwrap()
+        .with_size(8, 8);
+    s.cfa = crate::sensor::Cfa::parse("W").unwrap();
+    let model = crate::reconstruct::ReconSensor::from_sensor(&s, 1e-3);
+    let e = super::LearnedState::new(&model, 1).err().unwrap().to_string();
+    assert!(e.contains("--method learned") && e.contains("CFA"), "{e}");
+}
