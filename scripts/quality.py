@@ -34,6 +34,7 @@ chromadvs has it), each without and with the default denoising:
         --save-frames truth/ -o events.aedat4
     chromadvs reconstruct events.aedat4 -o recon/ --method M --init gray \
         --frame-times truth/timestamps.txt [--denoise default]
+    (no --init for learned: it has no initial frame)
     chromadvs eval --truth truth/ --recon recon/ --json --fit-luma
 
 raw and after a per-frame gain/offset fit of luma (`--fit-luma`), with a grid of example frames
@@ -237,8 +238,10 @@ def natural_video(a, exe, work):
             for variant, flags in VIDEO_VARIANTS:
                 recon = case / f"{method}-{variant}"
                 summary = case / f"{method}-{variant}.json"
+                # The learned method has no initial frame (it refuses --init); the others start grey.
+                start = [] if method == "learned" else ["--init", "gray"]
                 _, rec_s = run([exe, "reconstruct", str(events), "-o", str(recon), "--method", method,
-                                "--init", "gray", "--frame-times", str(truth / "timestamps.txt"), *flags,
+                                *start, "--frame-times", str(truth / "timestamps.txt"), *flags,
                                 "--summary-json", str(summary), "-q"], "reconstruct")
                 out, _ = run([exe, "eval", "--truth", str(truth), "--recon", str(recon), "--json", "-q",
                               "--fit-luma"], "eval")
