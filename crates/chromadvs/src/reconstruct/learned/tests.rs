@@ -145,3 +145,120 @@ fn refuses_other_mosaics() {
     let e = super::LearnedState::new(&model, 1).err().unwrap().to_string();
     assert!(e.contains("--method learned") && e.contains("CFA"), "{e}");
 }
+
+/// A textured scene seen through the simulator: it pans for 12 frames at 30 frames/s (so the
+/// network sees it), stops, and at frame 16 the light on it changes by `gain` per primary (linear
+/// RGB), then it stays still. Returns the mean linear R, G, B of the learned method's output over
+/// frames 13..=15 (still, before) and 19..=21 (still, after), for `sensor`.
+fn light_step(sensor: &str, gain: [f32; 3]) -> ([f64; 3], [f64; 3]) {
+    use crate::frames::{Frame, Pixels};
+    use crate::reconstruct::binning::{Binner, EventConsumer, TimeGrid};
+    use crate::sensor::{linear_to_srgb, srgb_to_linear};
+    use crate::simulate::{SimulationConfig, Simulator};
+    let (w, h, frame_us) = (64usize, 48usize, 33_333i64);
+    let s = crate::sensor::presets::preset(sensor).unwrap().with_size(w, h);
+    let model = crate::reconstruct::ReconSensor::from_sensor(&s, crate::simulate::DEFAULT_LOG_EPS);
+    let mut sim = Simulator::new(s, SimulationConfig::default()).unwrap();
+    let (mut events, mut aps) = (crate::event::EventBatch::default(), Vec::new());
+    for k in 0..26 {
+        let shift = k.min(12) as f64 * 2.0;
+        let light = if k >= 16 { gain } else { [1.0; 3] };
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        for y in 0..h {
+            for x in 0..w {
+                // Soft colour bars and blobs, mid-tones (so a brighter light does not saturate).
+                let u = (x as f64 + shift) * 0.21;
+                let v = y as f64 * 0.17;
+                let base = [
+                    0.35 + 0.15 * (u.sin() * v.cos()),
+                    0.30 + 0.12 * (0.7 * u + 1.3).cos(),
+                    0.28 + 0.12 * (u * 0.5 + v).sin(),
+                ];
+                for c in 0..3 {
+                    let lin = srgb_to_linear(base[c] as f32) * light[c];
+                    rgb.push((linear_to_srgb(lin).clamp(0.0, 1.0) * 255.0).round() as u8);
+                }
+            }
+        }
+        let f = Frame {
+            t_s: k as f64 * frame_us as f64 * 1e-6,
+            width: w,
+            height: h,
+            pixels: Pixels::Rgb8(rgb),
+        };
+        sim.process_frame(&f, &mut events, &mut aps).unwrap();
+    }
+    sim.finish(&mut events);
+
+    struct Means {
+        state: super::LearnedState,
+        means: Vec<[f64; 3]>,
+        to_linear: [f32; 256],
+    }
+    impl EventConsumer for Means {
+        fn events(&mut self, b: &crate::event::EventBatch, r: std::ops::Range<usize>) -> crate::Result<()> {
+            self.state.events(b, r);
+            Ok(())
+        }
+        fn frame(&mut self, _index: u64, t_us: i64) -> crate::Result<()> {
+            self.state.frame(t_us)?;
+            let rgb = self.state.rgb();
+            let n = (rgb.len() / 3) as f64;
+            let mut m = [0.0f64; 3];
+            for px in rgb.chunks_exact(3) {
+                for c in 0..3 {
+                    m[c] += self.to_linear[px[c] as usize] as f64 / n;
+                }
+            }
+            self.means.push(m);
+            Ok(())
+        }
+    }
+    let mut c = Means {
+        state: super::LearnedState::new(&model, 1).unwrap(),
+        means: Vec::new(),
+        to_linear: std::array::from_fn(|i| srgb_to_linear(i as f32 / 255.0)),
+    };
+    let mut binner = Binner::new(TimeGrid::new(0, frame_us as f64).unwrap(), i64::MAX);
+    binner.push(&events, &mut c).unwrap();
+    binner.finish(Some(25 * frame_us), &mut c).unwrap();
+    assert_eq!(c.means.len(), 26);
+    let avg = |r: std::ops::RangeInclusive<usize>| {
+        let n = r.clone().count() as f64;
+        let mut m = [0.0; 3];
+        for k in r {
+            for (acc, v) in m.iter_mut().zip(c.means[k]) {
+                *acc += v / n;
+            }
+        }
+        m
+    };
+    (avg(13..=15), avg(19..=21))
+}
+
+/// Physics, not the code's own output: when the light on a still scene doubles, every pixel of
+/// every channel steps up by ln 2 (ON events only), so the output must get brighter in R, G and B;
+/// when it halves, darker in all three. On RGGB and on RGBW. (A red-only step, where only R pixels
+/// fire, is not checked: the committed weights leave the frame's colour almost unchanged by it, R,
+/// G and B all +0.3 %, a known shortfall in the model card.) The network outputs relative intensity and
+/// how much of the step it keeps is learned, so only the direction is required (a 3 % margin, well
+/// above the 8-bit rounding of a frame mean).
+#[test]
+fn a_brighter_light_gives_a_brighter_frame_and_a_dimmer_one_a_darker_frame() {
+    for sensor in ["davis346-color", "sdavis192"] {
+        let (before, after) = light_step(sensor, [2.0; 3]);
+        for c in 0..3 {
+            assert!(
+                after[c] > before[c] * 1.03,
+                "{sensor}, doubled light, channel {c}: {before:?} -> {after:?}"
+            );
+        }
+        let (before, after) = light_step(sensor, [0.5; 3]);
+        for c in 0..3 {
+            assert!(
+                after[c] < before[c] / 1.03,
+                "{sensor}, halved light, channel {c}: {before:?} -> {after:?}"
+            );
+        }
+    }
+}
