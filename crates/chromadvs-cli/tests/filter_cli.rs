@@ -142,42 +142,12 @@ fn bad_filter_input_fails_with_one_line() {
 /// after its first), derived here from the rule itself.
 #[test]
 fn filter_carries_imu_and_triggers_and_says_what_it_drops() {
-    use chromadvs::formats::{
-        create_sink, open_source, read_all, ImuSample, SinkOptions, SourceOptions, StreamInfo, Trigger,
-    };
+    use chromadvs::formats::{open_source, read_all, SourceOptions};
     use chromadvs::EventBatch;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let src = d.join("src.aedat4");
-    let mut b = EventBatch::default();
-    for i in 0..300i64 {
-        b.t.push(1000 + 10 * i);
-        b.x.push((i % 8) as u16);
-        b.y.push((i % 5) as u16);
-        b.p.push(i % 2 == 0);
-    }
-    let imu: Vec<ImuSample> = (0..40)
-        .map(|k| ImuSample {
-            t_us: 1000 + 70 * k,
-            temperature_c: 30.0,
-            accel_g: [0.5, -1.0, k as f32],
-            gyro_dps: [1.5, 2.5, -3.5],
-            mag_ut: [0.0, 0.25, 7.0],
-        })
-        .collect();
-    let triggers: Vec<Trigger> = (0..7)
-        .map(|k| Trigger {
-            t_us: 1500 + 300 * k,
-            kind: 1,
-        })
-        .collect();
-    {
-        let mut sink = create_sink(&src, &SinkOptions::default(), &StreamInfo::mono(8, 5)).unwrap();
-        sink.write_batch(&b).unwrap();
-        sink.write_imu(&imu).unwrap();
-        sink.write_triggers(&triggers).unwrap();
-        sink.finish().unwrap();
-    }
+    let (b, imu, triggers) = common::aedat4_with_side_streams(&src);
     let mut last_kept = std::collections::HashMap::new();
     let mut want = EventBatch::default();
     for e in b.iter() {

@@ -146,3 +146,43 @@ pub fn assert_same(what: &str, got: &EventBatch, want: &EventBatch) {
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
+
+/// Writes an AEDAT 4 file on an 8 × 5 mono sensor holding 300 events (pixel (i % 8, i % 5) at
+/// 1000 + 10 i µs), 40 IMU samples every 70 µs and 7 triggers every 300 µs, and returns them.
+pub fn aedat4_with_side_streams(
+    path: &Path,
+) -> (
+    EventBatch,
+    Vec<chromadvs::formats::ImuSample>,
+    Vec<chromadvs::formats::Trigger>,
+) {
+    use chromadvs::formats::{create_sink, ImuSample, SinkOptions, StreamInfo, Trigger};
+    let mut b = EventBatch::default();
+    for i in 0..300i64 {
+        b.t.push(1000 + 10 * i);
+        b.x.push((i % 8) as u16);
+        b.y.push((i % 5) as u16);
+        b.p.push(i % 2 == 0);
+    }
+    let imu: Vec<ImuSample> = (0..40)
+        .map(|k| ImuSample {
+            t_us: 1000 + 70 * k,
+            temperature_c: 30.0 + k as f32 * 0.125,
+            accel_g: [0.5, -1.0, k as f32],
+            gyro_dps: [1.5, 2.5, -3.5],
+            mag_ut: [0.0, 0.25, 7.0],
+        })
+        .collect();
+    let triggers: Vec<Trigger> = (0..7)
+        .map(|k| Trigger {
+            t_us: 1500 + 300 * k,
+            kind: (k % 3 + 1) as i8,
+        })
+        .collect();
+    let mut sink = create_sink(path, &SinkOptions::default(), &StreamInfo::mono(8, 5)).unwrap();
+    sink.write_batch(&b).unwrap();
+    sink.write_imu(&imu).unwrap();
+    sink.write_triggers(&triggers).unwrap();
+    sink.finish().unwrap();
+    (b, imu, triggers)
+}
