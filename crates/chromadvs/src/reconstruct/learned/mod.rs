@@ -5,7 +5,7 @@
 //! |---|---|
 //! | [`voxel`] | the input: per-CFA-channel voxel grids of the mosaic at half resolution |
 //! | [`net`] | the trained network (ChromaNet, embedded ONNX) run by tract, its state carried over |
-//! | `chromanet.onnx`, `chromanet.md` | the trained weights (embedded with `include_bytes!`) and their model card |
+//! | `chromanet.onnx`, `MODEL_CARD.md` | the trained weights (embedded with `include_bytes!`) and their model card |
 //!
 //! Per frame: the window's events become the voxel tensor, one network step maps it (and the state
 //! of the frames before) to sRGB for the four pixels of every 2 × 2 tile, cropped to the sensor.
