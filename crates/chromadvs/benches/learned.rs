@@ -10,39 +10,22 @@
 //! 2 threads, when `CHROMADVS_BENCH_TORCH` names a Python with PyTorch (e.g. `.venv-train/bin/python`
 //! made by `training/train.sh`); otherwise the run says it skipped it.
 
-use chromadvs::frames::stimulus::StimulusSource;
-use chromadvs::frames::FrameSource;
 use chromadvs::io::npy::write_npy_f32;
 use chromadvs::reconstruct::binning::{Binner, EventConsumer, TimeGrid};
 use chromadvs::reconstruct::learned::net::Network;
 use chromadvs::reconstruct::learned::voxel::{VoxelGrid, BINS};
 use chromadvs::reconstruct::learned::LearnedState;
-use chromadvs::reconstruct::ReconSensor;
-use chromadvs::sensor::presets::preset;
-use chromadvs::simulate::{SimulationConfig, Simulator};
 use chromadvs::{EventBatch, Result};
 use criterion::{criterion_group, Criterion, Throughput};
 use std::ops::Range;
 
-const W: usize = 346;
-const H: usize = 260;
+#[path = "common/recon.rs"]
+mod recon;
+use recon::{checker_events, H, W};
+
 const BIN_US: i64 = 33_333;
 /// Simulated duration, s: 30 windows.
 const DURATION_S: f64 = 1.0;
-
-fn events() -> (ReconSensor, EventBatch) {
-    let sensor = preset("davis346-color").unwrap();
-    let model = ReconSensor::from_sensor(&sensor, 1e-3);
-    let mut sim = Simulator::new(sensor, SimulationConfig::default()).unwrap();
-    let mut src = StimulusSource::new("checker", W, H, DURATION_S, 300.0).unwrap();
-    let mut out = EventBatch::default();
-    let mut aps = Vec::new();
-    while let Some(f) = src.next_frame().unwrap() {
-        sim.process_frame(&f, &mut out, &mut aps).unwrap();
-    }
-    sim.finish(&mut out);
-    (model, out)
-}
 
 struct Learned {
     state: LearnedState,
@@ -101,7 +84,7 @@ impl EventConsumer for FullVoxels {
 }
 
 fn bench(c: &mut Criterion) {
-    let (model, ev) = events();
+    let (model, ev) = checker_events(DURATION_S, 300.0);
     let windows = (DURATION_S * 1e6) as i64 / BIN_US;
     eprintln!("{} events over {windows} windows of 33.3 ms at {W}x{H}", ev.len());
     let threads = rayon::current_num_threads();

@@ -10,8 +10,6 @@
 //!   (5 iterations, each a solve per sub-lattice), rendering excluded.
 //! * `complementary_events`: the complementary filter's per-event update; elements = events.
 
-use chromadvs::frames::stimulus::StimulusSource;
-use chromadvs::frames::FrameSource;
 use chromadvs::reconstruct::binning::{Binner, EventConsumer, TimeGrid};
 use chromadvs::reconstruct::colour::{Renderer, WhiteBalance};
 use chromadvs::reconstruct::complementary::{Anchor, Complementary};
@@ -19,32 +17,17 @@ use chromadvs::reconstruct::demosaic::{DemosaicMethod, Demosaicker};
 use chromadvs::reconstruct::integrate::{uniform_log, Integrator};
 use chromadvs::reconstruct::poisson::{DctPoisson, PoissonOptions, PoissonState};
 use chromadvs::reconstruct::thresholds::Thresholds;
-use chromadvs::reconstruct::ReconSensor;
-use chromadvs::sensor::presets::preset;
-use chromadvs::simulate::{SimulationConfig, Simulator};
 use chromadvs::{EventBatch, Result};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::ops::Range;
 
-const W: usize = 346;
-const H: usize = 260;
+#[path = "common/recon.rs"]
+mod recon;
+use recon::{checker_events, H, W};
+
 const BIN_US: i64 = 2000;
 /// Simulated duration, s: 100 bins of 2 ms.
 const DURATION_S: f64 = 0.2;
-
-fn events() -> (ReconSensor, EventBatch) {
-    let sensor = preset("davis346-color").unwrap();
-    let model = ReconSensor::from_sensor(&sensor, 1e-3);
-    let mut sim = Simulator::new(sensor, SimulationConfig::default()).unwrap();
-    let mut src = StimulusSource::new("checker", W, H, DURATION_S, 1000.0).unwrap();
-    let mut out = EventBatch::default();
-    let mut aps = Vec::new();
-    while let Some(f) = src.next_frame().unwrap() {
-        sim.process_frame(&f, &mut out, &mut aps).unwrap();
-    }
-    sim.finish(&mut out);
-    (model, out)
-}
 
 /// Integrates and, unless `render` is off, renders every frame to sRGB.
 struct Naive {
@@ -70,7 +53,7 @@ impl EventConsumer for Naive {
 }
 
 fn bench(c: &mut Criterion) {
-    let (model, ev) = events();
+    let (model, ev) = checker_events(DURATION_S, 1000.0);
     let bins = (DURATION_S * 1e6) as u64 / BIN_US as u64;
     eprintln!("{} events over {bins} bins of 2 ms at {W}x{H}", ev.len());
     let init = uniform_log(&model, 0.5);

@@ -143,6 +143,19 @@ impl FromIterator<Event> for EventBatch {
     }
 }
 
+/// A batch of `(t µs, x, y, polarity)` events, for unit tests.
+#[cfg(test)]
+pub(crate) fn batch_of(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
+    let mut b = EventBatch::default();
+    for &(t, x, y, p) in ev {
+        b.t.push(t);
+        b.x.push(x);
+        b.y.push(y);
+        b.p.push(p);
+    }
+    b
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1265,14 +1265,7 @@ mod tests {
         sink.finish()
     }
 
-    fn batch(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
-        EventBatch {
-            t: ev.iter().map(|e| e.0).collect(),
-            x: ev.iter().map(|e| e.1).collect(),
-            y: ev.iter().map(|e| e.2).collect(),
-            p: ev.iter().map(|e| e.3).collect(),
-        }
-    }
+    use crate::event::batch_of as batch;
 
     #[test]
     fn writer_matches_the_jaer_layout_byte_for_byte() {

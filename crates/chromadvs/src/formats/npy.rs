@@ -2051,16 +2051,7 @@ mod tests {
         Ok((s.info().clone(), b))
     }
 
-    fn batch(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
-        let mut b = EventBatch::default();
-        for &(t, x, y, p) in ev {
-            b.t.push(t);
-            b.x.push(x);
-            b.y.push(y);
-            b.p.push(p);
-        }
-        b
-    }
+    use crate::event::batch_of as batch;
 
     fn write(path: &Path, info: &StreamInfo, opts: &SinkOptions, b: &EventBatch) -> Result<()> {
         let mut s = crate::formats::create_sink(path, opts, info)?;

@@ -940,16 +940,7 @@ pub(crate) mod test_support {
     }
 
     /// A batch from `(t, x, y, on)` tuples.
-    pub fn batch(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
-        let mut b = EventBatch::default();
-        for &(t, x, y, p) in ev {
-            b.t.push(t);
-            b.x.push(x);
-            b.y.push(y);
-            b.p.push(p);
-        }
-        b
-    }
+    pub(crate) use crate::event::batch_of as batch;
 
     /// First event times: 0, small, near the EVT 3.0 wrap, Unix-epoch µs.
     pub fn start_time() -> impl Strategy<Value = i64> {

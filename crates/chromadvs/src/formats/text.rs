@@ -1130,16 +1130,7 @@ mod tests {
         Ok((s.info().clone(), b))
     }
 
-    fn batch(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
-        let mut b = EventBatch::default();
-        for &(t, x, y, p) in ev {
-            b.t.push(t);
-            b.x.push(x);
-            b.y.push(y);
-            b.p.push(p);
-        }
-        b
-    }
+    use crate::event::batch_of as batch;
 
     #[test]
     fn reads_ecd_text_without_header() {

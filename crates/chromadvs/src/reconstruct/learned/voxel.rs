@@ -202,16 +202,7 @@ mod tests {
         ReconSensor::from_sensor(&s, 1e-3)
     }
 
-    fn batch(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
-        let mut b = EventBatch::default();
-        for &(t, x, y, p) in ev {
-            b.t.push(t);
-            b.x.push(x);
-            b.y.push(y);
-            b.p.push(p);
-        }
-        b
-    }
+    use crate::event::batch_of as batch;
 
     #[test]
     fn layouts_of_the_supported_tiles() {
