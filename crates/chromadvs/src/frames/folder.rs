@@ -2,14 +2,12 @@
 //! `timestamps.txt` or a frame rate, full-precision decoding (8-bit, 16-bit, float) and parallel
 //! read-ahead decoding with a bounded window.
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
-use std::time::Duration;
 
 use image::DynamicImage;
 
 use crate::error::{Error, Result};
+use crate::frames::ahead::ReadAhead;
 use crate::frames::{Frame, FrameSource, Pixels};
 use crate::io::natsort::sort_natural;
 
@@ -99,9 +97,6 @@ pub fn parse_timestamps(path: &Path, text: &str) -> Result<Vec<f64>> {
     Ok(times)
 }
 
-/// A frame decode running on the rayon pool.
-type Pending = mpsc::Receiver<Result<Frame>>;
-
 /// A folder of image files read as frames in natural file-name order.
 ///
 /// Frame times: `fps` given → t_i = i / fps seconds (this wins over a `timestamps.txt`);
@@ -122,10 +117,7 @@ pub struct FolderSource {
     height: usize,
     /// Index of the next frame to return.
     next: usize,
-    /// Index of the next frame to start decoding.
-    next_spawn: usize,
-    window: usize,
-    pending: VecDeque<Pending>,
+    ahead: ReadAhead,
     failed: bool,
 }
 
@@ -191,14 +183,12 @@ impl FolderSource {
 
         Ok(FolderSource {
             dir: dir.to_path_buf(),
+            ahead: ReadAhead::new(files.len()),
             files,
             times,
             width: w as usize,
             height: h as usize,
             next: 0,
-            next_spawn: 0,
-            window: 2 * rayon::current_num_threads(),
-            pending: VecDeque::new(),
             failed: false,
         })
     }
@@ -206,7 +196,7 @@ impl FolderSource {
     /// Sets the read-ahead window: up to `n` frames are decoded in parallel ahead of the reader.
     /// `0` decodes each frame on demand in the caller's thread.
     pub fn prefetch(mut self, n: usize) -> Self {
-        self.window = n;
+        self.ahead.set_window(n);
         self
     }
 
@@ -218,51 +208,6 @@ impl FolderSource {
     /// Frame times in seconds, in frame order.
     pub fn times(&self) -> &[f64] {
         &self.times
-    }
-
-    fn spawn_up_to_window(&mut self) {
-        while self.pending.len() < self.window && self.next_spawn < self.files.len() {
-            let i = self.next_spawn;
-            let (tx, rx) = mpsc::sync_channel(1);
-            let path = self.files[i].clone();
-            let (t, w, h) = (self.times[i], self.width, self.height);
-            rayon::spawn(move || {
-                let _ = tx.send(load_frame(&path, i, t, w, h));
-            });
-            self.pending.push_back(rx);
-            self.next_spawn += 1;
-        }
-    }
-}
-
-/// Waits for a decode, helping the rayon pool when called from one of its threads (so a full pool
-/// can never deadlock on its own queue).
-fn wait(rx: &Pending) -> Result<Frame> {
-    let in_pool = rayon::current_thread_index().is_some();
-    loop {
-        match rx.try_recv() {
-            Ok(r) => return r,
-            Err(mpsc::TryRecvError::Disconnected) => {
-                return Err(Error::External("frame decode task ended without a result".into()))
-            }
-            Err(mpsc::TryRecvError::Empty) => {}
-        }
-        if in_pool {
-            if let Some(rayon::Yield::Executed) = rayon::yield_now() {
-                continue;
-            }
-            match rx.recv_timeout(Duration::from_millis(1)) {
-                Ok(r) => return r,
-                Err(mpsc::RecvTimeoutError::Timeout) => continue,
-                Err(mpsc::RecvTimeoutError::Disconnected) => {
-                    return Err(Error::External("frame decode task ended without a result".into()))
-                }
-            }
-        } else {
-            return rx
-                .recv()
-                .unwrap_or_else(|_| Err(Error::External("frame decode task ended without a result".into())));
-        }
     }
 }
 
@@ -317,23 +262,17 @@ impl FrameSource for FolderSource {
         if self.failed || self.next >= self.files.len() {
             return Ok(None);
         }
-        let result = if self.window == 0 {
-            let i = self.next;
-            self.next_spawn = i + 1;
-            load_frame(&self.files[i], i, self.times[i], self.width, self.height)
-        } else {
-            self.spawn_up_to_window();
-            let rx = self.pending.pop_front().expect("a pending decode for the next frame");
-            let r = wait(&rx);
-            self.spawn_up_to_window();
-            r
-        };
+        let (files, times, (w, h)) = (&self.files, &self.times, (self.width, self.height));
+        let result = self.ahead.next(self.next, |i| {
+            let (path, t) = (files[i].clone(), times[i]);
+            move || load_frame(&path, i, t, w, h)
+        });
         self.next += 1;
         match result {
             Ok(f) => Ok(Some(f)),
             Err(e) => {
                 self.failed = true;
-                self.pending.clear();
+                self.ahead.clear();
                 Err(e)
             }
         }

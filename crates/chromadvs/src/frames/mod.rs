@@ -4,6 +4,7 @@
 //! Pixel values are kept at the input's full precision (8-bit, 16-bit or 32-bit float) and in the
 //! input's own encoding; the sensor decides whether they are sRGB-encoded or linear.
 
+mod ahead;
 pub mod ffmpeg;
 pub mod folder;
 pub mod gif;
@@ -28,6 +29,18 @@ pub enum Pixels {
     /// the sensor integrates them against each channel's QE. As RGB (for [`Pixels::value`] and
     /// truth frames) they read as their display sRGB.
     Spectral(SpectralPlane),
+}
+
+/// A value in 0..=1 as a 16-bit code (0..=65535 full scale), as a 16-bit PNG holds it: clamped to
+/// 0..=1 (NaN gives 0), scaled and rounded to nearest, ties to even.
+///
+/// Branch-free and without a float-to-integer cast (whose saturating form does not vectorise):
+/// adding 2²³ to a value in 0..=65535 leaves its rounded integer in the low mantissa bits.
+#[inline(always)]
+#[allow(clippy::manual_clamp)] // max/min map NaN to 0; clamp would keep it
+pub fn to_u16(v: f32) -> u16 {
+    const TWO23: f32 = 8_388_608.0;
+    ((v.max(0.0).min(1.0) * 65535.0 + TWO23).to_bits() & 0xffff) as u16
 }
 
 impl Pixels {
@@ -100,5 +113,38 @@ pub trait FrameSource: Send {
     /// the source resizes).
     fn source_size(&self) -> (usize, usize) {
         self.size()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::to_u16;
+
+    /// Against the definition: the nearest integer (ties to even) of the clamped value × 65535.
+    #[test]
+    fn to_u16_rounds_to_the_nearest_code() {
+        let nearest = |v: f32| (v.clamp(0.0, 1.0) * 65535.0).round_ties_even() as u16;
+        for i in 0..=1_000_000u32 {
+            let v = i as f32 / 1_000_000.0;
+            assert_eq!(to_u16(v), nearest(v), "{v}");
+        }
+        for k in 0..=65535u32 {
+            for v in [
+                k as f32 / 65535.0,
+                (k as f32 + 0.5) / 65535.0,
+                (k as f32 - 0.5) / 65535.0,
+            ] {
+                assert_eq!(to_u16(v), nearest(v), "{v}");
+            }
+        }
+        for (v, code) in [
+            (-1.0, 0),
+            (-0.0, 0),
+            (2.0, 65535),
+            (f32::INFINITY, 65535),
+            (f32::NAN, 0),
+        ] {
+            assert_eq!(to_u16(v), code, "{v}");
+        }
     }
 }

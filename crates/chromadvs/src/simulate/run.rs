@@ -118,10 +118,7 @@ pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
                 Pixels::RgbF32(v) => v,
                 _ => unreachable!("matched above"),
             };
-            let b: Vec<u8> = v
-                .iter()
-                .flat_map(|x| ((x.clamp(0.0, 1.0) * 65535.0).round() as u16).to_ne_bytes())
-                .collect();
+            let b: Vec<u8> = v.iter().flat_map(|&x| crate::frames::to_u16(x).to_ne_bytes()).collect();
             enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
         }
     };

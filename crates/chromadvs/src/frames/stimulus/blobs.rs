@@ -1,4 +1,4 @@
-//! `stimulus:blobs` (paper Fig. 2A, right): three colour blobs (red, green, blue) with Gaussian
+//! `stimulus:blobs` (paper Fig. 2A, right): three colour blobs (red, green, blue) with soft
 //! edges, circling the frame centre over a dark grey background.
 //!
 //! Geometry is in units of the frame's shorter side `s = min(width, height)` so blobs stay round
@@ -11,9 +11,9 @@ pub const BACKGROUND: f64 = 0.25;
 /// Blob colours, in drawing order (later blobs are drawn over earlier ones).
 pub const COLOURS: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 /// Radius of each blob's solid core, in units of the shorter frame side.
-pub const CORE_RADIUS: f64 = 0.12;
-/// Standard deviation of the Gaussian edge outside the core, in units of the shorter side.
-pub const EDGE_SIGMA: f64 = 0.04;
+pub const CORE_RADIUS: f64 = 0.07;
+/// Radius beyond which a blob is fully transparent, in units of the shorter side.
+pub const EDGE_RADIUS: f64 = 0.225;
 /// Radius of the circular trajectory of the blob centres, in units of the shorter side.
 pub const ORBIT_RADIUS: f64 = 0.25;
 /// Revolutions per second of the trajectory (counter-clockwise on screen).
@@ -31,28 +31,27 @@ pub fn centre(k: usize, width: usize, height: usize, t_s: f64) -> (f64, f64) {
 }
 
 /// Opacity (0..=1) of a blob at distance `d` (in units of the shorter side) from its centre: 1 in
-/// the core, then a Gaussian fall-off.
+/// the core, 0 from [`EDGE_RADIUS`] on, and between them 1 − S(t), S(t) = 6t⁵ − 15t⁴ + 10t³ (a
+/// twice continuously differentiable step) of t = (d² − core²) / (edge² − core²).
+///
+/// The edge reaches 50 % opacity at 0.167 and falls from 90 % to 10 % between 0.127 and 0.198,
+/// as the Gaussian edge the blobs had before did (σ = 0.04 beyond a 0.12 core: 50 % at 0.167, 90 %
+/// to 10 % between 0.138 and 0.206). Unlike it, this edge is a polynomial in d² and ends at a
+/// finite radius, so a frame renders with neither square roots nor exponentials and touches only
+/// the pixels within 0.225 of a blob (the Gaussian's tail had to be followed to 0.348).
 pub fn opacity(d: f64) -> f64 {
-    if d <= CORE_RADIUS {
-        1.0
-    } else {
-        let e = (d - CORE_RADIUS) / EDGE_SIGMA;
-        (-0.5 * e * e).exp()
-    }
+    let (c2, e2) = (CORE_RADIUS * CORE_RADIUS, EDGE_RADIUS * EDGE_RADIUS);
+    let t = ((d * d - c2) / (e2 - c2)).clamp(0.0, 1.0);
+    1.0 - t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 }
 
-/// Edge width, in σ, beyond which [`render`] takes a blob as fully transparent: its opacity there
-/// is below e^(−5.7²/2) ≈ 8.8·10⁻⁸.
-pub const CUT_SIGMAS: f64 = 5.7;
-
 /// Bound on |[`render`] − the definition| (the mean of [`SUPERSAMPLE`]² point samples of
-/// [`rgb`], evaluated in f64 with `exp`). `render` works in f32: the squared distance (relative
-/// error 1.2·10⁻⁷, so at most 1.5·10⁻⁷ in opacity where the edge is steepest, e^(−1/2) per σ), the
-/// vectorised exp (2 ulp, 1.2·10⁻⁷), three compositing steps (3 ulp), the cut (8.8·10⁻⁸) and the
-/// f32 sums of a sample column's 4 samples (3 ulp of at most 3) give under 10⁻⁶; the test
-/// measures about 3·10⁻⁷. Either is far below half a step of the 16-bit PNG the frames are saved
-/// as (7.6·10⁻⁶) and, in the simulator's log brightness, four orders of magnitude below any
-/// contrast threshold.
+/// [`rgb`], evaluated in f64). `render` works in f32: the squared distance (absolute error about
+/// 10⁻⁸, so 2.2·10⁻⁷ in t and at most 4.1·10⁻⁷ in opacity, S′ ≤ 1.875), the polynomial (a few
+/// ulp), three compositing steps (3 ulp) and the f32 sums of a sample column's 4 samples (3 ulp of
+/// at most 3) give under 10⁻⁶; the test measures the worst case. Either is far below half a step of
+/// the 16 bits that stimulus frames are given in (7.6·10⁻⁶) and, in the simulator's log
+/// brightness, four orders of magnitude below any contrast threshold.
 ///
 /// [`SUPERSAMPLE`]: super::SUPERSAMPLE
 pub const RENDER_TOLERANCE: f64 = 2e-6;
@@ -100,100 +99,188 @@ pub fn rgb(px: f64, py: f64, width: usize, height: usize, t_s: f64) -> [f64; 3] 
 ///
 /// Samples are evaluated a row of them at a time: each blob's horizontal offsets of the sample
 /// columns are computed once per frame, its vertical offset once per sample row, only the columns
-/// within [`CUT_SIGMAS`] of its edge are visited and those in its core are simply its colour; the
-/// edge's opacity is a branch-free f32 expression that the compiler vectorises (`exp` per sample in f64 made the blobs 30 times slower
-/// to render than a PNG is to read).
+/// within [`EDGE_RADIUS`] of it are visited and those in its core are simply its colour; the
+/// edge's opacity is a branch-free f32 polynomial that the compiler vectorises (`exp` per sample in
+/// f64 made the blobs 30 times slower to render than a PNG is to read).
 ///
 /// [`SUPERSAMPLE`]: super::SUPERSAMPLE
 pub fn render(width: usize, height: usize, t_s: f64) -> Vec<f32> {
+    render_as(width, height, t_s, |v| v)
+}
+
+/// [`render`] with every value passed through `convert` as it is written.
+pub fn render_as<T>(width: usize, height: usize, t_s: f64, convert: impl Fn(f32) -> T + Send + Sync) -> Vec<T>
+where
+    T: Copy + Default + Send + Sync,
+{
     use rayon::prelude::*;
-    const N: usize = super::SUPERSAMPLE;
-    let b = BlobFrame::at(width, height, t_s);
-    let s = b.side;
-    // Sample column i lies at x = i / N + ((i % N) + 0.5) / N, as in `supersample`.
-    let sample = |i: usize| (i / N) as f64 + ((i % N) as f64 + 0.5) / N as f64;
-    let dx: [Vec<f32>; 3] = std::array::from_fn(|k| {
-        (0..width * N)
-            .map(|i| ((sample(i) - b.centres[k].0) / s) as f32)
-            .collect()
-    });
-    let reach = CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA;
-    let colours = COLOURS.map(|c| c.map(|v| (v - BACKGROUND) as f32));
+    let frame = SampleGrid::new(width, height, t_s);
     let sw = width * N;
-    let mut out = vec![0f32; width * height * 3];
+    let mut out = vec![T::default(); width * height * 3];
     // Per thread: per channel and sample column, the sum over the pixel row's N sample rows of the
     // samples' difference from the background, δ = value − BACKGROUND (compositing a blob of
     // opacity a is δ ← δ·(1 − a) + (colour − BACKGROUND)·a), and one sample row's δ. Only the
-    // columns near a blob are visited; the others stay 0, the background.
-    let scratch = || {
-        (
-            [vec![0f32; sw], vec![0f32; sw], vec![0f32; sw]],
-            [vec![0f32; sw], vec![0f32; sw], vec![0f32; sw]],
-        )
-    };
+    // columns near a blob are visited; the others stay 0, the background. And per channel, one
+    // pixel row's values.
+    let scratch = || [sw, sw, width].map(|n| [vec![0f32; n], vec![0f32; n], vec![0f32; n]]);
     out.par_chunks_mut(width * 3)
         .enumerate()
-        .for_each_init(scratch, |(acc, delta), (y, row)| {
-            let (mut lo_row, mut hi_row) = (sw, 0);
-            for j in 0..N {
-                let sy = sample(y * N + j);
-                // Each blob's sample columns within `reach` of its centre (dx increases with i),
-                // and those inside its core, where the opacity is 1.
-                let spans: [Span; 3] = std::array::from_fn(|k| {
-                    let dy = (sy - b.centres[k].1) / s;
-                    if dy.abs() >= reach {
-                        return Span::default();
-                    }
-                    let within = |r: f64| {
-                        let half = (r * r - dy * dy).max(0.0).sqrt() as f32;
-                        let i0 = dx[k].partition_point(|&d| d <= -half);
-                        (i0, dx[k].partition_point(|&d| d < half).max(i0))
-                    };
-                    let (i0, i1) = within(reach);
-                    let (c0, c1) = if dy.abs() < CORE_RADIUS {
-                        within(CORE_RADIUS)
-                    } else {
-                        (i0, i0)
-                    };
-                    Span {
-                        i0,
-                        c0,
-                        c1,
-                        i1,
-                        dy2: (dy * dy) as f32,
-                        colour: colours[k],
-                    }
-                });
-                let lo = spans.iter().filter(|s| s.i0 < s.i1).map(|s| s.i0).min().unwrap_or(0);
-                let hi = spans.iter().filter(|s| s.i0 < s.i1).map(|s| s.i1).max().unwrap_or(0);
-                if lo >= hi {
-                    continue;
-                }
-                for d in delta.iter_mut() {
-                    d[lo..hi].fill(0.0);
-                }
-                for (span, dx) in spans.iter().zip(&dx) {
-                    span.blend(dx, delta);
-                }
-                for (acc, d) in acc.iter_mut().zip(delta.iter()) {
-                    for (a, &d) in acc[lo..hi].iter_mut().zip(&d[lo..hi]) {
-                        *a += d;
-                    }
-                }
-                lo_row = lo_row.min(lo);
-                hi_row = hi_row.max(hi);
+        .for_each_init(scratch, |[acc, delta, means], (y, row)| {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { frame.row_avx2(y, row, [acc, delta, means], &convert) };
+                return;
             }
-            for (ch, acc) in acc.iter_mut().enumerate() {
-                for (x, q) in acc.chunks_exact(N).enumerate() {
-                    let sum: f64 = q.iter().map(|&v| v as f64).sum();
-                    row[3 * x + ch] = (BACKGROUND + sum / (N * N) as f64) as f32;
-                }
-                if lo_row < hi_row {
-                    acc[lo_row..hi_row].fill(0.0);
-                }
-            }
+            frame.row(y, row, [acc, delta, means], &convert);
         });
     out
+}
+
+/// Sample points per pixel along each axis.
+const N: usize = super::SUPERSAMPLE;
+
+/// The blobs of one frame, set up for rendering it a pixel row at a time.
+struct SampleGrid {
+    blobs: BlobFrame,
+    /// Per blob, (sample column x − centre x) / side for every sample column (increasing).
+    dx: [Vec<f32>; 3],
+    /// The blobs' colours minus the background.
+    colours: [[f32; 3]; 3],
+}
+
+impl SampleGrid {
+    fn new(width: usize, height: usize, t_s: f64) -> SampleGrid {
+        let blobs = BlobFrame::at(width, height, t_s);
+        let dx = std::array::from_fn(|k| {
+            (0..width * N)
+                .map(|i| ((sample(i) - blobs.centres[k].0) / blobs.side) as f32)
+                .collect()
+        });
+        SampleGrid {
+            blobs,
+            dx,
+            colours: COLOURS.map(|c| c.map(|v| (v - BACKGROUND) as f32)),
+        }
+    }
+
+    /// [`SampleGrid::row`] compiled for AVX2 (the same operations in the same order, so the same
+    /// values).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn row_avx2<T: Copy>(
+        &self,
+        y: usize,
+        row: &mut [T],
+        [acc, delta, means]: [&mut [Vec<f32>; 3]; 3],
+        convert: &impl Fn(f32) -> T,
+    ) {
+        self.row(y, row, [acc, delta, means], convert)
+    }
+
+    /// Pixel row `y` into `row` (interleaved RGB, through `convert`), with the scratch rows `acc`
+    /// (per channel and sample column, the sum of the N sample rows' δ, left all 0), `delta` (one
+    /// sample row's δ) and `means` (per channel and pixel, its value).
+    #[inline(always)]
+    fn row<T: Copy>(
+        &self,
+        y: usize,
+        row: &mut [T],
+        [acc, delta, means]: [&mut [Vec<f32>; 3]; 3],
+        convert: &impl Fn(f32) -> T,
+    ) {
+        let sw = self.dx[0].len();
+        let (mut lo_row, mut hi_row) = (sw, 0);
+        for j in 0..N {
+            let spans = self.spans(sample(y * N + j));
+            let lo = spans.iter().filter(|s| s.i0 < s.i1).map(|s| s.i0).min().unwrap_or(0);
+            let hi = spans.iter().filter(|s| s.i0 < s.i1).map(|s| s.i1).max().unwrap_or(0);
+            if lo >= hi {
+                continue;
+            }
+            for d in delta.iter_mut() {
+                d[lo..hi].fill(0.0);
+            }
+            for (span, dx) in spans.iter().zip(&self.dx) {
+                span.blend(dx, delta);
+            }
+            for (acc, d) in acc.iter_mut().zip(delta.iter()) {
+                for (a, &d) in acc[lo..hi].iter_mut().zip(&d[lo..hi]) {
+                    *a += d;
+                }
+            }
+            lo_row = lo_row.min(lo);
+            hi_row = hi_row.max(hi);
+        }
+        // Pixels with no sample near a blob are the background; the others are the background
+        // plus the mean δ of their N × N samples.
+        let background = convert(BACKGROUND as f32);
+        let (x0, x1) = if lo_row < hi_row {
+            (lo_row / N, hi_row.div_ceil(N))
+        } else {
+            (0, 0)
+        };
+        row[..3 * x0].fill(background);
+        row[3 * x1..].fill(background);
+        // Per channel, the pixels' values from their sample columns' sums (a loop over pixels
+        // that the compiler vectorises), then interleaved.
+        let scale = 1.0 / (N * N) as f32;
+        for (acc, m) in acc.iter_mut().zip(means.iter_mut()) {
+            let sums = acc[x0 * N..x1 * N].chunks_exact(N);
+            for (m, q) in m[x0..x1].iter_mut().zip(sums) {
+                *m = BACKGROUND as f32 + q.iter().sum::<f32>() * scale;
+            }
+            acc[x0 * N..x1 * N].fill(0.0);
+        }
+        let [mr, mg, mb] = means;
+        for (((px, &r), &g), &b) in row[3 * x0..3 * x1]
+            .chunks_exact_mut(3)
+            .zip(&mr[x0..x1])
+            .zip(&mg[x0..x1])
+            .zip(&mb[x0..x1])
+        {
+            px[0] = convert(r);
+            px[1] = convert(g);
+            px[2] = convert(b);
+        }
+    }
+
+    /// Each blob's sample columns within [`EDGE_RADIUS`] of its centre on the sample row at
+    /// `sy` (dx increases with the column), and those inside its core, where the opacity is 1.
+    fn spans(&self, sy: f64) -> [Span; 3] {
+        std::array::from_fn(|k| {
+            let dy = (sy - self.blobs.centres[k].1) / self.blobs.side;
+            if dy.abs() >= EDGE_RADIUS {
+                return Span::default();
+            }
+            let dx = &self.dx[k];
+            let within = |r: f64| {
+                let half = (r * r - dy * dy).max(0.0).sqrt() as f32;
+                let i0 = dx.partition_point(|&d| d <= -half);
+                (i0, dx.partition_point(|&d| d < half).max(i0))
+            };
+            let (i0, i1) = within(EDGE_RADIUS);
+            let (c0, c1) = if dy.abs() < CORE_RADIUS {
+                within(CORE_RADIUS)
+            } else {
+                (i0, i0)
+            };
+            Span {
+                i0,
+                c0,
+                c1,
+                i1,
+                dy2: (dy * dy) as f32,
+                colour: self.colours[k],
+            }
+        })
+    }
+}
+
+/// Position of sample column (or row) `i` in pixels: i / N + ((i % N) + 0.5) / N, as in
+/// `supersample`.
+fn sample(i: usize) -> f64 {
+    (i / N) as f64 + ((i % N) as f64 + 0.5) / N as f64
 }
 
 /// One blob over one sample row: the sample columns `i0..i1` within its reach, of which `c0..c1`
@@ -245,17 +332,18 @@ unsafe fn edge_avx2(dx: &[f32], dy2: f32, c: [f32; 3], delta: [&mut [f32]; 3]) {
     edge(dx, dy2, c, delta);
 }
 
-/// The blob's Gaussian edge over samples at `dx` of one sample row (see [`Span::blend`]).
+/// The blob's edge over samples at `dx` of one sample row (see [`Span::blend`]): compositing with
+/// opacity a = 1 − S(t) is δ ← δ·S + c·(1 − S) = c + S·(δ − c).
 #[inline(always)]
 fn edge(dx: &[f32], dy2: f32, c: [f32; 3], [dr, dg, db]: [&mut [f32]; 3]) {
-    let (core, inv_sigma) = (CORE_RADIUS as f32, (1.0 / EDGE_SIGMA) as f32);
+    let c2 = (CORE_RADIUS * CORE_RADIUS) as f32;
+    let inv = (1.0 / (EDGE_RADIUS * EDGE_RADIUS - CORE_RADIUS * CORE_RADIUS)) as f32;
     for (((&d, r), g), b) in dx.iter().zip(dr).zip(dg).zip(db) {
-        let e = (((d * d + dy2).sqrt() - core) * inv_sigma).max(0.0);
-        let a = crate::simulate::fastmath::exp(-0.5 * e * e);
-        let keep = 1.0 - a;
-        *r = *r * keep + c[0] * a;
-        *g = *g * keep + c[1] * a;
-        *b = *b * keep + c[2] * a;
+        let t = ((d * d + dy2 - c2) * inv).clamp(0.0, 1.0);
+        let keep = t * t * t * (t * (6.0 * t - 15.0) + 10.0);
+        *r = c[0] + keep * (*r - c[0]);
+        *g = c[1] + keep * (*g - c[1]);
+        *b = c[2] + keep * (*b - c[2]);
     }
 }
 
@@ -311,6 +399,7 @@ mod tests {
             }
         }
         eprintln!("blobs: render within {worst:.2e} of the definition");
-        assert!(opacity(CORE_RADIUS + CUT_SIGMAS * EDGE_SIGMA) < 9e-8);
+        assert_eq!(opacity(CORE_RADIUS), 1.0);
+        assert_eq!(opacity(EDGE_RADIUS), 0.0);
     }
 }

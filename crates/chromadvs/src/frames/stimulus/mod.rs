@@ -3,7 +3,7 @@
 //!
 //! * `rainbow` — a horizontal hue rainbow whose intensity varies sinusoidally in time
 //!   ([`rainbow`]);
-//! * `blobs` — three Gaussian-edged colour blobs (red, green, blue) circling over dark grey
+//! * `blobs` — three soft-edged colour blobs (red, green, blue) circling over dark grey
 //!   ([`blobs`]);
 //! * `checker` — the 24-patch ColorChecker moving left and right in front of white
 //!   ([`checker`]);
@@ -28,7 +28,8 @@ pub use checker::checker_patch_rect;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::frames::{Frame, FrameSource, Pixels};
+use crate::frames::ahead::ReadAhead;
+use crate::frames::{to_u16, Frame, FrameSource, Pixels};
 
 /// Names accepted after `stimulus:`.
 pub const STIMULUS_NAMES: &[&str] = &["rainbow", "blobs", "checker", "checker-wave"];
@@ -136,13 +137,12 @@ impl Stimulus {
         if let Some(motion) = self.kind.chart_motion() {
             return checker::pixel(x, y, self.width, self.height, motion, t_s);
         }
-        let (w, h) = (self.width as f64, self.height as f64);
         match self.kind {
             StimulusKind::Blobs => {
                 let b = blobs::BlobFrame::at(self.width, self.height, t_s);
                 supersample(x, y, |sx, sy| b.rgb(sx, sy))
             }
-            _ => supersample(x, y, |sx, sy| self.rgb(sx / w, sy / h, t_s).map(|c| c as f64)),
+            _ => rainbow::pixel(x, self.width, rainbow::intensity(t_s)),
         }
     }
 
@@ -152,23 +152,33 @@ impl Stimulus {
     /// ([`checker::CoverageGrid`], the same values), and a row alike the one before is copied; the blobs are evaluated a row of samples at a
     /// time ([`blobs::render`], within [`blobs::RENDER_TOLERANCE`] of the definition).
     pub fn render(&self, t_s: f64) -> Vec<f32> {
+        self.render_as(t_s, |v| v)
+    }
+
+    /// [`Stimulus::render`] with every value passed through `convert` as it is written (e.g. to
+    /// 16 bits, [`Stimulus::frame`]), so no float frame is made first.
+    pub fn render_as<T>(&self, t_s: f64, convert: impl Fn(f32) -> T + Copy + Send + Sync) -> Vec<T>
+    where
+        T: Copy + Default + Send + Sync,
+    {
         let (w, h) = (self.width, self.height);
         match self.kind {
             StimulusKind::Rainbow => {
-                let row: Vec<f32> = (0..w).flat_map(|x| self.pixel(x, 0, t_s)).collect();
+                let i = rainbow::intensity(t_s);
+                let row: Vec<T> = (0..w).flat_map(|x| rainbow::pixel(x, w, i).map(convert)).collect();
                 row.repeat(h)
             }
-            StimulusKind::Blobs => blobs::render(w, h, t_s),
+            StimulusKind::Blobs => blobs::render_as(w, h, t_s, convert),
             StimulusKind::Checker | StimulusKind::CheckerWave => {
                 let motion = self.kind.chart_motion().unwrap_or(checker::Motion::Oscillate);
                 let grid = checker::CoverageGrid::new(&checker::Layout::moving(w, h, motion, t_s), w, h);
-                let background = [checker::BACKGROUND as f32; 3];
+                let background = [convert(checker::BACKGROUND as f32); 3];
                 // A row with the same overlaps as the one before it is a copy of that row.
                 let mut first = vec![0; h];
                 for y in 1..h {
                     first[y] = if grid.rows_alike(y, y - 1) { first[y - 1] } else { y };
                 }
-                let mut out = vec![0f32; w * h * 3];
+                let mut out = vec![T::default(); w * h * 3];
                 out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
                     if first[y] != y {
                         return;
@@ -177,7 +187,7 @@ impl Stimulus {
                     for (x, px) in row.chunks_exact_mut(3).enumerate() {
                         // Outside the chart body a pixel is the background, exactly.
                         if touched && grid.column_touched(x) {
-                            px.copy_from_slice(&grid.pixel(x, y));
+                            px.copy_from_slice(&grid.pixel(x, y).map(convert));
                         } else {
                             px.copy_from_slice(&background);
                         }
@@ -190,6 +200,18 @@ impl Stimulus {
                 }
                 out
             }
+        }
+    }
+}
+
+impl Stimulus {
+    /// The frame at `t_s` as [`StimulusSource`] gives it: [`Stimulus::render`] in 16 bits.
+    pub fn frame(&self, t_s: f64) -> Frame {
+        Frame {
+            t_s,
+            width: self.width,
+            height: self.height,
+            pixels: Pixels::Rgb16(self.render_as(t_s, to_u16)),
         }
     }
 }
@@ -212,15 +234,23 @@ fn supersample(x: usize, y: usize, f: impl Fn(f64, f64) -> [f64; 3]) -> [f32; 3]
     acc.map(|a| (a / (n * n) as f64) as f32)
 }
 
-/// A built-in stimulus as a frame source: [`Pixels::RgbF32`] frames at t = k / fps seconds for
-/// k = 0, 1, …, floor(duration · fps) (so a 1 s stimulus at 100 fps has 101 frames, from 0 to
-/// 1 s inclusive).
+/// A built-in stimulus as a frame source: frames at t = k / fps seconds for k = 0, 1, …,
+/// floor(duration · fps) (so a 1 s stimulus at 100 fps has 101 frames, from 0 to 1 s inclusive).
+///
+/// Frames are [`Pixels::Rgb16`], [`Stimulus::render`] rounded to 16 bits ([`crate::frames::to_u16`]):
+/// the frames a 16-bit PNG sequence of the stimulus holds, so `simulate --save-frames` saves
+/// exactly the frames that were simulated, and the simulator decodes them by table (a float
+/// frame's sRGB decode made a stimulus 2.5 times slower to simulate than its PNGs). Rounding moves a
+/// value by at most 7.6·10⁻⁶ of full scale, four orders of magnitude below a contrast threshold in
+/// log brightness. Frames are rendered ahead of the reader on the rayon pool, as a folder's are
+/// decoded ahead, so rendering overlaps with simulation.
 pub struct StimulusSource {
     stimulus: Stimulus,
     duration_s: f64,
     fps: f64,
     frames: usize,
     next: usize,
+    ahead: ReadAhead,
 }
 
 impl StimulusSource {
@@ -251,6 +281,7 @@ impl StimulusSource {
             fps,
             frames: last as usize + 1,
             next: 0,
+            ahead: ReadAhead::new(last as usize + 1),
         })
     }
 
@@ -283,14 +314,12 @@ impl FrameSource for StimulusSource {
         if self.next >= self.frames {
             return Ok(None);
         }
-        let t_s = self.next as f64 / self.fps;
+        let (stimulus, fps) = (self.stimulus, self.fps);
+        let frame = self
+            .ahead
+            .next(self.next, |k| move || Ok(stimulus.frame(k as f64 / fps)));
         self.next += 1;
-        Ok(Some(Frame {
-            t_s,
-            width: self.stimulus.width,
-            height: self.stimulus.height,
-            pixels: Pixels::RgbF32(self.stimulus.render(t_s)),
-        }))
+        frame.map(Some)
     }
 
     fn describe(&self) -> String {
@@ -321,7 +350,8 @@ mod tests {
         let mut n = 0;
         while let Some(f) = s.next_frame().unwrap() {
             assert_eq!(f.t_s, n as f64 / 100.0);
-            assert!(matches!(f.pixels, Pixels::RgbF32(_)));
+            let exact = s.stimulus().render(f.t_s);
+            assert_eq!(f.pixels, Pixels::Rgb16(exact.iter().map(|&v| to_u16(v)).collect()));
             n += 1;
         }
         assert_eq!(n, 101);

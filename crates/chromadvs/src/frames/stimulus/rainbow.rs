@@ -41,6 +41,25 @@ pub fn rgb(u: f64, t_s: f64) -> [f64; 3] {
     hue_rgb(HUE_SPAN * u.clamp(0.0, 1.0)).map(|c| c * i)
 }
 
+/// The rendered value of a pixel in column `x` of a `width`-wide frame, at intensity
+/// `intensity` ([`intensity`] of the frame time): the mean of [`rgb`] over the pixel's
+/// [`SUPERSAMPLE`]² point samples, which is `intensity` times the mean of the hue over the pixel's
+/// [`SUPERSAMPLE`] sample columns (the rainbow does not vary down the frame), accumulated in f64.
+///
+/// [`SUPERSAMPLE`]: super::SUPERSAMPLE
+pub fn pixel(x: usize, width: usize, intensity: f64) -> [f32; 3] {
+    let n = super::SUPERSAMPLE;
+    let mut acc = [0f64; 3];
+    for i in 0..n {
+        let u = (x as f64 + (i as f64 + 0.5) / n as f64) / width as f64;
+        let c = hue_rgb(HUE_SPAN * u.clamp(0.0, 1.0));
+        for k in 0..3 {
+            acc[k] += c[k];
+        }
+    }
+    acc.map(|a| (intensity * a / n as f64) as f32)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
