@@ -254,10 +254,16 @@ impl SampleGrid {
                 return Span::default();
             }
             let dx = &self.dx[k];
+            // The first column at or past offset `v` (in side units) from the centre, from where
+            // the sample positions put it (column i sits at (i + 0.5) / N pixels).
+            let guess = |v: f32| {
+                let i = (N as f64 * (self.blobs.centres[k].0 + v as f64 * self.blobs.side) - 0.5).ceil();
+                i.clamp(0.0, dx.len() as f64) as usize
+            };
             let within = |r: f64| {
                 let half = (r * r - dy * dy).max(0.0).sqrt() as f32;
-                let i0 = dx.partition_point(|&d| d <= -half);
-                (i0, dx.partition_point(|&d| d < half).max(i0))
+                let i0 = partition_near(dx, |d| d <= -half, guess(-half));
+                (i0, partition_near(dx, |d| d < half, guess(half)).max(i0))
             };
             let (i0, i1) = within(EDGE_RADIUS);
             let (c0, c1) = if dy.abs() < CORE_RADIUS {
@@ -275,6 +281,19 @@ impl SampleGrid {
             }
         })
     }
+}
+
+/// `v.partition_point(pred)` (`pred` true on a prefix of `v`), found by walking from `guess`,
+/// which is next to the answer: a binary search per span was a tenth of the render time.
+fn partition_near(v: &[f32], pred: impl Fn(f32) -> bool, guess: usize) -> usize {
+    let mut i = guess.min(v.len());
+    while i > 0 && !pred(v[i - 1]) {
+        i -= 1;
+    }
+    while i < v.len() && pred(v[i]) {
+        i += 1;
+    }
+    i
 }
 
 /// Position of sample column (or row) `i` in pixels: i / N + ((i % N) + 0.5) / N, as in
@@ -350,6 +369,20 @@ fn edge(dx: &[f32], dy2: f32, c: [f32; 3], [dr, dg, db]: [&mut [f32]; 3]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn partition_near_is_partition_point_from_any_guess() {
+        let v: Vec<f32> = (0..50).map(|i| (i as f32 - 20.0) * 0.25).collect();
+        for cut in [-6.0f32, -5.0, -0.1, 0.0, 0.3, 7.25, 9.0] {
+            for guess in [0, 1, 19, 20, 21, 49, 50, 80] {
+                assert_eq!(
+                    partition_near(&v, |d| d <= cut, guess),
+                    v.partition_point(|&d| d <= cut)
+                );
+                assert_eq!(partition_near(&v, |d| d < cut, guess), v.partition_point(|&d| d < cut));
+            }
+        }
+    }
 
     #[test]
     fn cores_show_pure_colours() {
