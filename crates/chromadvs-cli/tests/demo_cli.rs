@@ -79,10 +79,13 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
         assert_eq!((decoded.width(), decoded.height()), (w, h), "{src}");
         n += 1;
     }
-    assert!(n >= 29, "only {n} pictures");
+    assert!(n >= 35, "only {n} pictures");
+    // The learned network's panel (E) beside the paper's methods, in Fig. 2 and Fig. 4.
     for fig in [
         "fig2_rainbow_C.gif",
         "fig2_blobs_D.gif",
+        "fig2_blobs_E.gif",
+        "fig4_checker_E.png",
         "fig3_qe.png",
         "fig4_checker_B.png",
         "trace_W.png",
@@ -100,13 +103,19 @@ fn demo_report_is_complete_and_its_numbers_are_reproducible() {
     let protocols = [("known", "true first frame"), ("white", "white"), ("blind", "grey")];
     for (table, (head, (start, words))) in doc.select(&tables).zip(starts.iter().zip(protocols)) {
         assert!(head.contains(words), "{head}");
-        let mut n = 0;
+        let (mut n, mut learned) = (0, 0);
         for td in table.select(&cell) {
             let recon = td.value().attr("data-recon").unwrap();
             assert!(recon.ends_with(&format!("_{start}")), "{recon} in the {start} table");
             n += 1;
+            learned += recon.ends_with("learned_blind") as usize;
         }
         assert!(n >= 4 * 3 * 3, "{start}: {n} numbers");
+        // The learned network starts from events alone: it is scored in the blind table, every scene.
+        assert_eq!(learned > 0, start == "blind", "{start}: {learned} learned numbers");
+        if start == "blind" {
+            assert!(learned >= 4 * 3, "{learned} learned numbers");
+        }
     }
     // The selectivity table shows both filter settings.
     assert!(text.contains("IR cut") && text.contains("700 nm"));

@@ -65,6 +65,9 @@ b.setAttribute('data-images-outside',out.length);b.setAttribute('data-outside-li
 var s=document.getElementById('image-check');s.textContent=ok+' of '+im.length+' images loaded';
 s.className=(ok==im.length)?'ok':'bad';});";
 
+/// Caption of the learned network's panel, shown next to the paper's methods.
+const LEARNED_CAPTION: &str = "chromadvs' learned network (--method learned), from events alone: no start frame, its output is relative intensity in sRGB (MODEL_CARD.md)";
+
 /// One row of panels: the animations (`gif`) or the stills, labelled as such; each panel scales to
 /// its share of the column.
 fn panels(out: &mut String, pictures: &[Picture], fig: &str, name: &str, captions: &[(&str, &str)], gif: bool) {
@@ -116,6 +119,7 @@ pub fn write_report(
         ("B", "as the silicon sees it: each pixel's photocurrent after its colour filter and QE, in its channel's colour (W grey), scaled so the brightest is full scale"),
         ("C", "DVS 2D histogram of the events between two frames: ON white, OFF black, no event grey"),
         ("D", "naive reconstruction (paper III.A) from the true first frame"),
+        ("E", LEARNED_CAPTION),
     ];
     h.push_str("<h2>Fig. 2: colour events from the paper's stimuli</h2>\n");
     for name in ["rainbow", "blobs"] {
@@ -134,9 +138,10 @@ pub fn write_report(
         ),
         ("C", "naive reconstruction from a white start (the paper's protocol)"),
         ("D", "computational (Poisson) reconstruction from a white start"),
+        ("E", LEARNED_CAPTION),
     ];
     h.push_str("<h2>Fig. 4: the ColorChecker waved in front of a white background, 120 × 80</h2>\n");
-    h.push_str("<p>As in the paper, “objects moving in front of a white background, where the initial frame could be pure white”: every reconstruction starts from white, which is right before the chart enters. The colour pipeline undoes the sensor model's channel crosstalk, then applies the paper's white balance (grey world and W scaling). A patch is scored only in frames where it is wholly in view.</p>\n");
+    h.push_str("<p>As in the paper, “objects moving in front of a white background, where the initial frame could be pure white”: the paper's methods (C, D) start from white, which is right before the chart enters. The colour pipeline undoes the sensor model's channel crosstalk, then applies the paper's white balance (grey world and W scaling). E, the learned network, knows no start frame: it is scored with the blind start below. A patch is scored only in frames where it is wholly in view.</p>\n");
     panels(&mut h, pictures, "fig4", "checker", &fig4, true);
     panels(&mut h, pictures, "fig4", "checker", &fig4, false);
     // Per-patch ΔE00.

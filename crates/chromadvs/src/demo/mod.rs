@@ -20,7 +20,7 @@ use crate::sensor::presets::preset;
 use crate::spectral::selectivity::selectivity;
 use crate::spectral::Illuminant;
 use images::gif_and_still;
-use scene::{recon_dir, SceneResult, SceneSpec, Start, METHODS};
+use scene::{methods_for, recon_dir, SceneResult, SceneSpec, Start};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -166,7 +166,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
     let specs = scenes();
     let mut steps = Steps {
         done: 0,
-        total: specs.len() * (1 + METHODS.len() * Start::ALL.len()) + 8,
+        total: specs.len() * (1 + Start::ALL.iter().map(|&s| methods_for(s).len()).sum::<usize>()) + 8,
         progress,
     };
     let mut results = Vec::new();
@@ -175,7 +175,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
         let (dir, simulation) = scene::simulate(spec, root)?;
         let mut methods = Vec::new();
         for start in Start::ALL {
-            for m in METHODS {
+            for m in methods_for(start) {
                 steps.step(&format!(
                     "{}: {} reconstruction, {} start",
                     spec.name,
@@ -247,6 +247,12 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
             let start = scene::figure_start(&r.spec);
             panel("C", &recon_dir(&r.dir, Method::Naive, start), false, &mut pictures)?;
             panel("D", &recon_dir(&r.dir, Method::Poisson, start), false, &mut pictures)?;
+            panel(
+                "E",
+                &recon_dir(&r.dir, Method::Learned, Start::Blind),
+                false,
+                &mut pictures,
+            )?;
         } else {
             panel("B", &r.dir.join("truth"), true, &mut pictures)?;
             let hist = r.dir.join("histogram");
@@ -255,6 +261,12 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
             panel(
                 "D",
                 &recon_dir(&r.dir, Method::Naive, scene::figure_start(&r.spec)),
+                false,
+                &mut pictures,
+            )?;
+            panel(
+                "E",
+                &recon_dir(&r.dir, Method::Learned, Start::Blind),
                 false,
                 &mut pictures,
             )?;

@@ -91,8 +91,18 @@ pub struct SceneResult {
     pub methods: Vec<MethodResult>,
 }
 
-/// The methods every scene is reconstructed with.
+/// The methods every scene is reconstructed with, from every start.
 pub const METHODS: [Method; 3] = [Method::Naive, Method::Poisson, Method::Complementary];
+
+/// The methods reconstructed from `start`: [`METHODS`], and from the blind start also the learned
+/// network, which starts from events alone whatever `--init` says.
+pub fn methods_for(start: Start) -> Vec<Method> {
+    let mut methods = METHODS.to_vec();
+    if start == Start::Blind {
+        methods.push(Method::Learned);
+    }
+    methods
+}
 
 /// Bin length matching the stimulus frame period, ms.
 pub fn bin_ms(spec: &SceneSpec) -> f64 {
