@@ -5,24 +5,27 @@
 //! photocurrents; the [`simulate::Simulator`] turns photocurrents into time-ordered events, which go to an
 //! [`formats::EventSink`]. [`spectral`] gives scenes as spectra (illuminants, reflectances,
 //! hyperspectral cubes) instead of RGB.
+//!
+//! The event IO layer (events, stream metadata, the source and sink traits, every format, conversion,
+//! the memory budget and the error type) is the `chromadvs-io` crate, usable without the simulator; it
+//! is re-exported here at its old paths: [`event`], [`formats`], [`limits`], [`error`], and the file
+//! helpers under [`io`].
 
 pub mod config;
 pub mod demo;
 pub mod denoise;
-pub mod error;
 pub mod evaluate;
-pub mod event;
-pub mod formats;
 pub mod frames;
 pub mod io;
-pub mod limits;
 pub mod reconstruct;
 pub mod rendering;
 pub mod sensor;
 pub mod simulate;
 pub mod spectral;
+
 #[doc(hidden)]
-pub mod test_skips;
+pub use chromadvs_io::test_skips;
+pub use chromadvs_io::{error, event, formats, limits};
 
 pub use error::{Error, Result};
 pub use event::{Event, EventBatch, Polarity};

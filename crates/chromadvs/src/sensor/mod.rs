@@ -4,8 +4,12 @@
 //! Each input pixel is taken as three monochromatic primaries (650, 510 and 470 nm by default, as in
 //! the paper), so channel c sees I_c = Σ_k v_k · QE_c(λ_k) / N, where N makes full-scale white on the
 //! most sensitive channel of the CFA give exactly 1.
+//!
+//! The plain data an event file records of its sensor (the [`Cfa`], [`MAX_SENSOR_SIDE`], the preset names)
+//! is defined in `chromadvs-io` (`chromadvs_io::sensor`), so the event formats need no sensor model;
+//! it is re-exported here at its old paths, and [`Sensor`] implements its [`SensorMeta`] for readers.
 
-pub mod cfa;
+pub use chromadvs_io::sensor::{cfa, SensorMeta, MAX_SENSOR_SIDE};
 pub mod params;
 pub mod presets;
 pub mod qe;
@@ -142,8 +146,15 @@ fn default_primaries() -> [f64; 3] {
     DEFAULT_PRIMARIES_NM
 }
 
-/// Largest sensor side accepted, pixels (event formats store coordinates in 16 bits).
-pub const MAX_SENSOR_SIDE: usize = 65535;
+impl SensorMeta for Sensor {
+    fn cfa(&self) -> &Cfa {
+        &self.cfa
+    }
+
+    fn thresholds(&self) -> (f64, f64) {
+        (self.pixel.theta_on, self.pixel.theta_off)
+    }
+}
 
 impl Sensor {
     /// Resolves a `qe` field: `builtin:sdavis192`, `builtin:mono` or a CSV path (relative paths are

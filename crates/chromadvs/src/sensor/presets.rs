@@ -17,8 +17,9 @@
 use super::{Cfa, ChannelOverrides, PixelParams, QeCurves, Sensor, DEFAULT_PRIMARIES_NM};
 use crate::error::{Error, Result};
 
-/// Names of the built-in presets.
-pub const PRESET_NAMES: [&str; 3] = ["sdavis192", "davis346-color", "mono"];
+/// Names of the built-in presets (defined in `chromadvs-io`, whose messages name them; the tests of
+/// [`super`] load each one).
+pub use chromadvs_io::sensor::PRESET_NAMES;
 
 /// The preset called `name`.
 pub fn preset(name: &str) -> Result<Sensor> {

@@ -65,24 +65,8 @@ impl ApsConfig {
     }
 }
 
-/// One APS frame: raw mosaic values (one per pixel, the pixel's own CFA channel), row-major.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ApsFrame {
-    /// Exposure start, µs.
-    pub t_start_us: i64,
-    /// Exposure end, µs.
-    pub t_end_us: i64,
-    /// Frame number, from 0.
-    pub index: u64,
-    /// ADC bits of the values.
-    pub bits: u32,
-    /// Width, pixels.
-    pub width: usize,
-    /// Height, pixels.
-    pub height: usize,
-    /// Digital numbers, 0..2^bits − 1.
-    pub values: Vec<u16>,
-}
+/// One APS frame (the data type lives in `chromadvs-io`, whose formats store it).
+pub use chromadvs_io::event::ApsFrame;
 
 /// Integration state.
 pub(crate) struct ApsState {

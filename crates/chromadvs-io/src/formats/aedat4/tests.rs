@@ -7,10 +7,10 @@ use super::schema::{self, IoHeader, TableEntry};
 use super::writer::{PACKET_EVENTS, PACKET_SPAN_US};
 use super::MAGIC;
 use crate::error::Error;
+use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::formats::{create_sink, open_input, read_all, EventSource, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::sensor::Cfa;
-use crate::simulate::ApsFrame;
 use proptest::prelude::*;
 use std::path::{Path, PathBuf};
 

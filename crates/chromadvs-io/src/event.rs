@@ -1,4 +1,5 @@
-//! Events and batches of events: the currency between the simulator, formats and reconstruction.
+//! Events and batches of events: the currency between the simulator, formats and reconstruction; and
+//! [`ApsFrame`], the intensity frames some formats carry beside the events.
 //!
 //! Time is in microseconds (`i64`) everywhere in memory. Coordinates have their origin at the top-left
 //! pixel, x to the right, y down.
@@ -143,9 +144,28 @@ impl FromIterator<Event> for EventBatch {
     }
 }
 
-/// A batch of `(t µs, x, y, polarity)` events, for unit tests.
-#[cfg(test)]
-pub(crate) fn batch_of(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
+/// One APS frame: raw mosaic values (one per pixel, the pixel's own CFA channel), row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ApsFrame {
+    /// Exposure start, µs.
+    pub t_start_us: i64,
+    /// Exposure end, µs.
+    pub t_end_us: i64,
+    /// Frame number, from 0.
+    pub index: u64,
+    /// ADC bits of the values.
+    pub bits: u32,
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// Digital numbers, 0..2^bits − 1.
+    pub values: Vec<u16>,
+}
+
+/// A batch of `(t µs, x, y, polarity)` events, for unit tests (here and in `chromadvs`).
+#[doc(hidden)]
+pub fn batch_of(ev: &[(i64, u16, u16, bool)]) -> EventBatch {
     let mut b = EventBatch::default();
     for &(t, x, y, p) in ev {
         b.t.push(t);

@@ -2,8 +2,8 @@
 
 use super::EventSink;
 use crate::error::Result;
+use crate::event::ApsFrame;
 use crate::event::EventBatch;
-use crate::simulate::ApsFrame;
 
 /// Counts events and ON events; keeps nothing.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]

@@ -35,11 +35,11 @@ pub mod text;
 mod robustness_tests;
 
 use crate::error::{Error, Result};
+use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::io::output::Outputs;
 use crate::limits::Limits;
-use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
-use crate::simulate::ApsFrame;
+use crate::sensor::{Cfa, SensorMeta, MAX_SENSOR_SIDE};
 use format::extension;
 pub use format::Format;
 use std::io::{Read, Seek};
@@ -263,11 +263,11 @@ pub struct SourceOptions {
 
 impl SourceOptions {
     /// These options with the CFA and thresholds of `sensor` assumed for files that record none (what
-    /// `--sensor` does for readers).
-    pub fn assume_sensor(mut self, sensor: Option<&crate::sensor::Sensor>) -> SourceOptions {
+    /// `--sensor` does for readers). `chromadvs::sensor::Sensor` implements [`SensorMeta`].
+    pub fn assume_sensor<S: SensorMeta + ?Sized>(mut self, sensor: Option<&S>) -> SourceOptions {
         if let Some(s) = sensor {
-            self.cfa = Some(s.cfa.clone());
-            self.thresholds = Some((s.pixel.theta_on, s.pixel.theta_off));
+            self.cfa = Some(s.cfa().clone());
+            self.thresholds = Some(s.thresholds());
         }
         self
     }
@@ -627,7 +627,7 @@ pub fn unrecorded(format: Format, info: &StreamInfo) -> Option<String> {
     if lost.is_empty() {
         return None;
     }
-    let sensor = if crate::sensor::presets::PRESET_NAMES.contains(&info.sensor_name.as_str()) {
+    let sensor = if crate::sensor::PRESET_NAMES.contains(&info.sensor_name.as_str()) {
         info.sensor_name.clone()
     } else {
         "NAME|FILE.toml".into()

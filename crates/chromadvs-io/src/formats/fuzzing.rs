@@ -6,7 +6,15 @@
 
 use super::{open_input, EventSource, Input, SourceOptions};
 use crate::event::EventBatch;
-use crate::simulate::rng::mix64;
+
+/// SplitMix64's finaliser (the simulator's `simulate::rng::mix64`, repeated here so the IO crate does
+/// not depend on the simulator).
+#[inline]
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
 
 /// A small counter-based random generator (splitmix64), so a seed reproduces a run exactly.
 #[derive(Clone, Debug)]

@@ -1,0 +1,9 @@
+//! File helpers shared by every writer: safe outputs (checked paths, unique temporary names, renames on
+//! success, outputs of one run committed together), interruption by signals and files written on a
+//! background thread.
+
+pub mod atomic;
+pub mod background;
+pub mod interrupt;
+pub mod output;
+pub mod output_dir;
