@@ -7,7 +7,9 @@
 /// Polarity of a DVS event: ON (brightness went up by a threshold) or OFF (down).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Polarity {
+    /// Brightness fell by a threshold (stored as 0).
     Off = 0,
+    /// Brightness rose by a threshold (stored as 1).
     On = 1,
 }
 

@@ -51,6 +51,8 @@
 //! # Ok::<(), chromadvs_io::Error>(())
 //! ```
 
+#![deny(missing_docs)]
+
 pub mod error;
 pub mod event;
 pub mod formats;

@@ -6,9 +6,13 @@ use std::fmt;
 /// A colour channel of the sensor: a filter colour, or W for an unfiltered pixel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub enum Channel {
+    /// Red filter.
     R,
+    /// Green filter.
     G,
+    /// Blue filter.
     B,
+    /// No filter (white): the whole spectrum the pixel responds to.
     W,
 }
 
