@@ -61,12 +61,7 @@ fn tonic_sees_the_filler_record_as_one_extra_event() {
     let got = columns(&out);
     assert_eq!(got.len(), ev.len() + 1);
     assert_eq!((got.x[0], got.y[0], got.p[0], got.t[0]), (345, 259, false, ev.t[0]));
-    let rest = EventBatch {
-        t: got.t[1..].to_vec(),
-        x: got.x[1..].to_vec(),
-        y: got.y[1..].to_vec(),
-        p: got.p[1..].to_vec(),
-    };
+    let rest = got.slice(1..got.len());
     assert_same("tonic after the filler", &rest, &ev);
     assert_same(
         "our reader",

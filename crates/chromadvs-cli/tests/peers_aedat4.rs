@@ -58,13 +58,7 @@ fn write_ours(path: &Path, compression: &str) -> (StreamInfo, EventBatch, Vec<Ap
 }
 
 fn write_range(sink: &mut dyn chromadvs::formats::EventSink, e: &EventBatch, a: usize, b: usize) {
-    sink.write_batch(&EventBatch {
-        t: e.t[a..b].to_vec(),
-        x: e.x[a..b].to_vec(),
-        y: e.y[a..b].to_vec(),
-        p: e.p[a..b].to_vec(),
-    })
-    .unwrap();
+    sink.write_batch(&e.slice(a..b)).unwrap();
 }
 
 #[test]

@@ -38,12 +38,7 @@ fn write(path: &Path, format: &str, compression: Option<&str>, info: &StreamInfo
     // Odd batch sizes, so chunks fill across batches.
     for part in events.t.chunks(30_001).enumerate().map(|(i, c)| (i * 30_001, c.len())) {
         let (lo, n) = part;
-        let b = EventBatch {
-            t: events.t[lo..lo + n].to_vec(),
-            x: events.x[lo..lo + n].to_vec(),
-            y: events.y[lo..lo + n].to_vec(),
-            p: events.p[lo..lo + n].to_vec(),
-        };
+        let b = events.slice(lo..lo + n);
         sink.write_batch(&b).unwrap();
     }
     sink.finish().unwrap();

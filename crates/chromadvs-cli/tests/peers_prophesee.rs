@@ -56,12 +56,7 @@ fn write(path: &Path, format: &str, info: &StreamInfo, events: &EventBatch) {
     // Several batches, as a streaming producer would send them.
     for c in (0..events.len()).step_by(4099) {
         let end = (c + 4099).min(events.len());
-        let part = EventBatch {
-            t: events.t[c..end].to_vec(),
-            x: events.x[c..end].to_vec(),
-            y: events.y[c..end].to_vec(),
-            p: events.p[c..end].to_vec(),
-        };
+        let part = events.slice(c..end);
         sink.write_batch(&part).unwrap();
     }
     sink.finish().unwrap();

@@ -92,6 +92,13 @@ impl EventBatch {
         self.p.clear();
     }
 
+    /// Events `range` of this batch, as a new batch.
+    pub fn slice(&self, range: std::ops::Range<usize>) -> EventBatch {
+        let mut b = EventBatch::with_capacity(range.len());
+        b.extend_from(self, range);
+        b
+    }
+
     /// Appends events `range` of `other`.
     pub fn extend_from(&mut self, other: &EventBatch, range: std::ops::Range<usize>) {
         self.t.extend_from_slice(&other.t[range.clone()]);
@@ -205,5 +212,8 @@ mod tests {
         c.extend_from(&b, 1..2);
         c.extend_kept(&b, &[true, false]);
         assert_eq!(c.iter().collect::<Vec<_>>(), [events[1], events[0]]);
+        assert_eq!(b.slice(1..2).iter().collect::<Vec<_>>(), [events[1]]);
+        assert_eq!(b.slice(0..2), b);
+        assert!(b.slice(2..2).is_empty());
     }
 }

@@ -33,12 +33,7 @@ fn batches(ev: &EventBatch) -> Vec<EventBatch> {
         .step_by(1 << 16)
         .map(|start| {
             let end = ev.len().min(start + (1 << 16));
-            EventBatch {
-                t: ev.t[start..end].to_vec(),
-                x: ev.x[start..end].to_vec(),
-                y: ev.y[start..end].to_vec(),
-                p: ev.p[start..end].to_vec(),
-            }
+            ev.slice(start..end)
         })
         .collect()
 }

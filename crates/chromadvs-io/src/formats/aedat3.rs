@@ -928,12 +928,7 @@ mod tests {
             let mut batches = Vec::new();
             let mut from = 0;
             for c in cuts.into_iter().chain([events.len()]) {
-                batches.push(EventBatch {
-                    t: events.t[from..c].to_vec(),
-                    x: events.x[from..c].to_vec(),
-                    y: events.y[from..c].to_vec(),
-                    p: events.p[from..c].to_vec(),
-                });
+                batches.push(events.slice(from..c));
                 from = c;
             }
             write(&path, &info, &batches).unwrap();

@@ -1376,13 +1376,7 @@ mod tests {
             let mut s = create_with(&path, &info, &SinkOptions::default(), two).unwrap();
             for c in (0..ev.len()).step_by(chunk) {
                 let r = c..(c + chunk).min(ev.len());
-                s.write_batch(&EventBatch {
-                    t: ev.t[r.clone()].to_vec(),
-                    x: ev.x[r.clone()].to_vec(),
-                    y: ev.y[r.clone()].to_vec(),
-                    p: ev.p[r].to_vec(),
-                })
-                .unwrap();
+                s.write_batch(&ev.slice(r)).unwrap();
             }
             s.finish().unwrap();
             files.push(std::fs::read(&path).unwrap());

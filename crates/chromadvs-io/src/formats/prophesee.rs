@@ -1008,12 +1008,7 @@ pub(crate) mod test_support {
         let path = dir.path().join(if format == "dat" { "x.dat" } else { "x.raw" });
         let mut s = create(&path, info, &SinkOptions::default()).unwrap();
         let half = b.len() / 2;
-        let part = |r: std::ops::Range<usize>| EventBatch {
-            t: b.t[r.clone()].to_vec(),
-            x: b.x[r.clone()].to_vec(),
-            y: b.y[r.clone()].to_vec(),
-            p: b.p[r].to_vec(),
-        };
+        let part = |r: std::ops::Range<usize>| b.slice(r);
         s.write_batch(&part(0..half)).unwrap();
         s.write_batch(&part(half..b.len())).unwrap();
         s.finish().unwrap();

@@ -875,12 +875,7 @@ fn arb_stream() -> impl Strategy<Value = (usize, usize, Vec<EventBatch>)> {
             let mut c = cuts.iter().cycle();
             while i < all.len() {
                 let n = (*c.next().unwrap()).min(all.len() - i);
-                batches.push(EventBatch {
-                    t: all.t[i..i + n].to_vec(),
-                    x: all.x[i..i + n].to_vec(),
-                    y: all.y[i..i + n].to_vec(),
-                    p: all.p[i..i + n].to_vec(),
-                });
+                batches.push(all.slice(i..i + n));
                 i += n;
             }
             (w, h, batches)

@@ -61,12 +61,7 @@ fn write_file(path: &Path, layout: &str, comp: Option<&str>, info: &StreamInfo, 
     for part in 0..b.len().div_ceil(batch.max(1)) {
         let lo = part * batch;
         let hi = (lo + batch).min(b.len());
-        let chunk = EventBatch {
-            t: b.t[lo..hi].to_vec(),
-            x: b.x[lo..hi].to_vec(),
-            y: b.y[lo..hi].to_vec(),
-            p: b.p[lo..hi].to_vec(),
-        };
+        let chunk = b.slice(lo..hi);
         s.write_batch(&chunk).unwrap();
     }
     s.finish().unwrap();
