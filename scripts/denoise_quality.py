@@ -115,8 +115,9 @@ def measure(exe, work, duration, seed):
     counts = [labels.count(v) for v in range(4)]
     rows = []
     for method, extra in METHODS:
-        out = run([exe, "filter", str(mixed), "-o", str(work / "out.txt"), "--method", method, *extra,
-                   "--labels", str(mixed.with_suffix(".labels.npy")), "--json", "-q"])
+        # One scratch output, replaced by each method (filter keeps an existing file without --overwrite).
+        out = run([exe, "filter", str(mixed), "-o", str(work / "out.txt"), "--overwrite", "--method", method,
+                   *extra, "--labels", str(mixed.with_suffix(".labels.npy")), "--json", "-q"])
         r = json.loads(out)
         sc = r["labels"]
         removed = {}
