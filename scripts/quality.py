@@ -135,6 +135,42 @@ def video_report(L, a, rows):
     L.append("Best by raw SSIM: " + "; ".join(
         f"{k}: {b['method']}{' with denoising' if b['denoise'] != 'none' else ''} (SSIM {b['ssim']:.3f}, "
         f"ΔE00 {b['de']:.2f})" for k, b in best.items()) + ".\n")
+    learned_against_firenet(L, rows)
+
+
+# FireNet (38k parameters, 2020) on the same carphone events, colour by CFA sub-images, as issue 13
+# measured it with its authors' evaluation code; not rerun here. Target: SSIM ≥ FireNet + 0.05 and
+# ΔE00 ≤ 0.85 × FireNet's.
+FIRENET = {"typical": (0.47, 19.9), "ideal": (0.54, 21.0)}
+
+
+def learned_against_firenet(L, rows):
+    """The learned method's rows beside FireNet's numbers and issue 13's targets."""
+    learned = [r for r in rows if r["method"] == "learned" and r["denoise"] == "none"]
+    if not learned:
+        return
+    L.append("### The learned method against FireNet (issue 13, part 3)\n")
+    L.append("`reconstruct --method learned` (model card: "
+             "`crates/chromadvs/src/reconstruct/learned/MODEL_CARD.md`; trained only on chromadvs' own "
+             "simulation of scikit-image's sample images and procedural scenes, never on video) on the rows "
+             "above, beside FireNet's numbers on the same events as issue 13 measured them (its authors' "
+             "code, colour by CFA sub-images; not rerun here), and the issue's target (SSIM ≥ FireNet + 0.05, "
+             "ΔE00 ≤ 0.85 × FireNet's).\n")
+    L.append("| pixels | learned SSIM | learned ΔE00 | best other method (SSIM / ΔE00) | FireNet SSIM / ΔE00 | "
+             "target SSIM ≥ / ΔE00 ≤ | met |")
+    L.append("|---|---|---|---|---|---|---|")
+    for r in learned:
+        fs, fd = FIRENET[r["realism"]]
+        ts, td = fs + 0.05, 0.85 * fd
+        others = [x for x in rows if x["realism"] == r["realism"] and x["method"] != "learned"]
+        b = max(others, key=lambda x: x["ssim"])
+        met = ("yes" if r["ssim"] >= ts and r["de"] <= td else
+               "no" + ("" if r["ssim"] < ts and r["de"] > td else
+                       (": ΔE00" if r["ssim"] >= ts else ": SSIM")))
+        L.append(f"| {r['realism']} | {r['ssim']:.3f} | {r['de']:.2f} | {b['method']}"
+                 f"{' + denoise' if b['denoise'] != 'none' else ''} {b['ssim']:.3f} / {b['de']:.2f} | "
+                 f"{fs:.2f} / {fd:.1f} | {ts:.2f} / {td:.1f} | {met} |")
+    L.append("")
 
 
 def fmt(v, digits):
