@@ -1,7 +1,8 @@
 //! NumPy `.npy` arrays of 32-bit floats: a writer (format version 1.0, little-endian `<f4`,
 //! C order, written atomically) and a defensive reader (versions 1.0–3.0, `<f4` or `<f8`
 //! converted to f32, C order) that checks every header field against the file's real size before
-//! allocating anything.
+//! allocating anything. The header is read by the event readers' parser,
+//! [`chromadvs_io::formats::npy::read_npy_header`], so there is one `.npy` header parser.
 //!
 //! Format: <https://numpy.org/doc/stable/reference/generated/numpy.lib.format.html>.
 
@@ -10,14 +11,12 @@ use std::io::{Read, Write};
 use std::path::Path;
 
 use crate::error::{Error, Result};
+use crate::formats::npy::{read_npy_header, Lit};
 use crate::io::atomic::AtomicFile;
 
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
 /// Alignment of the data start, in bytes (the NPY spec asks for 64).
 const ALIGN: usize = 64;
-/// Largest header accepted by the reader, in bytes (NumPy itself limits headers to 10 000 bytes
-/// by default; allow more but not unbounded).
-const MAX_HEADER_BYTES: usize = 1 << 20;
 
 /// The header bytes (magic, version, length, dict, padding, `\n`) of a version 1.0 `<f4` C-order
 /// file with `shape`. Its length is a multiple of 64.
@@ -82,145 +81,6 @@ pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
     f.commit()
 }
 
-/// A parsed header value.
-#[derive(Debug, PartialEq)]
-enum Value {
-    Str(String),
-    Bool(bool),
-    Tuple(Vec<usize>),
-}
-
-/// A tiny parser for the Python dict literal in an NPY header.
-struct Parser<'a> {
-    s: &'a [u8],
-    i: usize,
-}
-
-impl Parser<'_> {
-    fn ws(&mut self) {
-        while self.i < self.s.len() && self.s[self.i].is_ascii_whitespace() {
-            self.i += 1;
-        }
-    }
-
-    fn eat(&mut self, c: u8) -> bool {
-        self.ws();
-        if self.s.get(self.i) == Some(&c) {
-            self.i += 1;
-            true
-        } else {
-            false
-        }
-    }
-
-    fn string(&mut self) -> std::result::Result<String, String> {
-        self.ws();
-        let q = match self.s.get(self.i) {
-            Some(&q @ (b'\'' | b'"')) => q,
-            _ => return Err(format!("expected a quoted string at header byte {}", self.i)),
-        };
-        let start = self.i + 1;
-        let end = self.s[start..]
-            .iter()
-            .position(|&c| c == q)
-            .ok_or("unterminated string in header")?
-            + start;
-        self.i = end + 1;
-        String::from_utf8(self.s[start..end].to_vec()).map_err(|_| "header is not UTF-8".to_string())
-    }
-
-    fn value(&mut self) -> std::result::Result<Value, String> {
-        self.ws();
-        match self.s.get(self.i) {
-            Some(b'\'' | b'"') => Ok(Value::Str(self.string()?)),
-            Some(b'(') => {
-                self.i += 1;
-                let mut dims = Vec::new();
-                loop {
-                    if self.eat(b')') {
-                        break;
-                    }
-                    self.ws();
-                    let start = self.i;
-                    while self.i < self.s.len() && self.s[self.i].is_ascii_digit() {
-                        self.i += 1;
-                    }
-                    // Python 2 era files may write long integers as `3L`.
-                    let digits = std::str::from_utf8(&self.s[start..self.i]).unwrap_or("");
-                    if self.s.get(self.i) == Some(&b'L') {
-                        self.i += 1;
-                    }
-                    let d: usize = digits
-                        .parse()
-                        .map_err(|_| format!("bad shape dimension at header byte {start}"))?;
-                    dims.push(d);
-                    if !self.eat(b',') {
-                        if self.eat(b')') {
-                            break;
-                        }
-                        return Err(format!("bad shape tuple at header byte {}", self.i));
-                    }
-                }
-                Ok(Value::Tuple(dims))
-            }
-            _ => {
-                let rest = &self.s[self.i..];
-                if rest.starts_with(b"True") {
-                    self.i += 4;
-                    Ok(Value::Bool(true))
-                } else if rest.starts_with(b"False") {
-                    self.i += 5;
-                    Ok(Value::Bool(false))
-                } else {
-                    Err(format!("unexpected value at header byte {}", self.i))
-                }
-            }
-        }
-    }
-
-    /// Parses `{'descr': ..., 'fortran_order': ..., 'shape': ...}` into (descr, fortran, shape).
-    fn dict(&mut self) -> std::result::Result<(String, bool, Vec<usize>), String> {
-        if !self.eat(b'{') {
-            return Err("header does not start with '{'".into());
-        }
-        let (mut descr, mut fortran, mut shape) = (None, None, None);
-        loop {
-            if self.eat(b'}') {
-                break;
-            }
-            let key = self.string()?;
-            if !self.eat(b':') {
-                return Err(format!("expected ':' after key '{key}'"));
-            }
-            let v = self.value()?;
-            match (key.as_str(), v) {
-                ("descr", Value::Str(s)) => descr = Some(s),
-                ("fortran_order", Value::Bool(b)) => fortran = Some(b),
-                ("shape", Value::Tuple(t)) => shape = Some(t),
-                (k @ ("descr" | "fortran_order" | "shape"), _) => {
-                    return Err(format!("key '{k}' has a value of the wrong type"))
-                }
-                (k, _) => return Err(format!("unexpected key '{k}'")),
-            }
-            if !self.eat(b',') {
-                if self.eat(b'}') {
-                    break;
-                }
-                return Err(format!("expected ',' or '}}' at header byte {}", self.i));
-            }
-        }
-        self.ws();
-        if self.i != self.s.len() {
-            return Err("trailing bytes after the header dict".into());
-        }
-        Ok((
-            descr.ok_or("header has no 'descr'")?,
-            fortran.ok_or("header has no 'fortran_order'")?,
-            shape.ok_or("header has no 'shape'")?,
-        ))
-    }
-}
-
 /// A parsed `.npy` header.
 pub(crate) struct NpyHeader {
     /// The dtype string, e.g. `<f4`.
@@ -235,51 +95,29 @@ pub(crate) struct NpyHeader {
     pub file_len: u64,
 }
 
-/// Reads and checks the header of the `.npy` file `f` (at its start): magic, version (1.0, 2.0,
-/// 3.0), header length within the file and dict syntax. Errors name `path`.
+/// Reads and checks the header of the `.npy` file `f` (at its start) with the one `.npy` header parser,
+/// [`chromadvs_io::formats::npy::read_npy_header`]: magic, version (1.0, 2.0, 3.0), header length
+/// within the file and dict syntax; then that `descr` is a type string. Errors name `path`; `f` is left
+/// at the data.
 pub(crate) fn read_header(f: &mut File, path: &Path) -> Result<NpyHeader> {
-    let bad = |place: &str, problem: String| Error::format(path, place, problem);
     let file_len = f.metadata().map_err(|e| Error::io(path, e))?.len();
-
-    let mut prefix = [0u8; 8];
-    if file_len < 10 {
-        return Err(bad(
-            "header",
-            format!("file is {file_len} bytes, too short for a .npy header"),
-        ));
-    }
-    f.read_exact(&mut prefix).map_err(|e| Error::io(path, e))?;
-    if &prefix[..6] != MAGIC {
-        return Err(bad("header", "not a .npy file (bad magic bytes)".into()));
-    }
-    let (major, minor) = (prefix[6], prefix[7]);
-    let (len_bytes, utf8) = match (major, minor) {
-        (1, 0) => (2usize, false),
-        (2, 0) => (4, false),
-        (3, 0) => (4, true),
-        _ => return Err(bad("header", format!("unsupported .npy version {major}.{minor}"))),
+    let h = read_npy_header(f, file_len, path)?;
+    let bad = |problem: String| Error::format(path, "header", problem);
+    let descr = match h.descr {
+        Lit::Str(s) => s,
+        other => return Err(bad(format!("dtype {other:?} is not a plain type string such as '<f4'"))),
     };
-    let mut lb = [0u8; 4];
-    f.read_exact(&mut lb[..len_bytes]).map_err(|e| Error::io(path, e))?;
-    let header_len = u32::from_le_bytes(lb) as u64;
-    let data_start = 8 + len_bytes as u64 + header_len;
-    if header_len as usize > MAX_HEADER_BYTES || data_start > file_len {
-        return Err(bad(
-            "header",
-            format!("header length {header_len} does not fit in the {file_len}-byte file"),
-        ));
-    }
-    let mut header = vec![0u8; header_len as usize];
-    f.read_exact(&mut header).map_err(|e| Error::io(path, e))?;
-    if !utf8 && !header.is_ascii() {
-        return Err(bad("header", "header is not ASCII".into()));
-    }
-    let (descr, fortran, shape) = Parser { s: &header, i: 0 }.dict().map_err(|p| bad("header", p))?;
+    let shape = h
+        .shape
+        .iter()
+        .map(|&d| usize::try_from(d))
+        .collect::<std::result::Result<Vec<usize>, _>>()
+        .map_err(|_| bad(format!("shape {:?} is too large", h.shape)))?;
     Ok(NpyHeader {
         descr,
-        fortran,
+        fortran: h.fortran_order,
         shape,
-        data_start,
+        data_start: h.data_start,
         file_len,
     })
 }

@@ -1,7 +1,8 @@
 //! The `.npy` header: the magic, version and length prefix, and the Python dict literal after it
 //! (`{'descr': ..., 'fortran_order': False, 'shape': (3,), }`), parsed into a [`Header`] with every
 //! length checked against the bytes there are before anything is allocated; and [`npy_header`], which
-//! formats a version 1.0 header for the writers.
+//! formats a version 1.0 header for the writers. Both the event readers here and chromadvs' float
+//! arrays (frames, init files) read headers through [`read_npy_header`], so there is one parser.
 
 use crate::error::{Error, Result};
 use std::io::Read;
@@ -18,7 +19,7 @@ const MAX_DEPTH: usize = 16;
 // 'shape': (3,), }`.
 /// A value of the header's Python literal.
 #[derive(Clone, Debug, PartialEq)]
-pub(super) enum Lit {
+pub enum Lit {
     /// A string, `'<f4'` or `u'x'` (escapes resolved).
     Str(String),
     /// An integer (`3`, `-1`, Python 2's `3L`).
@@ -156,9 +157,12 @@ impl LitParser<'_> {
                 if self.s.get(self.i) == Some(&b'L') {
                     self.i += 1;
                 }
-                text.parse::<i64>()
-                    .map(Lit::Int)
-                    .map_err(|_| format!("bad integer `{text}` in header"))
+                text.parse::<i64>().map(Lit::Int).map_err(|e| match e.kind() {
+                    std::num::IntErrorKind::PosOverflow | std::num::IntErrorKind::NegOverflow => {
+                        format!("bad integer `{text}` in header: too large for 64 bits")
+                    }
+                    _ => format!("bad integer `{text}` in header"),
+                })
             }
             Some(_) => {
                 let rest = &self.s[self.i..];
@@ -180,13 +184,16 @@ impl LitParser<'_> {
 
 /// A parsed `.npy` header.
 #[derive(Clone, Debug, PartialEq)]
-pub(super) struct Header {
+pub struct Header {
     /// Bytes from the start of the `.npy` data to the first record.
-    pub(super) data_start: u64,
+    pub data_start: u64,
     /// The dtype: a type string (`Lit::Str("<f4")`) or a structured list of fields.
-    pub(super) descr: Lit,
+    pub descr: Lit,
+    /// `fortran_order`. Arrays of more than one dimension in Fortran order are refused when the header
+    /// is read, so a caller sees `true` only for arrays where it makes no difference to the bytes.
+    pub fortran_order: bool,
     /// The shape, one size per dimension (empty for a 0-d array).
-    pub(super) shape: Vec<u64>,
+    pub shape: Vec<u64>,
 }
 
 /// Something that fills buffers from an `.npy` stream, with errors naming the place.
@@ -208,6 +215,17 @@ impl Fill for PlainFill<'_> {
             _ => Error::io(self.path, e),
         })
     }
+}
+
+/// Reads and checks the `.npy` header at the start of `r`, which holds `avail` bytes (the file's
+/// length): magic, version (1.0, 2.0 or 3.0), a header length that fits in `avail` and at most 1 MiB,
+/// and a dict literal with exactly `descr`, `fortran_order` and `shape`. Nothing is allocated before its
+/// size has been checked. Errors are [`Error::Format`] naming `path` and the byte (`byte N`); `r` is left
+/// at the first byte after the header ([`Header::data_start`]) when it returns `Ok`.
+///
+/// Checking `descr` and that the shape fits the data is the caller's (only it knows what it can read).
+pub fn read_npy_header(r: &mut dyn Read, avail: u64, path: &Path) -> Result<Header> {
+    read_header(&mut PlainFill { r, path }, avail, path, &|o| format!("byte {o}"))
 }
 
 /// Reads an `.npy` header from `r`, which holds `avail` bytes. `place(offset)` names a byte for errors.
@@ -257,7 +275,10 @@ pub(super) fn read_header(r: &mut dyn Fill, avail: u64, path: &Path, place: &dyn
         ));
     }
     let Lit::Dict(items) = dict else {
-        return Err(bad(hstart, "bad header: not a dict".into()));
+        return Err(bad(
+            hstart,
+            "bad header: not a dict (it does not start with '{')".into(),
+        ));
     };
     let (mut descr, mut fortran, mut shape) = (None, None, None);
     for (k, v) in items {
@@ -288,6 +309,7 @@ pub(super) fn read_header(r: &mut dyn Fill, avail: u64, path: &Path, place: &dyn
     Ok(Header {
         data_start,
         descr,
+        fortran_order: fortran,
         shape,
     })
 }

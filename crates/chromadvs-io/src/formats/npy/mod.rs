@@ -29,7 +29,7 @@
 //!
 //! | file | owns |
 //! |---|---|
-//! | `header.rs` | the `.npy` header: magic, version, length and dict literal, parsed and formatted |
+//! | `header.rs` | the `.npy` header: magic, version, length and dict literal, parsed and formatted (one parser, public as [`read_npy_header`]) |
 //! | `dtype.rs` | `descr` to the layout of x, y, t and p in a record; shape against data length |
 //! | `reader.rs` | record decoding and [`NpySource`]; [`open_npy`] |
 //! | `unzip.rs` | the zip reader under `.npz`: central directory, local headers, streamed members |
@@ -46,6 +46,7 @@ mod tests;
 mod unzip;
 mod writer;
 
+pub use header::{read_npy_header, Header, Lit};
 pub use npz::open_npz;
 pub use reader::{open_npy, NpySource};
 pub use writer::{create_npy, create_npz, NpySink, NpzSink};
