@@ -164,9 +164,8 @@ def learned_against_firenet(L, rows):
         ts, td = fs + 0.05, 0.85 * fd
         others = [x for x in rows if x["realism"] == r["realism"] and x["method"] != "learned"]
         b = max(others, key=lambda x: x["ssim"])
-        met = ("yes" if r["ssim"] >= ts and r["de"] <= td else
-               "no" + ("" if r["ssim"] < ts and r["de"] > td else
-                       (": ΔE00" if r["ssim"] >= ts else ": SSIM")))
+        missed = [name for name, ok in (("SSIM", r["ssim"] >= ts), ("ΔE00", r["de"] <= td)) if not ok]
+        met = f"no: {', '.join(missed)}" if missed else "yes"
         L.append(f"| {r['realism']} | {r['ssim']:.3f} | {r['de']:.2f} | {b['method']}"
                  f"{' + denoise' if b['denoise'] != 'none' else ''} {b['ssim']:.3f} / {b['de']:.2f} | "
                  f"{fs:.2f} / {fd:.1f} | {ts:.2f} / {td:.1f} | {met} |")
