@@ -4,6 +4,8 @@
 //! * `learned_frames`: the whole method per output frame: the window's voxel grid, one network
 //!   step (tract, all cores), cropping to sRGB and the log mosaic; elements = frames.
 //! * `network_step`: the network step alone, on one and on all threads.
+//! * `baseline_step`: the same for another ONNX export of the network (e.g. an earlier graph of the
+//!   same weights), when `CHROMADVS_BENCH_ONNX` names one: a before/after in one run.
 //!
 //! The baseline in the same run: FireNet in PyTorch (`scripts/bench_firenet.py`, 16 channels, 38 k
 //! parameters, full resolution) on full-resolution 5-bin voxel grids of the same windows, on 1 and
@@ -113,6 +115,15 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("network_step_{n}_threads"), |b| {
             b.iter(|| net.step(&voxels).unwrap().len())
         });
+    }
+    if let Some(path) = std::env::var_os("CHROMADVS_BENCH_ONNX") {
+        let bytes = std::fs::read(&path).unwrap();
+        for n in [1, threads] {
+            let mut net = Network::from_onnx(&bytes, cols, rows, n).unwrap();
+            g.bench_function(format!("baseline_step_{n}_threads"), |b| {
+                b.iter(|| net.step(&voxels).unwrap().len())
+            });
+        }
     }
     g.finish();
 
