@@ -78,6 +78,7 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         source: SourceOptions {
             format: args.input_format.clone(),
             sensor_size,
+            limits: crate::budget(),
             ..Default::default()
         }
         .assume_sensor(sensor.as_ref()),

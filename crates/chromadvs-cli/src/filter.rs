@@ -152,6 +152,7 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
             format: args.input_format.clone(),
             sensor_size,
             cfa,
+            limits: crate::budget(),
             ..Default::default()
         },
         sink: SinkOptions {

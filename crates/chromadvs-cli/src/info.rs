@@ -48,6 +48,7 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
             .as_deref()
             .map(|s| parse_size(s, "--sensor-size"))
             .transpose()?,
+        limits: crate::budget(),
         ..Default::default()
     }
     .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref());

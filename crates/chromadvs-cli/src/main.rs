@@ -54,6 +54,20 @@ Run 'chromadvs <COMMAND> --help' for the options of a command.";
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Memory the run may use for buffers sized by its inputs (sensors, packets, chunks, tables), e.g.
+    /// 8G, 1.5GiB, 500MB; default 3/4 of the memory this process can use. A file whose header claims
+    /// more fails with an error naming the file and the size instead of exhausting memory.
+    #[arg(long, global = true, value_name = "SIZE")]
+    memory_limit: Option<String>,
+}
+
+/// The run's memory budget (`--memory-limit`), set once in `main` before the command runs.
+static BUDGET: std::sync::OnceLock<chromadvs::limits::Limits> = std::sync::OnceLock::new();
+
+/// The run's memory budget: every source and sensor-sized buffer of the command reserves from it, so
+/// their reservations add up.
+pub fn budget() -> chromadvs::limits::Limits {
+    BUDGET.get().cloned().unwrap_or_default()
 }
 
 #[derive(Subcommand, Debug)]
@@ -216,6 +230,19 @@ fn main() -> ExitCode {
         }
     };
     handle_signals();
+    if let Some(text) = &cli.memory_limit {
+        match chromadvs::limits::Limits::parse(text, "--memory-limit") {
+            Ok(l) => {
+                let _ = BUDGET.set(l);
+            }
+            Err(e) => {
+                report_error(&e.to_string());
+                return ExitCode::from(2);
+            }
+        }
+    } else {
+        let _ = BUDGET.set(chromadvs::limits::Limits::default());
+    }
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(*args),
         Command::Demo(args) => demo::run(args),

@@ -97,6 +97,7 @@ pub fn run(args: PlotArgs) -> Result<(), CliError> {
                         .as_deref()
                         .map(|s| parse_size(s, "--sensor-size"))
                         .transpose()?,
+                    limits: crate::budget(),
                     ..Default::default()
                 },
             };

@@ -327,6 +327,7 @@ impl ReconstructArgs {
                     .map(|s| parse_size(s, "--sensor-size"))
                     .transpose()?,
                 cfa: sensor.map(|s| s.cfa),
+                limits: crate::budget(),
                 ..Default::default()
             },
             playback_fps: self.playback_fps,

@@ -297,7 +297,7 @@ pub fn run(args: SimulateArgs) -> Result<(), CliError> {
         None => flags,
     };
     let quiet = opts.quiet.unwrap_or(false);
-    let prepared = opts.prepare()?;
+    let prepared = opts.prepare_with(&crate::budget())?;
     for w in &prepared.warnings {
         report_warning(w);
     }

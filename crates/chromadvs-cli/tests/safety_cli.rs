@@ -1150,3 +1150,56 @@ fn messages_name_the_real_problem() {
     image::RgbImage::new(2, 2).save(&png).unwrap();
     fails(&run(&["info", s(&png)]), 1, &["PNG image"]);
 }
+
+#[test]
+fn the_memory_limit_flag_sets_the_runs_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let ev = d.join("ev.txt");
+    events(&ev);
+    // The text reader's 2 MiB line buffer does not fit in 1 KiB: a clean error naming the file, the
+    // flag and its value, exit 1 (an input that needs more than the run may use).
+    let o = run(&["info", s(&ev), "--memory-limit", "1K"]);
+    fails(&o, 1, &["ev.txt", "needs about", "--memory-limit 1K"]);
+    ok(&run(&["info", s(&ev), "--memory-limit", "64M"]));
+    // Reading and rendering share one budget: 4 MiB holds the reader but not also a 32x32 render at
+    // scale 64 (32 * 32 * 64 * 64 output pixels).
+    ok(&run(&[
+        "render",
+        s(&ev),
+        "-o",
+        s(&d.join("r")),
+        "-q",
+        "--memory-limit",
+        "64M",
+    ]));
+    let o = run(&[
+        "render",
+        s(&ev),
+        "-o",
+        s(&d.join("r2")),
+        "-q",
+        "--scale",
+        "64",
+        "--memory-limit",
+        "4M",
+    ]);
+    fails(&o, 1, &["ev.txt", "rendering its 32x32 sensor", "--memory-limit 4M"]);
+    // The simulation's size is checked against the same flag.
+    let o = run(&[
+        "simulate",
+        "stimulus:checker",
+        "-o",
+        s(&d.join("s.txt")),
+        "-q",
+        "--memory-limit",
+        "1K",
+    ]);
+    fails(&o, 2, &["a 32x32 simulation", "--memory-limit 1K"]);
+    for bad in ["8 parsecs", "0", "-1G"] {
+        let o = run(&["info", s(&ev), &format!("--memory-limit={bad}")]);
+        fails(&o, 2, &["--memory-limit"]);
+    }
+    let help = run(&["render", "--help"]);
+    assert!(String::from_utf8_lossy(&help.stdout).contains("--memory-limit <SIZE>"));
+}

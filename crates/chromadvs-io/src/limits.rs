@@ -50,6 +50,28 @@ impl Limits {
         }
     }
 
+    /// The budget `text` gives (`--memory-limit`): a number of bytes with an optional unit, `K`, `M`,
+    /// `G`, `T` or `KiB` … `TiB` (powers of 1024), `KB` … `TB` (powers of 1000); `8G`, `1.5GiB`, `500MB`.
+    /// Errors name `flag`.
+    pub fn parse(text: &str, flag: &str) -> Result<Limits> {
+        let bytes = parse_bytes(text).ok_or_else(|| {
+            Error::param(
+                flag,
+                format!(
+                    "'{text}' is not a size (bytes, or a number with K, M, G, T, KiB … TiB or KB … TB: 8G, 1.5GiB)"
+                ),
+            )
+        })?;
+        if bytes == 0 {
+            return Err(Error::param(flag, "must be more than 0 bytes"));
+        }
+        Ok(Limits {
+            max_bytes: bytes,
+            origin: format!("{flag} {}", text.trim()).into(),
+            reserved: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
     /// The budget, bytes.
     pub fn max_bytes(&self) -> u64 {
         self.max_bytes
@@ -60,6 +82,12 @@ impl Limits {
         self.reserved.load(Ordering::Relaxed)
     }
 
+    /// Bytes that may still be reserved (the budget less what is reserved): the most a decoder whose
+    /// output size it learns only while decoding (a compressed packet) may let that output grow to.
+    pub fn available(&self) -> u64 {
+        self.max_bytes.saturating_sub(self.reserved())
+    }
+
     /// Reserves `bytes` for `what` (a phrase naming the file and the size, e.g. `x.aedat4: a 32768x32768
     /// sensor`), or fails with [`Error::Limit`] when the run's reservations would pass the budget.
     pub fn reserve(&self, bytes: u64, what: impl Into<String>) -> Result<()> {
@@ -67,20 +95,7 @@ impl Limits {
         loop {
             let total = current.saturating_add(bytes);
             if total > self.max_bytes {
-                return Err(Error::Limit {
-                    what: what.into(),
-                    problem: format!(
-                        "needs about {} of memory, more than this run may use ({}{})",
-                        bytes_text(bytes),
-                        self.origin,
-                        if current > 0 {
-                            format!(", {} of it already in use", bytes_text(current))
-                        } else {
-                            String::new()
-                        }
-                    ),
-                    hint: String::new(),
-                });
+                return Err(self.refusal(bytes, current, what.into()));
             }
             match self
                 .reserved
@@ -92,12 +107,116 @@ impl Limits {
         }
     }
 
+    /// Reserves `bytes` for `what` like [`Limits::reserve`], given back when the returned
+    /// [`Reservation`] is dropped (a buffer that lives as long as it).
+    pub fn hold(&self, bytes: u64, what: impl Into<String>) -> Result<Reservation> {
+        self.reserve(bytes, what)?;
+        Ok(Reservation {
+            limits: self.clone(),
+            bytes,
+        })
+    }
+
+    /// The [`Error::Limit`] for `what`, which needs more than the `bytes` the budget has left (a decoder
+    /// that stopped its output at [`Limits::available`] bytes).
+    pub fn exceeded(&self, bytes: u64, what: impl Into<String>) -> Error {
+        self.refusal(bytes, self.reserved(), what.into())
+    }
+
+    fn refusal(&self, bytes: u64, current: u64, what: String) -> Error {
+        Error::Limit {
+            what,
+            problem: format!(
+                "needs about {} of memory, more than this run may use ({}{})",
+                bytes_text(bytes),
+                self.origin,
+                if current > 0 {
+                    format!(", {} of it already in use", bytes_text(current))
+                } else {
+                    String::new()
+                }
+            ),
+            hint: String::new(),
+        }
+    }
+
     /// Gives back `bytes` reserved earlier.
     pub fn free(&self, bytes: u64) {
         let _ = self
             .reserved
             .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |r| Some(r.saturating_sub(bytes)));
     }
+}
+
+/// Bytes held against a [`Limits`] budget for as long as this value lives: a reader's buffer whose
+/// size a file sets. [`Reservation::grow_to`] reserves the difference before the buffer grows; dropping
+/// the value gives the bytes back, so a reader that is dropped (or a packet that is decoded) leaves the
+/// run's budget as it found it.
+#[derive(Debug)]
+pub struct Reservation {
+    limits: Limits,
+    bytes: u64,
+}
+
+impl Reservation {
+    /// Nothing held yet, against `limits`.
+    pub fn empty(limits: &Limits) -> Reservation {
+        Reservation {
+            limits: limits.clone(),
+            bytes: 0,
+        }
+    }
+
+    /// The budget the bytes are held against.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+
+    /// Holds at least `bytes` (a buffer about to grow to that size), reserving the difference from the
+    /// budget; `what` (called only when more is needed) names the file, the place and the size for the
+    /// message of [`Error::Limit`]. Never shrinks: a reused buffer keeps its largest size.
+    #[inline]
+    pub fn grow_to(&mut self, bytes: u64, what: impl FnOnce() -> String) -> Result<()> {
+        if bytes <= self.bytes {
+            return Ok(());
+        }
+        self.limits.reserve(bytes - self.bytes, what())?;
+        self.bytes = bytes;
+        Ok(())
+    }
+}
+
+impl Drop for Reservation {
+    fn drop(&mut self) {
+        self.limits.free(self.bytes);
+    }
+}
+
+/// Bytes in `text` ([`Limits::parse`]'s syntax), or None.
+fn parse_bytes(text: &str) -> Option<u64> {
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let value: f64 = num.parse().ok()?;
+    let scale: f64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kib" => 1024.0,
+        "m" | "mib" => 1024f64.powi(2),
+        "g" | "gib" => 1024f64.powi(3),
+        "t" | "tib" => 1024f64.powi(4),
+        "kb" => 1e3,
+        "mb" => 1e6,
+        "gb" => 1e9,
+        "tb" => 1e12,
+        _ => return None,
+    };
+    let bytes = value * scale;
+    (bytes.is_finite() && bytes < u64::MAX as f64).then_some(bytes.round() as u64)
 }
 
 /// `n` bytes for people: `17.2 GB`-style with binary units (`16.0 GiB`).
@@ -202,6 +321,41 @@ mod tests {
         shared.reserve(1000, "b").unwrap();
         assert_eq!(l.reserved(), 1000);
         assert!(l.reserve(u64::MAX, "c").is_err());
+    }
+
+    #[test]
+    fn reservations_are_given_back_when_dropped() {
+        let l = Limits::with_max_bytes(100);
+        let mut r = Reservation::empty(&l);
+        r.grow_to(60, || "a".into()).unwrap();
+        r.grow_to(40, || unreachable!("holds 60 already")).unwrap();
+        assert_eq!((r.bytes(), l.reserved()), (60, 60));
+        let e = r.grow_to(101, || "f.bin: a 101-byte packet".into()).unwrap_err();
+        assert!(matches!(e, Error::Limit { .. }), "{e}");
+        assert_eq!(r.bytes(), 60, "a refused growth holds what it held");
+        let h = l.hold(40, "b").unwrap();
+        assert!(l.hold(1, "c").is_err());
+        drop(r);
+        drop(h);
+        assert_eq!(l.reserved(), 0);
+    }
+
+    #[test]
+    fn memory_limits_parse_with_units() {
+        let b = |t: &str| Limits::parse(t, "--memory-limit").map(|l| l.max_bytes());
+        assert_eq!(b("4096").unwrap(), 4096);
+        assert_eq!(b("8G").unwrap(), 8 << 30);
+        assert_eq!(b("1.5GiB").unwrap(), 3 << 29);
+        assert_eq!(b(" 500 MB ").unwrap(), 500_000_000);
+        assert_eq!(b("64k").unwrap(), 65536);
+        for bad in ["", "G", "8 parsecs", "-1G", "0", "1e3"] {
+            assert!(matches!(b(bad), Err(Error::Parameter { .. })), "{bad:?}");
+        }
+        let e = Limits::parse("1K", "--memory-limit")
+            .unwrap()
+            .reserve(2000, "f.h5: a chunk")
+            .unwrap_err();
+        assert!(e.to_string().contains("(--memory-limit 1K)"), "{e}");
     }
 
     #[test]

@@ -47,6 +47,7 @@ use super::{SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
+use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -84,6 +85,12 @@ pub(super) struct ByteStream {
     end: usize,
     /// File offset of `buf[0]`.
     buf_off: u64,
+    /// `buf`'s memory, held against the run's budget.
+    _held: Reservation,
+    /// The longest header line's text, held against the run's budget.
+    line_held: Reservation,
+    /// The `chromadvs-*` metadata kept from the header ([`ByteStream::hold_meta`]).
+    meta_held: Reservation,
 }
 
 /// One header line: where it started and its text without the leading `#` and the line end.
@@ -95,9 +102,14 @@ pub(super) struct HeaderLine {
 }
 
 impl ByteStream {
-    /// Wraps an input; nothing is read yet.
-    pub fn new(input: Input) -> ByteStream {
-        ByteStream {
+    /// Wraps an input, its buffer reserved from `limits`; nothing is read yet.
+    pub fn new(input: Input, limits: &Limits) -> Result<ByteStream> {
+        let n = (READ_BUFFER as u64).min(input.len);
+        let _held = limits.hold(n, format!("{}: a {n}-byte read buffer", input.path.display()))?;
+        Ok(ByteStream {
+            _held,
+            line_held: Reservation::empty(limits),
+            meta_held: Reservation::empty(limits),
             path: input.path,
             reader: input.reader,
             len: input.len,
@@ -105,7 +117,15 @@ impl ByteStream {
             start: 0,
             end: 0,
             buf_off: 0,
-        }
+        })
+    }
+
+    /// Holds `bytes` of metadata kept from the header ([`Meta::bytes`]) against the run's budget.
+    pub fn hold_meta(&mut self, bytes: usize, at: u64) -> Result<()> {
+        let path = &self.path;
+        self.meta_held.grow_to(bytes as u64, || {
+            format!("{}: byte {at}: {bytes} bytes of chromadvs header lines", path.display())
+        })
     }
 
     /// File offset of the next unread byte.
@@ -193,6 +213,14 @@ impl ByteStream {
                 None => (avail, false),
             };
             let keep = chunk.len().min(MAX_LINE_BYTES - text.len());
+            let path = &self.path;
+            self.line_held.grow_to((text.len() + keep) as u64, || {
+                format!(
+                    "{}: byte {offset}: a header line of {} bytes",
+                    path.display(),
+                    text.len() + keep
+                )
+            })?;
             text.extend_from_slice(&chunk[..keep]);
             self.start += chunk.len() + found as usize;
             if found {
@@ -261,6 +289,11 @@ pub(super) struct Meta {
 }
 
 impl Meta {
+    /// Bytes of `chromadvs-*` lines taken so far.
+    pub fn bytes(&self) -> usize {
+        self.bytes
+    }
+
     /// Takes one header line (text after `#`). Returns false when it is not a `chromadvs-` line; a malformed
     /// one of ours is an error naming its offset.
     pub fn take(&mut self, path: &Path, line: &HeaderLine) -> Result<bool> {
@@ -665,7 +698,7 @@ struct Aedat2Source {
 
 /// Opens an AEDAT 2.0 reader: parses the header and leaves the stream at the first record.
 pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut s = ByteStream::new(input);
+    let mut s = ByteStream::new(input, &opts.limits)?;
     let path = s.path.clone();
     let mut meta = Meta::default();
     let mut class: Option<String> = None;
@@ -690,6 +723,7 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
             break;
         }
         if meta.take(&path, &line)? {
+            s.hold_meta(meta.bytes(), line.offset)?;
             continue;
         }
         let text = line.text.trim_ascii_start();

@@ -101,7 +101,7 @@ struct Aedat3Source {
 
 /// Opens an AEDAT 3.1 reader: parses the header up to `#!END-HEADER`.
 pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut s = ByteStream::new(input);
+    let mut s = ByteStream::new(input, &opts.limits)?;
     let path = s.path.clone();
     let mut meta = Meta::default();
     let mut sources: Vec<(i16, String)> = Vec::new();
@@ -133,6 +133,7 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
             break;
         }
         if meta.take(&path, &line)? {
+            s.hold_meta(meta.bytes(), line.offset)?;
             continue;
         }
         if let Some(rest) = text.strip_prefix(b"Source ") {

@@ -33,7 +33,7 @@ const TYPE_CD: u8 = 0x0C;
 
 /// Opens a reader.
 pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let header = read_header(&mut input)?;
+    let header = read_header(&mut input, &opts.limits)?;
     if header.encoding(&input.path)?.is_some() {
         return Err(Error::format(
             &input.path,
@@ -96,7 +96,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         (Some(Kind::Trigger), Err(_)) => StreamInfo::mono(1, 1),
         (_, Err(e)) => return Err(e),
     };
-    let data = DataReader::new(&input, at + 2, 8);
+    let data = DataReader::new(&input, at + 2, 8, &opts.limits)?;
     Ok(Box::new(DatSource {
         input,
         info,

@@ -33,7 +33,7 @@ const MAX_BACK: i64 = 1 << 27;
 
 /// Opens a reader.
 pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let header = read_header(&mut input)?;
+    let header = read_header(&mut input, &opts.limits)?;
     if let Some(e) = header.encoding(&input.path)? {
         if e != Encoding::Evt2 {
             return Err(Error::format(
@@ -45,7 +45,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     }
     let info = header.stream_info(&input.path, opts)?;
     let t0 = header.t0(&input.path)?;
-    let data = DataReader::new(&input, header.data_offset, 4);
+    let data = DataReader::new(&input, header.data_offset, 4, &opts.limits)?;
     Ok(Box::new(Evt2Source {
         input,
         info,

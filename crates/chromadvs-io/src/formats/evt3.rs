@@ -52,7 +52,7 @@ const MAX_BACK: i64 = 2048;
 
 /// Opens a reader.
 pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let header = read_header(&mut input)?;
+    let header = read_header(&mut input, &opts.limits)?;
     if let Some(e) = header.encoding(&input.path)? {
         if e != Encoding::Evt3 {
             return Err(Error::format(
@@ -64,7 +64,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     }
     let info = header.stream_info(&input.path, opts)?;
     let t0 = header.t0(&input.path)?;
-    let data = DataReader::new(&input, header.data_offset, 2);
+    let data = DataReader::new(&input, header.data_offset, 2, &opts.limits)?;
     Ok(Box::new(Evt3Source {
         input,
         st: State::new(t0, &info),
@@ -1251,9 +1251,10 @@ mod tests {
         /// A reader that always splits large pieces over two threads.
         fn open_for_test(bytes: Vec<u8>) -> Evt3Source {
             let mut input = Input::from_bytes("t.raw", bytes);
-            let header = read_header(&mut input).unwrap();
+            let limits = crate::limits::Limits::with_max_bytes(64 << 20);
+            let header = read_header(&mut input, &limits).unwrap();
             let info = header.stream_info(&input.path, &SourceOptions::default()).unwrap();
-            let data = DataReader::new(&input, header.data_offset, 2);
+            let data = DataReader::new(&input, header.data_offset, 2, &limits).unwrap();
             Evt3Source {
                 input,
                 st: State::new(0, &info),

@@ -9,6 +9,14 @@
 //! fixed bound before anything is allocated, and malformed content is an [`Error::Format`] naming the file,
 //! the byte offset and the problem.
 //!
+//! Memory: every buffer a reader sizes (its read buffer, a header, a packet, a chunk, a table, a
+//! metadata block) is first reserved from the run's budget, [`SourceOptions::limits`], with
+//! [`crate::limits::Limits::hold`] or a [`crate::limits::Reservation`] that grows with the buffer and is
+//! given back when the reader drops it. The format's fixed bounds (`MAX_*`) stay as plausibility checks
+//! on one value; the budget adds up everything the run holds (readers, the sensor-sized state of
+//! `render`, `reconstruct` and `filter`), so a claim that passes its own bound can still be refused with
+//! an [`Error::Limit`] naming the file, the place and the size. `--memory-limit` sets the budget.
+//!
 //! Adding a format: one new file here with an `open` function returning a `Box<dyn EventSource>` and/or a
 //! `create` function returning a `Box<dyn EventSink>`, and one variant of [`Format`] (format.rs): the
 //! compiler then points at every `match` that must say what the new format does (its name, extensions,

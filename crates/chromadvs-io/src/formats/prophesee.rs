@@ -53,6 +53,7 @@
 
 use super::{apply_overrides, Input, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
+use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
@@ -163,14 +164,22 @@ pub fn parse_header(bytes: &[u8]) -> Header {
     }
 }
 
-/// Reads the header of `input` (at most [`MAX_HEADER_BYTES`]) and leaves the reader at the data.
-pub fn read_header(input: &mut Input) -> Result<Header> {
+/// Reads the header of `input` (at most [`MAX_HEADER_BYTES`], reserved from `limits` as it is read)
+/// and leaves the reader at the data.
+pub fn read_header(input: &mut Input, limits: &Limits) -> Result<Header> {
     let path = input.path.clone();
     input.reader.seek(SeekFrom::Start(0)).map_err(|e| Error::io(&path, e))?;
     let mut bytes = Vec::new();
+    let mut held = Reservation::empty(limits);
     let limit = (MAX_HEADER_BYTES as u64).min(input.len) as usize;
     loop {
         let want = (bytes.len() + (64 << 10)).min(limit);
+        held.grow_to(want as u64, || {
+            format!(
+                "{}: byte 0: the '%' header (reading {want} bytes of it)",
+                path.display()
+            )
+        })?;
         let n = want - bytes.len();
         let got = read_up_to(&mut input.reader, &mut bytes, n).map_err(|e| Error::io(&path, e))?;
         let at_eof = got == 0 || bytes.len() as u64 >= input.len;
@@ -627,6 +636,8 @@ pub fn check_sensor_side(info: &StreamInfo, max: usize, format: &str) -> Result<
 pub struct DataReader {
     /// The bytes of the current chunk.
     pub buf: Vec<u8>,
+    /// The chunk's memory, held against the run's budget.
+    _held: Reservation,
     /// Next unread byte in `buf`.
     pub pos: usize,
     /// File offset of `buf[0]`.
@@ -636,15 +647,22 @@ pub struct DataReader {
 }
 
 impl DataReader {
-    /// A reader for the `input` data from `offset` (where the reader already is) to the end.
-    pub fn new(input: &Input, offset: u64, word: usize) -> DataReader {
-        DataReader {
+    /// A reader for the `input` data from `offset` (where the reader already is) to the end, its chunk
+    /// buffer reserved from `limits`.
+    pub fn new(input: &Input, offset: u64, word: usize, limits: &Limits) -> Result<DataReader> {
+        let chunk = (CHUNK_BYTES as u64 + word as u64).min(input.len.saturating_sub(offset) + word as u64);
+        let _held = limits.hold(
+            chunk,
+            format!("{}: byte {offset}: a {chunk}-byte read buffer", input.path.display()),
+        )?;
+        Ok(DataReader {
+            _held,
             buf: Vec::new(),
             pos: 0,
             base: offset,
             word,
             remaining: input.len.saturating_sub(offset),
-        }
+        })
     }
 
     /// Unread whole units in the chunk, as bytes.

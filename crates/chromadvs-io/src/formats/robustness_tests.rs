@@ -3,8 +3,10 @@
 //! decode must either fail with an error or give events that all lie on the sensor; a panic fails the test.
 
 use super::fuzzing::{checked_decode, Mutator, Outcome};
-use super::{create_sink, SinkOptions, SourceOptions, StreamInfo};
+use super::{create_sink, open_input, read_all, Input, SinkOptions, SourceOptions, StreamInfo};
+use crate::error::Error;
 use crate::event::EventBatch;
+use crate::limits::Limits;
 use crate::sensor::Cfa;
 use std::path::PathBuf;
 
@@ -90,40 +92,47 @@ fn random_stream(n: usize, w: u16, h: u16, seed: u64) -> EventBatch {
     b
 }
 
-#[test]
-fn written_files_survive_truncation_and_corruption() {
-    let dir = tempfile::tempdir().unwrap();
+/// The formats our writers produce, with a file name for each.
+const WRITTEN: [(&str, &str); 13] = [
+    ("txt", "ev.txt"),
+    ("csv", "ev.csv"),
+    ("aedat2", "ev.aedat"),
+    ("aedat3", "ev3.aedat"),
+    ("aedat4", "ev.aedat4"),
+    ("evt2", "ev2.raw"),
+    ("evt3", "ev3.raw"),
+    ("dat", "ev.dat"),
+    ("h5", "ev.h5"),
+    ("h5-v2e", "ev_v2e.h5"),
+    ("h5-dsec", "ev_dsec.h5"),
+    ("npy", "ev.npy"),
+    ("npz", "ev.npz"),
+];
+
+/// `events` written by our writer of `format` to `dir/file`; returns the file's bytes.
+fn written(dir: &std::path::Path, format: &str, file: &str, events: &EventBatch) -> Vec<u8> {
     let mut info = StreamInfo::new(346, 260, Cfa::parse("RG/GB").unwrap());
     info.sensor_name = "davis346-color".into();
     info.theta_on = 0.2;
     info.theta_off = 0.2;
+    let path = dir.join(file);
+    let opts = SinkOptions {
+        format: Some(format.to_string()),
+        compression: None,
+        ..Default::default()
+    };
+    let mut sink = create_sink(&path, &opts, &info).unwrap_or_else(|e| panic!("{format}: {e}"));
+    sink.write_batch(events).unwrap();
+    sink.finish().unwrap();
+    std::fs::read(&path).unwrap()
+}
+
+#[test]
+fn written_files_survive_truncation_and_corruption() {
+    let dir = tempfile::tempdir().unwrap();
     let events = random_stream(3000, 346, 260, 7);
-    let formats = [
-        ("txt", "ev.txt"),
-        ("csv", "ev.csv"),
-        ("aedat2", "ev.aedat"),
-        ("aedat3", "ev3.aedat"),
-        ("aedat4", "ev.aedat4"),
-        ("evt2", "ev2.raw"),
-        ("evt3", "ev3.raw"),
-        ("dat", "ev.dat"),
-        ("h5", "ev.h5"),
-        ("h5-v2e", "ev_v2e.h5"),
-        ("h5-dsec", "ev_dsec.h5"),
-        ("npy", "ev.npy"),
-        ("npz", "ev.npz"),
-    ];
-    for (i, (format, file)) in formats.iter().enumerate() {
-        let path = dir.path().join(file);
-        let opts = SinkOptions {
-            format: Some(format.to_string()),
-            compression: None,
-            ..Default::default()
-        };
-        let mut sink = create_sink(&path, &opts, &info).unwrap_or_else(|e| panic!("{format}: {e}"));
-        sink.write_batch(&events).unwrap();
-        sink.finish().unwrap();
-        let bytes = std::fs::read(&path).unwrap();
+    for (i, (format, file)) in WRITTEN.iter().enumerate() {
+        let bytes = written(dir.path(), format, file, &events);
         // Formats without geometry in the file get it from the options, as a user would pass it.
         let src_opts = SourceOptions {
             sensor_size: Some((346, 260)),
@@ -136,4 +145,88 @@ fn written_files_survive_truncation_and_corruption() {
         );
         hammer(file, &bytes, &src_opts, 2000 + i as u64, scale(150), scale(300));
     }
+}
+
+/// Decodes `bytes` as `file` with the budget `limits`: the events read, or the first error.
+fn decode_with(file: &str, bytes: Vec<u8>, limits: &Limits) -> crate::error::Result<u64> {
+    let opts = SourceOptions {
+        sensor_size: Some((346, 260)),
+        limits: limits.clone(),
+        ..Default::default()
+    };
+    let mut src = open_input(Input::from_bytes(file, bytes), &opts)?;
+    Ok(read_all(src.as_mut())?.len() as u64)
+}
+
+/// Every reader takes its buffers from the run's budget: with 1 KiB (less than any reader's read buffer
+/// for these 3000-event files) each fails with a limit error, not a panic or an allocation; with 32 MiB
+/// each reads the whole file; and dropping the source gives every byte back.
+#[test]
+fn every_reader_reserves_its_buffers_from_the_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let events = random_stream(3000, 346, 260, 11);
+    for (format, file) in WRITTEN {
+        let bytes = written(dir.path(), format, file, &events);
+        let tiny = Limits::with_max_bytes(1024);
+        match decode_with(file, bytes.clone(), &tiny) {
+            Err(Error::Limit { what, .. }) => {
+                assert!(what.starts_with(file), "{format}: the limit names the file: {what}")
+            }
+            other => panic!("{format} with a 1 KiB budget: expected a limit error, got {other:?}"),
+        }
+        assert_eq!(
+            tiny.reserved(),
+            0,
+            "{format}: a failed open gives its reservations back"
+        );
+        let enough = Limits::with_max_bytes(32 << 20);
+        assert_eq!(
+            decode_with(file, bytes, &enough).unwrap(),
+            3000,
+            "{format} with a 32 MiB budget"
+        );
+        assert_eq!(
+            enough.reserved(),
+            0,
+            "{format}: a dropped source gives its reservations back"
+        );
+    }
+}
+
+/// A header's claim is checked against what the budget has left, summed over the run: an AEDAT 4
+/// IOHeader of 2 MiB (within the format's 16 MiB bound) is refused when 3 of a 4 MiB budget are held
+/// elsewhere, and read once they are given back.
+#[test]
+fn a_header_claim_is_reserved_from_what_the_run_has_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let events = random_stream(100, 346, 260, 3);
+    let bytes = written(dir.path(), "aedat4", "ev.aedat4", &events);
+    // Pad the IOHeader: its size field says 2 MiB more, and the description gains trailing bytes the
+    // FlatBuffer parser never reaches. The patched file is only opened, so its contents past the header
+    // do not matter; what matters is that the claim is reserved before it is read.
+    let n = u32::from_le_bytes(bytes[14..18].try_into().unwrap()) as usize;
+    let mut big = bytes[..18 + n].to_vec();
+    big[14..18].copy_from_slice(&((n + (2 << 20)) as u32).to_le_bytes());
+    big.resize(18 + n + (2 << 20), 0);
+    big.extend_from_slice(&bytes[18 + n..]);
+    let limits = Limits::with_max_bytes(4 << 20);
+    let elsewhere = limits.hold(3 << 20, "another reader").unwrap();
+    match decode_with("big.aedat4", big.clone(), &limits) {
+        Err(Error::Limit { what, problem, .. }) => {
+            assert!(what.contains("IOHeader of"), "{what}");
+            assert!(problem.contains("3.0 MiB of it already in use"), "{problem}");
+        }
+        other => panic!("expected a limit error, got {other:?}"),
+    }
+    drop(elsewhere);
+    let opts = SourceOptions {
+        limits: limits.clone(),
+        ..Default::default()
+    };
+    // With the budget free the header is read (then rejected or accepted on its content, never for
+    // its size).
+    if let Err(e) = open_input(Input::from_bytes("big.aedat4", big), &opts) {
+        assert!(!matches!(e, Error::Limit { .. }), "{e}");
+    }
+    assert_eq!(limits.reserved(), 0);
 }

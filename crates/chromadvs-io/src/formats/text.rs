@@ -27,6 +27,7 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use crate::io::output::Outputs;
+use crate::limits::{Limits, Reservation};
 use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -201,19 +202,25 @@ struct LineBuf {
     eof: bool,
     /// File offset of `buf[0]`.
     file_off: u64,
+    /// `buf`'s memory, held against the run's budget.
+    _held: Reservation,
 }
 
 impl LineBuf {
-    fn new(reader: Box<dyn ReadSeek>, file_off: u64) -> LineBuf {
-        LineBuf {
+    /// A window of [`READ_CHUNK`] + [`MAX_LINE`] bytes, reserved from `limits` first.
+    fn new(reader: Box<dyn ReadSeek>, file_off: u64, limits: &Limits, path: &Path) -> Result<LineBuf> {
+        let n = READ_CHUNK + MAX_LINE;
+        let _held = limits.hold(n as u64, format!("{}: a {n}-byte line buffer", path.display()))?;
+        Ok(LineBuf {
+            _held,
             reader,
-            buf: vec![0; READ_CHUNK + MAX_LINE],
+            buf: vec![0; n],
             pos: 0,
             lines_end: 0,
             end: 0,
             eof: false,
             file_off,
-        }
+        })
     }
 
     /// Restarts at file offset `off`.
@@ -901,7 +908,13 @@ impl TextHeader {
 
 /// Opens a text event file (`t x y p` per line, t in seconds) over `input`.
 pub fn open_text(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut src = start(input, Format::Txt, vec![Col::T(6), Col::X, Col::Y, Col::P], false)?;
+    let mut src = start(
+        input,
+        Format::Txt,
+        vec![Col::T(6), Col::X, Col::Y, Col::P],
+        false,
+        &opts.limits,
+    )?;
     // The leading comment block is the header.
     let mut hdr = TextHeader::default();
     loop {
@@ -944,7 +957,7 @@ pub fn open_text(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSour
 
 /// Opens a CSV event file with a header row naming its columns over `input`.
 pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut src = start(input, Format::Csv, Vec::new(), true)?;
+    let mut src = start(input, Format::Csv, Vec::new(), true, &opts.limits)?;
     // The first line that is neither blank nor a `#` comment is the header row.
     let (mut width, mut height) = (None, None);
     loop {
@@ -1029,16 +1042,17 @@ pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     finish_open(src, info, width.zip(height), false, opts)
 }
 
-fn start(mut input: Input, format: Format, cols: Vec<Col>, comma: bool) -> Result<TextSource> {
+fn start(mut input: Input, format: Format, cols: Vec<Col>, comma: bool, limits: &Limits) -> Result<TextSource> {
     input
         .reader
         .seek(SeekFrom::Start(0))
         .map_err(|e| Error::io(&input.path, e))?;
+    let lines = LineBuf::new(input.reader, 0, limits, &input.path)?;
     let mut src = TextSource {
         format,
         path: input.path,
         info: StreamInfo::mono(0, 0),
-        lines: LineBuf::new(input.reader, 0),
+        lines,
         cols,
         comma,
         line_no: 0,

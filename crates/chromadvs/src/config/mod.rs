@@ -445,8 +445,14 @@ impl SimulateOptions {
     }
 
     /// Checks every option, builds the sensor and config, opens the input and sizes the sensor to it
-    /// (see the module docs). Nothing is written.
+    /// (see the module docs). Nothing is written. The simulation's memory is checked against the
+    /// machine's budget ([`Limits::default`]); [`SimulateOptions::prepare_with`] takes the run's.
     pub fn prepare(&self) -> Result<PreparedSimulation> {
+        self.prepare_with(&Limits::default())
+    }
+
+    /// [`SimulateOptions::prepare`] with the run's memory budget `limits` (`--memory-limit`).
+    pub fn prepare_with(&self, limits: &Limits) -> Result<PreparedSimulation> {
         let input = self.input.clone().ok_or_else(|| {
             Error::param(
                 "INPUT",
@@ -580,7 +586,7 @@ impl SimulateOptions {
         } else {
             "input"
         };
-        Limits::default()
+        limits
             .reserve(
                 (w * h) as u64 * SIMULATION_BYTES_PER_PIXEL,
                 format!("a {w}x{h} simulation"),

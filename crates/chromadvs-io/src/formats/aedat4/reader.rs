@@ -22,6 +22,7 @@ use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::formats::side::{ImuSample, Trigger};
 use crate::formats::{apply_overrides, off_sensor, EventSource, Extras, Input, SourceOptions, StreamInfo};
+use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use rayon::prelude::*;
 use std::collections::VecDeque;
@@ -66,6 +67,8 @@ struct RawPacket {
     kind: Kind,
     /// Compressed payload (empty for skipped kinds, which are never decompressed).
     bytes: Vec<u8>,
+    /// `bytes`' memory, held against the run's budget until the packet is decoded.
+    _held: Reservation,
 }
 
 /// One entry of the read-ahead queue: a packet, or the error that stopped reading.
@@ -120,6 +123,8 @@ enum Fail {
 /// What decoding needs, shared with the decoding tasks.
 struct Ctx {
     path: PathBuf,
+    /// The run's memory budget.
+    limits: Limits,
     codec: Compression,
     info: StreamInfo,
 }
@@ -205,6 +210,9 @@ impl Aedat4Source {
                 ),
             ));
         }
+        let _held = opts
+            .limits
+            .hold(n + 4, format!("{}: byte 14: an IOHeader of {n} bytes", path.display()))?;
         let mut hb = Vec::with_capacity(n as usize + 4);
         hb.extend_from_slice(&head[14..18]);
         (&mut reader)
@@ -231,6 +239,7 @@ impl Aedat4Source {
         let (info, streams, labels) = stream_info(&path, &descs, opts)?;
         let ctx = Arc::new(Ctx {
             path: path.clone(),
+            limits: opts.limits.clone(),
             codec,
             info: info.clone(),
         });
@@ -331,10 +340,22 @@ impl Aedat4Source {
                 break;
             }
             let mut bytes = Vec::new();
+            let mut held = Reservation::empty(&self.ctx.limits);
             if matches!(kind, Kind::Skipped(_)) {
                 // Never decompressed: skip the payload.
                 self.seek_reader(at + 8 + size)?;
             } else {
+                let path = &self.path;
+                if let Err(e) = held.grow_to(size, || {
+                    format!(
+                        "{}: byte {at}: a packet of stream {stream} of {size} bytes",
+                        path.display()
+                    )
+                }) {
+                    self.raw.push_back(Raw::Failed(at, e));
+                    self.next_pos = self.data_end;
+                    break;
+                }
                 bytes.reserve_exact(size as usize);
                 (&mut self.reader)
                     .take(size)
@@ -352,6 +373,7 @@ impl Aedat4Source {
                 stream,
                 kind,
                 bytes,
+                _held: held,
             }));
             self.next_pos = at + 8 + size;
             budget = budget.saturating_sub(size);
@@ -419,8 +441,10 @@ impl Aedat4Source {
             .iter()
             .position(|r| matches!(r, Err(Fail::TooBig)))
             .unwrap_or(items.len());
+        // The packet decoded alone may inflate to the hard limit, or to what the run's budget has left.
+        let room = (self.ctx.limits.available().min(MAX_PACKET_BYTES as u64)) as usize;
         if keep == 0 {
-            results[0] = decode_raw(&self.ctx, &items[0], MAX_PACKET_BYTES, &mut Vec::new());
+            results[0] = decode_raw(&self.ctx, &items[0], room, &mut Vec::new());
             keep = 1;
         }
         results.truncate(keep);
@@ -432,6 +456,14 @@ impl Aedat4Source {
                 (_, Raw::Failed(_, e)) => Err(e),
                 (Ok(item), _) => Ok(item),
                 (Err(Fail::Error(e)), _) => Err(e),
+                (Err(Fail::TooBig), _) if room < MAX_PACKET_BYTES => Err(self.ctx.limits.exceeded(
+                    room as u64 + 1,
+                    format!(
+                        "{}: {}: a packet inflating past {room} bytes",
+                        self.path.display(),
+                        place(offset)
+                    ),
+                )),
                 (Err(Fail::TooBig), _) => Err(Error::format(
                     &self.path,
                     place(offset),
@@ -472,6 +504,14 @@ impl Aedat4Source {
         if n > MAX_TABLE_BYTES as u64 {
             return Err(fmt(format!("file data table of {n} bytes is over the 512 MiB limit")));
         }
+        let _held = self.ctx.limits.hold(
+            n,
+            format!(
+                "{}: {}: a file data table of {n} bytes",
+                path.display(),
+                place(table_at)
+            ),
+        )?;
         self.seek_reader(table_at)?;
         let mut z = Vec::with_capacity(n as usize);
         (&mut self.reader)
@@ -480,7 +520,17 @@ impl Aedat4Source {
             .map_err(|e| Error::io(&self.path, e))?;
         self.reader_pos += z.len() as u64;
         let mut scratch = Vec::new();
-        let buf = decompress(self.codec, &z, MAX_TABLE_BYTES, &mut scratch).map_err(|e| match e {
+        let room = self.ctx.limits.available().min(MAX_TABLE_BYTES as u64) as usize;
+        let limits = &self.ctx.limits;
+        let buf = decompress(self.codec, &z, room, &mut scratch).map_err(|e| match e {
+            Inflate::TooBig if room < MAX_TABLE_BYTES => limits.exceeded(
+                room as u64 + 1,
+                format!(
+                    "{}: {}: a file data table inflating past {room} bytes",
+                    path.display(),
+                    place(table_at)
+                ),
+            ),
             Inflate::TooBig => fmt("file data table inflates to more than 512 MiB".into()),
             Inflate::Corrupt(m) => fmt(format!("file data table cannot be decompressed: {m}")),
         })?;

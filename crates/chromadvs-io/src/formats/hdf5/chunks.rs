@@ -11,6 +11,7 @@ use super::checksum::lookup3;
 use super::filters::{check_supported, decode_chunk, Filter};
 use super::reader::{ChunkIndex, Cur, Datatype, Layout, Object, H5, MAX_BTREE_DEPTH, UNDEF};
 use crate::error::Result;
+use crate::limits::Reservation;
 
 /// Largest decoded chunk accepted, bytes.
 pub(crate) const MAX_CHUNK_BYTES: u64 = 64 << 20;
@@ -574,6 +575,8 @@ pub(crate) struct DatasetStream {
     /// Row index of the first row of `block`.
     pub block_start: u64,
     raw: Vec<u8>,
+    /// `block`, `raw`, `scratch` and `chunk`'s memory, held against the run's budget.
+    held: Reservation,
     scratch: Vec<u8>,
     chunk: Vec<u8>,
     /// A chunk fetched but not decoded yet: (address, filter mask, first row, decoded bytes).
@@ -716,6 +719,7 @@ impl DatasetStream {
             block_len: 0,
             block_start: 0,
             raw: Vec::new(),
+            held: Reservation::empty(&h5.limits),
             scratch: Vec::new(),
             chunk: Vec::new(),
             pending: None,
@@ -752,6 +756,14 @@ impl DatasetStream {
                 self.block.extend_from_slice(&data[s..s + nr * row_bytes]);
             }
             Storage::Contiguous { addr } => {
+                let need = (nr * row_bytes) as u64;
+                let name = &self.name;
+                self.held.grow_to(need, || {
+                    format!(
+                        "{}: {name}: a block of {nr} rows of {row_bytes} bytes",
+                        h5.path.display()
+                    )
+                })?;
                 self.block.resize(nr * row_bytes, 0);
                 h5.read_data(*addr + r0 * row_bytes as u64, &mut self.block, &self.name)?;
             }
@@ -766,6 +778,15 @@ impl DatasetStream {
                 let (c0, c1, ncol) = (*c0, *c1, *ncol);
                 let chunk_bytes = (c0 * c1) as usize * self.esize;
                 let k = self.next_block;
+                // The block, the chunk being decoded and the filters' scratch buffer.
+                let fixed = (nr * row_bytes + 2 * chunk_bytes) as u64;
+                let name = &self.name;
+                self.held.grow_to(fixed, || {
+                    format!(
+                        "{}: {name}: a block of {nr} rows of {row_bytes} bytes and chunks of {chunk_bytes} bytes",
+                        h5.path.display()
+                    )
+                })?;
                 let whole_rows = ncol == 1 && c1 as usize == self.cols;
                 if !whole_rows {
                     self.block.resize(nr * row_bytes, 0);
@@ -861,6 +882,16 @@ impl DatasetStream {
                                     loc.addr,
                                     format!("{}: chunk of {size} bytes runs past the end of the file", self.name),
                                 ));
+                            }
+                            if !unfiltered {
+                                let name = &self.name;
+                                self.held.grow_to(fixed + size, || {
+                                    format!(
+                                        "{}: byte {}: {name}: a stored chunk of {size} bytes",
+                                        h5.path.display(),
+                                        loc.addr
+                                    )
+                                })?;
                             }
                             if unfiltered {
                                 target.clear();

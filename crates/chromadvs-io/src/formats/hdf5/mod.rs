@@ -76,7 +76,7 @@ const GZIP_LEVEL: u32 = 4;
 
 /// Opens a reader, detecting the layout from the datasets present.
 pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut h5 = H5::open(input)?;
+    let mut h5 = H5::open(input, &opts.limits)?;
     let root = h5.object(h5.root)?;
     let members = h5.members(&root)?;
     let has = |n: &str| members.iter().any(|(m, _)| m == n);

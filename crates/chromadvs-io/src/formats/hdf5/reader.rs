@@ -14,6 +14,7 @@ use super::checksum::lookup3;
 use super::filters::Filter;
 use crate::error::{Error, Result};
 use crate::formats::{Input, ReadSeek};
+use crate::limits::{Limits, Reservation};
 use std::collections::HashSet;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -415,12 +416,19 @@ pub(crate) struct H5 {
     gheap: Option<(u64, Vec<u8>)>,
     /// Position of the reader after the last successful read.
     cursor: Option<u64>,
+    /// The run's memory budget, which the readers' buffers sized by the file are reserved from.
+    pub limits: Limits,
+    /// The largest metadata block read so far ([`H5::read_meta`]), held against `limits`.
+    meta_held: Reservation,
 }
 
 impl H5 {
-    /// Opens a file: finds and checks the superblock.
-    pub(crate) fn open(input: Input) -> Result<H5> {
+    /// Opens a file: finds and checks the superblock. Buffers sized by the file are reserved from
+    /// `limits`.
+    pub(crate) fn open(input: Input, limits: &Limits) -> Result<H5> {
         let mut h5 = H5 {
+            limits: limits.clone(),
+            meta_held: Reservation::empty(limits),
             path: input.path,
             rd: input.reader,
             len: input.len,
@@ -503,6 +511,9 @@ impl H5 {
             return Err(self.err(at, format!("{what} claims {len} bytes (more than {MAX_META})")));
         }
         let len = len.min(self.len - at);
+        let path = &self.path;
+        self.meta_held
+            .grow_to(len, || format!("{}: byte {at}: {what} of {len} bytes", path.display()))?;
         let mut buf = vec![0u8; len as usize];
         self.read_abs(at, &mut buf)?;
         Ok((at, buf))

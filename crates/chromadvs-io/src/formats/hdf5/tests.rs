@@ -685,7 +685,7 @@ fn dsec_ms_to_idx_follows_the_definition() {
         });
     }
     write_file(&path, "h5-dsec", None, &info(), &ev, 3);
-    let mut h5 = H5::open(Input::open(&path).unwrap()).unwrap();
+    let mut h5 = H5::open(Input::open(&path).unwrap(), &crate::limits::Limits::default()).unwrap();
     let ms = h5.lookup("/ms_to_idx").unwrap().unwrap();
     let mut s = DatasetStream::new(&mut h5, "ms", &ms).unwrap();
     assert!(s.next_block(&mut h5).unwrap());
@@ -733,7 +733,7 @@ fn v2e_offsets_large_times_and_refuses_overflow() {
     let path = dir.path().join("v.h5");
     let ev = stream(1000, 346, 260, 1_605_537_493_718_345, 4);
     write_file(&path, "h5-v2e", Some("gzip"), &info(), &ev, 100);
-    let mut h5 = H5::open(Input::open(&path).unwrap()).unwrap();
+    let mut h5 = H5::open(Input::open(&path).unwrap(), &crate::limits::Limits::default()).unwrap();
     let events = h5.lookup("/events").unwrap().unwrap();
     assert_eq!(
         events.attr("t_offset").and_then(Value::as_i64),
@@ -744,7 +744,7 @@ fn v2e_offsets_large_times_and_refuses_overflow() {
     // Times that fit uint32 are written as they are, without an offset.
     let ev = stream(100, 346, 260, 1000, 4);
     write_file(&path, "h5-v2e", None, &info(), &ev, 100);
-    let mut h5 = H5::open(Input::open(&path).unwrap()).unwrap();
+    let mut h5 = H5::open(Input::open(&path).unwrap(), &crate::limits::Limits::default()).unwrap();
     assert!(h5.lookup("/events").unwrap().unwrap().attr("t_offset").is_none());
     // A span longer than uint32 allows is an error.
     let overwrite = SinkOptions {

@@ -8,6 +8,7 @@ use super::reader::{gather_floats, gather_ints, Body, Decoder, NpySource};
 use super::unzip::{locate, zip_entries, Member, ZipEntry};
 use crate::error::{Error, Result};
 use crate::formats::{apply_overrides, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
+use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use std::path::Path;
 
@@ -27,7 +28,7 @@ struct Small {
 }
 
 /// Reads metadata member `e` whole (it is bounded by [`MAX_META`]).
-fn read_small(mut reader: Box<dyn ReadSeek>, mut e: ZipEntry, path: &Path, len: u64) -> Result<Small> {
+fn read_small(mut reader: Box<dyn ReadSeek>, mut e: ZipEntry, path: &Path, len: u64, limits: &Limits) -> Result<Small> {
     if e.size > MAX_META {
         return Err(Error::format(
             path,
@@ -39,7 +40,12 @@ fn read_small(mut reader: Box<dyn ReadSeek>, mut e: ZipEntry, path: &Path, len: 
     let mut m = Member::open(reader, e.clone(), path)?;
     let h = read_header(&mut m, e.size, path, &|o| format!("{} byte {o}", e.name))?;
     let (item, _) = check_data_len(&h, e.size - h.data_start).map_err(|p| Error::format(path, &e.name, p))?;
-    let mut data = vec![0u8; (e.size - h.data_start) as usize];
+    let n = e.size - h.data_start;
+    let _held = limits.hold(
+        n,
+        format!("{}: {}: a metadata array of {n} bytes", path.display(), e.name),
+    )?;
+    let mut data = vec![0u8; n as usize];
     m.fill(&mut data)?;
     Ok(Small {
         reader: m.into_inner(),
@@ -168,7 +174,7 @@ fn take_meta(meta: &mut NpzMeta, name: &str, h: &Header, data: &[u8], item: usiz
 /// Opens the event array of an `.npz` archive over `input`, with the metadata it holds.
 pub fn open_npz(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
     let Input { path, mut reader, len } = input;
-    let entries = zip_entries(&mut reader, &path, len)?;
+    let entries = zip_entries(&mut reader, &path, len, &opts.limits)?;
     let mut meta = NpzMeta::default();
     let names = [
         "sensor_size",
@@ -183,7 +189,7 @@ pub fn open_npz(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         let Some(stem) = e.name.strip_suffix(".npy").filter(|s| names.contains(s)) else {
             continue;
         };
-        let small = read_small(reader, e.clone(), &path, len)?;
+        let small = read_small(reader, e.clone(), &path, len, &opts.limits)?;
         reader = small.reader;
         take_meta(&mut meta, stem, &small.header, &small.data, small.item)
             .map_err(|p| Error::format(&path, &e.name, p))?;
@@ -246,6 +252,7 @@ pub fn open_npz(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         fetched: 0,
         data_start,
         raw: Vec::new(),
+        held: Reservation::empty(&opts.limits),
         raw_pos: 0,
         check: true,
     };

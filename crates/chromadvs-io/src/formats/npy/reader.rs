@@ -9,6 +9,7 @@ use super::unzip::Member;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::{apply_overrides, off_sensor, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
+use crate::limits::Reservation;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::PathBuf;
 
@@ -245,6 +246,8 @@ pub struct NpySource {
     pub(super) place: String,
     /// Records read but not yet decoded: `raw[raw_pos..]`.
     pub(super) raw: Vec<u8>,
+    /// `raw`'s memory (its size set by the file's record size), held against the run's budget.
+    pub(super) held: Reservation,
     pub(super) raw_pos: usize,
     pub(super) check: bool,
 }
@@ -263,6 +266,10 @@ impl NpySource {
     fn refill(&mut self) -> Result<()> {
         let size = self.decoder.layout.itemsize;
         let n = (self.count - self.fetched).min((CHUNK_BYTES / size).max(1) as u64) as usize;
+        let (path, at) = (&self.path, self.data_start + self.fetched * size as u64);
+        self.held.grow_to((n * size) as u64, || {
+            format!("{}: byte {at}: {n} records of {size} bytes", path.display())
+        })?;
         self.raw.resize(n * size, 0);
         self.raw_pos = 0;
         match &mut self.body {
@@ -340,6 +347,15 @@ impl NpySource {
             }
             Body::Member(m) => {
                 m.rewind()?;
+                let _skip_held = self.held.limits().hold(
+                    self.data_start,
+                    format!(
+                        "{}: {}the {}-byte header",
+                        self.path.display(),
+                        self.place,
+                        self.data_start
+                    ),
+                )?;
                 let mut skip = vec![0u8; self.data_start as usize];
                 m.fill(&mut skip)?;
             }
@@ -417,6 +433,7 @@ pub fn open_npy(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventS
         data_start: header.data_start,
         place: String::new(),
         raw: Vec::new(),
+        held: Reservation::empty(&opts.limits),
         raw_pos: 0,
         check: true,
     };

@@ -5,6 +5,7 @@
 use super::header::Fill;
 use crate::error::{Error, Result};
 use crate::formats::ReadSeek;
+use crate::limits::Limits;
 use std::io::{Read, SeekFrom};
 use std::path::{Path, PathBuf};
 
@@ -49,7 +50,7 @@ fn read_at(r: &mut dyn ReadSeek, path: &Path, off: u64, buf: &mut [u8], what: &s
 }
 
 /// Reads the central directory of the zip archive in `r` (`len` bytes).
-pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64) -> Result<Vec<ZipEntry>> {
+pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &Limits) -> Result<Vec<ZipEntry>> {
     let bad = |off: u64, p: String| Error::format(path, format!("byte {off}"), p);
     // The end-of-central-directory record: 22 bytes plus a comment of up to 65535 at the end.
     if len < 22 {
@@ -112,6 +113,13 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64) -> Result
             format!("{entries} members cannot fit in a {cd_size}-byte central directory"),
         ));
     }
+    let _held = limits.hold(
+        cd_size,
+        format!(
+            "{}: byte {cd_off}: a central directory of {cd_size} bytes",
+            path.display()
+        ),
+    )?;
     let mut cd = vec![0u8; cd_size as usize];
     read_at(r, path, cd_off, &mut cd, "the central directory")?;
     let mut out = Vec::with_capacity(entries as usize);
