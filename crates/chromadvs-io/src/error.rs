@@ -25,7 +25,8 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    /// Content of a named file is malformed; `place` says where (line, frame, byte offset).
+    /// Content of a named file is malformed, cut short or uses what is not supported; `place` says
+    /// where (line, frame, byte offset), `kind` which of these it is.
     #[error("{}: {}: {}", shown(.path), escape_controls(.place), escape_controls(.problem))]
     Format {
         /// The file.
@@ -34,6 +35,8 @@ pub enum Error {
         place: String,
         /// What is wrong.
         problem: String,
+        /// [`ErrorKind::Malformed`], [`ErrorKind::Truncated`] or [`ErrorKind::Unsupported`].
+        kind: ErrorKind,
     },
     /// A parameter (CLI flag, config key, sensor field) has a bad value.
     #[error("invalid {}: {}", escape_controls(.name), escape_controls(.problem))]
@@ -64,7 +67,42 @@ pub enum Error {
     },
 }
 
+/// What kind of failure an [`Error`] is, for callers that act on it (a fuzzer telling a limit that
+/// held from corruption, a tool skipping unsupported files) and tests; the message says the rest.
+#[non_exhaustive]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ErrorKind {
+    /// The file ends before what it declares (a cut or still-being-written file).
+    Truncated,
+    /// The content contradicts the format (a bad signature, field, size or value).
+    Malformed,
+    /// Valid content this library does not read (a version, codec, filter or layout).
+    Unsupported,
+    /// Reading it would need more memory than the run's budget ([`crate::limits::Limits`]).
+    Limit,
+    /// The system refused an operation on a file ([`Error::Io`]).
+    Io,
+    /// A parameter has a bad value ([`Error::Parameter`]).
+    Parameter,
+    /// An external program is missing or failed ([`Error::External`]).
+    External,
+    /// The run was stopped by a signal ([`Error::Interrupted`]).
+    Interrupted,
+}
+
 impl Error {
+    /// What kind of failure this is.
+    pub fn kind(&self) -> ErrorKind {
+        match self {
+            Error::Io { .. } => ErrorKind::Io,
+            Error::Format { kind, .. } => *kind,
+            Error::Parameter { .. } => ErrorKind::Parameter,
+            Error::External(_) => ErrorKind::External,
+            Error::Limit { .. } => ErrorKind::Limit,
+            Error::Interrupted { .. } => ErrorKind::Interrupted,
+        }
+    }
+
     /// An I/O error on `path`.
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Error::Io {
@@ -73,12 +111,56 @@ impl Error {
         }
     }
 
-    /// A format error in `path` at `place`.
+    /// Malformed content in `path` at `place` ([`ErrorKind::Malformed`]; the same as
+    /// [`Error::malformed`]).
     pub fn format(path: impl AsRef<Path>, place: impl Into<String>, problem: impl Into<String>) -> Self {
+        Error::format_of(ErrorKind::Malformed, path, place, problem)
+    }
+
+    /// Malformed content in `path` at `place`: it contradicts the format.
+    pub fn malformed(path: impl AsRef<Path>, place: impl Into<String>, problem: impl Into<String>) -> Self {
+        Error::format_of(ErrorKind::Malformed, path, place, problem)
+    }
+
+    /// `path` ends at `place`, before what it declares.
+    pub fn truncated(path: impl AsRef<Path>, place: impl Into<String>, problem: impl Into<String>) -> Self {
+        Error::format_of(ErrorKind::Truncated, path, place, problem)
+    }
+
+    /// `path` uses, at `place`, something valid this library does not read.
+    pub fn unsupported(path: impl AsRef<Path>, place: impl Into<String>, problem: impl Into<String>) -> Self {
+        Error::format_of(ErrorKind::Unsupported, path, place, problem)
+    }
+
+    /// A format error of `kind` ([`ErrorKind::Malformed`], [`ErrorKind::Truncated`] or
+    /// [`ErrorKind::Unsupported`]) in `path` at `place`.
+    pub fn format_of(
+        kind: ErrorKind,
+        path: impl AsRef<Path>,
+        place: impl Into<String>,
+        problem: impl Into<String>,
+    ) -> Self {
         Error::Format {
             path: path.as_ref().to_path_buf(),
             place: place.into(),
             problem: problem.into(),
+            kind,
+        }
+    }
+
+    /// This error with its format kind changed to `kind` (a caller that knows better, e.g. that an
+    /// inner parser's malformed value is the file's end); other errors are returned unchanged.
+    pub fn with_kind(self, kind: ErrorKind) -> Self {
+        match self {
+            Error::Format {
+                path, place, problem, ..
+            } => Error::Format {
+                path,
+                place,
+                problem,
+                kind,
+            },
+            other => other,
         }
     }
 
@@ -113,6 +195,20 @@ impl Error {
             },
             other => other,
         }
+    }
+}
+
+/// Context for `std::io` results: the failure as an [`Error::Io`] naming the file, instead of a
+/// hand-written `map_err(|e| Error::io(path, e))`.
+pub trait ResultExt<T> {
+    /// The I/O error, if any, as an [`Error::Io`] on `path`.
+    fn at(self, path: impl AsRef<Path>) -> Result<T>;
+}
+
+impl<T> ResultExt<T> for std::result::Result<T, std::io::Error> {
+    #[inline]
+    fn at(self, path: impl AsRef<Path>) -> Result<T> {
+        self.map_err(|e| Error::io(path, e))
     }
 }
 
@@ -188,6 +284,26 @@ mod tests {
         let p = Error::param("--format", "'x\x07y'").to_string();
         assert_eq!(p, "invalid --format: 'x\\x07y'");
         assert_eq!(escape_controls("µs ×, plain"), "µs ×, plain");
+    }
+
+    #[test]
+    fn kinds_follow_the_constructor_and_messages_do_not_change() {
+        let t = Error::truncated("a.dat", "byte 8", "the file ends inside a record");
+        assert_eq!(t.kind(), ErrorKind::Truncated);
+        assert_eq!(t.to_string(), "a.dat: byte 8: the file ends inside a record");
+        assert_eq!(Error::format("a", "b", "c").kind(), ErrorKind::Malformed);
+        assert_eq!(Error::unsupported("a", "b", "c").kind(), ErrorKind::Unsupported);
+        assert_eq!(
+            Error::malformed("a", "b", "c").with_kind(ErrorKind::Truncated).kind(),
+            ErrorKind::Truncated
+        );
+        assert_eq!(Error::param("--x", "y").kind(), ErrorKind::Parameter);
+        let missing: std::result::Result<(), std::io::Error> =
+            Err(std::io::Error::new(std::io::ErrorKind::NotFound, "gone"));
+        let e = missing.at("x.h5").unwrap_err();
+        assert_eq!((e.kind(), e.to_string()), (ErrorKind::Io, "x.h5: gone".to_string()));
+        let l = crate::limits::Limits::with_max_bytes(1).reserve(2, "f").unwrap_err();
+        assert_eq!(l.kind(), ErrorKind::Limit);
     }
 
     #[test]

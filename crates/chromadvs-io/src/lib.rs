@@ -62,5 +62,5 @@ pub mod sensor;
 #[doc(hidden)]
 pub mod test_skips;
 
-pub use error::{Error, Result};
+pub use error::{Error, ErrorKind, Result, ResultExt};
 pub use event::{Event, EventBatch, Polarity};

@@ -2,8 +2,10 @@
 //!
 //! It seeds from real or generated files, mutates them (bit flips, interesting integers, truncation, spliced and
 //! deleted spans), decodes each mutant completely and fails on any panic, any event off the sensor, or any single
-//! allocation larger than `--max-alloc-mib` (a header value trusted without a bound). Crashing inputs are saved
-//! to `fuzz-crashes/` for replay (`--replay FILE`). Runs are reproducible from `--seed`.
+//! allocation larger than `--max-alloc-mib` (a header value trusted without a bound). Decoders run with a
+//! memory budget of the same size, so a size they refuse is reported apart from corruption: the summary
+//! counts the mutants by outcome (decoded, truncated, malformed, unsupported, limit). Crashing inputs are
+//! saved to `fuzz-crashes/` for replay (`--replay FILE`). Runs are reproducible from `--seed`.
 //!
 //! ```text
 //! cargo run --release --example fuzz_decoders -- --seconds 60 ../shared/data/real/*
@@ -11,9 +13,11 @@
 //! cargo run --release --example fuzz_decoders -- --replay fuzz-crashes/crash-0001.raw --format evt3
 //! ```
 
-use chromadvs::formats::fuzzing::{checked_decode, Mutator};
+use chromadvs::formats::fuzzing::{checked_decode, Mutator, Outcome};
 use chromadvs::formats::SourceOptions;
+use chromadvs::limits::Limits;
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -95,16 +99,17 @@ fn parse_args() -> Result<Args, String> {
     Ok(a)
 }
 
-/// One decode; returns a failure description.
-fn run_one(name: &str, data: Vec<u8>, opts: &SourceOptions, max_alloc: usize) -> Option<String> {
+/// One decode: a failure description, or what the decoder gave (`decoded`, or the error's kind).
+fn run_one(name: &str, data: Vec<u8>, opts: &SourceOptions, max_alloc: usize) -> Result<String, String> {
     LARGEST.store(0, Ordering::Relaxed);
     let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| checked_decode(name, data, opts)));
     let largest = LARGEST.load(Ordering::Relaxed);
     match r {
-        Err(_) => Some("panic".into()),
-        Ok(Err(v)) => Some(v),
-        Ok(Ok(_)) if largest > max_alloc => Some(format!("a single allocation of {} MiB", largest >> 20)),
-        Ok(Ok(_)) => None,
+        Err(_) => Err("panic".into()),
+        Ok(Err(v)) => Err(v),
+        Ok(Ok(_)) if largest > max_alloc => Err(format!("a single allocation of {} MiB", largest >> 20)),
+        Ok(Ok(Outcome::Events(_))) => Ok("decoded".into()),
+        Ok(Ok(Outcome::Error(kind, _))) => Ok(format!("{kind:?}").to_lowercase()),
     }
 }
 
@@ -119,6 +124,7 @@ fn main() {
     let opts = SourceOptions {
         format: args.format.clone(),
         sensor_size: args.sensor_size,
+        limits: Limits::with_max_bytes(args.max_alloc as u64),
         ..Default::default()
     };
     // Panics are expected findings: keep their messages short.
@@ -127,11 +133,11 @@ fn main() {
         let data = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("input");
         match run_one(name, data, &opts, args.max_alloc) {
-            Some(f) => {
+            Err(f) => {
                 eprintln!("{}: FAIL: {f}", path.display());
                 std::process::exit(1);
             }
-            None => eprintln!("{}: ok", path.display()),
+            Ok(outcome) => eprintln!("{}: ok ({outcome})", path.display()),
         }
         return;
     }
@@ -154,10 +160,15 @@ fn main() {
     let start = Instant::now();
     let limit = Duration::from_secs_f64(args.seconds);
     let (mut runs, mut failures) = (0u64, 0u64);
+    let mut outcomes: BTreeMap<String, u64> = BTreeMap::new();
     while runs < args.iterations && start.elapsed() < limit {
         let (name, seed) = &seeds[m.below(seeds.len())];
         let mutant = m.mutate(seed);
-        if let Some(f) = run_one(name, mutant.clone(), &opts, args.max_alloc) {
+        let r = run_one(name, mutant.clone(), &opts, args.max_alloc);
+        if let Ok(outcome) = &r {
+            *outcomes.entry(outcome.clone()).or_default() += 1;
+        }
+        if let Err(f) = r {
             failures += 1;
             let dir = Path::new("fuzz-crashes");
             let _ = std::fs::create_dir_all(dir);
@@ -171,10 +182,12 @@ fn main() {
         }
         runs += 1;
     }
+    let tally: Vec<String> = outcomes.iter().map(|(k, n)| format!("{k} {n}")).collect();
     eprintln!(
-        "{runs} mutants in {:.1} s ({:.0}/s), {failures} failures",
+        "{runs} mutants in {:.1} s ({:.0}/s), {failures} failures; outcomes: {}",
         start.elapsed().as_secs_f64(),
-        runs as f64 / start.elapsed().as_secs_f64().max(1e-9)
+        runs as f64 / start.elapsed().as_secs_f64().max(1e-9),
+        tally.join(", ")
     );
     if failures > 0 {
         std::process::exit(1);

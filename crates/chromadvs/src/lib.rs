@@ -27,5 +27,5 @@ pub mod spectral;
 pub use chromadvs_io::test_skips;
 pub use chromadvs_io::{error, event, formats, limits};
 
-pub use error::{Error, Result};
+pub use error::{Error, ErrorKind, Result, ResultExt};
 pub use event::{Event, EventBatch, Polarity};

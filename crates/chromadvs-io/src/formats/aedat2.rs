@@ -44,7 +44,7 @@
 
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, ReadSeek, SinkOptions};
 use super::{SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use crate::limits::{Limits, Reservation};
@@ -188,9 +188,7 @@ impl ByteStream {
             return Ok(());
         }
         let target = self.offset() + n;
-        self.reader
-            .seek(SeekFrom::Start(target))
-            .map_err(|e| Error::io(&self.path, e))?;
+        self.reader.seek(SeekFrom::Start(target)).at(&self.path)?;
         self.buf_off = target;
         self.start = 0;
         self.end = 0;
@@ -227,7 +225,7 @@ impl ByteStream {
                 break;
             }
             if !self.fill()? {
-                return Err(Error::format(
+                return Err(Error::truncated(
                     &self.path,
                     format!("byte {offset}"),
                     "header line does not end (no line feed before the end of the file)",
@@ -840,7 +838,7 @@ impl EventSource for Aedat2Source {
             if self.s.available().len() < RECORD && !self.s.ensure(RECORD)? {
                 let left = self.s.available().len();
                 if left > 0 {
-                    return Err(Error::format(
+                    return Err(Error::truncated(
                         &self.s.path,
                         format!("byte {}", self.s.offset()),
                         format!("truncated record: {left} bytes left, a record is 8"),
@@ -992,7 +990,7 @@ impl Aedat2Sink {
             head.extend_from_slice(l.as_bytes());
             head.extend_from_slice(b"\r\n");
         }
-        self.file.write_all(&head).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&head).at(&self.path)?;
         self.header_written = true;
         self.t_prev = t0;
         Ok(())
@@ -1061,7 +1059,7 @@ impl Aedat2Sink {
     }
 
     fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.buf.clear();
         Ok(())
     }

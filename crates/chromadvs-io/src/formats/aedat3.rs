@@ -28,7 +28,7 @@
 use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN, WRITE_CHUNK};
 use super::StreamInfo;
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions};
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use std::io::Write;
@@ -112,7 +112,7 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
         if first {
             let version = String::from_utf8_lossy(&text[..text.len().min(40)]).trim().to_string();
             if version.starts_with("!AER-DAT3.0") {
-                return Err(Error::format(
+                return Err(Error::unsupported(
                     &path,
                     "byte 0",
                     "AEDAT 3.0 is not supported (only 3.1; its bit layout and header differ): convert it with DV",
@@ -277,7 +277,7 @@ impl Aedat3Source {
             if left == 0 {
                 return Ok(false);
             }
-            return Err(Error::format(
+            return Err(Error::truncated(
                 &self.s.path,
                 format!("byte {at}"),
                 format!("truncated packet header: {left} bytes left, a header is 28"),
@@ -300,7 +300,8 @@ impl Aedat3Source {
             return Err(bad(format!(
                 "{capacity} events of {size} bytes ({payload} bytes) run past the end of the file ({} bytes left)",
                 self.s.remaining()
-            )));
+            ))
+            .with_kind(ErrorKind::Truncated));
         }
         let pad = (capacity - number) as u64 * size as u64;
         match ty {
@@ -369,7 +370,7 @@ impl Aedat3Source {
     }
 
     fn truncated(&self) -> Error {
-        Error::format(
+        Error::truncated(
             &self.s.path,
             format!("byte {}", self.s.offset()),
             "truncated packet: the file ends inside its events",
@@ -515,7 +516,7 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
     }
     head.push_str("#!END-HEADER\r\n");
     let mut file = AtomicFile::create(path, &opts.outputs)?;
-    file.write_all(head.as_bytes()).map_err(|e| Error::io(path, e))?;
+    file.write_all(head.as_bytes()).at(path)?;
     Ok(Box::new(Aedat3Sink {
         file,
         path: path.to_path_buf(),
@@ -568,7 +569,7 @@ impl Aedat3Sink {
     }
 
     fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.buf.clear();
         Ok(())
     }

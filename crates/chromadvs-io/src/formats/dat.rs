@@ -18,7 +18,7 @@
 use super::evt2::bad_event;
 use super::prophesee::{check_sensor_side, dat_header, read_header, writer_t0, DataReader};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use std::io::{Read, Write};
@@ -44,7 +44,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     match header.get("Version") {
         None | Some("2") => {}
         Some(v) => {
-            return Err(Error::format(
+            return Err(Error::unsupported(
                 &input.path,
                 "header",
                 format!("DAT version '{v}' is not supported (only version 2)"),
@@ -59,17 +59,14 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     let kind = match left {
         0 => None,
         1 => {
-            return Err(Error::format(
+            return Err(Error::truncated(
                 &input.path,
                 format!("byte {at}"),
                 "the file ends inside the two event type/size bytes",
             ))
         }
         _ => {
-            input
-                .reader
-                .read_exact(&mut ts)
-                .map_err(|e| Error::io(&input.path, e))?;
+            input.reader.read_exact(&mut ts).at(&input.path)?;
             if ts[1] != 8 {
                 return Err(Error::format(
                     &input.path,
@@ -81,7 +78,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
                 0x00 | 0x0C => Some(Kind::Cd),
                 0x0E => Some(Kind::Trigger),
                 t => {
-                    return Err(Error::format(
+                    return Err(Error::unsupported(
                         &input.path,
                         format!("byte {at}"),
                         format!("event type 0x{t:02X} is not supported (0x00 and 0x0C are CD events, 0x0E triggers)"),
@@ -297,7 +294,7 @@ impl EventSink for DatSink {
         }
         self.prev = prev;
         if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(&self.buf).at(&self.path)?;
             self.buf.clear();
         }
         Ok(())
@@ -307,7 +304,7 @@ impl EventSink for DatSink {
         if !self.started {
             self.start(0);
         }
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }

@@ -14,7 +14,7 @@
 
 use super::prophesee::{check_sensor_side, raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use std::io::Write;
@@ -300,7 +300,7 @@ impl EventSink for Evt2Sink {
             );
         }
         if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(&self.buf).at(&self.path)?;
             self.buf.clear();
         }
         Ok(())
@@ -310,7 +310,7 @@ impl EventSink for Evt2Sink {
         if !self.started {
             self.start(0);
         }
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }

@@ -5,6 +5,7 @@
 //! sensor it reports — and never panics, hangs or allocates without bound.
 
 use super::{open_input, EventSource, Input, SourceOptions};
+use crate::error::ErrorKind;
 use crate::event::EventBatch;
 
 /// SplitMix64's finaliser (the simulator's `simulate::rng::mix64`, repeated here so the IO crate does
@@ -97,8 +98,9 @@ impl Mutator {
 pub enum Outcome {
     /// The whole stream decoded: this many events, all on the sensor.
     Events(u64),
-    /// The decoder reported an error (the expected result for most corrupt input).
-    Error(String),
+    /// The decoder reported an error (the expected result for most corrupt input): its kind (a cut
+    /// file, corruption, an unsupported feature, or a size the run's budget refused) and message.
+    Error(ErrorKind, String),
 }
 
 /// Decodes `bytes` completely (as file `name`, so detection by extension works) and checks every event lies on
@@ -107,7 +109,7 @@ pub enum Outcome {
 pub fn checked_decode(name: &str, bytes: Vec<u8>, opts: &SourceOptions) -> Result<Outcome, String> {
     let mut src: Box<dyn EventSource> = match open_input(Input::from_bytes(name, bytes), opts) {
         Ok(s) => s,
-        Err(e) => return Ok(Outcome::Error(e.to_string())),
+        Err(e) => return Ok(Outcome::Error(e.kind(), e.to_string())),
     };
     let (w, h) = (src.info().width, src.info().height);
     if w == 0 || h == 0 {
@@ -119,7 +121,7 @@ pub fn checked_decode(name: &str, bytes: Vec<u8>, opts: &SourceOptions) -> Resul
         batch.clear();
         let n = match src.read_batch(&mut batch, 4096) {
             Ok(n) => n,
-            Err(e) => return Ok(Outcome::Error(e.to_string())),
+            Err(e) => return Ok(Outcome::Error(e.kind(), e.to_string())),
         };
         if n != batch.len() {
             return Err(format!("{name}: read_batch said {n} but appended {}", batch.len()));

@@ -42,7 +42,7 @@ pub mod text;
 #[cfg(test)]
 mod robustness_tests;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::io::output::Outputs;
@@ -230,8 +230,8 @@ pub struct Input {
 impl Input {
     /// Opens a file, buffered.
     pub fn open(path: &Path) -> Result<Input> {
-        let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        let len = f.metadata().map_err(|e| Error::io(path, e))?.len();
+        let f = std::fs::File::open(path).at(path)?;
+        let len = f.metadata().at(path)?.len();
         Ok(Input {
             path: path.to_path_buf(),
             reader: Box::new(std::io::BufReader::with_capacity(1 << 20, f)),
@@ -452,8 +452,12 @@ fn readable_names() -> String {
 /// file with no known signature are errors, except a headerless `.raw` (EVT 3.0) or `.dat`.
 pub fn detect_format(path: &Path, head: &[u8]) -> Result<Format> {
     let fail = |problem: String| Err(Error::format(path, "byte 0", problem));
+    let fail_as = |kind: ErrorKind, problem: String| Err(Error::format_of(kind, path, "byte 0", problem));
     if head.is_empty() {
-        return fail("the file is empty (0 bytes): it holds no events and no header".into());
+        return fail_as(
+            ErrorKind::Truncated,
+            "the file is empty (0 bytes): it holds no events and no header".into(),
+        );
     }
     if let Some((_, format, _)) = signatures().find(|(m, _, _)| head.starts_with(m)) {
         return Ok(format);
@@ -469,19 +473,28 @@ pub fn detect_format(path: &Path, head: &[u8]) -> Result<Format> {
             Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
             _ => cut[0].to_string(),
         };
-        return fail(format!(
-            "the file ends after {} bytes, inside the {names} signature: a truncated file",
-            head.len()
-        ));
+        return fail_as(
+            ErrorKind::Truncated,
+            format!(
+                "the file ends after {} bytes, inside the {names} signature: a truncated file",
+                head.len()
+            ),
+        );
     }
     if head.starts_with(b"#!AER-DAT1") {
-        return fail("AEDAT 1.0 is not supported (convert it with jAER)".into());
+        return fail_as(
+            ErrorKind::Unsupported,
+            "AEDAT 1.0 is not supported (convert it with jAER)".into(),
+        );
     }
     if head.starts_with(b"#!AER-DAT") {
-        return fail(format!(
-            "unknown AEDAT version '{}' (chromadvs reads AEDAT 2.0, 3.1 and 4)",
-            preview(&head[..head.len().min(13)])
-        ));
+        return fail_as(
+            ErrorKind::Unsupported,
+            format!(
+                "unknown AEDAT version '{}' (chromadvs reads AEDAT 2.0, 3.1 and 4)",
+                preview(&head[..head.len().min(13)])
+            ),
+        );
     }
     if let Some((what, hint)) = not_events(head) {
         let hint = if hint.is_empty() {
@@ -562,11 +575,8 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
             (&mut input.reader)
                 .take(DETECT_BYTES as u64)
                 .read_to_end(&mut head)
-                .map_err(|e| Error::io(&input.path, e))?;
-            input
-                .reader
-                .seek(std::io::SeekFrom::Start(0))
-                .map_err(|e| Error::io(&input.path, e))?;
+                .at(&input.path)?;
+            input.reader.seek(std::io::SeekFrom::Start(0)).at(&input.path)?;
             detect_format(&input.path, &head)?
         }
     };

@@ -52,7 +52,7 @@
 //! `% T0` (DAT) line — faery's own lines, so faery restores it too — and encode `t − t0`.
 
 use super::{apply_overrides, Input, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use std::io::{Read, Seek, SeekFrom};
@@ -168,7 +168,7 @@ pub fn parse_header(bytes: &[u8]) -> Header {
 /// and leaves the reader at the data.
 pub fn read_header(input: &mut Input, limits: &Limits) -> Result<Header> {
     let path = input.path.clone();
-    input.reader.seek(SeekFrom::Start(0)).map_err(|e| Error::io(&path, e))?;
+    input.reader.seek(SeekFrom::Start(0)).at(&path)?;
     let mut bytes = Vec::new();
     let mut held = Reservation::empty(limits);
     let limit = (MAX_HEADER_BYTES as u64).min(input.len) as usize;
@@ -181,14 +181,11 @@ pub fn read_header(input: &mut Input, limits: &Limits) -> Result<Header> {
             )
         })?;
         let n = want - bytes.len();
-        let got = read_up_to(&mut input.reader, &mut bytes, n).map_err(|e| Error::io(&path, e))?;
+        let got = read_up_to(&mut input.reader, &mut bytes, n).at(&path)?;
         let at_eof = got == 0 || bytes.len() as u64 >= input.len;
         match scan(&bytes, at_eof) {
             Scan::Done(h) => {
-                input
-                    .reader
-                    .seek(SeekFrom::Start(h.data_offset))
-                    .map_err(|e| Error::io(&path, e))?;
+                input.reader.seek(SeekFrom::Start(h.data_offset)).at(&path)?;
                 return Ok(h);
             }
             Scan::NeedMore if bytes.len() >= MAX_HEADER_BYTES => {
@@ -589,7 +586,7 @@ pub fn detect(path: &Path, head: &[u8], ext: Option<&str>) -> Result<super::Form
         Some(Encoding::Evt2) => return Ok(super::Format::Evt2),
         Some(Encoding::Evt3) => return Ok(super::Format::Evt3),
         Some(Encoding::Evt21) => {
-            return Err(Error::format(
+            return Err(Error::unsupported(
                 path,
                 h.line_of("evt"),
                 "EVT 2.1 is not supported (convert it to EVT 3.0 with Metavision's metavision_file_to_raw)",
@@ -689,7 +686,7 @@ impl DataReader {
         self.pos = 0;
         let want = (CHUNK_BYTES as u64).min(self.remaining) as usize;
         if want > 0 {
-            let got = read_up_to(&mut input.reader, &mut self.buf, want).map_err(|e| Error::io(&input.path, e))?;
+            let got = read_up_to(&mut input.reader, &mut self.buf, want).at(&input.path)?;
             self.remaining -= got as u64;
             if got < want {
                 // The file is shorter than its length said (it changed while being read).
@@ -701,7 +698,7 @@ impl DataReader {
         }
         let left = self.buf.len();
         if left > 0 {
-            return Err(Error::format(
+            return Err(Error::truncated(
                 &input.path,
                 format!("byte {}", self.base),
                 format!(

@@ -230,3 +230,32 @@ fn a_header_claim_is_reserved_from_what_the_run_has_left() {
     }
     assert_eq!(limits.reserved(), 0);
 }
+
+/// A binary file cut inside its event data is a truncated file, whatever the format: the error's kind
+/// says so (a fuzzer, or a caller waiting for a file still being written, can tell it from corruption).
+/// Of 16 consecutive cuts at least one lands inside a record or packet (the largest record here is 16
+/// bytes); a cut on a record boundary of a format without an event count may read as a shorter file.
+#[test]
+fn a_file_cut_inside_its_data_is_truncated() {
+    let dir = tempfile::tempdir().unwrap();
+    let events = random_stream(3000, 346, 260, 5);
+    for (format, file) in WRITTEN {
+        if matches!(format, "txt" | "csv" | "npz") {
+            // Text cut at a line end is a shorter valid file; a zip archive's directory is at its end.
+            continue;
+        }
+        let bytes = written(dir.path(), format, file, &events);
+        let mut errors = 0;
+        for cut in bytes.len() * 2 / 3..bytes.len() * 2 / 3 + 16 {
+            if let Err(e) = decode_with(file, bytes[..cut].to_vec(), &Limits::default()) {
+                assert_eq!(
+                    e.kind(),
+                    crate::error::ErrorKind::Truncated,
+                    "{format} cut at {cut}: {e}"
+                );
+                errors += 1;
+            }
+        }
+        assert!(errors > 0, "{format}: no cut was reported");
+    }
+}

@@ -23,7 +23,7 @@
 //! number.
 
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use crate::io::output::Outputs;
@@ -65,7 +65,7 @@ impl TextSink {
             head.push_str(&l);
             head.push('\n');
         }
-        file.write_all(head.as_bytes()).map_err(|e| Error::io(path, e))?;
+        file.write_all(head.as_bytes()).at(path)?;
         Ok(TextSink {
             file,
             path: path.to_path_buf(),
@@ -119,7 +119,7 @@ impl EventSink for TextSink {
             push_u64(&mut self.buf, batch.y[i] as u64);
             self.buf.extend_from_slice(if batch.p[i] { b" 1\n" } else { b" 0\n" });
             if self.buf.len() > (1 << 20) - 64 {
-                self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+                self.file.write_all(&self.buf).at(&self.path)?;
                 self.buf.clear();
             }
         }
@@ -127,7 +127,7 @@ impl EventSink for TextSink {
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }
@@ -146,7 +146,7 @@ pub struct CsvSink {
 /// `_info` is not recorded (the columns are what every CSV reader expects).
 pub fn create_csv(path: &Path, _info: &StreamInfo, outputs: &Outputs) -> Result<Box<dyn EventSink>> {
     let mut file = AtomicFile::create(path, outputs)?;
-    file.write_all(b"t,x,y,p\n").map_err(|e| Error::io(path, e))?;
+    file.write_all(b"t,x,y,p\n").at(path)?;
     Ok(Box::new(CsvSink {
         file,
         path: path.to_path_buf(),
@@ -168,7 +168,7 @@ impl EventSink for CsvSink {
             push_u64(&mut self.buf, batch.y[i] as u64);
             self.buf.extend_from_slice(if batch.p[i] { b",1\n" } else { b",0\n" });
             if self.buf.len() > (1 << 20) - 64 {
-                self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+                self.file.write_all(&self.buf).at(&self.path)?;
                 self.buf.clear();
             }
         }
@@ -176,7 +176,7 @@ impl EventSink for CsvSink {
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }
@@ -225,7 +225,7 @@ impl LineBuf {
 
     /// Restarts at file offset `off`.
     fn seek(&mut self, off: u64, path: &Path) -> Result<()> {
-        self.reader.seek(SeekFrom::Start(off)).map_err(|e| Error::io(path, e))?;
+        self.reader.seek(SeekFrom::Start(off)).at(path)?;
         self.pos = 0;
         self.lines_end = 0;
         self.end = 0;
@@ -1043,10 +1043,7 @@ pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
 }
 
 fn start(mut input: Input, format: Format, cols: Vec<Col>, comma: bool, limits: &Limits) -> Result<TextSource> {
-    input
-        .reader
-        .seek(SeekFrom::Start(0))
-        .map_err(|e| Error::io(&input.path, e))?;
+    input.reader.seek(SeekFrom::Start(0)).at(&input.path)?;
     let lines = LineBuf::new(input.reader, 0, limits, &input.path)?;
     let mut src = TextSource {
         format,

@@ -4,7 +4,7 @@
 //! never leaves a truncated file under the final name.
 
 use super::output::{Outputs, Replace, Staged};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use std::fs::File;
 use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -49,10 +49,7 @@ impl AtomicFile {
                 // Checked before opening: opening a FIFO for writing waits for a reader.
                 return Err(not_seekable(path));
             }
-            let mut file = std::fs::OpenOptions::new()
-                .write(true)
-                .open(&resolved.path)
-                .map_err(|e| Error::io(path, e))?;
+            let mut file = std::fs::OpenOptions::new().write(true).open(&resolved.path).at(path)?;
             if seekable && file.stream_position().is_err() {
                 return Err(not_seekable(path));
             }
@@ -85,8 +82,7 @@ impl AtomicFile {
         if let Some(s) = &staged {
             if let Replace::File(perms) = s.replace_ref() {
                 // The umask may have cleared bits the replaced file had.
-                file.set_permissions(perms.clone())
-                    .map_err(|e| Error::io(&self.shown, e))?;
+                file.set_permissions(perms.clone()).at(&self.shown)?;
             }
         }
         drop(file);
@@ -155,7 +151,7 @@ fn is_fifo(_: &Path) -> bool {
 /// Writes `bytes` to `path` atomically (via a temporary file and a rename). Errors name `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8], outputs: &Outputs) -> Result<()> {
     let mut f = AtomicFile::create(path, outputs)?;
-    f.write_all(bytes).map_err(|e| Error::io(path, e))?;
+    f.write_all(bytes).at(path)?;
     f.commit()
 }
 

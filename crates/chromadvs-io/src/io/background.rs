@@ -5,7 +5,7 @@
 //! buffers come back to be reused. A write error stops the thread; the next call reports it.
 
 use super::atomic::AtomicFile;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{channel, sync_channel, Receiver, SyncSender};
@@ -33,14 +33,14 @@ impl BackgroundFile {
             .name("chromadvs-writer".into())
             .spawn(move || {
                 for mut buf in full_rx {
-                    file.write_all(&buf).map_err(|e| Error::io(&thread_path, e))?;
+                    file.write_all(&buf).at(&thread_path)?;
                     buf.clear();
                     // The other side may be gone (finishing); then the buffer is simply dropped.
                     let _ = empty_tx.send(buf);
                 }
                 Ok(file)
             })
-            .map_err(|e| Error::io(&path, e))?;
+            .at(&path)?;
         Ok(BackgroundFile {
             path,
             full: Some(full_tx),

@@ -37,7 +37,7 @@
 //! `--aps-dir` folders, `--summary-json`) and renames them all only after the whole run succeeded: a
 //! failure anywhere (the summary JSON included) leaves none of them.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use std::fs::{File, Metadata, OpenOptions};
 use std::hash::{BuildHasher, Hasher};
 use std::path::{Path, PathBuf};
@@ -296,7 +296,7 @@ pub(crate) fn resolve(shown: &Path) -> Result<Resolved> {
         };
         let t = m.file_type();
         if t.is_symlink() {
-            let link = std::fs::read_link(&p).map_err(|e| Error::io(shown, e))?;
+            let link = std::fs::read_link(&p).at(shown)?;
             p = if link.is_absolute() {
                 link
             } else {
@@ -673,12 +673,8 @@ impl ScratchFile {
 /// never following a link.
 pub fn write_new(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
-    let mut f = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(path)
-        .map_err(|e| Error::io(path, e))?;
-    f.write_all(bytes).map_err(|e| Error::io(path, e))
+    let mut f = OpenOptions::new().write(true).create_new(true).open(path).at(path)?;
+    f.write_all(bytes).at(path)
 }
 
 #[cfg(test)]

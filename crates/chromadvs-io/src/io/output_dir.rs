@@ -10,7 +10,7 @@
 //! removed.
 
 use super::output::{resolve, Found, Outputs, Replace, Staged};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use std::path::{Path, PathBuf};
 
 /// The files a folder output writes, as patterns of `/`-separated names: `*` is any one name, `**` any
@@ -81,7 +81,7 @@ fn segment(pat: &str, name: &str) -> bool {
 /// The first entry of `dir` (relative path) that `layout` does not allow or that is an input of the run,
 /// walking without following links.
 fn foreign_entry(dir: &Path, layout: &Layout, outputs: &Outputs, prefix: &mut Vec<String>) -> Result<Option<String>> {
-    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let entries = std::fs::read_dir(dir).at(dir)?;
     for e in entries {
         let e = e.map_err(|err| Error::io(dir, err))?;
         let m = std::fs::symlink_metadata(e.path()).map_err(|err| Error::io(e.path(), err))?;
@@ -107,10 +107,7 @@ fn plan(path: &Path, outputs: &Outputs, layout: &Layout) -> Result<(PathBuf, Rep
     let replace = match &r.found {
         Found::Missing => Replace::New,
         Found::Folder(m) => {
-            let empty = std::fs::read_dir(&r.path)
-                .map_err(|e| Error::io(path, e))?
-                .next()
-                .is_none();
+            let empty = std::fs::read_dir(&r.path).at(path)?.next().is_none();
             if empty {
                 Replace::EmptyFolder(m.permissions())
             } else if !outputs.overwrite() {
@@ -144,7 +141,7 @@ impl OutputDir {
     pub fn create(path: &Path, outputs: &Outputs, layout: &Layout) -> Result<OutputDir> {
         let (target, replace) = plan(path, outputs, layout)?;
         if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+            std::fs::create_dir_all(parent).at(parent)?;
         }
         Ok(OutputDir {
             staged: Staged::new_folder(path, &target, replace)?,

@@ -51,7 +51,7 @@
 //! # Ok::<(), chromadvs::Error>(())
 //! ```
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::formats::{self, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::resize::Fit;
@@ -329,7 +329,7 @@ impl SimulateOptions {
 
     /// Loads a config file.
     pub fn load(path: &Path) -> Result<SimulateOptions> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = std::fs::read_to_string(path).at(path)?;
         SimulateOptions::from_toml(&text, path)
     }
 

@@ -1,7 +1,7 @@
 //! Pictures for the demo report: the silicon's view of a stimulus, stills and animated GIFs made from the
 //! frame folders that the simulator, `render` and `reconstruct` write, magnified with nearest neighbour.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::io::atomic::write_atomic;
 use crate::io::frames_out::{open_writer, OutFrame, WriterOptions};
 use crate::io::npy::read_npy_f32;
@@ -31,7 +31,7 @@ fn srgb_encode(v: f32) -> u8 {
 /// The frames of a folder written like the simulator's `--save-frames`: (time s, PNG path, npy path).
 pub fn folder_frames(dir: &Path) -> Result<Vec<(f64, PathBuf, PathBuf)>> {
     let ts = dir.join("timestamps.txt");
-    let text = std::fs::read_to_string(&ts).map_err(|e| Error::io(&ts, e))?;
+    let text = std::fs::read_to_string(&ts).at(&ts)?;
     let mut out = Vec::new();
     for (i, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
         let t: f64 = line

@@ -11,7 +11,7 @@ pub mod html;
 pub mod images;
 pub mod scene;
 
-use crate::error::{Error, Result};
+use crate::error::{Result, ResultExt};
 use crate::io::output::Outputs;
 use crate::io::output_dir::{Layout, OutputDir};
 use crate::reconstruct::Method;
@@ -162,7 +162,7 @@ pub fn run_demo(opts: &DemoOptions, progress: &mut dyn FnMut(usize, usize, &str)
     let out = OutputDir::create(&opts.out, &Outputs::new(opts.overwrite), &Layout::DEMO)?;
     let root = &out.path().to_path_buf();
     let img = root.join("img");
-    std::fs::create_dir_all(&img).map_err(|e| Error::io(&img, e))?;
+    std::fs::create_dir_all(&img).at(&img)?;
     let specs = scenes();
     let mut steps = Steps {
         done: 0,

@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use super::image::RgbImage;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::io::npy::read_npy_f32;
 
 /// What the folder should look like, for error messages.
@@ -55,7 +55,7 @@ impl FrameFolder {
         if !ts.is_file() {
             return Err(Error::format(dir, "layout", format!("no timestamps.txt; {LAYOUT}")));
         }
-        let text = std::fs::read_to_string(&ts).map_err(|e| Error::io(&ts, e))?;
+        let text = std::fs::read_to_string(&ts).at(&ts)?;
         let times = parse_times(&ts, &text)?;
         Ok(FrameFolder {
             dir: dir.to_path_buf(),

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use super::colour::luma_bt601;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 
 /// An sRGB-encoded RGB image, interleaved, row-major, origin top-left.
 #[derive(Clone, Debug, PartialEq)]
@@ -23,9 +23,9 @@ impl RgbImage {
     /// file.
     pub fn read(path: &Path) -> Result<RgbImage> {
         let reader = image::ImageReader::open(path)
-            .map_err(|e| Error::io(path, e))?
+            .at(path)?
             .with_guessed_format()
-            .map_err(|e| Error::io(path, e))?;
+            .at(path)?;
         let img = reader.decode().map_err(|e| match e {
             image::ImageError::IoError(io) => Error::io(path, io),
             other => Error::format(path, "image", other.to_string()),

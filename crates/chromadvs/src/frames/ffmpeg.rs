@@ -9,7 +9,7 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::frames::{Frame, FrameSource, Pixels};
 
 /// The message given when `ffmpeg` or `ffprobe` cannot be started.
@@ -158,7 +158,7 @@ impl VideoSource {
     }
 
     fn open_with(path: &Path, resize: Option<(usize, usize)>, ffprobe: &str, ffmpeg: &str) -> Result<VideoSource> {
-        std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        std::fs::metadata(path).at(path)?;
         if let Some((w, h)) = resize {
             if w == 0 || h == 0 {
                 return Err(Error::param("--resize", format!("{w}x{h} has a zero side")));
@@ -175,7 +175,7 @@ impl VideoSource {
                 .stderr(Stdio::piped()),
         )?
         .wait_with_output()
-        .map_err(|e| Error::io(path, e))?;
+        .at(path)?;
         let stderr = String::from_utf8_lossy(&out.stderr).trim().replace('\n', "; ");
         if !out.status.success() {
             return Err(Error::format(
@@ -327,7 +327,7 @@ impl FrameSource for VideoSource {
             Ok(false) => {
                 // End of stream: ffmpeg must have succeeded.
                 self.done = true;
-                let status = self.ffmpeg.wait().map_err(|e| Error::io(&self.path, e))?;
+                let status = self.ffmpeg.wait().at(&self.path)?;
                 let stderr = self.ffmpeg_err.take().and_then(|h| h.join().ok()).unwrap_or_default();
                 let _ = self.probe.kill();
                 let _ = self.probe.wait();

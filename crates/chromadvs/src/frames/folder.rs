@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use image::DynamicImage;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::frames::ahead::ReadAhead;
 use crate::frames::{Frame, FrameSource, Pixels};
 use crate::io::natsort::sort_natural;
@@ -33,9 +33,9 @@ pub fn is_image_file(path: &Path) -> bool {
 /// Returns (width, height, pixels). Errors name the file.
 pub fn decode_image(path: &Path) -> Result<(usize, usize, Pixels)> {
     let reader = image::ImageReader::open(path)
-        .map_err(|e| Error::io(path, e))?
+        .at(path)?
         .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?;
+        .at(path)?;
     let img = reader
         .decode()
         .map_err(|e| Error::format(path, "image", format!("cannot decode: {e}")))?;
@@ -150,7 +150,7 @@ impl FolderSource {
             }
             (0..n).map(|i| i as f64 / fps).collect()
         } else if let Some(ts) = ts_dirs.iter().map(|d| d.join(TIMESTAMPS_FILE)).find(|p| p.is_file()) {
-            let text = std::fs::read_to_string(&ts).map_err(|e| Error::io(&ts, e))?;
+            let text = std::fs::read_to_string(&ts).at(&ts)?;
             let times = parse_timestamps(&ts, &text)?;
             if times.len() != n {
                 return Err(Error::format(
@@ -175,9 +175,9 @@ impl FolderSource {
         };
 
         let (w, h) = image::ImageReader::open(&files[0])
-            .map_err(|e| Error::io(&files[0], e))?
+            .at(&files[0])?
             .with_guessed_format()
-            .map_err(|e| Error::io(&files[0], e))?
+            .at(&files[0])?
             .into_dimensions()
             .map_err(|e| Error::format(&files[0], "image", format!("cannot read header: {e}")))?;
 
@@ -212,10 +212,10 @@ impl FolderSource {
 }
 
 fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
-    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let rd = std::fs::read_dir(dir).at(dir)?;
     let mut files = Vec::new();
     for entry in rd {
-        let entry = entry.map_err(|e| Error::io(dir, e))?;
+        let entry = entry.at(dir)?;
         let p = entry.path();
         if is_image_file(&p) && p.is_file() {
             files.push(p);
@@ -227,10 +227,13 @@ fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
 /// Decodes frame `index` from `path` and checks its size against the first frame's.
 fn load_frame(path: &Path, index: usize, t_s: f64, w0: usize, h0: usize) -> Result<Frame> {
     let (w, h, pixels) = decode_image(path).map_err(|e| match e {
-        Error::Format { path, problem, .. } => Error::Format {
+        Error::Format {
+            path, problem, kind, ..
+        } => Error::Format {
             path,
             place: format!("frame {index}"),
             problem,
+            kind,
         },
         other => other,
     })?;

@@ -10,7 +10,7 @@ use std::thread::JoinHandle;
 use image::codecs::gif::GifDecoder;
 use image::{AnimationDecoder, ImageDecoder};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::frames::{Frame, FrameSource, Pixels};
 
 /// Delay used for a frame whose GIF delay is 0, in milliseconds (what web browsers do).
@@ -44,14 +44,14 @@ pub struct GifSource {
 impl GifSource {
     /// Opens `path` and reads its header (frame size). Errors name the file.
     pub fn open(path: &Path) -> Result<GifSource> {
-        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let file = File::open(path).at(path)?;
         let (size_tx, size_rx) = mpsc::sync_channel::<Result<(usize, usize)>>(1);
         let (tx, rx) = mpsc::sync_channel::<Decoded>(CHANNEL_FRAMES);
         let p = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("chromadvs-gif".into())
             .spawn(move || decode_thread(p, file, size_tx, tx))
-            .map_err(|e| Error::io(path, e))?;
+            .at(path)?;
         let (width, height) = match size_rx.recv() {
             Ok(r) => r?,
             Err(_) => return Err(Error::format(path, "header", "GIF decoder stopped unexpectedly")),

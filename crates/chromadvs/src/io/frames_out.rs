@@ -15,7 +15,7 @@
 //! [`crate::io::output_dir`]), so an interrupted run never leaves a truncated PNG, GIF or video, or a
 //! half-filled folder, under its final name.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::io::atomic::AtomicFile;
 use crate::io::npy::write_npy_f32;
 use crate::io::output::{write_new, Outputs, StagedFile};
@@ -228,7 +228,7 @@ impl FolderWriter {
         let out = OutputDir::create(dir, &opts.outputs, &Layout::FRAMES)?;
         let work = out.path().to_path_buf();
         let frames = work.join("frames");
-        std::fs::create_dir(&frames).map_err(|e| Error::io(&frames, e))?;
+        std::fs::create_dir(&frames).at(&frames)?;
         Ok(FolderWriter {
             out,
             dir: work,
@@ -277,7 +277,7 @@ impl FrameWriter for FolderWriter {
         if let Some(l) = frame.log {
             let d = self.dir.join("log");
             if !self.wrote_log {
-                std::fs::create_dir(&d).map_err(|e| Error::io(&d, e))?;
+                std::fs::create_dir(&d).at(&d)?;
                 self.wrote_log = true;
             }
             write_npy_f32(&d.join(format!("{name}.npy")), &[self.opts.height, self.opts.width], l)?;
@@ -376,7 +376,7 @@ impl FrameWriter for GifWriter {
     fn finish(self: Box<Self>) -> Result<()> {
         let this = *self;
         let path = this.path.clone();
-        let file = this.encoder.into_inner().map_err(|e| Error::io(&path, e))?;
+        let file = this.encoder.into_inner().at(&path)?;
         file.commit()
     }
 }
@@ -486,7 +486,7 @@ impl VideoWriter {
     fn wait(&mut self) -> Result<()> {
         drop(self.stdin.take());
         let status = match self.child.take() {
-            Some(mut c) => c.wait().map_err(|e| Error::io(&self.path, e))?,
+            Some(mut c) => c.wait().at(&self.path)?,
             None => return Ok(()),
         };
         let msg = self.stderr.take().and_then(|h| h.join().ok()).unwrap_or_default();

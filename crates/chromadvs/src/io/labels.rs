@@ -12,7 +12,7 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::io::atomic::AtomicFile;
 use crate::io::npy::{read_header, NpyHeader};
 use crate::io::output::Outputs;
@@ -79,15 +79,13 @@ impl LabelWriter {
     /// `outputs` says (with the run's other outputs).
     pub fn create(path: &Path, outputs: &Outputs) -> Result<LabelWriter> {
         let mut file = AtomicFile::create_seekable(path, outputs)?;
-        file.write_all(&header(0)).map_err(|e| Error::io(path, e))?;
+        file.write_all(&header(0)).at(path)?;
         Ok(LabelWriter { file, count: 0 })
     }
 
     /// Appends labels (one byte each, [`EventLabel`] values).
     pub fn write(&mut self, labels: &[u8]) -> Result<()> {
-        self.file
-            .write_all(labels)
-            .map_err(|e| Error::io(self.file.path(), e))?;
+        self.file.write_all(labels).at(self.file.path())?;
         self.count += labels.len() as u64;
         Ok(())
     }
@@ -120,7 +118,7 @@ impl LabelReader {
     /// Opens `path` and checks its header: 1-D, one byte per entry (`|u1`, `<u1` or `u1`), and
     /// exactly as many data bytes as the shape says.
     pub fn open(path: &Path) -> Result<LabelReader> {
-        let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut f = File::open(path).at(path)?;
         let NpyHeader {
             descr,
             fortran,
@@ -148,7 +146,7 @@ impl LabelReader {
                 ),
             ));
         }
-        f.seek(SeekFrom::Start(data_start)).map_err(|e| Error::io(path, e))?;
+        f.seek(SeekFrom::Start(data_start)).at(path)?;
         Ok(LabelReader {
             path: path.to_path_buf(),
             reader: BufReader::with_capacity(1 << 16, f),
@@ -176,7 +174,7 @@ impl LabelReader {
         }
         out.clear();
         out.resize(n, 0);
-        self.reader.read_exact(out).map_err(|e| Error::io(&self.path, e))?;
+        self.reader.read_exact(out).at(&self.path)?;
         if let Some(i) = out.iter().position(|&v| EventLabel::from_u8(v).is_none()) {
             return Err(Error::format(
                 &self.path,

@@ -10,7 +10,7 @@ use std::fs::File;
 use std::io::{Read, Write};
 use std::path::Path;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::formats::npy::{read_npy_header, Lit};
 use crate::io::atomic::AtomicFile;
 
@@ -100,7 +100,7 @@ pub(crate) struct NpyHeader {
 /// within the file and dict syntax; then that `descr` is a type string. Errors name `path`; `f` is left
 /// at the data.
 pub(crate) fn read_header(f: &mut File, path: &Path) -> Result<NpyHeader> {
-    let file_len = f.metadata().map_err(|e| Error::io(path, e))?.len();
+    let file_len = f.metadata().at(path)?.len();
     let h = read_npy_header(f, file_len, path)?;
     let bad = |problem: String| Error::format(path, "header", problem);
     let descr = match h.descr {
@@ -130,7 +130,7 @@ pub(crate) fn read_header(f: &mut File, path: &Path) -> Result<NpyHeader> {
 /// rest of the file exactly. Errors name the file and the problem.
 pub fn read_npy_f32(path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
     let bad = |place: &str, problem: String| Error::format(path, place, problem);
-    let mut f = File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut f = File::open(path).at(path)?;
     let NpyHeader {
         descr,
         fortran,
@@ -169,7 +169,7 @@ pub fn read_npy_f32(path: &Path) -> Result<(Vec<usize>, Vec<f32>)> {
         ));
     }
     let mut raw = vec![0u8; data_len as usize];
-    f.read_exact(&mut raw).map_err(|e| Error::io(path, e))?;
+    f.read_exact(&mut raw).at(path)?;
     let values: Vec<f32> = if item == 4 {
         raw.chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))

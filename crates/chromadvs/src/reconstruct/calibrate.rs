@@ -24,7 +24,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::colour::Ccm;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::frames::folder::{decode_image, parse_timestamps};
 use crate::frames::stimulus::checker::{checker_patch_rect, patch_rgb, NAMES};
 use crate::io::atomic::write_atomic;
@@ -184,7 +184,7 @@ fn fit_sums(s: &Sums) -> Result<Ccm> {
 
 /// Reads fixed patch rectangles: 24 lines `x0 y0 x1 y1` (blank lines and `#` comments skipped).
 pub fn read_patches(path: &Path) -> Result<[(usize, usize, usize, usize); 24]> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = std::fs::read_to_string(path).at(path)?;
     let mut rects = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let l = line.trim();
@@ -220,11 +220,11 @@ pub fn read_patches(path: &Path) -> Result<[(usize, usize, usize, usize); 24]> {
 /// Fits a CCM from the reconstruction in `dir` (see the module docs).
 pub fn calibrate(dir: &Path, opts: &CalibrateOptions) -> Result<CalibrationReport> {
     let ts_path = dir.join("timestamps.txt");
-    let text = std::fs::read_to_string(&ts_path).map_err(|e| Error::io(&ts_path, e))?;
+    let text = std::fs::read_to_string(&ts_path).at(&ts_path)?;
     let times = parse_timestamps(&ts_path, &text)?;
     let frames_dir = dir.join("frames");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&frames_dir)
-        .map_err(|e| Error::io(&frames_dir, e))?
+        .at(&frames_dir)?
         .flatten()
         .map(|e| e.path())
         .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
@@ -362,7 +362,7 @@ pub fn write_ccm(
 
 /// Reads a CCM TOML file.
 pub fn read_ccm(path: &Path) -> Result<Ccm> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = std::fs::read_to_string(path).at(path)?;
     let f: CcmFile = toml::from_str(&text).map_err(|e| {
         let place = e
             .span()

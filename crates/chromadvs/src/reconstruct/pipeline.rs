@@ -24,7 +24,7 @@ use super::stream::{Lead, Run, Sink};
 use super::thresholds::{BalanceReport, Thresholds};
 use super::Method;
 use crate::denoise::{DenoiseOptions, Denoiser, PixelCounts};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::{open_source, EventSource, SourceOptions, StreamInfo};
 use crate::frames::folder::parse_timestamps;
@@ -156,7 +156,7 @@ impl FrameTimes {
     pub fn read_us(&self) -> Result<Vec<i64>> {
         let secs = match self {
             FrameTimes::File(p) => {
-                let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                let text = std::fs::read_to_string(p).at(p)?;
                 parse_timestamps(p, &text)?
             }
             FrameTimes::Seconds(v) => v.clone(),

@@ -3,7 +3,7 @@
 
 use super::plot::{LinePlot, Series, SeriesStyle};
 use super::qe_plot::channel_color;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::{open_source, SourceOptions};
 use crate::io::npy::read_npy_f32;
@@ -29,7 +29,7 @@ pub struct PixelTraceOptions {
 /// Reads `DIR/timestamps.txt` and the pixel's value in every `DIR/log/NNNNNN.npy`: (t in s, L) pairs.
 pub fn truth_trace(dir: &Path, x: usize, y: usize) -> Result<Vec<(f64, f64)>> {
     let ts_path = dir.join("timestamps.txt");
-    let text = std::fs::read_to_string(&ts_path).map_err(|e| Error::io(&ts_path, e))?;
+    let text = std::fs::read_to_string(&ts_path).at(&ts_path)?;
     let mut out = Vec::new();
     for (i, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
         let t: f64 = line

@@ -4,7 +4,7 @@
 //! pixel in that frame's window, so the pictures can be checked against the file event by event.
 
 use super::event_frames::{EventFrame, RenderMode};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::{open_source, SourceOptions};
 use crate::io::frames_out::{open_writer, FrameWriter, OutFrame, WriterOptions};
@@ -146,7 +146,7 @@ pub fn render(events: &Path, out: &Path, opts: &RenderOptions, progress: &mut dy
     let counts_dir = match writer.folder() {
         Some(f) => {
             let d = f.join("counts");
-            std::fs::create_dir(&d).map_err(|e| Error::io(&d, e))?;
+            std::fs::create_dir(&d).at(&d)?;
             Some(d)
         }
         None => None,

@@ -21,7 +21,7 @@ pub use cfa::{Cfa, Channel};
 pub use params::{ChannelOverrides, PixelOverrides, PixelParams};
 pub use qe::QeCurves;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -212,7 +212,7 @@ impl Sensor {
 
     /// Loads a sensor TOML file.
     pub fn load(path: &Path) -> Result<Sensor> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = std::fs::read_to_string(path).at(path)?;
         Sensor::from_toml(&text, path)
     }
 

@@ -6,7 +6,7 @@
 //! order, then one row per wavelength.
 
 use super::cfa::Channel;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use std::path::Path;
 
 /// Shortest wavelength a QE table must cover, nm.
@@ -152,7 +152,7 @@ impl QeCurves {
 
     /// Loads a CSV file.
     pub fn load(path: &Path) -> Result<QeCurves> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = std::fs::read_to_string(path).at(path)?;
         QeCurves::from_csv(&text, path)
     }
 

@@ -25,7 +25,7 @@
 
 use super::cfa::Channel;
 use super::qe::QeCurves;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use std::path::Path;
 
 /// h·c/q in nm·A/W: a responsivity R (A/W) at λ (nm) is the quantum efficiency R · HC_OVER_Q / λ.
@@ -158,7 +158,7 @@ pub fn qe_from_sweep(text: &str, origin: &Path, areas: &SweepAreas) -> Result<Qe
 
 /// Reads a sweep file.
 pub fn load_sweep(path: &Path, areas: &SweepAreas) -> Result<QeCurves> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = std::fs::read_to_string(path).at(path)?;
     qe_from_sweep(&text, path, areas)
 }
 

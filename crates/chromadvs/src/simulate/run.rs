@@ -2,7 +2,7 @@
 //! progress reports and an optional ground-truth recorder (`--save-frames`).
 
 use super::{ApsFrame, EventCounts, Simulator};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::EventSink;
 use crate::frames::{Frame, FrameSource, Pixels};
@@ -66,7 +66,7 @@ impl TruthWriter {
         let work = out.path().to_path_buf();
         for sub in ["frames", "log"] {
             let d = work.join(sub);
-            std::fs::create_dir(&d).map_err(|e| Error::io(&d, e))?;
+            std::fs::create_dir(&d).at(&d)?;
         }
         Ok(TruthWriter {
             out,
@@ -274,7 +274,7 @@ impl EventSink for ApsDirSink {
             .write_image(&bytes, f.width as u32, f.height as u32, image::ExtendedColorType::L16)
             .map_err(|e| Error::format(&path, "png", e.to_string()))?;
         write_new(&path, &png)?;
-        writeln!(self.times, "{} {} {}", f.index, f.t_start_us, f.t_end_us).map_err(|e| Error::io(&path, e))?;
+        writeln!(self.times, "{} {} {}", f.index, f.t_start_us, f.t_end_us).at(&path)?;
         Ok(())
     }
 

@@ -11,7 +11,7 @@
 
 use super::basis::{tents, SpectralBasis, SpectralPlane};
 use super::{Illuminant, GRID_MAX_NM, GRID_MIN_NM};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::frames::folder::parse_timestamps;
 use crate::frames::{Frame, FrameSource, Pixels};
 use crate::io::natsort::sort_natural;
@@ -85,10 +85,10 @@ impl CubeSource {
     /// reflectance cubes (None: the cubes are radiance).
     pub fn open(dir: &Path, fps: Option<f64>, illuminant: Option<Illuminant>) -> Result<CubeSource> {
         let wl_path = dir.join(WAVELENGTHS_FILE);
-        let text = std::fs::read_to_string(&wl_path).map_err(|e| Error::io(&wl_path, e))?;
+        let text = std::fs::read_to_string(&wl_path).at(&wl_path)?;
         let bands = parse_wavelengths(&wl_path, &text)?;
         let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .map_err(|e| Error::io(dir, e))?
+            .at(dir)?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")))
             .collect();

@@ -17,7 +17,7 @@ use super::codec::{decompress, Compression, Inflate};
 use super::description::{self, StreamDesc};
 use super::schema::{self, EVENT_BYTES};
 use super::MAGIC;
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::formats::side::{ImuSample, Trigger};
@@ -185,7 +185,7 @@ impl Aedat4Source {
         let Input { path, mut reader, len } = input;
         let fmt = |at: u64, problem: String| Error::format(&path, place(at), problem);
         let mut head = [0u8; 18];
-        let got = read_up_to(&mut reader, &mut head).map_err(|e| Error::io(&path, e))?;
+        let got = read_up_to(&mut reader, &mut head).at(&path)?;
         if got < MAGIC.len() || &head[..MAGIC.len()] != MAGIC {
             let shown = String::from_utf8_lossy(&head[..got.min(MAGIC.len())]).into_owned();
             return Err(fmt(
@@ -194,7 +194,7 @@ impl Aedat4Source {
             ));
         }
         if got < 18 {
-            return Err(fmt(14, "the file ends before the IOHeader size".into()));
+            return Err(fmt(14, "the file ends before the IOHeader size".into()).with_kind(ErrorKind::Truncated));
         }
         let n = u32::from_le_bytes(head[14..18].try_into().expect("4 bytes")) as u64;
         if n > MAX_HEADER_BYTES || 18 + n > len {
@@ -215,12 +215,9 @@ impl Aedat4Source {
             .hold(n + 4, format!("{}: byte 14: an IOHeader of {n} bytes", path.display()))?;
         let mut hb = Vec::with_capacity(n as usize + 4);
         hb.extend_from_slice(&head[14..18]);
-        (&mut reader)
-            .take(n)
-            .read_to_end(&mut hb)
-            .map_err(|e| Error::io(&path, e))?;
+        (&mut reader).take(n).read_to_end(&mut hb).at(&path)?;
         if hb.len() as u64 != n + 4 {
-            return Err(fmt(18, "the file ends inside the IOHeader".into()));
+            return Err(fmt(18, "the file ends inside the IOHeader".into()).with_kind(ErrorKind::Truncated));
         }
         let h = schema::parse_io_header(&hb).map_err(|e| fmt(14, format!("IOHeader: {e}")))?;
         let codec = Compression::from_code(h.compression)
@@ -277,9 +274,7 @@ impl Aedat4Source {
 
     fn seek_reader(&mut self, to: u64) -> Result<()> {
         if self.reader_pos != to {
-            self.reader
-                .seek(SeekFrom::Start(to))
-                .map_err(|e| Error::io(&self.path, e))?;
+            self.reader.seek(SeekFrom::Start(to)).at(&self.path)?;
             self.reader_pos = to;
         }
         Ok(())
@@ -306,25 +301,37 @@ impl Aedat4Source {
                 "the end of the file"
             };
             if left < 8 {
-                self.fail_read(at, format!("{left} bytes before {end_name}: truncated packet header"));
+                self.fail_read(
+                    at,
+                    ErrorKind::Truncated,
+                    format!("{left} bytes before {end_name}: truncated packet header"),
+                );
                 break;
             }
             self.seek_reader(at)?;
             let mut h = [0u8; 8];
-            self.reader.read_exact(&mut h).map_err(|e| Error::io(&self.path, e))?;
+            self.reader.read_exact(&mut h).at(&self.path)?;
             self.reader_pos += 8;
             let stream = i32::from_le_bytes(h[0..4].try_into().expect("4 bytes"));
             let size = u32::from_le_bytes(h[4..8].try_into().expect("4 bytes")) as u64;
             let Some(kind) = self.kind_of(stream) else {
                 self.fail_read(
                     at,
+                    ErrorKind::Malformed,
                     format!("packet of stream {stream}, which the stream description does not declare"),
                 );
                 break;
             };
             if size > left - 8 {
+                // Past the end of the file: a cut recording; past the table: a corrupt size.
+                let kind = if self.table_at.is_none() {
+                    ErrorKind::Truncated
+                } else {
+                    ErrorKind::Malformed
+                };
                 self.fail_read(
                     at,
+                    kind,
                     format!(
                         "packet of stream {stream} declares {size} bytes but only {} remain before {end_name}",
                         left - 8
@@ -335,6 +342,7 @@ impl Aedat4Source {
             if size > MAX_PACKET_BYTES as u64 {
                 self.fail_read(
                     at,
+                    ErrorKind::Malformed,
                     format!("packet of stream {stream} declares {size} bytes, over the 512 MiB limit"),
                 );
                 break;
@@ -357,14 +365,11 @@ impl Aedat4Source {
                     break;
                 }
                 bytes.reserve_exact(size as usize);
-                (&mut self.reader)
-                    .take(size)
-                    .read_to_end(&mut bytes)
-                    .map_err(|e| Error::io(&self.path, e))?;
+                (&mut self.reader).take(size).read_to_end(&mut bytes).at(&self.path)?;
                 self.reader_pos += bytes.len() as u64;
                 if bytes.len() as u64 != size {
                     // The file shrank under us.
-                    self.fail_read(at, "the file ends inside this packet".into());
+                    self.fail_read(at, ErrorKind::Truncated, "the file ends inside this packet".into());
                     break;
                 }
             }
@@ -382,9 +387,9 @@ impl Aedat4Source {
         Ok(())
     }
 
-    fn fail_read(&mut self, at: u64, problem: String) {
+    fn fail_read(&mut self, at: u64, kind: ErrorKind, problem: String) {
         self.raw
-            .push_back(Raw::Failed(at, Error::format(&self.path, place(at), problem)));
+            .push_back(Raw::Failed(at, Error::format_of(kind, &self.path, place(at), problem)));
         self.next_pos = self.data_end;
     }
 
@@ -514,10 +519,7 @@ impl Aedat4Source {
         )?;
         self.seek_reader(table_at)?;
         let mut z = Vec::with_capacity(n as usize);
-        (&mut self.reader)
-            .take(n)
-            .read_to_end(&mut z)
-            .map_err(|e| Error::io(&self.path, e))?;
+        (&mut self.reader).take(n).read_to_end(&mut z).at(&self.path)?;
         self.reader_pos += z.len() as u64;
         let mut scratch = Vec::new();
         let room = self.ctx.limits.available().min(MAX_TABLE_BYTES as u64) as usize;
@@ -565,7 +567,7 @@ impl Aedat4Source {
                 let start = start as u64;
                 self.seek_reader(start)?;
                 let mut h = [0u8; 8];
-                self.reader.read_exact(&mut h).map_err(|e| Error::io(&self.path, e))?;
+                self.reader.read_exact(&mut h).at(&self.path)?;
                 self.reader_pos += 8;
                 let (s, z) = (
                     i32::from_le_bytes(h[0..4].try_into().expect("4 bytes")),

@@ -16,7 +16,7 @@ use super::description::{self, Declared};
 use super::flatbuf::WireEvent;
 use super::schema::{self, IoHeader, TableEntry, EVENT_BYTES};
 use super::MAGIC;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::formats::side::{ImuSample, Trigger};
@@ -138,8 +138,8 @@ impl Aedat4Sink {
             description: desc.clone(),
         });
         let mut file = AtomicFile::create_seekable(path, outputs)?;
-        file.write_all(MAGIC).map_err(|e| Error::io(path, e))?;
-        file.write_all(&header).map_err(|e| Error::io(path, e))?;
+        file.write_all(MAGIC).at(path)?;
+        file.write_all(&header).at(path)?;
         Ok(Aedat4Sink {
             file,
             path: path.to_path_buf(),
@@ -472,7 +472,7 @@ impl EventSink for Aedat4Sink {
         }
         let table_at = self.pos;
         let table = compress(self.codec, &schema::build_data_table(&self.table));
-        self.file.write_all(&table).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&table).at(&self.path)?;
         let used = [true, self.frames > 0, self.imu > 0, self.triggers > 0];
         let streams: Vec<Declared> = ALL_STREAMS
             .iter()
@@ -495,7 +495,7 @@ impl EventSink for Aedat4Sink {
         self.file
             .seek(SeekFrom::Start(MAGIC.len() as u64))
             .and_then(|_| self.file.write_all(&header))
-            .map_err(|e| Error::io(&self.path, e))?;
+            .at(&self.path)?;
         self.file.commit()
     }
 }

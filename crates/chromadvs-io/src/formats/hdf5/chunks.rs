@@ -10,7 +10,7 @@
 use super::checksum::lookup3;
 use super::filters::{check_supported, decode_chunk, Filter};
 use super::reader::{ChunkIndex, Cur, Datatype, Layout, Object, H5, MAX_BTREE_DEPTH, UNDEF};
-use crate::error::Result;
+use crate::error::{ErrorKind, Result};
 use crate::limits::Reservation;
 
 /// Largest decoded chunk accepted, bytes.
@@ -94,7 +94,9 @@ impl BTree1Walk {
             let body = n * (key + so) + key;
             let (bat, b) = h5.read_meta(addr, 8 + 2 * so + body, "chunk B-tree node")?;
             if (b.len() as u64) < 8 + 2 * so + body {
-                return Err(h5.err(bat, "chunk B-tree node runs past the end of the file"));
+                return Err(h5
+                    .err(bat, "chunk B-tree node runs past the end of the file")
+                    .with_kind(ErrorKind::Truncated));
             }
             let mut c = Cur::new(&b, bat, h5, "chunk B-tree node");
             c.skip(8 + 2 * so as usize)?;
@@ -154,7 +156,9 @@ impl ArrayElems {
 fn checked_block(h5: &mut H5, addr: u64, len: u64, sig: &[u8; 4], what: &str) -> Result<(u64, Vec<u8>)> {
     let (at, b) = h5.read_meta(addr, len, what)?;
     if (b.len() as u64) < len || b.len() < 8 {
-        return Err(h5.err(at, format!("{what} runs past the end of the file")));
+        return Err(h5
+            .err(at, format!("{what} runs past the end of the file"))
+            .with_kind(ErrorKind::Truncated));
     }
     if &b[..4] != sig {
         return Err(h5.err(
@@ -198,7 +202,9 @@ impl FixedArray {
         let nelmts = c.length()?;
         let dblock = c.addr()?;
         if version != 0 || client > 1 || (client == 1) != filtered || page_bits > 32 {
-            return Err(c.err("fixed array header has unsupported parameters"));
+            return Err(c
+                .err("fixed array header has unsupported parameters")
+                .with_kind(ErrorKind::Unsupported));
         }
         let size_len = esize.saturating_sub(h5.so + 4);
         if esize < h5.so || (filtered && !(1..=8).contains(&size_len)) {
@@ -264,7 +270,9 @@ impl FixedArray {
             } else {
                 let (at, b) = h5.read_meta(addr, len, "fixed array page")?;
                 if (b.len() as u64) < len {
-                    return Err(h5.err(at, "fixed array page runs past the end of the file"));
+                    return Err(h5
+                        .err(at, "fixed array page runs past the end of the file")
+                        .with_kind(ErrorKind::Truncated));
                 }
                 let n = b.len() - 4;
                 if lookup3(&b[..n]) != u32::from_le_bytes(b[n..].try_into().expect("4 bytes")) {
@@ -346,7 +354,9 @@ impl ExtArray {
             || page_bits > 32
             || dblk_min.trailing_zeros() > max_bits
         {
-            return Err(c.err("extensible array header has unsupported parameters"));
+            return Err(c
+                .err("extensible array header has unsupported parameters")
+                .with_kind(ErrorKind::Unsupported));
         }
         let size_len = esize.saturating_sub(h5.so + 4);
         if esize < h5.so || (filtered && !(1..=8).contains(&size_len)) {
@@ -500,7 +510,9 @@ impl ExtArray {
             let (_, b) = if paged {
                 let (at, b) = h5.read_meta(addr, len, "extensible array data block page")?;
                 if (b.len() as u64) < len {
-                    return Err(h5.err(at, "extensible array page runs past the end of the file"));
+                    return Err(h5
+                        .err(at, "extensible array page runs past the end of the file")
+                        .with_kind(ErrorKind::Truncated));
                 }
                 let n = b.len() - 4;
                 if lookup3(&b[..n]) != u32::from_le_bytes(b[n..].try_into().expect("4 bytes")) {
@@ -630,7 +642,8 @@ impl DatasetStream {
                         return Err(err(
                             h5,
                             format!("its {total} bytes of contiguous data run past the end of the file"),
-                        ));
+                        )
+                        .with_kind(ErrorKind::Truncated));
                     }
                 }
                 (
@@ -683,7 +696,8 @@ impl DatasetStream {
                             "uses a version-2 B-tree chunk index (more than one unlimited dimension), which is \
                              not supported"
                                 .into(),
-                        ))
+                        )
+                        .with_kind(ErrorKind::Unsupported))
                     }
                 };
                 let ncol = (cols as u64).div_ceil(c1);
@@ -878,10 +892,12 @@ impl DatasetStream {
                                 .checked_add(size)
                                 .is_none_or(|e| e > h5.len)
                             {
-                                return Err(h5.err(
-                                    loc.addr,
-                                    format!("{}: chunk of {size} bytes runs past the end of the file", self.name),
-                                ));
+                                return Err(h5
+                                    .err(
+                                        loc.addr,
+                                        format!("{}: chunk of {size} bytes runs past the end of the file", self.name),
+                                    )
+                                    .with_kind(ErrorKind::Truncated));
                             }
                             if !unfiltered {
                                 let name = &self.name;

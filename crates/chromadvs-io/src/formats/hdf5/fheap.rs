@@ -7,7 +7,7 @@
 
 use super::checksum::lookup3;
 use super::reader::{Attr, Cur, H5, MAX_BTREE_DEPTH, MAX_MEMBERS, UNDEF};
-use crate::error::Result;
+use crate::error::{ErrorKind, Result};
 
 /// What a fractal heap header says about how to find objects.
 struct Heap {
@@ -37,7 +37,9 @@ fn enc_size(v: u64) -> usize {
 fn checked(h5: &mut H5, addr: u64, len: u64, sig: &[u8; 4], what: &str) -> Result<(u64, Vec<u8>)> {
     let (at, b) = h5.read_meta(addr, len, what)?;
     if (b.len() as u64) < len || b.len() < 8 {
-        return Err(h5.err(at, format!("{what} runs past the end of the file")));
+        return Err(h5
+            .err(at, format!("{what} runs past the end of the file"))
+            .with_kind(ErrorKind::Truncated));
     }
     if &b[..4] != sig {
         return Err(h5.err(
@@ -80,10 +82,14 @@ impl Heap {
         let root = c.addr()?;
         let root_rows = c.u16()? as u64;
         if version != 0 {
-            return Err(c.err(format!("fractal heap version {version} is not supported")));
+            return Err(c
+                .err(format!("fractal heap version {version} is not supported"))
+                .with_kind(ErrorKind::Unsupported));
         }
         if filters_len != 0 {
-            return Err(c.err("fractal heaps with I/O filters are not supported"));
+            return Err(c
+                .err("fractal heaps with I/O filters are not supported")
+                .with_kind(ErrorKind::Unsupported));
         }
         let pow2 = |v: u64| v.is_power_of_two();
         if !pow2(width)
@@ -179,7 +185,9 @@ impl Heap {
             if id == k {
                 let (at, b) = h5.read_meta(addr, len, "huge fractal heap object")?;
                 if (b.len() as u64) < len {
-                    return Err(h5.err(at, "huge heap object runs past the end of the file"));
+                    return Err(h5
+                        .err(at, "huge heap object runs past the end of the file")
+                        .with_kind(ErrorKind::Truncated));
                 }
                 return Ok(b);
             }

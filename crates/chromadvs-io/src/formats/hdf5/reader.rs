@@ -12,7 +12,7 @@
 
 use super::checksum::lookup3;
 use super::filters::Filter;
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::formats::{Input, ReadSeek};
 use crate::limits::{Limits, Reservation};
 use std::collections::HashSet;
@@ -95,6 +95,7 @@ impl<'a, 'p> Cur<'a, 'p> {
 
     fn truncated(&self) -> Error {
         self.err(format!("{} is truncated", self.what))
+            .with_kind(ErrorKind::Truncated)
     }
 
     /// The next `n` bytes.
@@ -468,24 +469,24 @@ impl H5 {
     fn read_abs(&mut self, at: u64, buf: &mut [u8]) -> Result<()> {
         let end = at.checked_add(buf.len() as u64);
         if end.is_none_or(|e| e > self.len) {
-            return Err(self.err(
-                at,
-                format!(
-                    "{} bytes needed here run past the end of the file ({} bytes)",
-                    buf.len(),
-                    self.len
-                ),
-            ));
+            return Err(self
+                .err(
+                    at,
+                    format!(
+                        "{} bytes needed here run past the end of the file ({} bytes)",
+                        buf.len(),
+                        self.len
+                    ),
+                )
+                .with_kind(ErrorKind::Truncated));
         }
         // A seek empties the reader's buffer: skip it when reading on from where the last read ended
         // (our writer stores the chunks of all columns in the order they are read back).
         if self.cursor != Some(at) {
-            self.rd
-                .seek(SeekFrom::Start(at))
-                .map_err(|e| Error::io(&self.path, e))?;
+            self.rd.seek(SeekFrom::Start(at)).at(&self.path)?;
         }
         self.cursor = None;
-        self.rd.read_exact(buf).map_err(|e| Error::io(&self.path, e))?;
+        self.rd.read_exact(buf).at(&self.path)?;
         self.cursor = Some(at + buf.len() as u64);
         Ok(())
     }
@@ -533,16 +534,22 @@ impl H5 {
             (at, b)
         };
         if buf.len() < 16 {
-            return Err(self.err(at, "superblock is truncated"));
+            return Err(self.err(at, "superblock is truncated").with_kind(ErrorKind::Truncated));
         }
         let version = buf[8];
         let (so, sl) = match version {
             0 | 1 => (buf[13] as usize, buf[14] as usize),
             2 | 3 => (buf[9] as usize, buf[10] as usize),
-            v => return Err(self.err(at + 8, format!("superblock version {v} is not supported (0-3 are)"))),
+            v => {
+                return Err(self
+                    .err(at + 8, format!("superblock version {v} is not supported (0-3 are)"))
+                    .with_kind(ErrorKind::Unsupported))
+            }
         };
         if !matches!(so, 2 | 4 | 8) || !matches!(sl, 2 | 4 | 8) {
-            return Err(self.err(at + 13, format!("unsupported sizes of offsets/lengths ({so}/{sl})")));
+            return Err(self
+                .err(at + 13, format!("unsupported sizes of offsets/lengths ({so}/{sl})"))
+                .with_kind(ErrorKind::Unsupported));
         }
         self.so = so;
         self.sl = sl;
@@ -580,7 +587,7 @@ impl H5 {
         } else {
             let need = 12 + 4 * so + 4;
             if buf.len() < need {
-                return Err(self.err(at, "superblock is truncated"));
+                return Err(self.err(at, "superblock is truncated").with_kind(ErrorKind::Truncated));
             }
             let stored = u32::from_le_bytes(buf[need - 4..need].try_into().expect("4 bytes"));
             if lookup3(&buf[..need - 4]) != stored {
@@ -594,17 +601,21 @@ impl H5 {
             self.base = if base == UNDEF { 0 } else { base };
         }
         if self.base != at && self.base != 0 {
-            return Err(self.err(at, format!("superblock base address {} is not supported", self.base)));
+            return Err(self
+                .err(at, format!("superblock base address {} is not supported", self.base))
+                .with_kind(ErrorKind::Unsupported));
         }
         if eof != UNDEF && eof.saturating_add(self.base) > self.len {
-            return Err(self.err(
-                at,
-                format!(
-                    "file is truncated: the superblock says it ends at byte {}, but it has {} bytes",
-                    eof.saturating_add(self.base),
-                    self.len
-                ),
-            ));
+            return Err(self
+                .err(
+                    at,
+                    format!(
+                        "file is truncated: the superblock says it ends at byte {}, but it has {} bytes",
+                        eof.saturating_add(self.base),
+                        self.len
+                    ),
+                )
+                .with_kind(ErrorKind::Truncated));
         }
         if self.root == UNDEF {
             return Err(self.err(at, "superblock has no root group"));
@@ -628,7 +639,9 @@ impl H5 {
             c.skip(4)?;
             let version = c.u8()?;
             if version != 2 {
-                return Err(c.err(format!("object header version {version} is not supported")));
+                return Err(c
+                    .err(format!("object header version {version} is not supported"))
+                    .with_kind(ErrorKind::Unsupported));
             }
             let flags = c.u8()?;
             if flags & 0x20 != 0 {
@@ -650,9 +663,11 @@ impl H5 {
             let mut c = Cur::new(&pre, pat, self, "object header");
             let version = c.u8()?;
             if version != 1 {
-                return Err(c.err(format!(
-                    "object header version {version} is not supported (1, or 2 with an 'OHDR' signature)"
-                )));
+                return Err(c
+                    .err(format!(
+                        "object header version {version} is not supported (1, or 2 with an 'OHDR' signature)"
+                    ))
+                    .with_kind(ErrorKind::Unsupported));
             }
             c.skip(1)?;
             c.u16()?; // number of messages (not trusted: the blocks are parsed to their ends)
@@ -680,12 +695,16 @@ impl H5 {
             }
             let (bat, buf) = self.read_meta(baddr, len, "object header")?;
             if (buf.len() as u64) < len || buf.len() < start {
-                return Err(self.err(bat, "object header runs past the end of the file"));
+                return Err(self
+                    .err(bat, "object header runs past the end of the file")
+                    .with_kind(ErrorKind::Truncated));
             }
             let body: &[u8] = match v2 {
                 Some(_) => {
                     if buf.len() < start + 4 {
-                        return Err(self.err(bat, "object header block is truncated"));
+                        return Err(self
+                            .err(bat, "object header block is truncated")
+                            .with_kind(ErrorKind::Truncated));
                     }
                     let n = buf.len() - 4;
                     let stored = u32::from_le_bytes(buf[n..].try_into().expect("4 bytes"));
@@ -843,12 +862,18 @@ impl H5 {
             2 => c.addr()?,
             3 if kind == 2 => c.addr()?,
             3 => {
-                return Err(self.err(
-                    m.at,
-                    "message shared through the file's shared-message table is not supported",
-                ))
+                return Err(self
+                    .err(
+                        m.at,
+                        "message shared through the file's shared-message table is not supported",
+                    )
+                    .with_kind(ErrorKind::Unsupported))
             }
-            v => return Err(self.err(m.at, format!("shared message version {v} is not supported"))),
+            v => {
+                return Err(self
+                    .err(m.at, format!("shared message version {v} is not supported"))
+                    .with_kind(ErrorKind::Unsupported))
+            }
         };
         let msgs = self.messages(addr)?;
         msgs.into_iter()
@@ -869,7 +894,11 @@ impl H5 {
                 let t = c.u8()?;
                 null = t == 2;
             }
-            v => return Err(c.err(format!("dataspace message version {v} is not supported"))),
+            v => {
+                return Err(c
+                    .err(format!("dataspace message version {v} is not supported"))
+                    .with_kind(ErrorKind::Unsupported))
+            }
         }
         if rank > MAX_RANK {
             return Err(c.err(format!("dataspace rank {rank} exceeds {MAX_RANK}")));
@@ -908,7 +937,9 @@ impl H5 {
             1 => {
                 c.skip(12)?;
                 if bf0 & 0x40 != 0 {
-                    return Err(c.err("VAX-order floats are not supported"));
+                    return Err(c
+                        .err("VAX-order floats are not supported")
+                        .with_kind(ErrorKind::Unsupported));
                 }
                 Datatype::Float {
                     size,
@@ -974,7 +1005,9 @@ impl H5 {
                             partial_unfiltered: false,
                         })
                     }
-                    k => Err(c.err(format!("layout class {k} is not supported"))),
+                    k => Err(c
+                        .err(format!("layout class {k} is not supported"))
+                        .with_kind(ErrorKind::Unsupported)),
                 }
             }
             // Version 5 (HDF5 2.0) has version 4's layout; only the width of filtered chunk sizes in the
@@ -1049,7 +1082,11 @@ impl H5 {
                                 c.skip(6)?;
                                 ChunkIndex::BTree2 { addr: c.addr()? }
                             }
-                            t => return Err(c.err(format!("chunk index type {t} is not supported"))),
+                            t => {
+                                return Err(c
+                                    .err(format!("chunk index type {t} is not supported"))
+                                    .with_kind(ErrorKind::Unsupported))
+                            }
                         };
                         Ok(Layout::Chunked {
                             dims,
@@ -1057,11 +1094,17 @@ impl H5 {
                             partial_unfiltered: flags & 0x01 != 0,
                         })
                     }
-                    3 => Err(c.err("virtual datasets are not supported")),
-                    k => Err(c.err(format!("layout class {k} is not supported"))),
+                    3 => Err(c
+                        .err("virtual datasets are not supported")
+                        .with_kind(ErrorKind::Unsupported)),
+                    k => Err(c
+                        .err(format!("layout class {k} is not supported"))
+                        .with_kind(ErrorKind::Unsupported)),
                 }
             }
-            v => Err(c.err(format!("data layout message version {v} is not supported"))),
+            v => Err(c
+                .err(format!("data layout message version {v} is not supported"))
+                .with_kind(ErrorKind::Unsupported)),
         }
     }
 
@@ -1075,7 +1118,11 @@ impl H5 {
         match version {
             1 => c.skip(6)?,
             2 => {}
-            v => return Err(c.err(format!("filter pipeline message version {v} is not supported"))),
+            v => {
+                return Err(c
+                    .err(format!("filter pipeline message version {v} is not supported"))
+                    .with_kind(ErrorKind::Unsupported))
+            }
         }
         let mut out = Vec::with_capacity(n);
         for _ in 0..n {
@@ -1119,7 +1166,11 @@ impl H5 {
         match version {
             1 | 2 => {}
             3 => c.skip(1)?, // name character set
-            v => return Err(c.err(format!("attribute message version {v} is not supported"))),
+            v => {
+                return Err(c
+                    .err(format!("attribute message version {v} is not supported"))
+                    .with_kind(ErrorKind::Unsupported))
+            }
         }
         if version >= 2 && flags & 0x03 != 0 {
             return Ok(None);
@@ -1140,7 +1191,9 @@ impl H5 {
         let esize = dtype.size() as u64;
         let need = n.saturating_mul(esize);
         if need > c.remaining() as u64 {
-            return Err(c.err(format!("attribute '{name}' data is truncated ({need} bytes needed)")));
+            return Err(c
+                .err(format!("attribute '{name}' data is truncated ({need} bytes needed)"))
+                .with_kind(ErrorKind::Truncated));
         }
         let vat = c.offset();
         let raw = c.bytes(need as usize)?;
@@ -1236,7 +1289,9 @@ impl H5 {
             c.signature(b"GCOL")?;
             let version = c.u8()?;
             if version != 1 {
-                return Err(c.err(format!("global heap version {version} is not supported")));
+                return Err(c
+                    .err(format!("global heap version {version} is not supported"))
+                    .with_kind(ErrorKind::Unsupported));
             }
             c.skip(3)?;
             let size = c.length()?;
@@ -1280,7 +1335,9 @@ impl H5 {
         let mut c = Cur::new(data, at, self, "link message");
         let version = c.u8()?;
         if version != 1 {
-            return Err(c.err(format!("link message version {version} is not supported")));
+            return Err(c
+                .err(format!("link message version {version} is not supported"))
+                .with_kind(ErrorKind::Unsupported));
         }
         let flags = c.u8()?;
         let ltype = if flags & 0x08 != 0 { c.u8()? } else { 0 };
@@ -1317,7 +1374,9 @@ impl H5 {
         c.signature(b"HEAP")?;
         let version = c.u8()?;
         if version != 0 {
-            return Err(c.err(format!("local heap version {version} is not supported")));
+            return Err(c
+                .err(format!("local heap version {version} is not supported"))
+                .with_kind(ErrorKind::Unsupported));
         }
         c.skip(3)?;
         let dsize = c.length()?;
@@ -1372,7 +1431,9 @@ impl H5 {
         c.signature(b"SNOD")?;
         let version = c.u8()?;
         if version != 1 {
-            return Err(c.err(format!("symbol table node version {version} is not supported")));
+            return Err(c
+                .err(format!("symbol table node version {version} is not supported"))
+                .with_kind(ErrorKind::Unsupported));
         }
         c.skip(1)?;
         let n = c.u16()? as u64;

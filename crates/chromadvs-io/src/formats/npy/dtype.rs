@@ -332,6 +332,18 @@ fn event_layout(descr: &Lit) -> std::result::Result<Layout, String> {
     })
 }
 
+/// True when the records `header` describes need more than the `data_len` bytes there are: the file
+/// was cut ([`check_data_len`] says how much is missing).
+pub(super) fn is_short(header: &Header, data_len: u64) -> bool {
+    let itemsize = match &header.descr {
+        Lit::List(_) => lit_size(&header.descr, None).ok().map(|s| s as u64),
+        Lit::Str(s) => parse_type(s).ok().map(|t| t.size as u64),
+        _ => None,
+    };
+    let count = header.shape.iter().try_fold(1u64, |a, &d| a.checked_mul(d));
+    matches!((itemsize, count), (Some(i), Some(c)) if c.checked_mul(i).is_some_and(|n| n > data_len))
+}
+
 /// Checks that the records `header` describes fill `data_len` bytes exactly; returns the record size and
 /// count.
 pub(super) fn check_data_len(header: &Header, data_len: u64) -> std::result::Result<(u64, u64), String> {

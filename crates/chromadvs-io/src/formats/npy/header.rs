@@ -4,7 +4,7 @@
 //! formats a version 1.0 header for the writers. Both the event readers here and chromadvs' float
 //! arrays (frames, init files) read headers through [`read_npy_header`], so there is one parser.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result};
 use std::io::Read;
 use std::path::Path;
 
@@ -211,7 +211,7 @@ pub(super) struct PlainFill<'a> {
 impl Fill for PlainFill<'_> {
     fn fill_at(&mut self, buf: &mut [u8], off: u64) -> Result<()> {
         self.r.read_exact(buf).map_err(|e| match e.kind() {
-            std::io::ErrorKind::UnexpectedEof => Error::format(self.path, format!("byte {off}"), "file ends early"),
+            std::io::ErrorKind::UnexpectedEof => Error::truncated(self.path, format!("byte {off}"), "file ends early"),
             _ => Error::io(self.path, e),
         })
     }
@@ -233,7 +233,7 @@ pub(super) fn read_header(r: &mut dyn Fill, avail: u64, path: &Path, place: &dyn
     let bad = |off: u64, p: String| Error::format(path, place(off), p);
     let read = |r: &mut dyn Fill, buf: &mut [u8], off: u64| -> Result<()> { r.fill_at(buf, off) };
     if avail < 10 {
-        return Err(bad(0, format!("{avail} bytes is too short for a .npy header")));
+        return Err(bad(0, format!("{avail} bytes is too short for a .npy header")).with_kind(ErrorKind::Truncated));
     }
     let mut pre = [0u8; 8];
     read(r, &mut pre, 0)?;
@@ -244,7 +244,9 @@ pub(super) fn read_header(r: &mut dyn Fill, avail: u64, path: &Path, place: &dyn
         (1, 0) => (2usize, false),
         (2, 0) => (4, false),
         (3, 0) => (4, true),
-        (a, b) => return Err(bad(6, format!("unsupported .npy format version {a}.{b}"))),
+        (a, b) => {
+            return Err(bad(6, format!("unsupported .npy format version {a}.{b}")).with_kind(ErrorKind::Unsupported))
+        }
     };
     let mut l = [0u8; 4];
     read(r, &mut l[..lb], 8)?;
@@ -304,7 +306,7 @@ pub(super) fn read_header(r: &mut dyn Fill, avail: u64, path: &Path, place: &dyn
     let shape = shape.ok_or_else(|| bad(hstart, "header has no 'shape'".into()))?;
     // For one dimension Fortran and C order are the same bytes; for more we read nothing anyway.
     if fortran && shape.len() > 1 {
-        return Err(bad(hstart, "Fortran-order arrays are not supported".into()));
+        return Err(bad(hstart, "Fortran-order arrays are not supported".into()).with_kind(ErrorKind::Unsupported));
     }
     Ok(Header {
         data_start,

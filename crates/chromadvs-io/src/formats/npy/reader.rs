@@ -3,10 +3,10 @@
 //! reads the records of an `.npy` file, or of the event member of an `.npz`, in chunks, after a
 //! geometry scan when the options give no sensor size; [`open_npy`] opens an `.npy` file.
 
-use super::dtype::{check_events_header, Field, Kind, Layout, RECORD, TONIC_LAYOUT};
+use super::dtype::{check_events_header, is_short, Field, Kind, Layout, RECORD, TONIC_LAYOUT};
 use super::header::{read_header, PlainFill};
 use super::unzip::Member;
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::{apply_overrides, off_sensor, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
 use crate::limits::Reservation;
@@ -274,7 +274,7 @@ impl NpySource {
         self.raw_pos = 0;
         match &mut self.body {
             Body::Plain(r) => r.read_exact(&mut self.raw).map_err(|e| match e.kind() {
-                std::io::ErrorKind::UnexpectedEof => Error::format(
+                std::io::ErrorKind::UnexpectedEof => Error::truncated(
                     &self.path,
                     format!("byte {}", self.data_start + self.fetched * size as u64),
                     "file ends inside the event records (truncated)",
@@ -342,8 +342,7 @@ impl NpySource {
     pub(super) fn rewind(&mut self) -> Result<()> {
         match &mut self.body {
             Body::Plain(r) => {
-                r.seek(SeekFrom::Start(self.data_start))
-                    .map_err(|e| Error::io(&self.path, e))?;
+                r.seek(SeekFrom::Start(self.data_start)).at(&self.path)?;
             }
             Body::Member(m) => {
                 m.rewind()?;
@@ -409,14 +408,20 @@ impl EventSource for NpySource {
 /// Opens an `.npy` structured event array over `input`.
 pub fn open_npy(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
     let path = input.path.clone();
-    input.reader.seek(SeekFrom::Start(0)).map_err(|e| Error::io(&path, e))?;
+    input.reader.seek(SeekFrom::Start(0)).at(&path)?;
     let mut fill = PlainFill {
         r: &mut input.reader,
         path: &path,
     };
     let header = read_header(&mut fill, input.len, &path, &|o| format!("byte {o}"))?;
-    let (layout, count) =
-        check_events_header(&header, input.len - header.data_start).map_err(|p| Error::format(&path, "byte 0", p))?;
+    let (layout, count) = check_events_header(&header, input.len - header.data_start).map_err(|p| {
+        let kind = if is_short(&header, input.len - header.data_start) {
+            ErrorKind::Truncated
+        } else {
+            ErrorKind::Malformed
+        };
+        Error::format_of(kind, &path, "byte 0", p)
+    })?;
     let mut src = NpySource {
         format: Format::Npy,
         path,

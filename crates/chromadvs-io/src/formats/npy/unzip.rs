@@ -3,7 +3,7 @@
 //! the header values and its CRC checked at the end ([`Member`], a [`Fill`] for the `.npy` reader).
 
 use super::header::Fill;
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::formats::ReadSeek;
 use crate::limits::Limits;
 use std::io::{Read, SeekFrom};
@@ -40,10 +40,10 @@ fn le64(b: &[u8], at: usize) -> u64 {
 }
 
 fn read_at(r: &mut dyn ReadSeek, path: &Path, off: u64, buf: &mut [u8], what: &str) -> Result<()> {
-    r.seek(SeekFrom::Start(off)).map_err(|e| Error::io(path, e))?;
+    r.seek(SeekFrom::Start(off)).at(path)?;
     r.read_exact(buf).map_err(|e| match e.kind() {
         std::io::ErrorKind::UnexpectedEof => {
-            Error::format(path, format!("byte {off}"), format!("file ends inside {what}"))
+            Error::truncated(path, format!("byte {off}"), format!("file ends inside {what}"))
         }
         _ => Error::io(path, e),
     })
@@ -54,7 +54,9 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
     let bad = |off: u64, p: String| Error::format(path, format!("byte {off}"), p);
     // The end-of-central-directory record: 22 bytes plus a comment of up to 65535 at the end.
     if len < 22 {
-        return Err(bad(0, format!("{len} bytes is too short for a zip archive (.npz)")));
+        return Err(
+            bad(0, format!("{len} bytes is too short for a zip archive (.npz)")).with_kind(ErrorKind::Truncated)
+        );
     }
     let tail_len = len.min(22 + 65_535);
     let tail_start = len - tail_len;
@@ -73,7 +75,7 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
     let eocd_off = tail_start + eocd as u64;
     let (mut entries, mut cd_size, mut cd_off) = (le16(e, 10) as u64, le32(e, 12) as u64, le32(e, 16) as u64);
     if le16(e, 4) != 0 || le16(e, 6) != 0 {
-        return Err(bad(eocd_off, "multi-disk zip archives are not supported".into()));
+        return Err(bad(eocd_off, "multi-disk zip archives are not supported".into()).with_kind(ErrorKind::Unsupported));
     }
     if entries == 0xFFFF || cd_size == 0xFFFF_FFFF || cd_off == 0xFFFF_FFFF {
         // Zip64: a locator just before the record points at the zip64 end-of-central-directory record.
@@ -185,7 +187,8 @@ pub(super) fn locate(r: &mut dyn ReadSeek, path: &Path, len: u64, e: &mut ZipEnt
         return Err(bad(
             e.local_offset,
             format!("member '{}' starts past the end of the file", e.name),
-        ));
+        )
+        .with_kind(ErrorKind::Truncated));
     }
     let mut h = [0u8; 30];
     read_at(r, path, e.local_offset, &mut h, "a zip local header")?;
@@ -203,7 +206,8 @@ pub(super) fn locate(r: &mut dyn ReadSeek, path: &Path, len: u64, e: &mut ZipEnt
                 "member '{}': {} bytes of data at byte {data} run past the end of the {len}-byte file",
                 e.name, e.compressed
             ),
-        ));
+        )
+        .with_kind(ErrorKind::Truncated));
     }
     match e.method {
         0 if e.compressed != e.size => {

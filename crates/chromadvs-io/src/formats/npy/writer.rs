@@ -5,7 +5,7 @@
 use super::dtype::{EVENT_DESCR, RECORD};
 use super::header::npy_header;
 use super::npz::NPZ_EVENTS;
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::{EventSink, SinkOptions, StreamInfo};
 use crate::io::atomic::AtomicFile;
@@ -102,8 +102,7 @@ pub fn create_npy(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<
     // Room for the largest count, patched at finish.
     let header_len = npy_header(EVENT_DESCR, &format!("({},)", u64::MAX), 0).len();
     let mut file = AtomicFile::create_seekable(path, &opts.outputs)?;
-    file.write_all(&npy_header(EVENT_DESCR, "(0,)", header_len))
-        .map_err(|e| Error::io(path, e))?;
+    file.write_all(&npy_header(EVENT_DESCR, "(0,)", header_len)).at(path)?;
     Ok(Box::new(NpySink {
         file,
         path: path.to_path_buf(),
@@ -121,7 +120,7 @@ impl EventSink for NpySink {
             let n = (batch.len() - i).min(WRITE_EVENTS);
             self.buf.clear();
             encode(batch, i..i + n, &mut self.buf);
-            self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(&self.buf).at(&self.path)?;
             i += n;
         }
         self.count += batch.len() as u64;
@@ -174,7 +173,7 @@ pub fn create_npz(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<
     let out = AtomicFile::create_seekable(path, &opts.outputs)?;
     // Read back at finish, so opened for both.
     let scratch = ScratchFile::create(path)?;
-    let file = scratch.file.try_clone().map_err(|e| Error::io(scratch.path(), e))?;
+    let file = scratch.file.try_clone().at(scratch.path())?;
     Ok(Box::new(NpzSink {
         out: Some(out),
         path: path.to_path_buf(),
@@ -199,7 +198,7 @@ impl EventSink for NpzSink {
             let n = (batch.len() - i).min(WRITE_EVENTS);
             self.buf.clear();
             encode(batch, i..i + n, &mut self.buf);
-            f.write_all(&self.buf).map_err(|e| Error::io(&self.spool.path, e))?;
+            f.write_all(&self.buf).at(&self.spool.path)?;
             i += n;
         }
         self.count += batch.len() as u64;
@@ -235,9 +234,8 @@ impl EventSink for NpzSink {
             .large_file(size >= 0xFFFF_FFFF);
         let mut z = zip::ZipWriter::new(self.out.take().expect("output open until finish"));
         z.start_file(NPZ_EVENTS, opts).map_err(zerr)?;
-        z.write_all(&header).map_err(|e| Error::io(&path, e))?;
-        std::io::copy(&mut std::io::BufReader::with_capacity(1 << 20, spool), &mut z)
-            .map_err(|e| Error::io(&path, e))?;
+        z.write_all(&header).at(&path)?;
+        std::io::copy(&mut std::io::BufReader::with_capacity(1 << 20, spool), &mut z).at(&path)?;
         let i = &self.info;
         let size_data: Vec<u8> = [i.width as i64, i.height as i64]
             .iter()
@@ -272,7 +270,7 @@ impl EventSink for NpzSink {
         let small = zip::write::SimpleFileOptions::default().compression_method(method);
         for (name, bytes) in members {
             z.start_file(name, small).map_err(zerr)?;
-            z.write_all(&bytes).map_err(|e| Error::io(&path, e))?;
+            z.write_all(&bytes).at(&path)?;
         }
         let out = z.finish().map_err(zerr)?;
         out.commit()
