@@ -1255,11 +1255,9 @@ mod tests {
         b.extend(rec(davis(1, 1, true), 1));
         b.extend(&[0u8, 1, 2, 3]);
         let mut s = src(b, &SourceOptions::default()).unwrap();
-        let e = read_all(s.as_mut()).unwrap_err().to_string();
-        assert!(
-            e.contains(&format!("byte {}", hl + 8)) && e.contains("truncated record"),
-            "{e}"
-        );
+        let e = read_all(s.as_mut()).unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Truncated, "{e}");
+        assert!(e.to_string().contains(&format!("byte {}", hl + 8)), "{e}");
 
         let mut b = header(&[" AEChip: Davis346B"], "\r\n");
         b.extend(rec(davis(400, 1, true), 1)); // raw x beyond 345

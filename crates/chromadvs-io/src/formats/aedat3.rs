@@ -774,9 +774,9 @@ mod tests {
         assert!(err(b).contains("outside the 346x260 sensor"));
         let e = src(b"#!AER-DAT3.0\r\n#!END-HEADER\r\n".to_vec(), &SourceOptions::default())
             .err()
-            .unwrap()
-            .to_string();
-        assert!(e.contains("AEDAT 3.0 is not supported"), "{e}");
+            .unwrap();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Unsupported, "{e}");
+        assert!(e.to_string().contains("convert it with DV"), "{e}");
         let e = src(
             b"#!AER-DAT3.1\r\n#Source 1: DVS128\r\n".to_vec(),
             &SourceOptions::default(),

@@ -369,26 +369,34 @@ mod tests {
 
     #[test]
     fn bad_inputs_fail_cleanly() {
+        use crate::error::ErrorKind::{Malformed, Truncated, Unsupported};
+        // The kind of failure, and the place the message names.
+        let fails = |bytes: Vec<u8>| {
+            let e = decode(bytes).unwrap_err();
+            (e.kind(), e.to_string())
+        };
         let at = HDR.len();
-        let e = decode(file(HDR, [0x05, 8], &[])).unwrap_err().to_string();
-        assert!(e.contains("0x05") && e.contains(&format!("byte {at}")), "{e}");
-        let e = decode(file(HDR, [0x0C, 4], &[])).unwrap_err().to_string();
-        assert!(e.contains("size 4"), "{e}");
-        let e = decode(file("% Version 1\n% Width 4\n% Height 4\n", [0, 8], &[]))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("version '1'"), "{e}");
+        let (k, e) = fails(file(HDR, [0x05, 8], &[]));
+        assert!(
+            k == Unsupported && e.contains("0x05") && e.contains(&format!("byte {at}")),
+            "{k:?}: {e}"
+        );
+        let (k, e) = fails(file(HDR, [0x0C, 4], &[]));
+        assert!(k == Malformed && e.contains("size 4"), "{k:?}: {e}");
+        let (k, e) = fails(file("% Version 1\n% Width 4\n% Height 4\n", [0, 8], &[]));
+        assert!(k == Unsupported && e.contains("version '1'"), "{k:?}: {e}");
         let mut f = file(HDR, [0x0C, 8], &[rec(1, 1, 1, 1)]);
         f.extend_from_slice(&[1, 2, 3]);
-        let e = decode(f).unwrap_err().to_string();
-        assert!(e.contains(&format!("byte {}", at + 10)), "{e}");
-        let e = decode(file(HDR, [0x0C, 8], &[rec(1, 1, 1, 1), rec(2, 640, 0, 1)]))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("x=640") && e.contains(&format!("byte {}", at + 10)), "{e}");
+        let (k, e) = fails(f);
+        assert!(k == Truncated && e.contains(&format!("byte {}", at + 10)), "{k:?}: {e}");
+        let (k, e) = fails(file(HDR, [0x0C, 8], &[rec(1, 1, 1, 1), rec(2, 640, 0, 1)]));
+        assert!(
+            k == Malformed && e.contains("x=640") && e.contains(&format!("byte {}", at + 10)),
+            "{k:?}: {e}"
+        );
         let mut f = HDR.as_bytes().to_vec();
         f.push(0x0C);
-        assert!(decode(f).is_err());
+        assert_eq!(fails(f).0, Truncated);
         // Header only: an empty stream.
         let (b, ..) = decode(HDR.as_bytes().to_vec()).unwrap();
         assert!(b.is_empty());

@@ -415,8 +415,9 @@ mod tests {
         assert!(e.contains("outside the 4x4 sensor") && e.contains("byte 25"), "{e}");
         let mut f = file("% evt 2.0\n% geometry 4x4\n", &[cd(true, 0, 1, 0)]);
         f.extend_from_slice(&[1, 2]);
-        let e = decode(f, &SourceOptions::default()).unwrap_err().to_string();
-        assert!(e.contains("byte 29") && e.contains("ends inside"), "{e}");
+        let e = decode(f, &SourceOptions::default()).unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Truncated, "{e}");
+        assert!(e.to_string().contains("byte 29"), "{e}");
         let e = decode(file("% evt 2.0\n", &[]), &SourceOptions::default())
             .unwrap_err()
             .to_string();

@@ -574,8 +574,9 @@ fn every_truncation_is_an_error() {
 #[test]
 fn truncation_names_the_end_of_file() {
     let bytes = sample_file("h5", "none");
-    let err = read_bytes(bytes[..bytes.len() - 100].to_vec()).unwrap_err().to_string();
-    assert!(err.contains("truncated"), "{err}");
+    let err = read_bytes(bytes[..bytes.len() - 100].to_vec()).unwrap_err();
+    assert_eq!(err.kind(), crate::error::ErrorKind::Truncated, "{err}");
+    assert!(err.to_string().contains("truncated"), "{err}");
     let err = read_bytes(b"\x89HDF\r\n\x1a\n\x07".to_vec()).unwrap_err().to_string();
     assert!(err.contains("superblock"), "{err}");
     let err = read_bytes(b"not hdf5 at all".to_vec()).unwrap_err().to_string();
