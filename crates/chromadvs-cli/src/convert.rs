@@ -76,14 +76,14 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
     let sensor = args.sensor.as_deref().map(load_sensor).transpose()?;
     let opts = ConvertOptions {
         source: SourceOptions {
-            format: args.input_format.clone(),
+            format: crate::parse_format(args.input_format.as_deref())?,
             sensor_size,
             limits: crate::budget(),
             ..Default::default()
         }
         .assume_sensor(sensor.as_ref()),
         sink: SinkOptions {
-            format: args.format.clone(),
+            format: crate::parse_format(args.format.as_deref())?,
             compression: args.compression.clone(),
             outputs: Outputs::new(args.overwrite),
         },

@@ -149,14 +149,14 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
     let cfa = args.sensor.as_deref().map(load_sensor).transpose()?.map(|s| s.cfa);
     let opts = FilterOptions {
         source: SourceOptions {
-            format: args.input_format.clone(),
+            format: crate::parse_format(args.input_format.as_deref())?,
             sensor_size,
             cfa,
             limits: crate::budget(),
             ..Default::default()
         },
         sink: SinkOptions {
-            format: args.format.clone(),
+            format: crate::parse_format(args.format.as_deref())?,
             compression: args.compression.clone(),
             outputs: Outputs::new(args.overwrite),
         },

@@ -42,7 +42,7 @@ pub struct InfoArgs {
 
 pub fn run(args: InfoArgs) -> Result<(), CliError> {
     let opts = SourceOptions {
-        format: args.format.clone(),
+        format: crate::parse_format(args.format.as_deref())?,
         sensor_size: args
             .sensor_size
             .as_deref()

@@ -64,6 +64,12 @@ struct Cli {
 /// The run's memory budget (`--memory-limit`), set once in `main` before the command runs.
 static BUDGET: std::sync::OnceLock<chromadvs::limits::Limits> = std::sync::OnceLock::new();
 
+/// A `--format` value as the library's [`chromadvs::formats::Format`], parsed once here at the edge;
+/// an unknown name is a parameter error listing the formats.
+pub fn parse_format(name: Option<&str>) -> Result<Option<chromadvs::formats::Format>, chromadvs::Error> {
+    name.map(chromadvs::formats::Format::parse).transpose()
+}
+
 /// The run's memory budget: every source and sensor-sized buffer of the command reserves from it, so
 /// their reservations add up.
 pub fn budget() -> chromadvs::limits::Limits {

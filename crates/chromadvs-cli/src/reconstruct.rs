@@ -320,7 +320,7 @@ impl ReconstructArgs {
                 theta_off: self.theta_off,
             },
             source: SourceOptions {
-                format: self.format.clone(),
+                format: crate::parse_format(self.format.as_deref())?,
                 sensor_size: self
                     .sensor_size
                     .as_deref()

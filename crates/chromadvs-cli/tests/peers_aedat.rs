@@ -14,7 +14,7 @@ use std::path::Path;
 
 fn write(path: &Path, format: &str, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
-        format: Some(format.into()),
+        format: Some(format.parse().unwrap()),
         compression: None,
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),

@@ -47,7 +47,7 @@ fn stream(n: usize, w: u16, h: u16, t0: i64, max_dt: u32, seed: u64) -> EventBat
 
 fn write(path: &Path, format: &str, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
-        format: Some(format.into()),
+        format: Some(format.parse().unwrap()),
         compression: None,
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),

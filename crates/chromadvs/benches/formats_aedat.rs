@@ -41,7 +41,7 @@ fn batches(ev: &EventBatch) -> Vec<EventBatch> {
 /// Writes the batches to `path` (through a temporary file and a rename, as every sink does).
 fn write(path: &Path, format: &str, batches: &[EventBatch]) {
     let opts = SinkOptions {
-        format: Some(format.into()),
+        format: Some(format.parse().unwrap()),
         compression: None,
         outputs: chromadvs::io::output::Outputs::new(true),
     };

@@ -31,7 +31,7 @@ fn info() -> StreamInfo {
 /// Writes the stream in batches of 65536 events, as `convert` does.
 fn write(path: &Path, compression: &str, ev: &EventBatch) {
     let opts = SinkOptions {
-        format: Some("aedat4".into()),
+        format: Some("aedat4".parse().unwrap()),
         compression: Some(compression.into()),
         outputs: chromadvs::io::output::Outputs::new(true),
     };

@@ -71,7 +71,7 @@ fn bench(c: &mut Criterion) {
         ("h5_dsec_blosc_zstd", "h5-dsec", "blosc-zstd"),
     ] {
         let opts = SinkOptions {
-            format: Some(format.into()),
+            format: Some(format.parse().unwrap()),
             compression: Some(compression.into()),
             outputs: chromadvs::io::output::Outputs::new(true),
         };

@@ -36,7 +36,7 @@ fn info() -> StreamInfo {
 /// Writes the stream in batches of 65536 events, as `convert` does.
 fn write(path: &Path, format: &str, ev: &EventBatch) {
     let opts = SinkOptions {
-        format: Some(format.into()),
+        format: Some(format.parse().unwrap()),
         compression: None,
         outputs: chromadvs::io::output::Outputs::new(true),
     };

@@ -46,7 +46,7 @@ static GLOBAL: Tracking = Tracking;
 
 struct Args {
     seeds: Vec<PathBuf>,
-    format: Option<String>,
+    format: Option<chromadvs::formats::Format>,
     sensor_size: Option<(usize, usize)>,
     iterations: u64,
     seconds: f64,
@@ -70,7 +70,7 @@ fn parse_args() -> Result<Args, String> {
     while let Some(arg) = it.next() {
         let mut val = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match arg.as_str() {
-            "--format" => a.format = Some(val("--format")?),
+            "--format" => a.format = Some(val("--format")?.parse().map_err(|e: chromadvs::Error| e.to_string())?),
             "--sensor-size" => {
                 let v = val("--sensor-size")?;
                 a.sensor_size = Some(chromadvs::config::parse_size(&v, "--sensor-size").map_err(|e| e.to_string())?)
@@ -122,7 +122,7 @@ fn main() {
         }
     };
     let opts = SourceOptions {
-        format: args.format.clone(),
+        format: args.format,
         sensor_size: args.sensor_size,
         limits: Limits::with_max_bytes(args.max_alloc as u64),
         ..Default::default()

@@ -1127,7 +1127,7 @@ mod tests {
     /// Opens bytes as aedat2 (forced, so files of the other version reach this reader too).
     fn src(bytes: Vec<u8>, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
         let opts = SourceOptions {
-            format: Some("aedat2".into()),
+            format: Some("aedat2".parse().unwrap()),
             ..opts.clone()
         };
         open_input(Input::from_bytes("t.aedat", bytes), &opts)
@@ -1284,7 +1284,7 @@ mod tests {
 
     fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
         let opts = SinkOptions {
-            format: Some("aedat2".into()),
+            format: Some("aedat2".parse().unwrap()),
             compression: None,
             ..Default::default()
         };
@@ -1372,7 +1372,7 @@ mod tests {
         }
         // Forced, so that cut or mutated magic bytes still reach this decoder.
         let opts = SourceOptions {
-            format: Some("aedat2".into()),
+            format: Some("aedat2".parse().unwrap()),
             ..Default::default()
         };
         for (k, bytes) in [written, jaer, dvs].into_iter().enumerate() {

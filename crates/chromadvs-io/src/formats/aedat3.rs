@@ -654,7 +654,7 @@ mod tests {
     /// Opens bytes as aedat3 (forced, so files of the other version reach this reader too).
     fn src(bytes: Vec<u8>, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
         let opts = SourceOptions {
-            format: Some("aedat3".into()),
+            format: Some("aedat3".parse().unwrap()),
             ..opts.clone()
         };
         open_input(Input::from_bytes("t.aedat", bytes), &opts)
@@ -799,7 +799,7 @@ mod tests {
 
     fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
         let opts = SinkOptions {
-            format: Some("aedat3".into()),
+            format: Some("aedat3".parse().unwrap()),
             compression: None,
             ..Default::default()
         };
@@ -872,7 +872,7 @@ mod tests {
         }
         // Forced, so that cut or mutated magic bytes still reach this decoder.
         let opts = SourceOptions {
-            format: Some("aedat3".into()),
+            format: Some("aedat3".parse().unwrap()),
             ..Default::default()
         };
         for (k, bytes) in [written, mixed].into_iter().enumerate() {

@@ -106,7 +106,7 @@ pub fn convert_through(
     }
     // Usage errors (an unknown or ambiguous output format, an output that is the input or exists) come
     // before reading anything.
-    let out_format = super::sink_format(output, opts.sink.format.as_deref())?;
+    let out_format = super::sink_format(output, opts.sink.format)?;
     let sink_opts = SinkOptions {
         outputs: opts.sink.outputs.clone().protect(input),
         ..opts.sink.clone()

@@ -188,13 +188,12 @@ impl Format {
     }
 
     /// The format to write `path` in: `format` if given, else from the extension.
-    pub fn for_output(path: &Path, format: Option<&str>) -> Result<Format> {
+    pub fn for_output(path: &Path, format: Option<Format>) -> Result<Format> {
         if path.is_dir() {
             // Said first: "is a folder" says more than "cannot tell the format" from a folder's name.
             return Err(Error::io(path, std::io::Error::other("is a folder; give a file name")));
         }
         if let Some(f) = format {
-            let f = Format::parse(f)?;
             if !f.can_write() {
                 return Err(Error::param("--format", format!("'{f}' cannot be written")));
             }
@@ -228,6 +227,15 @@ impl Format {
                 ),
             )
         })
+    }
+}
+
+impl std::str::FromStr for Format {
+    type Err = Error;
+
+    /// [`Format::parse`].
+    fn from_str(name: &str) -> Result<Format> {
+        Format::parse(name)
     }
 }
 
@@ -300,7 +308,7 @@ mod tests {
         assert!(e.contains("--format aedat2"), "{e}");
         let e = Format::for_output(Path::new("x.bin"), None).unwrap_err().to_string();
         assert!(e.contains(".txt, .csv, .aedat4, .raw, .dat, .h5, .npy, .npz"), "{e}");
-        let e = Format::for_output(Path::new("x.txt"), Some("memory"))
+        let e = Format::for_output(Path::new("x.txt"), Some(Format::Memory))
             .unwrap_err()
             .to_string();
         assert!(e.contains("'memory'"), "{e}");

@@ -253,8 +253,8 @@ impl Input {
 /// Options for opening a source.
 #[derive(Clone, Debug, Default)]
 pub struct SourceOptions {
-    /// Format name overriding detection (`--format`).
-    pub format: Option<String>,
+    /// The format, overriding detection (`--format`, parsed once with [`Format::parse`]).
+    pub format: Option<Format>,
     /// Sensor size (`--sensor-size WxH`) for files whose header has none, or to override it.
     pub sensor_size: Option<(usize, usize)>,
     /// CFA to assume when the file records none (e.g. from `--sensor`).
@@ -284,8 +284,8 @@ impl SourceOptions {
 /// Options for creating a sink.
 #[derive(Clone, Debug, Default)]
 pub struct SinkOptions {
-    /// Format name overriding the extension (`--format`).
-    pub format: Option<String>,
+    /// The format, overriding the extension (`--format`, parsed once with [`Format::parse`]).
+    pub format: Option<Format>,
     /// Compression, for formats that have a choice: AEDAT 4 `lz4` (default), `zstd`, `none`; HDF5
     /// `gzip` (default), `none` and, for the DSEC layout, `blosc-zstd` (its default).
     pub compression: Option<String>,
@@ -296,13 +296,13 @@ pub struct SinkOptions {
 
 /// The format to write `path` in: `format` if given, else from the extension (see
 /// [`Format::for_output`]).
-pub fn sink_format(path: &Path, format: Option<&str>) -> Result<Format> {
+pub fn sink_format(path: &Path, format: Option<Format>) -> Result<Format> {
     Format::for_output(path, format)
 }
 
 /// Creates the sink for `path` (format from `opts.format` or the extension).
 pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result<Box<dyn EventSink>> {
-    let f = sink_format(path, opts.format.as_deref())?;
+    let f = sink_format(path, opts.format)?;
     check_geometry(info)?;
     check_compression(f, opts.compression.as_deref())?;
     Ok(match f {
@@ -568,8 +568,8 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
     if let Some((w, h)) = opts.sensor_size {
         check_geometry(&StreamInfo::mono(w, h))?;
     }
-    let f = match &opts.format {
-        Some(f) => Format::parse(f)?,
+    let f = match opts.format {
+        Some(f) => f,
         None => {
             let mut head = Vec::with_capacity(DETECT_BYTES);
             (&mut input.reader)

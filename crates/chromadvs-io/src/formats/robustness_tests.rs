@@ -117,7 +117,7 @@ fn written(dir: &std::path::Path, format: &str, file: &str, events: &EventBatch)
     info.theta_off = 0.2;
     let path = dir.join(file);
     let opts = SinkOptions {
-        format: Some(format.to_string()),
+        format: Some(format.parse().unwrap()),
         compression: None,
         ..Default::default()
     };

@@ -1133,7 +1133,11 @@ mod tests {
     fn read_str(name: &str, text: &str, size: Option<(usize, usize)>) -> Result<(StreamInfo, EventBatch)> {
         let opts = SourceOptions {
             sensor_size: size,
-            format: Some(if name.ends_with(".csv") { "csv" } else { "txt" }.to_string()),
+            format: Some(if name.ends_with(".csv") {
+                Format::Csv
+            } else {
+                Format::Txt
+            }),
             ..Default::default()
         };
         let mut s = open_input(Input::from_bytes(name, text.as_bytes().to_vec()), &opts)?;
@@ -1335,7 +1339,7 @@ mod tests {
             ));
         }
         let opts = SourceOptions {
-            format: Some("txt".into()),
+            format: Some("txt".parse().unwrap()),
             ..Default::default()
         };
         let mut s = open_input(Input::from_bytes("s.txt", text.clone().into_bytes()), &opts).unwrap();
@@ -1403,7 +1407,7 @@ mod tests {
             prop_oneof![Just(b' '), Just(b'\n'), Just(b'#'), Just(b'.'), Just(b'-'), Just(b','), Just(b'e'), b'0'..=b'9', any::<u8>()],
             0..400,
         ), csv in any::<bool>()) {
-            let opts = SourceOptions { format: Some(if csv { "csv" } else { "txt" }.into()), ..Default::default() };
+            let opts = SourceOptions { format: Some(if csv { Format::Csv } else { Format::Txt }), ..Default::default() };
             let mut head = if csv { b"t,x,y,p\n".to_vec() } else { Vec::new() };
             head.extend_from_slice(&bytes);
             if let Ok(mut s) = open_input(Input::from_bytes("g", head), &opts) {

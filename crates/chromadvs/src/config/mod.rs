@@ -52,7 +52,7 @@
 //! ```
 
 use crate::error::{Error, Result, ResultExt};
-use crate::formats::{self, SinkOptions, StreamInfo};
+use crate::formats::{self, Format, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::resize::Fit;
 use crate::frames::FrameSource;
@@ -463,7 +463,8 @@ impl SimulateOptions {
             .output
             .clone()
             .ok_or_else(|| Error::param("-o/--output", "missing (the event file to write, e.g. -o events.txt)"))?;
-        let format = formats::sink_format(&output, self.format.as_deref())?;
+        // The config file's format name is parsed here, once; SinkOptions carries the Format.
+        let format = formats::sink_format(&output, self.format.as_deref().map(Format::parse).transpose()?)?;
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
         }
@@ -593,7 +594,7 @@ impl SimulateOptions {
             )
             .map_err(|e| Error::param(size_flag, format!("{e}; simulate a smaller size")))?;
         let outputs = self.outputs_for(&input)?;
-        if format != "null" {
+        if format != Format::Null {
             outputs.check_file(&output)?;
         }
         if let Some(d) = &self.save_frames {
@@ -849,7 +850,7 @@ impl PreparedSimulation {
         };
         let source = &mut self.source;
         let sink_opts = SinkOptions {
-            format: Some(self.format.name().to_string()),
+            format: Some(self.format),
             compression: self.compression.clone(),
             outputs: outputs.clone(),
         };

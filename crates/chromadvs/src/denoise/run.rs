@@ -94,7 +94,7 @@ pub fn filter_file(
     opts.denoise.validate()?;
     // Usage errors (the output's format, an output that exists or is the input) come before the
     // counting pass reads the whole input.
-    crate::formats::sink_format(output, opts.sink.format.as_deref())?;
+    crate::formats::sink_format(output, opts.sink.format)?;
     opts.sink.outputs.clone().protect(input).check_file(output)?;
     let labels = opts.labels.as_deref().map(LabelReader::open).transpose()?;
     let (info, counts) = count_pass(input, opts)?;

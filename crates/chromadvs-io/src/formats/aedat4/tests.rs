@@ -30,7 +30,7 @@ fn open_bytes(bytes: Vec<u8>) -> crate::error::Result<Box<dyn EventSource>> {
     open_input(
         Input::from_bytes("t.aedat4", bytes),
         &SourceOptions {
-            format: Some("aedat4".into()),
+            format: Some("aedat4".parse().unwrap()),
             ..SourceOptions::default()
         },
     )

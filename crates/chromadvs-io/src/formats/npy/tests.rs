@@ -33,7 +33,7 @@ fn open_bytes(name: &str, bytes: Vec<u8>, size: Option<(usize, usize)>) -> Resul
     // The format from the extension, as `--format` would give it (detection is not under test here).
     let opts = SourceOptions {
         sensor_size: size,
-        format: name.rsplit('.').next().map(String::from),
+        format: name.rsplit('.').next().map(|e| e.parse().unwrap()),
         ..Default::default()
     };
     open_input(Input::from_bytes(name, bytes), &opts)
