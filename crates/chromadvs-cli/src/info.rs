@@ -42,12 +42,13 @@ pub struct InfoArgs {
 
 pub fn run(args: InfoArgs) -> Result<(), CliError> {
     let opts = SourceOptions {
-        format: args.format.clone(),
+        format: crate::parse_format(args.format.as_deref())?,
         sensor_size: args
             .sensor_size
             .as_deref()
             .map(|s| parse_size(s, "--sensor-size"))
             .transpose()?,
+        limits: crate::budget(),
         ..Default::default()
     }
     .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref());

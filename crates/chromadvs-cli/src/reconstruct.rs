@@ -320,13 +320,14 @@ impl ReconstructArgs {
                 theta_off: self.theta_off,
             },
             source: SourceOptions {
-                format: self.format.clone(),
+                format: crate::parse_format(self.format.as_deref())?,
                 sensor_size: self
                     .sensor_size
                     .as_deref()
                     .map(|s| parse_size(s, "--sensor-size"))
                     .transpose()?,
                 cfa: sensor.map(|s| s.cfa),
+                limits: crate::budget(),
                 ..Default::default()
             },
             playback_fps: self.playback_fps,

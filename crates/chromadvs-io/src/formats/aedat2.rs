@@ -44,9 +44,10 @@
 
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, ReadSeek, SinkOptions};
 use super::{SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
+use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -84,6 +85,12 @@ pub(super) struct ByteStream {
     end: usize,
     /// File offset of `buf[0]`.
     buf_off: u64,
+    /// `buf`'s memory, held against the run's budget.
+    _held: Reservation,
+    /// The longest header line's text, held against the run's budget.
+    line_held: Reservation,
+    /// The `chromadvs-*` metadata kept from the header ([`ByteStream::hold_meta`]).
+    meta_held: Reservation,
 }
 
 /// One header line: where it started and its text without the leading `#` and the line end.
@@ -95,9 +102,14 @@ pub(super) struct HeaderLine {
 }
 
 impl ByteStream {
-    /// Wraps an input; nothing is read yet.
-    pub fn new(input: Input) -> ByteStream {
-        ByteStream {
+    /// Wraps an input, its buffer reserved from `limits`; nothing is read yet.
+    pub fn new(input: Input, limits: &Limits) -> Result<ByteStream> {
+        let n = (READ_BUFFER as u64).min(input.len);
+        let _held = limits.hold(n, format!("{}: a {n}-byte read buffer", input.path.display()))?;
+        Ok(ByteStream {
+            _held,
+            line_held: Reservation::empty(limits),
+            meta_held: Reservation::empty(limits),
             path: input.path,
             reader: input.reader,
             len: input.len,
@@ -105,7 +117,15 @@ impl ByteStream {
             start: 0,
             end: 0,
             buf_off: 0,
-        }
+        })
+    }
+
+    /// Holds `bytes` of metadata kept from the header ([`Meta::bytes`]) against the run's budget.
+    pub fn hold_meta(&mut self, bytes: usize, at: u64) -> Result<()> {
+        let path = &self.path;
+        self.meta_held.grow_to(bytes as u64, || {
+            format!("{}: byte {at}: {bytes} bytes of chromadvs header lines", path.display())
+        })
     }
 
     /// File offset of the next unread byte.
@@ -168,9 +188,7 @@ impl ByteStream {
             return Ok(());
         }
         let target = self.offset() + n;
-        self.reader
-            .seek(SeekFrom::Start(target))
-            .map_err(|e| Error::io(&self.path, e))?;
+        self.reader.seek(SeekFrom::Start(target)).at(&self.path)?;
         self.buf_off = target;
         self.start = 0;
         self.end = 0;
@@ -193,13 +211,21 @@ impl ByteStream {
                 None => (avail, false),
             };
             let keep = chunk.len().min(MAX_LINE_BYTES - text.len());
+            let path = &self.path;
+            self.line_held.grow_to((text.len() + keep) as u64, || {
+                format!(
+                    "{}: byte {offset}: a header line of {} bytes",
+                    path.display(),
+                    text.len() + keep
+                )
+            })?;
             text.extend_from_slice(&chunk[..keep]);
             self.start += chunk.len() + found as usize;
             if found {
                 break;
             }
             if !self.fill()? {
-                return Err(Error::format(
+                return Err(Error::truncated(
                     &self.path,
                     format!("byte {offset}"),
                     "header line does not end (no line feed before the end of the file)",
@@ -261,6 +287,11 @@ pub(super) struct Meta {
 }
 
 impl Meta {
+    /// Bytes of `chromadvs-*` lines taken so far.
+    pub fn bytes(&self) -> usize {
+        self.bytes
+    }
+
     /// Takes one header line (text after `#`). Returns false when it is not a `chromadvs-` line; a malformed
     /// one of ours is an error naming its offset.
     pub fn take(&mut self, path: &Path, line: &HeaderLine) -> Result<bool> {
@@ -665,7 +696,7 @@ struct Aedat2Source {
 
 /// Opens an AEDAT 2.0 reader: parses the header and leaves the stream at the first record.
 pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut s = ByteStream::new(input);
+    let mut s = ByteStream::new(input, &opts.limits)?;
     let path = s.path.clone();
     let mut meta = Meta::default();
     let mut class: Option<String> = None;
@@ -690,6 +721,7 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
             break;
         }
         if meta.take(&path, &line)? {
+            s.hold_meta(meta.bytes(), line.offset)?;
             continue;
         }
         let text = line.text.trim_ascii_start();
@@ -806,7 +838,7 @@ impl EventSource for Aedat2Source {
             if self.s.available().len() < RECORD && !self.s.ensure(RECORD)? {
                 let left = self.s.available().len();
                 if left > 0 {
-                    return Err(Error::format(
+                    return Err(Error::truncated(
                         &self.s.path,
                         format!("byte {}", self.s.offset()),
                         format!("truncated record: {left} bytes left, a record is 8"),
@@ -958,7 +990,7 @@ impl Aedat2Sink {
             head.extend_from_slice(l.as_bytes());
             head.extend_from_slice(b"\r\n");
         }
-        self.file.write_all(&head).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&head).at(&self.path)?;
         self.header_written = true;
         self.t_prev = t0;
         Ok(())
@@ -1027,7 +1059,7 @@ impl Aedat2Sink {
     }
 
     fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.buf.clear();
         Ok(())
     }
@@ -1095,7 +1127,7 @@ mod tests {
     /// Opens bytes as aedat2 (forced, so files of the other version reach this reader too).
     fn src(bytes: Vec<u8>, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
         let opts = SourceOptions {
-            format: Some("aedat2".into()),
+            format: Some("aedat2".parse().unwrap()),
             ..opts.clone()
         };
         open_input(Input::from_bytes("t.aedat", bytes), &opts)
@@ -1223,11 +1255,9 @@ mod tests {
         b.extend(rec(davis(1, 1, true), 1));
         b.extend(&[0u8, 1, 2, 3]);
         let mut s = src(b, &SourceOptions::default()).unwrap();
-        let e = read_all(s.as_mut()).unwrap_err().to_string();
-        assert!(
-            e.contains(&format!("byte {}", hl + 8)) && e.contains("truncated record"),
-            "{e}"
-        );
+        let e = read_all(s.as_mut()).unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Truncated, "{e}");
+        assert!(e.to_string().contains(&format!("byte {}", hl + 8)), "{e}");
 
         let mut b = header(&[" AEChip: Davis346B"], "\r\n");
         b.extend(rec(davis(400, 1, true), 1)); // raw x beyond 345
@@ -1254,7 +1284,7 @@ mod tests {
 
     fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
         let opts = SinkOptions {
-            format: Some("aedat2".into()),
+            format: Some("aedat2".parse().unwrap()),
             compression: None,
             ..Default::default()
         };
@@ -1342,7 +1372,7 @@ mod tests {
         }
         // Forced, so that cut or mutated magic bytes still reach this decoder.
         let opts = SourceOptions {
-            format: Some("aedat2".into()),
+            format: Some("aedat2".parse().unwrap()),
             ..Default::default()
         };
         for (k, bytes) in [written, jaer, dvs].into_iter().enumerate() {

@@ -28,7 +28,7 @@
 use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN, WRITE_CHUNK};
 use super::StreamInfo;
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions};
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use std::io::Write;
@@ -101,7 +101,7 @@ struct Aedat3Source {
 
 /// Opens an AEDAT 3.1 reader: parses the header up to `#!END-HEADER`.
 pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut s = ByteStream::new(input);
+    let mut s = ByteStream::new(input, &opts.limits)?;
     let path = s.path.clone();
     let mut meta = Meta::default();
     let mut sources: Vec<(i16, String)> = Vec::new();
@@ -112,7 +112,7 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
         if first {
             let version = String::from_utf8_lossy(&text[..text.len().min(40)]).trim().to_string();
             if version.starts_with("!AER-DAT3.0") {
-                return Err(Error::format(
+                return Err(Error::unsupported(
                     &path,
                     "byte 0",
                     "AEDAT 3.0 is not supported (only 3.1; its bit layout and header differ): convert it with DV",
@@ -133,6 +133,7 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
             break;
         }
         if meta.take(&path, &line)? {
+            s.hold_meta(meta.bytes(), line.offset)?;
             continue;
         }
         if let Some(rest) = text.strip_prefix(b"Source ") {
@@ -276,7 +277,7 @@ impl Aedat3Source {
             if left == 0 {
                 return Ok(false);
             }
-            return Err(Error::format(
+            return Err(Error::truncated(
                 &self.s.path,
                 format!("byte {at}"),
                 format!("truncated packet header: {left} bytes left, a header is 28"),
@@ -299,7 +300,8 @@ impl Aedat3Source {
             return Err(bad(format!(
                 "{capacity} events of {size} bytes ({payload} bytes) run past the end of the file ({} bytes left)",
                 self.s.remaining()
-            )));
+            ))
+            .with_kind(ErrorKind::Truncated));
         }
         let pad = (capacity - number) as u64 * size as u64;
         match ty {
@@ -368,7 +370,7 @@ impl Aedat3Source {
     }
 
     fn truncated(&self) -> Error {
-        Error::format(
+        Error::truncated(
             &self.s.path,
             format!("byte {}", self.s.offset()),
             "truncated packet: the file ends inside its events",
@@ -514,7 +516,7 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
     }
     head.push_str("#!END-HEADER\r\n");
     let mut file = AtomicFile::create(path, &opts.outputs)?;
-    file.write_all(head.as_bytes()).map_err(|e| Error::io(path, e))?;
+    file.write_all(head.as_bytes()).at(path)?;
     Ok(Box::new(Aedat3Sink {
         file,
         path: path.to_path_buf(),
@@ -567,7 +569,7 @@ impl Aedat3Sink {
     }
 
     fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.buf.clear();
         Ok(())
     }
@@ -652,7 +654,7 @@ mod tests {
     /// Opens bytes as aedat3 (forced, so files of the other version reach this reader too).
     fn src(bytes: Vec<u8>, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
         let opts = SourceOptions {
-            format: Some("aedat3".into()),
+            format: Some("aedat3".parse().unwrap()),
             ..opts.clone()
         };
         open_input(Input::from_bytes("t.aedat", bytes), &opts)
@@ -772,9 +774,9 @@ mod tests {
         assert!(err(b).contains("outside the 346x260 sensor"));
         let e = src(b"#!AER-DAT3.0\r\n#!END-HEADER\r\n".to_vec(), &SourceOptions::default())
             .err()
-            .unwrap()
-            .to_string();
-        assert!(e.contains("AEDAT 3.0 is not supported"), "{e}");
+            .unwrap();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Unsupported, "{e}");
+        assert!(e.to_string().contains("convert it with DV"), "{e}");
         let e = src(
             b"#!AER-DAT3.1\r\n#Source 1: DVS128\r\n".to_vec(),
             &SourceOptions::default(),
@@ -797,7 +799,7 @@ mod tests {
 
     fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
         let opts = SinkOptions {
-            format: Some("aedat3".into()),
+            format: Some("aedat3".parse().unwrap()),
             compression: None,
             ..Default::default()
         };
@@ -870,7 +872,7 @@ mod tests {
         }
         // Forced, so that cut or mutated magic bytes still reach this decoder.
         let opts = SourceOptions {
-            format: Some("aedat3".into()),
+            format: Some("aedat3".parse().unwrap()),
             ..Default::default()
         };
         for (k, bytes) in [written, mixed].into_iter().enumerate() {

@@ -18,7 +18,7 @@
 use super::evt2::bad_event;
 use super::prophesee::{check_sensor_side, dat_header, read_header, writer_t0, DataReader};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use std::io::{Read, Write};
@@ -33,7 +33,7 @@ const TYPE_CD: u8 = 0x0C;
 
 /// Opens a reader.
 pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let header = read_header(&mut input)?;
+    let header = read_header(&mut input, &opts.limits)?;
     if header.encoding(&input.path)?.is_some() {
         return Err(Error::format(
             &input.path,
@@ -44,7 +44,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     match header.get("Version") {
         None | Some("2") => {}
         Some(v) => {
-            return Err(Error::format(
+            return Err(Error::unsupported(
                 &input.path,
                 "header",
                 format!("DAT version '{v}' is not supported (only version 2)"),
@@ -59,17 +59,14 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     let kind = match left {
         0 => None,
         1 => {
-            return Err(Error::format(
+            return Err(Error::truncated(
                 &input.path,
                 format!("byte {at}"),
                 "the file ends inside the two event type/size bytes",
             ))
         }
         _ => {
-            input
-                .reader
-                .read_exact(&mut ts)
-                .map_err(|e| Error::io(&input.path, e))?;
+            input.reader.read_exact(&mut ts).at(&input.path)?;
             if ts[1] != 8 {
                 return Err(Error::format(
                     &input.path,
@@ -81,7 +78,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
                 0x00 | 0x0C => Some(Kind::Cd),
                 0x0E => Some(Kind::Trigger),
                 t => {
-                    return Err(Error::format(
+                    return Err(Error::unsupported(
                         &input.path,
                         format!("byte {at}"),
                         format!("event type 0x{t:02X} is not supported (0x00 and 0x0C are CD events, 0x0E triggers)"),
@@ -96,7 +93,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
         (Some(Kind::Trigger), Err(_)) => StreamInfo::mono(1, 1),
         (_, Err(e)) => return Err(e),
     };
-    let data = DataReader::new(&input, at + 2, 8);
+    let data = DataReader::new(&input, at + 2, 8, &opts.limits)?;
     Ok(Box::new(DatSource {
         input,
         info,
@@ -297,7 +294,7 @@ impl EventSink for DatSink {
         }
         self.prev = prev;
         if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(&self.buf).at(&self.path)?;
             self.buf.clear();
         }
         Ok(())
@@ -307,7 +304,7 @@ impl EventSink for DatSink {
         if !self.started {
             self.start(0);
         }
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }
@@ -372,26 +369,34 @@ mod tests {
 
     #[test]
     fn bad_inputs_fail_cleanly() {
+        use crate::error::ErrorKind::{Malformed, Truncated, Unsupported};
+        // The kind of failure, and the place the message names.
+        let fails = |bytes: Vec<u8>| {
+            let e = decode(bytes).unwrap_err();
+            (e.kind(), e.to_string())
+        };
         let at = HDR.len();
-        let e = decode(file(HDR, [0x05, 8], &[])).unwrap_err().to_string();
-        assert!(e.contains("0x05") && e.contains(&format!("byte {at}")), "{e}");
-        let e = decode(file(HDR, [0x0C, 4], &[])).unwrap_err().to_string();
-        assert!(e.contains("size 4"), "{e}");
-        let e = decode(file("% Version 1\n% Width 4\n% Height 4\n", [0, 8], &[]))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("version '1'"), "{e}");
+        let (k, e) = fails(file(HDR, [0x05, 8], &[]));
+        assert!(
+            k == Unsupported && e.contains("0x05") && e.contains(&format!("byte {at}")),
+            "{k:?}: {e}"
+        );
+        let (k, e) = fails(file(HDR, [0x0C, 4], &[]));
+        assert!(k == Malformed && e.contains("size 4"), "{k:?}: {e}");
+        let (k, e) = fails(file("% Version 1\n% Width 4\n% Height 4\n", [0, 8], &[]));
+        assert!(k == Unsupported && e.contains("version '1'"), "{k:?}: {e}");
         let mut f = file(HDR, [0x0C, 8], &[rec(1, 1, 1, 1)]);
         f.extend_from_slice(&[1, 2, 3]);
-        let e = decode(f).unwrap_err().to_string();
-        assert!(e.contains(&format!("byte {}", at + 10)), "{e}");
-        let e = decode(file(HDR, [0x0C, 8], &[rec(1, 1, 1, 1), rec(2, 640, 0, 1)]))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("x=640") && e.contains(&format!("byte {}", at + 10)), "{e}");
+        let (k, e) = fails(f);
+        assert!(k == Truncated && e.contains(&format!("byte {}", at + 10)), "{k:?}: {e}");
+        let (k, e) = fails(file(HDR, [0x0C, 8], &[rec(1, 1, 1, 1), rec(2, 640, 0, 1)]));
+        assert!(
+            k == Malformed && e.contains("x=640") && e.contains(&format!("byte {}", at + 10)),
+            "{k:?}: {e}"
+        );
         let mut f = HDR.as_bytes().to_vec();
         f.push(0x0C);
-        assert!(decode(f).is_err());
+        assert_eq!(fails(f).0, Truncated);
         // Header only: an empty stream.
         let (b, ..) = decode(HDR.as_bytes().to_vec()).unwrap();
         assert!(b.is_empty());

@@ -14,7 +14,7 @@
 
 use super::prophesee::{check_sensor_side, raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use std::io::Write;
@@ -33,7 +33,7 @@ const MAX_BACK: i64 = 1 << 27;
 
 /// Opens a reader.
 pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let header = read_header(&mut input)?;
+    let header = read_header(&mut input, &opts.limits)?;
     if let Some(e) = header.encoding(&input.path)? {
         if e != Encoding::Evt2 {
             return Err(Error::format(
@@ -45,7 +45,7 @@ pub fn open(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     }
     let info = header.stream_info(&input.path, opts)?;
     let t0 = header.t0(&input.path)?;
-    let data = DataReader::new(&input, header.data_offset, 4);
+    let data = DataReader::new(&input, header.data_offset, 4, &opts.limits)?;
     Ok(Box::new(Evt2Source {
         input,
         info,
@@ -300,7 +300,7 @@ impl EventSink for Evt2Sink {
             );
         }
         if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(&self.buf).at(&self.path)?;
             self.buf.clear();
         }
         Ok(())
@@ -310,7 +310,7 @@ impl EventSink for Evt2Sink {
         if !self.started {
             self.start(0);
         }
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }
@@ -415,8 +415,9 @@ mod tests {
         assert!(e.contains("outside the 4x4 sensor") && e.contains("byte 25"), "{e}");
         let mut f = file("% evt 2.0\n% geometry 4x4\n", &[cd(true, 0, 1, 0)]);
         f.extend_from_slice(&[1, 2]);
-        let e = decode(f, &SourceOptions::default()).unwrap_err().to_string();
-        assert!(e.contains("byte 29") && e.contains("ends inside"), "{e}");
+        let e = decode(f, &SourceOptions::default()).unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Truncated, "{e}");
+        assert!(e.to_string().contains("byte 29"), "{e}");
         let e = decode(file("% evt 2.0\n", &[]), &SourceOptions::default())
             .unwrap_err()
             .to_string();

@@ -9,6 +9,14 @@
 //! fixed bound before anything is allocated, and malformed content is an [`Error::Format`] naming the file,
 //! the byte offset and the problem.
 //!
+//! Memory: every buffer a reader sizes (its read buffer, a header, a packet, a chunk, a table, a
+//! metadata block) is first reserved from the run's budget, [`SourceOptions::limits`], with
+//! [`crate::limits::Limits::hold`] or a [`crate::limits::Reservation`] that grows with the buffer and is
+//! given back when the reader drops it. The format's fixed bounds (`MAX_*`) stay as plausibility checks
+//! on one value; the budget adds up everything the run holds (readers, the sensor-sized state of
+//! `render`, `reconstruct` and `filter`), so a claim that passes its own bound can still be refused with
+//! an [`Error::Limit`] naming the file, the place and the size. `--memory-limit` sets the budget.
+//!
 //! Adding a format: one new file here with an `open` function returning a `Box<dyn EventSource>` and/or a
 //! `create` function returning a `Box<dyn EventSink>`, and one variant of [`Format`] (format.rs): the
 //! compiler then points at every `match` that must say what the new format does (its name, extensions,
@@ -34,7 +42,7 @@ pub mod text;
 #[cfg(test)]
 mod robustness_tests;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::io::output::Outputs;
@@ -222,8 +230,8 @@ pub struct Input {
 impl Input {
     /// Opens a file, buffered.
     pub fn open(path: &Path) -> Result<Input> {
-        let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        let len = f.metadata().map_err(|e| Error::io(path, e))?.len();
+        let f = std::fs::File::open(path).at(path)?;
+        let len = f.metadata().at(path)?.len();
         Ok(Input {
             path: path.to_path_buf(),
             reader: Box::new(std::io::BufReader::with_capacity(1 << 20, f)),
@@ -245,8 +253,8 @@ impl Input {
 /// Options for opening a source.
 #[derive(Clone, Debug, Default)]
 pub struct SourceOptions {
-    /// Format name overriding detection (`--format`).
-    pub format: Option<String>,
+    /// The format, overriding detection (`--format`, parsed once with [`Format::parse`]).
+    pub format: Option<Format>,
     /// Sensor size (`--sensor-size WxH`) for files whose header has none, or to override it.
     pub sensor_size: Option<(usize, usize)>,
     /// CFA to assume when the file records none (e.g. from `--sensor`).
@@ -276,8 +284,8 @@ impl SourceOptions {
 /// Options for creating a sink.
 #[derive(Clone, Debug, Default)]
 pub struct SinkOptions {
-    /// Format name overriding the extension (`--format`).
-    pub format: Option<String>,
+    /// The format, overriding the extension (`--format`, parsed once with [`Format::parse`]).
+    pub format: Option<Format>,
     /// Compression, for formats that have a choice: AEDAT 4 `lz4` (default), `zstd`, `none`; HDF5
     /// `gzip` (default), `none` and, for the DSEC layout, `blosc-zstd` (its default).
     pub compression: Option<String>,
@@ -288,13 +296,13 @@ pub struct SinkOptions {
 
 /// The format to write `path` in: `format` if given, else from the extension (see
 /// [`Format::for_output`]).
-pub fn sink_format(path: &Path, format: Option<&str>) -> Result<Format> {
+pub fn sink_format(path: &Path, format: Option<Format>) -> Result<Format> {
     Format::for_output(path, format)
 }
 
 /// Creates the sink for `path` (format from `opts.format` or the extension).
 pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result<Box<dyn EventSink>> {
-    let f = sink_format(path, opts.format.as_deref())?;
+    let f = sink_format(path, opts.format)?;
     check_geometry(info)?;
     check_compression(f, opts.compression.as_deref())?;
     Ok(match f {
@@ -444,8 +452,12 @@ fn readable_names() -> String {
 /// file with no known signature are errors, except a headerless `.raw` (EVT 3.0) or `.dat`.
 pub fn detect_format(path: &Path, head: &[u8]) -> Result<Format> {
     let fail = |problem: String| Err(Error::format(path, "byte 0", problem));
+    let fail_as = |kind: ErrorKind, problem: String| Err(Error::format_of(kind, path, "byte 0", problem));
     if head.is_empty() {
-        return fail("the file is empty (0 bytes): it holds no events and no header".into());
+        return fail_as(
+            ErrorKind::Truncated,
+            "the file is empty (0 bytes): it holds no events and no header".into(),
+        );
     }
     if let Some((_, format, _)) = signatures().find(|(m, _, _)| head.starts_with(m)) {
         return Ok(format);
@@ -461,19 +473,28 @@ pub fn detect_format(path: &Path, head: &[u8]) -> Result<Format> {
             Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
             _ => cut[0].to_string(),
         };
-        return fail(format!(
-            "the file ends after {} bytes, inside the {names} signature: a truncated file",
-            head.len()
-        ));
+        return fail_as(
+            ErrorKind::Truncated,
+            format!(
+                "the file ends after {} bytes, inside the {names} signature: a truncated file",
+                head.len()
+            ),
+        );
     }
     if head.starts_with(b"#!AER-DAT1") {
-        return fail("AEDAT 1.0 is not supported (convert it with jAER)".into());
+        return fail_as(
+            ErrorKind::Unsupported,
+            "AEDAT 1.0 is not supported (convert it with jAER)".into(),
+        );
     }
     if head.starts_with(b"#!AER-DAT") {
-        return fail(format!(
-            "unknown AEDAT version '{}' (chromadvs reads AEDAT 2.0, 3.1 and 4)",
-            preview(&head[..head.len().min(13)])
-        ));
+        return fail_as(
+            ErrorKind::Unsupported,
+            format!(
+                "unknown AEDAT version '{}' (chromadvs reads AEDAT 2.0, 3.1 and 4)",
+                preview(&head[..head.len().min(13)])
+            ),
+        );
     }
     if let Some((what, hint)) = not_events(head) {
         let hint = if hint.is_empty() {
@@ -547,18 +568,15 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
     if let Some((w, h)) = opts.sensor_size {
         check_geometry(&StreamInfo::mono(w, h))?;
     }
-    let f = match &opts.format {
-        Some(f) => Format::parse(f)?,
+    let f = match opts.format {
+        Some(f) => f,
         None => {
             let mut head = Vec::with_capacity(DETECT_BYTES);
             (&mut input.reader)
                 .take(DETECT_BYTES as u64)
                 .read_to_end(&mut head)
-                .map_err(|e| Error::io(&input.path, e))?;
-            input
-                .reader
-                .seek(std::io::SeekFrom::Start(0))
-                .map_err(|e| Error::io(&input.path, e))?;
+                .at(&input.path)?;
+            input.reader.seek(std::io::SeekFrom::Start(0)).at(&input.path)?;
             detect_format(&input.path, &head)?
         }
     };

@@ -23,10 +23,11 @@
 //! number.
 
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::atomic::AtomicFile;
 use crate::io::output::Outputs;
+use crate::limits::{Limits, Reservation};
 use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -64,7 +65,7 @@ impl TextSink {
             head.push_str(&l);
             head.push('\n');
         }
-        file.write_all(head.as_bytes()).map_err(|e| Error::io(path, e))?;
+        file.write_all(head.as_bytes()).at(path)?;
         Ok(TextSink {
             file,
             path: path.to_path_buf(),
@@ -118,7 +119,7 @@ impl EventSink for TextSink {
             push_u64(&mut self.buf, batch.y[i] as u64);
             self.buf.extend_from_slice(if batch.p[i] { b" 1\n" } else { b" 0\n" });
             if self.buf.len() > (1 << 20) - 64 {
-                self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+                self.file.write_all(&self.buf).at(&self.path)?;
                 self.buf.clear();
             }
         }
@@ -126,7 +127,7 @@ impl EventSink for TextSink {
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }
@@ -145,7 +146,7 @@ pub struct CsvSink {
 /// `_info` is not recorded (the columns are what every CSV reader expects).
 pub fn create_csv(path: &Path, _info: &StreamInfo, outputs: &Outputs) -> Result<Box<dyn EventSink>> {
     let mut file = AtomicFile::create(path, outputs)?;
-    file.write_all(b"t,x,y,p\n").map_err(|e| Error::io(path, e))?;
+    file.write_all(b"t,x,y,p\n").at(path)?;
     Ok(Box::new(CsvSink {
         file,
         path: path.to_path_buf(),
@@ -167,7 +168,7 @@ impl EventSink for CsvSink {
             push_u64(&mut self.buf, batch.y[i] as u64);
             self.buf.extend_from_slice(if batch.p[i] { b",1\n" } else { b",0\n" });
             if self.buf.len() > (1 << 20) - 64 {
-                self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+                self.file.write_all(&self.buf).at(&self.path)?;
                 self.buf.clear();
             }
         }
@@ -175,7 +176,7 @@ impl EventSink for CsvSink {
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
-        self.file.write_all(&self.buf).map_err(|e| Error::io(&self.path, e))?;
+        self.file.write_all(&self.buf).at(&self.path)?;
         self.file.commit()
     }
 }
@@ -201,24 +202,30 @@ struct LineBuf {
     eof: bool,
     /// File offset of `buf[0]`.
     file_off: u64,
+    /// `buf`'s memory, held against the run's budget.
+    _held: Reservation,
 }
 
 impl LineBuf {
-    fn new(reader: Box<dyn ReadSeek>, file_off: u64) -> LineBuf {
-        LineBuf {
+    /// A window of [`READ_CHUNK`] + [`MAX_LINE`] bytes, reserved from `limits` first.
+    fn new(reader: Box<dyn ReadSeek>, file_off: u64, limits: &Limits, path: &Path) -> Result<LineBuf> {
+        let n = READ_CHUNK + MAX_LINE;
+        let _held = limits.hold(n as u64, format!("{}: a {n}-byte line buffer", path.display()))?;
+        Ok(LineBuf {
+            _held,
             reader,
-            buf: vec![0; READ_CHUNK + MAX_LINE],
+            buf: vec![0; n],
             pos: 0,
             lines_end: 0,
             end: 0,
             eof: false,
             file_off,
-        }
+        })
     }
 
     /// Restarts at file offset `off`.
     fn seek(&mut self, off: u64, path: &Path) -> Result<()> {
-        self.reader.seek(SeekFrom::Start(off)).map_err(|e| Error::io(path, e))?;
+        self.reader.seek(SeekFrom::Start(off)).at(path)?;
         self.pos = 0;
         self.lines_end = 0;
         self.end = 0;
@@ -901,7 +908,13 @@ impl TextHeader {
 
 /// Opens a text event file (`t x y p` per line, t in seconds) over `input`.
 pub fn open_text(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut src = start(input, Format::Txt, vec![Col::T(6), Col::X, Col::Y, Col::P], false)?;
+    let mut src = start(
+        input,
+        Format::Txt,
+        vec![Col::T(6), Col::X, Col::Y, Col::P],
+        false,
+        &opts.limits,
+    )?;
     // The leading comment block is the header.
     let mut hdr = TextHeader::default();
     loop {
@@ -944,7 +957,7 @@ pub fn open_text(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSour
 
 /// Opens a CSV event file with a header row naming its columns over `input`.
 pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
-    let mut src = start(input, Format::Csv, Vec::new(), true)?;
+    let mut src = start(input, Format::Csv, Vec::new(), true, &opts.limits)?;
     // The first line that is neither blank nor a `#` comment is the header row.
     let (mut width, mut height) = (None, None);
     loop {
@@ -1029,16 +1042,14 @@ pub fn open_csv(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSourc
     finish_open(src, info, width.zip(height), false, opts)
 }
 
-fn start(mut input: Input, format: Format, cols: Vec<Col>, comma: bool) -> Result<TextSource> {
-    input
-        .reader
-        .seek(SeekFrom::Start(0))
-        .map_err(|e| Error::io(&input.path, e))?;
+fn start(mut input: Input, format: Format, cols: Vec<Col>, comma: bool, limits: &Limits) -> Result<TextSource> {
+    input.reader.seek(SeekFrom::Start(0)).at(&input.path)?;
+    let lines = LineBuf::new(input.reader, 0, limits, &input.path)?;
     let mut src = TextSource {
         format,
         path: input.path,
         info: StreamInfo::mono(0, 0),
-        lines: LineBuf::new(input.reader, 0),
+        lines,
         cols,
         comma,
         line_no: 0,
@@ -1122,7 +1133,11 @@ mod tests {
     fn read_str(name: &str, text: &str, size: Option<(usize, usize)>) -> Result<(StreamInfo, EventBatch)> {
         let opts = SourceOptions {
             sensor_size: size,
-            format: Some(if name.ends_with(".csv") { "csv" } else { "txt" }.to_string()),
+            format: Some(if name.ends_with(".csv") {
+                Format::Csv
+            } else {
+                Format::Txt
+            }),
             ..Default::default()
         };
         let mut s = open_input(Input::from_bytes(name, text.as_bytes().to_vec()), &opts)?;
@@ -1324,7 +1339,7 @@ mod tests {
             ));
         }
         let opts = SourceOptions {
-            format: Some("txt".into()),
+            format: Some("txt".parse().unwrap()),
             ..Default::default()
         };
         let mut s = open_input(Input::from_bytes("s.txt", text.clone().into_bytes()), &opts).unwrap();
@@ -1392,7 +1407,7 @@ mod tests {
             prop_oneof![Just(b' '), Just(b'\n'), Just(b'#'), Just(b'.'), Just(b'-'), Just(b','), Just(b'e'), b'0'..=b'9', any::<u8>()],
             0..400,
         ), csv in any::<bool>()) {
-            let opts = SourceOptions { format: Some(if csv { "csv" } else { "txt" }.into()), ..Default::default() };
+            let opts = SourceOptions { format: Some(if csv { Format::Csv } else { Format::Txt }), ..Default::default() };
             let mut head = if csv { b"t,x,y,p\n".to_vec() } else { Vec::new() };
             head.extend_from_slice(&bytes);
             if let Ok(mut s) = open_input(Input::from_bytes("g", head), &opts) {

@@ -51,8 +51,8 @@
 //! # Ok::<(), chromadvs::Error>(())
 //! ```
 
-use crate::error::{Error, Result};
-use crate::formats::{self, SinkOptions, StreamInfo};
+use crate::error::{Error, Result, ResultExt};
+use crate::formats::{self, Format, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::resize::Fit;
 use crate::frames::FrameSource;
@@ -329,7 +329,7 @@ impl SimulateOptions {
 
     /// Loads a config file.
     pub fn load(path: &Path) -> Result<SimulateOptions> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = std::fs::read_to_string(path).at(path)?;
         SimulateOptions::from_toml(&text, path)
     }
 
@@ -445,8 +445,14 @@ impl SimulateOptions {
     }
 
     /// Checks every option, builds the sensor and config, opens the input and sizes the sensor to it
-    /// (see the module docs). Nothing is written.
+    /// (see the module docs). Nothing is written. The simulation's memory is checked against the
+    /// machine's budget ([`Limits::default`]); [`SimulateOptions::prepare_with`] takes the run's.
     pub fn prepare(&self) -> Result<PreparedSimulation> {
+        self.prepare_with(&Limits::default())
+    }
+
+    /// [`SimulateOptions::prepare`] with the run's memory budget `limits` (`--memory-limit`).
+    pub fn prepare_with(&self, limits: &Limits) -> Result<PreparedSimulation> {
         let input = self.input.clone().ok_or_else(|| {
             Error::param(
                 "INPUT",
@@ -457,7 +463,8 @@ impl SimulateOptions {
             .output
             .clone()
             .ok_or_else(|| Error::param("-o/--output", "missing (the event file to write, e.g. -o events.txt)"))?;
-        let format = formats::sink_format(&output, self.format.as_deref())?;
+        // The config file's format name is parsed here, once; SinkOptions carries the Format.
+        let format = formats::sink_format(&output, self.format.as_deref().map(Format::parse).transpose()?)?;
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
         }
@@ -580,14 +587,14 @@ impl SimulateOptions {
         } else {
             "input"
         };
-        Limits::default()
+        limits
             .reserve(
                 (w * h) as u64 * SIMULATION_BYTES_PER_PIXEL,
                 format!("a {w}x{h} simulation"),
             )
             .map_err(|e| Error::param(size_flag, format!("{e}; simulate a smaller size")))?;
         let outputs = self.outputs_for(&input)?;
-        if format != "null" {
+        if format != Format::Null {
             outputs.check_file(&output)?;
         }
         if let Some(d) = &self.save_frames {
@@ -843,7 +850,7 @@ impl PreparedSimulation {
         };
         let source = &mut self.source;
         let sink_opts = SinkOptions {
-            format: Some(self.format.name().to_string()),
+            format: Some(self.format),
             compression: self.compression.clone(),
             outputs: outputs.clone(),
         };

@@ -17,11 +17,12 @@ use super::codec::{decompress, Compression, Inflate};
 use super::description::{self, StreamDesc};
 use super::schema::{self, EVENT_BYTES};
 use super::MAGIC;
-use crate::error::{Error, Result};
+use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;
 use crate::event::EventBatch;
 use crate::formats::side::{ImuSample, Trigger};
 use crate::formats::{apply_overrides, off_sensor, EventSource, Extras, Input, SourceOptions, StreamInfo};
+use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
 use rayon::prelude::*;
 use std::collections::VecDeque;
@@ -66,6 +67,8 @@ struct RawPacket {
     kind: Kind,
     /// Compressed payload (empty for skipped kinds, which are never decompressed).
     bytes: Vec<u8>,
+    /// `bytes`' memory, held against the run's budget until the packet is decoded.
+    _held: Reservation,
 }
 
 /// One entry of the read-ahead queue: a packet, or the error that stopped reading.
@@ -120,6 +123,8 @@ enum Fail {
 /// What decoding needs, shared with the decoding tasks.
 struct Ctx {
     path: PathBuf,
+    /// The run's memory budget.
+    limits: Limits,
     codec: Compression,
     info: StreamInfo,
 }
@@ -180,7 +185,7 @@ impl Aedat4Source {
         let Input { path, mut reader, len } = input;
         let fmt = |at: u64, problem: String| Error::format(&path, place(at), problem);
         let mut head = [0u8; 18];
-        let got = read_up_to(&mut reader, &mut head).map_err(|e| Error::io(&path, e))?;
+        let got = read_up_to(&mut reader, &mut head).at(&path)?;
         if got < MAGIC.len() || &head[..MAGIC.len()] != MAGIC {
             let shown = String::from_utf8_lossy(&head[..got.min(MAGIC.len())]).into_owned();
             return Err(fmt(
@@ -189,7 +194,7 @@ impl Aedat4Source {
             ));
         }
         if got < 18 {
-            return Err(fmt(14, "the file ends before the IOHeader size".into()));
+            return Err(fmt(14, "the file ends before the IOHeader size".into()).with_kind(ErrorKind::Truncated));
         }
         let n = u32::from_le_bytes(head[14..18].try_into().expect("4 bytes")) as u64;
         if n > MAX_HEADER_BYTES || 18 + n > len {
@@ -205,14 +210,14 @@ impl Aedat4Source {
                 ),
             ));
         }
+        let _held = opts
+            .limits
+            .hold(n + 4, format!("{}: byte 14: an IOHeader of {n} bytes", path.display()))?;
         let mut hb = Vec::with_capacity(n as usize + 4);
         hb.extend_from_slice(&head[14..18]);
-        (&mut reader)
-            .take(n)
-            .read_to_end(&mut hb)
-            .map_err(|e| Error::io(&path, e))?;
+        (&mut reader).take(n).read_to_end(&mut hb).at(&path)?;
         if hb.len() as u64 != n + 4 {
-            return Err(fmt(18, "the file ends inside the IOHeader".into()));
+            return Err(fmt(18, "the file ends inside the IOHeader".into()).with_kind(ErrorKind::Truncated));
         }
         let h = schema::parse_io_header(&hb).map_err(|e| fmt(14, format!("IOHeader: {e}")))?;
         let codec = Compression::from_code(h.compression)
@@ -231,6 +236,7 @@ impl Aedat4Source {
         let (info, streams, labels) = stream_info(&path, &descs, opts)?;
         let ctx = Arc::new(Ctx {
             path: path.clone(),
+            limits: opts.limits.clone(),
             codec,
             info: info.clone(),
         });
@@ -268,9 +274,7 @@ impl Aedat4Source {
 
     fn seek_reader(&mut self, to: u64) -> Result<()> {
         if self.reader_pos != to {
-            self.reader
-                .seek(SeekFrom::Start(to))
-                .map_err(|e| Error::io(&self.path, e))?;
+            self.reader.seek(SeekFrom::Start(to)).at(&self.path)?;
             self.reader_pos = to;
         }
         Ok(())
@@ -297,25 +301,37 @@ impl Aedat4Source {
                 "the end of the file"
             };
             if left < 8 {
-                self.fail_read(at, format!("{left} bytes before {end_name}: truncated packet header"));
+                self.fail_read(
+                    at,
+                    ErrorKind::Truncated,
+                    format!("{left} bytes before {end_name}: truncated packet header"),
+                );
                 break;
             }
             self.seek_reader(at)?;
             let mut h = [0u8; 8];
-            self.reader.read_exact(&mut h).map_err(|e| Error::io(&self.path, e))?;
+            self.reader.read_exact(&mut h).at(&self.path)?;
             self.reader_pos += 8;
             let stream = i32::from_le_bytes(h[0..4].try_into().expect("4 bytes"));
             let size = u32::from_le_bytes(h[4..8].try_into().expect("4 bytes")) as u64;
             let Some(kind) = self.kind_of(stream) else {
                 self.fail_read(
                     at,
+                    ErrorKind::Malformed,
                     format!("packet of stream {stream}, which the stream description does not declare"),
                 );
                 break;
             };
             if size > left - 8 {
+                // Past the end of the file: a cut recording; past the table: a corrupt size.
+                let kind = if self.table_at.is_none() {
+                    ErrorKind::Truncated
+                } else {
+                    ErrorKind::Malformed
+                };
                 self.fail_read(
                     at,
+                    kind,
                     format!(
                         "packet of stream {stream} declares {size} bytes but only {} remain before {end_name}",
                         left - 8
@@ -326,24 +342,34 @@ impl Aedat4Source {
             if size > MAX_PACKET_BYTES as u64 {
                 self.fail_read(
                     at,
+                    ErrorKind::Malformed,
                     format!("packet of stream {stream} declares {size} bytes, over the 512 MiB limit"),
                 );
                 break;
             }
             let mut bytes = Vec::new();
+            let mut held = Reservation::empty(&self.ctx.limits);
             if matches!(kind, Kind::Skipped(_)) {
                 // Never decompressed: skip the payload.
                 self.seek_reader(at + 8 + size)?;
             } else {
+                let path = &self.path;
+                if let Err(e) = held.grow_to(size, || {
+                    format!(
+                        "{}: byte {at}: a packet of stream {stream} of {size} bytes",
+                        path.display()
+                    )
+                }) {
+                    self.raw.push_back(Raw::Failed(at, e));
+                    self.next_pos = self.data_end;
+                    break;
+                }
                 bytes.reserve_exact(size as usize);
-                (&mut self.reader)
-                    .take(size)
-                    .read_to_end(&mut bytes)
-                    .map_err(|e| Error::io(&self.path, e))?;
+                (&mut self.reader).take(size).read_to_end(&mut bytes).at(&self.path)?;
                 self.reader_pos += bytes.len() as u64;
                 if bytes.len() as u64 != size {
                     // The file shrank under us.
-                    self.fail_read(at, "the file ends inside this packet".into());
+                    self.fail_read(at, ErrorKind::Truncated, "the file ends inside this packet".into());
                     break;
                 }
             }
@@ -352,6 +378,7 @@ impl Aedat4Source {
                 stream,
                 kind,
                 bytes,
+                _held: held,
             }));
             self.next_pos = at + 8 + size;
             budget = budget.saturating_sub(size);
@@ -360,9 +387,9 @@ impl Aedat4Source {
         Ok(())
     }
 
-    fn fail_read(&mut self, at: u64, problem: String) {
+    fn fail_read(&mut self, at: u64, kind: ErrorKind, problem: String) {
         self.raw
-            .push_back(Raw::Failed(at, Error::format(&self.path, place(at), problem)));
+            .push_back(Raw::Failed(at, Error::format_of(kind, &self.path, place(at), problem)));
         self.next_pos = self.data_end;
     }
 
@@ -419,8 +446,10 @@ impl Aedat4Source {
             .iter()
             .position(|r| matches!(r, Err(Fail::TooBig)))
             .unwrap_or(items.len());
+        // The packet decoded alone may inflate to the hard limit, or to what the run's budget has left.
+        let room = (self.ctx.limits.available().min(MAX_PACKET_BYTES as u64)) as usize;
         if keep == 0 {
-            results[0] = decode_raw(&self.ctx, &items[0], MAX_PACKET_BYTES, &mut Vec::new());
+            results[0] = decode_raw(&self.ctx, &items[0], room, &mut Vec::new());
             keep = 1;
         }
         results.truncate(keep);
@@ -432,6 +461,14 @@ impl Aedat4Source {
                 (_, Raw::Failed(_, e)) => Err(e),
                 (Ok(item), _) => Ok(item),
                 (Err(Fail::Error(e)), _) => Err(e),
+                (Err(Fail::TooBig), _) if room < MAX_PACKET_BYTES => Err(self.ctx.limits.exceeded(
+                    room as u64 + 1,
+                    format!(
+                        "{}: {}: a packet inflating past {room} bytes",
+                        self.path.display(),
+                        place(offset)
+                    ),
+                )),
                 (Err(Fail::TooBig), _) => Err(Error::format(
                     &self.path,
                     place(offset),
@@ -472,15 +509,30 @@ impl Aedat4Source {
         if n > MAX_TABLE_BYTES as u64 {
             return Err(fmt(format!("file data table of {n} bytes is over the 512 MiB limit")));
         }
+        let _held = self.ctx.limits.hold(
+            n,
+            format!(
+                "{}: {}: a file data table of {n} bytes",
+                path.display(),
+                place(table_at)
+            ),
+        )?;
         self.seek_reader(table_at)?;
         let mut z = Vec::with_capacity(n as usize);
-        (&mut self.reader)
-            .take(n)
-            .read_to_end(&mut z)
-            .map_err(|e| Error::io(&self.path, e))?;
+        (&mut self.reader).take(n).read_to_end(&mut z).at(&self.path)?;
         self.reader_pos += z.len() as u64;
         let mut scratch = Vec::new();
-        let buf = decompress(self.codec, &z, MAX_TABLE_BYTES, &mut scratch).map_err(|e| match e {
+        let room = self.ctx.limits.available().min(MAX_TABLE_BYTES as u64) as usize;
+        let limits = &self.ctx.limits;
+        let buf = decompress(self.codec, &z, room, &mut scratch).map_err(|e| match e {
+            Inflate::TooBig if room < MAX_TABLE_BYTES => limits.exceeded(
+                room as u64 + 1,
+                format!(
+                    "{}: {}: a file data table inflating past {room} bytes",
+                    path.display(),
+                    place(table_at)
+                ),
+            ),
             Inflate::TooBig => fmt("file data table inflates to more than 512 MiB".into()),
             Inflate::Corrupt(m) => fmt(format!("file data table cannot be decompressed: {m}")),
         })?;
@@ -515,7 +567,7 @@ impl Aedat4Source {
                 let start = start as u64;
                 self.seek_reader(start)?;
                 let mut h = [0u8; 8];
-                self.reader.read_exact(&mut h).map_err(|e| Error::io(&self.path, e))?;
+                self.reader.read_exact(&mut h).at(&self.path)?;
                 self.reader_pos += 8;
                 let (s, z) = (
                     i32::from_le_bytes(h[0..4].try_into().expect("4 bytes")),
