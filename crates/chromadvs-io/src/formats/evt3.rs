@@ -433,6 +433,42 @@ fn speculate(words: &[u8], template: &State, out: &mut EventBatch, per_word: f64
     })
 }
 
+/// EVT 3.0 words decoded with the state carried from call to call: the decoder of [`Evt3Source`] for
+/// words that come in pieces other than a file's (ROS `event_camera_msgs/EventPacket` packets with
+/// encoding `evt3`, [`super::ros`]).
+pub(crate) struct WordDecoder {
+    st: State,
+}
+
+impl WordDecoder {
+    /// A decoder for a `width` × `height` sensor (each at most [`MAX_SIDE`]), time starting at 0.
+    pub(crate) fn new(width: usize, height: usize) -> WordDecoder {
+        WordDecoder {
+            st: State::new(0, &StreamInfo::mono(width, height)),
+        }
+    }
+
+    /// Decodes `words` (an even number of bytes) and appends the events to `out`; on an event off the
+    /// sensor returns the index of its word and its (x, y).
+    pub(crate) fn decode(&mut self, words: &[u8], out: &mut EventBatch) -> std::result::Result<(), (usize, u32, u32)> {
+        let words = &words[..words.len() / 2 * 2];
+        self.st.decode_all(words, out, 0.5).map_err(|(i, s)| match s {
+            Stop::OffSensor(x, y) => (i, x, y),
+            Stop::UnknownBase => unreachable!("only speculative decoding stops for an unknown base"),
+        })
+    }
+
+    /// EXT_TRIGGER words seen so far.
+    pub(crate) fn triggers(&self) -> u64 {
+        self.st.triggers
+    }
+
+    /// Words of the other rare types seen so far (IMU, others, continued, reserved).
+    pub(crate) fn skipped_words(&self) -> u64 {
+        self.st.imu + self.st.others + self.st.continued + self.st.reserved
+    }
+}
+
 impl Evt3Source {
     /// The error for a decoder stop at word `index` of the data starting at file offset `base`.
     fn stop_error(&self, base: u64, index: usize, stop: Stop) -> Error {

@@ -36,6 +36,12 @@ pub enum Format {
     Npy,
     /// NumPy `.npz` archive with metadata.
     Npz,
+    /// ROS 1 bag, version 2.0.
+    Bag,
+    /// MCAP (ROS 2).
+    Mcap,
+    /// rosbag2 SQLite (`.db3`).
+    Db3,
     /// Nothing written: count only.
     Null,
     /// Events already in memory (a source only, never a file).
@@ -44,7 +50,7 @@ pub enum Format {
 
 impl Format {
     /// Every format, in the order messages list them.
-    pub const ALL: [Format; 15] = [
+    pub const ALL: [Format; 18] = [
         Format::Txt,
         Format::Csv,
         Format::Aedat2,
@@ -58,6 +64,9 @@ impl Format {
         Format::H5Dsec,
         Format::Npy,
         Format::Npz,
+        Format::Bag,
+        Format::Mcap,
+        Format::Db3,
         Format::Null,
         Format::Memory,
     ];
@@ -78,6 +87,9 @@ impl Format {
             Format::H5Dsec => "h5-dsec",
             Format::Npy => "npy",
             Format::Npz => "npz",
+            Format::Bag => "bag",
+            Format::Mcap => "mcap",
+            Format::Db3 => "db3",
             Format::Null => "null",
             Format::Memory => "memory",
         }
@@ -99,6 +111,9 @@ impl Format {
             Format::H5Dsec => "HDF5, DSEC layout: /events/{p,t,x,y}, /ms_to_idx, /t_offset",
             Format::Npy => "NumPy structured array x, y, t, p (tonic's dtype)",
             Format::Npz => "NumPy .npz archive holding the events array and sensor metadata",
+            Format::Bag => "ROS 1 bag v2.0 (.bag): dvs_msgs, prophesee_event_msgs, event_camera_msgs events",
+            Format::Mcap => "MCAP (.mcap), ROS 2 profile: the same event messages in CDR",
+            Format::Db3 => "rosbag2 SQLite (.db3, or a rosbag2 folder): the same event messages in CDR",
             Format::Null => "nothing written: count only (benchmarks, dry runs)",
             Format::Memory => "events in memory (a library source, not a file)",
         }
@@ -111,7 +126,7 @@ impl Format {
 
     /// Whether this build writes it.
     pub const fn can_write(self) -> bool {
-        !matches!(self, Format::Memory)
+        !matches!(self, Format::Memory | Format::Bag | Format::Mcap | Format::Db3)
     }
 
     /// Output extensions that choose this format without `--format` (`.raw` means EVT 3.0,
@@ -127,6 +142,7 @@ impl Format {
             Format::Npy => &["npy"],
             Format::Npz => &["npz"],
             Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::H5V2e | Format::H5Dsec => &[],
+            Format::Bag | Format::Mcap | Format::Db3 => &[],
             Format::Null | Format::Memory => &[],
         }
     }
@@ -141,6 +157,9 @@ impl Format {
             Format::H5 => &[(b"\x89HDF\r\n\x1a\n", "HDF5")],
             Format::Npy => &[(b"\x93NUMPY", ".npy")],
             Format::Npz => &[(b"PK\x03\x04", ".npz (zip)"), (b"PK\x05\x06", ".npz (zip)")],
+            Format::Bag => &[(b"#ROSBAG V2.0\n", "ROS 1 bag")],
+            Format::Mcap => &[(b"\x89MCAP0\r\n", "MCAP")],
+            Format::Db3 => &[(b"SQLite format 3\0", "SQLite (rosbag2)")],
             // Prophesee files start with a `%` header, told apart by prophesee::detect; text has none.
             Format::Txt | Format::Csv | Format::Evt2 | Format::Evt3 | Format::Dat => &[],
             Format::H5V2e | Format::H5Dsec | Format::Null | Format::Memory => &[],
@@ -158,6 +177,7 @@ impl Format {
             Format::Npy => &["none"],
             Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::Evt3 => &[],
             Format::Dat | Format::Null | Format::Memory => &[],
+            Format::Bag | Format::Mcap | Format::Db3 => &[],
         }
     }
 
@@ -178,6 +198,8 @@ impl Format {
             "evt2.0" => "evt2",
             "evt3.0" => "evt3",
             "aedat3.1" => "aedat3",
+            "rosbag" | "ros1" => "bag",
+            "sqlite" | "rosbag2" => "db3",
             other => other,
         };
         Format::ALL

@@ -27,6 +27,7 @@ pub mod fuzzing;
 pub mod hdf5;
 pub mod npy;
 pub mod prophesee;
+pub mod ros;
 pub mod side;
 pub mod summary;
 pub mod text;
@@ -198,6 +199,12 @@ pub trait EventSource: Send {
         Extras::default()
     }
 
+    /// The topics of a container format (ROS bags, MCAP) with their types and message counts (counted
+    /// as far as the file has been read where it has no index); other formats: none.
+    fn topics(&self) -> Vec<ros::TopicSummary> {
+        Vec::new()
+    }
+
     /// Skips ahead so that the next batch starts at or before the first event with `t >= t_us`, using an
     /// index when the format has one. The default does nothing (callers filter by time anyway).
     fn seek_to_time(&mut self, _t_us: i64) -> Result<()> {
@@ -259,6 +266,8 @@ pub struct SourceOptions {
     /// The memory budget of the run that reads the file (what its users reserve before sizing buffers by
     /// the header's sensor size).
     pub limits: Limits,
+    /// The topic to read from a ROS bag or MCAP file (`--topic`); by default the one event topic.
+    pub topic: Option<String>,
 }
 
 impl SourceOptions {
@@ -310,7 +319,9 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
         Format::Npy => npy::create_npy(path, info, opts)?,
         Format::Npz => npy::create_npz(path, info, opts)?,
         Format::Null => Box::new(CountingSink::default()),
-        Format::Memory => return Err(Error::param("--format", "'memory' cannot be written")),
+        Format::Memory | Format::Bag | Format::Mcap | Format::Db3 => {
+            return Err(Error::param("--format", format!("'{f}' cannot be written")))
+        }
     })
 }
 
@@ -539,6 +550,10 @@ pub const DETECT_BYTES: usize = 1 << 16;
 
 /// Opens an event file, detecting its format from its content (or taking `opts.format`).
 pub fn open_source(path: &Path, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
+    if path.is_dir() && path.join("metadata.yaml").is_file() {
+        // A rosbag2 folder: its storage file.
+        return open_input(Input::open(&ros::bag_folder_file(path)?)?, opts);
+    }
     open_input(Input::open(path)?, opts)
 }
 
@@ -575,6 +590,9 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
         Format::H5 | Format::H5V2e | Format::H5Dsec => hdf5::open(input, opts),
         Format::Npy => npy::open_npy(input, opts),
         Format::Npz => npy::open_npz(input, opts),
+        Format::Bag => ros::open_bag(input, opts),
+        Format::Mcap => ros::open_mcap(input, opts),
+        Format::Db3 => ros::open_db3(input, opts),
         Format::Null | Format::Memory => Err(Error::param("--format", format!("'{f}' cannot be read"))),
     }?;
     let info = source.info();
