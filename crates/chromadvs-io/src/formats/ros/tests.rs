@@ -57,3 +57,26 @@ fn real_libcaer_cmp_mcap_decodes_to_the_readme_counts() {
         assert_eq!(topics[0].messages, 100);
     }
 }
+
+/// The README's counts for the libcaer rosbag2 SQLite file (334,331 events, 181,908 ON, 640 × 480),
+/// through its folder and directly; the libcaer counter rolls over inside it, and the times stay
+/// monotonic across the rollover.
+#[test]
+fn real_libcaer_db3_decodes_to_the_readme_counts_across_the_rollover() {
+    let Some(d) = ros_dir() else { return };
+    let dir = d.join("libcaer_rollover");
+    for path in [dir.clone(), dir.join("libcaer_rollover_0.db3")] {
+        let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+        assert_eq!(s.format(), "db3");
+        assert_eq!((s.info().width, s.info().height), (640, 480));
+        let (n, on, t) = on_count(s.as_mut());
+        assert_eq!((n, on), (334_331, 181_908));
+        let back = t.windows(2).filter(|w| w[1] < w[0]).count();
+        assert_eq!(back, 0, "times step back {back} times");
+        // The recording lasts 1.99 s (metadata.yaml): so do its event times.
+        let span = t[t.len() - 1] - t[0];
+        assert!((1_500_000..2_100_000).contains(&span), "{span} µs");
+        let topics = s.topics();
+        assert_eq!(topics[0].messages, 201);
+    }
+}
