@@ -56,6 +56,9 @@ pub struct ConvertArgs {
     /// Sensor preset or TOML whose CFA to assume when the input records none.
     #[arg(long, value_name = "NAME|FILE.toml")]
     sensor: Option<String>,
+    /// ROS bag / MCAP topic to read (default: the one event topic).
+    #[arg(long, value_name = "NAME")]
+    topic: Option<String>,
     /// Compression where the output format has a choice: aedat4 lz4|zstd|none; h5 gzip|none|blosc-zstd.
     #[arg(long, value_name = "C")]
     compression: Option<String>,
@@ -78,6 +81,7 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         source: SourceOptions {
             format: args.input_format.clone(),
             sensor_size,
+            topic: args.topic.clone(),
             ..Default::default()
         }
         .assume_sensor(sensor.as_ref()),

@@ -16,6 +16,7 @@ Examples:
   chromadvs info gen3.raw --json | jq .per_channel
   chromadvs info old.raw --sensor-size 640x480
   chromadvs info events.npy --sensor sdavis192       a format without a CFA record
+  chromadvs info recording.bag --topic /dvs/events    a ROS bag (or .mcap, .db3, rosbag2 folder)
 
 Text from the file (sensor names, stream labels) is printed with control characters escaped.";
 
@@ -38,6 +39,9 @@ pub struct InfoArgs {
     /// .npy file, which hold only t, x, y and p).
     #[arg(long, value_name = "NAME|FILE.toml")]
     sensor: Option<String>,
+    /// ROS bag / MCAP topic to read (default: the one event topic).
+    #[arg(long, value_name = "NAME")]
+    topic: Option<String>,
 }
 
 pub fn run(args: InfoArgs) -> Result<(), CliError> {
@@ -48,6 +52,7 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
             .as_deref()
             .map(|s| parse_size(s, "--sensor-size"))
             .transpose()?,
+        topic: args.topic.clone(),
         ..Default::default()
     }
     .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref());
@@ -122,6 +127,17 @@ fn text(s: &FileSummary) -> String {
                 c.on,
                 c.off,
                 pct(c.on, c.events)
+            ));
+        }
+    }
+    if !s.topics.is_empty() {
+        o.push_str("topics:\n");
+        for t in &s.topics {
+            o.push_str(&format!(
+                "  {} ({}): {} messages\n",
+                Escaped(&t.name),
+                Escaped(&t.msg_type),
+                t.messages
             ));
         }
     }

@@ -200,6 +200,10 @@ pub struct ReconstructArgs {
     #[arg(long, value_name = "WxH")]
     sensor_size: Option<String>,
 
+    /// ROS bag / MCAP topic to read (default: the one event topic).
+    #[arg(long, value_name = "NAME")]
+    topic: Option<String>,
+
     /// GIF / video playback rate, frames/s [default: real time, at most 50].
     #[arg(long, value_name = "F")]
     playback_fps: Option<f64>,
@@ -327,6 +331,7 @@ impl ReconstructArgs {
                     .map(|s| parse_size(s, "--sensor-size"))
                     .transpose()?,
                 cfa: sensor.map(|s| s.cfa),
+                topic: self.topic.clone(),
                 ..Default::default()
             },
             playback_fps: self.playback_fps,

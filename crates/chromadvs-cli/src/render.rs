@@ -67,6 +67,9 @@ pub struct RenderArgs {
     /// Sensor preset or TOML whose CFA to use when the file records none.
     #[arg(long, value_name = "NAME|FILE.toml")]
     sensor: Option<String>,
+    /// ROS bag / MCAP topic to read (default: the one event topic).
+    #[arg(long, value_name = "NAME")]
+    topic: Option<String>,
     /// No progress bar and no summary.
     #[arg(short, long)]
     quiet: bool,
@@ -111,6 +114,7 @@ pub fn run(args: RenderArgs) -> Result<(), CliError> {
                 .as_deref()
                 .map(|s| parse_size(s, "--sensor-size"))
                 .transpose()?,
+            topic: args.topic.clone(),
             ..Default::default()
         }
         .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref()),

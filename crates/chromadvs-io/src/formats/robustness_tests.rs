@@ -58,6 +58,9 @@ fn real_recordings_decode_then_survive_truncation_and_corruption() {
         ("gen3_evt2.raw", 521_252),
         ("gen41_evt3.raw", 219_596),
         ("ncars_sample.dat", 2_009),
+        ("ros/evt3_640x480.bag", 343_474),
+        ("ros/libcaer_cmp_davis346/test_events_2_0.mcap", 571_266),
+        ("ros/libcaer_rollover/libcaer_rollover_0.db3", 334_331),
     ];
     let dir = real_dir();
     if !dir.exists() {

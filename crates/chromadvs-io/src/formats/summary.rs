@@ -68,6 +68,8 @@ pub struct FileSummary {
     pub theta_on: f64,
     /// OFF threshold, log units.
     pub theta_off: f64,
+    /// Topics of a ROS bag or MCAP file, with types and message counts (other formats: none).
+    pub topics: Vec<super::ros::TopicSummary>,
 }
 
 /// Reads the whole file once and summarises it.
@@ -107,6 +109,7 @@ pub fn summarize_source(path: &Path, src: &mut dyn EventSource) -> Result<FileSu
         extras: Extras::default(),
         theta_on: info.theta_on,
         theta_off: info.theta_off,
+        topics: Vec::new(),
     };
     let mut batch = EventBatch::with_capacity(1 << 16);
     let (mut tmin, mut tmax) = (i64::MAX, i64::MIN);
@@ -174,5 +177,6 @@ pub fn summarize_source(path: &Path, src: &mut dyn EventSource) -> Result<FileSu
         }
     }
     s.extras = src.extras();
+    s.topics = src.topics();
     Ok(s)
 }

@@ -175,6 +175,8 @@ pub struct Rosbag2Reader {
     /// Column indexes of topic_id, timestamp and data in `messages`.
     cols: (usize, usize, usize),
     stack: Vec<Level>,
+    /// Pages read by the current walk: at most the file's pages in a well-formed tree.
+    visited: u64,
     msg: Vec<u8>,
     msg_held: Held,
     data: std::ops::Range<usize>,
@@ -218,6 +220,7 @@ impl Rosbag2Reader {
             messages_root: 0,
             cols: (1, 2, 3),
             stack: Vec::new(),
+            visited: 0,
             msg: Vec::new(),
             msg_held: Held::new(limits),
             data: 0..0,
@@ -314,6 +317,7 @@ impl Rosbag2Reader {
             t.count = c;
         }
         r.stack.clear();
+        r.visited = 0;
         let root = r.page(r.messages_root)?;
         r.stack.push(Level {
             page: root,
@@ -408,6 +412,10 @@ impl Rosbag2Reader {
                 continue;
             };
             self.stack.last_mut().expect("a level").next += 1;
+            self.visited += 1;
+            if self.visited > self.pages as u64 {
+                return Err(self.err(&format!("page {no}"), "the B-tree visits more pages than the file has"));
+            }
             if self.stack.len() >= MAX_DEPTH || self.stack.iter().any(|l| l.no == child) {
                 return Err(self.err(
                     &format!("page {no}"),
@@ -464,6 +472,7 @@ impl Rosbag2Reader {
     /// than their page are cut to their local part: enough for the leading columns read at open).
     fn walk_all(&mut self, root: u32, mut f: impl FnMut(&Self, i64, &[u8]) -> Result<bool>) -> Result<()> {
         let page = self.page(root)?;
+        self.visited = 0;
         self.stack = vec![Level {
             page,
             no: root,
