@@ -960,6 +960,65 @@ impl<'a> Words<'a> {
     }
 }
 
+/// EVT 3.0 words encoded into memory, the state carried from call to call: the encoder of [`Evt3Sink`]
+/// for ROS `EventPacket` packets with encoding `evt3` ([`super::ros`]). Times are written relative to
+/// [`WordEncoder::t0`] (a multiple of 2^24 µs at or before the first event, as in a `.raw` file), which
+/// the caller records.
+pub(crate) struct WordEncoder {
+    enc: Enc,
+    started: bool,
+}
+
+impl WordEncoder {
+    /// An encoder for a `width` × `height` sensor (each at most [`MAX_SIDE`]).
+    pub(crate) fn new(width: usize, height: usize) -> WordEncoder {
+        WordEncoder {
+            enc: Enc {
+                t0: 0,
+                width,
+                height,
+                high: 0,
+                low: NONE,
+                y: NONE,
+                g: Group::default(),
+            },
+            started: false,
+        }
+    }
+
+    /// The time subtracted from every event (0 before the first).
+    pub(crate) fn t0(&self) -> i64 {
+        self.enc.t0
+    }
+
+    /// Appends the words of events `r` of `b` to `buf` (the last ones may wait in a vector group until
+    /// [`WordEncoder::flush`]).
+    pub(crate) fn encode(
+        &mut self,
+        b: &EventBatch,
+        r: std::ops::Range<usize>,
+        buf: &mut Vec<u8>,
+        path: &Path,
+    ) -> Result<()> {
+        if r.is_empty() {
+            return Ok(());
+        }
+        if !self.started {
+            self.enc.t0 = writer_t0(b.t[r.start].max(0), 1 << 24);
+            push16(buf, 0x8000);
+            self.enc.high = 0;
+            self.started = true;
+        }
+        self.enc
+            .encode(&b.t[r.clone()], &b.x[r.clone()], &b.y[r.clone()], &b.p[r], buf, path)
+    }
+
+    /// Writes the pending vector group, so `buf` decodes to every event given so far.
+    pub(crate) fn flush(&mut self, buf: &mut Vec<u8>) {
+        self.enc.g.flush(buf);
+    }
+}
+
 impl Evt3Sink {
     fn start(&mut self, first_t: i64) {
         self.enc.t0 = writer_t0(first_t.max(0), 1 << 24);

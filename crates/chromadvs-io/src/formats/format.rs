@@ -38,8 +38,10 @@ pub enum Format {
     Npz,
     /// ROS 1 bag, version 2.0.
     Bag,
-    /// MCAP (ROS 2).
+    /// MCAP (ROS 2); written as `event_camera_msgs/EventPacket` `evt3`.
     Mcap,
+    /// MCAP written as `dvs_msgs/EventArray` (read as [`Format::Mcap`]).
+    McapDvs,
     /// rosbag2 SQLite (`.db3`).
     Db3,
     /// Nothing written: count only.
@@ -50,7 +52,7 @@ pub enum Format {
 
 impl Format {
     /// Every format, in the order messages list them.
-    pub const ALL: [Format; 18] = [
+    pub const ALL: [Format; 19] = [
         Format::Txt,
         Format::Csv,
         Format::Aedat2,
@@ -66,6 +68,7 @@ impl Format {
         Format::Npz,
         Format::Bag,
         Format::Mcap,
+        Format::McapDvs,
         Format::Db3,
         Format::Null,
         Format::Memory,
@@ -89,6 +92,7 @@ impl Format {
             Format::Npz => "npz",
             Format::Bag => "bag",
             Format::Mcap => "mcap",
+            Format::McapDvs => "mcap-dvs",
             Format::Db3 => "db3",
             Format::Null => "null",
             Format::Memory => "memory",
@@ -112,7 +116,8 @@ impl Format {
             Format::Npy => "NumPy structured array x, y, t, p (tonic's dtype)",
             Format::Npz => "NumPy .npz archive holding the events array and sensor metadata",
             Format::Bag => "ROS 1 bag v2.0 (.bag): dvs_msgs, prophesee_event_msgs, event_camera_msgs events",
-            Format::Mcap => "MCAP (.mcap), ROS 2 profile: the same event messages in CDR",
+            Format::Mcap => "MCAP (.mcap), ROS 2 profile: the same event messages in CDR (written as EventPacket evt3)",
+            Format::McapDvs => "MCAP written as dvs_msgs/EventArray (CDR)",
             Format::Db3 => "rosbag2 SQLite (.db3, or a rosbag2 folder): the same event messages in CDR",
             Format::Null => "nothing written: count only (benchmarks, dry runs)",
             Format::Memory => "events in memory (a library source, not a file)",
@@ -126,7 +131,7 @@ impl Format {
 
     /// Whether this build writes it.
     pub const fn can_write(self) -> bool {
-        !matches!(self, Format::Memory | Format::Bag | Format::Mcap | Format::Db3)
+        !matches!(self, Format::Memory | Format::Db3)
     }
 
     /// Output extensions that choose this format without `--format` (`.raw` means EVT 3.0,
@@ -142,7 +147,9 @@ impl Format {
             Format::Npy => &["npy"],
             Format::Npz => &["npz"],
             Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::H5V2e | Format::H5Dsec => &[],
-            Format::Bag | Format::Mcap | Format::Db3 => &[],
+            Format::Bag => &["bag"],
+            Format::Mcap => &["mcap"],
+            Format::McapDvs | Format::Db3 => &[],
             Format::Null | Format::Memory => &[],
         }
     }
@@ -159,6 +166,7 @@ impl Format {
             Format::Npz => &[(b"PK\x03\x04", ".npz (zip)"), (b"PK\x05\x06", ".npz (zip)")],
             Format::Bag => &[(b"#ROSBAG V2.0\n", "ROS 1 bag")],
             Format::Mcap => &[(b"\x89MCAP0\r\n", "MCAP")],
+            Format::McapDvs => &[],
             Format::Db3 => &[(b"SQLite format 3\0", "SQLite (rosbag2)")],
             // Prophesee files start with a `%` header, told apart by prophesee::detect; text has none.
             Format::Txt | Format::Csv | Format::Evt2 | Format::Evt3 | Format::Dat => &[],
@@ -177,7 +185,9 @@ impl Format {
             Format::Npy => &["none"],
             Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::Evt3 => &[],
             Format::Dat | Format::Null | Format::Memory => &[],
-            Format::Bag | Format::Mcap | Format::Db3 => &[],
+            Format::Bag => &["none", "lz4", "bz2"],
+            Format::Mcap | Format::McapDvs => &["none", "zstd", "lz4"],
+            Format::Db3 => &[],
         }
     }
 
@@ -321,7 +331,10 @@ mod tests {
         let e = Format::for_output(Path::new("x.aedat"), None).unwrap_err().to_string();
         assert!(e.contains("--format aedat2"), "{e}");
         let e = Format::for_output(Path::new("x.bin"), None).unwrap_err().to_string();
-        assert!(e.contains(".txt, .csv, .aedat4, .raw, .dat, .h5, .npy, .npz"), "{e}");
+        assert!(
+            e.contains(".txt, .csv, .aedat4, .raw, .dat, .h5, .npy, .npz, .bag"),
+            "{e}"
+        );
         let e = Format::for_output(Path::new("x.txt"), Some("memory"))
             .unwrap_err()
             .to_string();

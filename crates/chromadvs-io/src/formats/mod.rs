@@ -319,9 +319,10 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
         Format::Npy => npy::create_npy(path, info, opts)?,
         Format::Npz => npy::create_npz(path, info, opts)?,
         Format::Null => Box::new(CountingSink::default()),
-        Format::Memory | Format::Bag | Format::Mcap | Format::Db3 => {
-            return Err(Error::param("--format", format!("'{f}' cannot be written")))
-        }
+        Format::Bag => ros::bag::create(path, info, opts)?,
+        Format::Mcap => ros::mcap::create(path, info, opts, ros::mcap::McapMessages::PacketEvt3)?,
+        Format::McapDvs => ros::mcap::create(path, info, opts, ros::mcap::McapMessages::DvsArray)?,
+        Format::Memory | Format::Db3 => return Err(Error::param("--format", format!("'{f}' cannot be written"))),
     })
 }
 
@@ -591,7 +592,7 @@ pub fn open_input(mut input: Input, opts: &SourceOptions) -> Result<Box<dyn Even
         Format::Npy => npy::open_npy(input, opts),
         Format::Npz => npy::open_npz(input, opts),
         Format::Bag => ros::open_bag(input, opts),
-        Format::Mcap => ros::open_mcap(input, opts),
+        Format::Mcap | Format::McapDvs => ros::open_mcap(input, opts),
         Format::Db3 => ros::open_db3(input, opts),
         Format::Null | Format::Memory => Err(Error::param("--format", format!("'{f}' cannot be read"))),
     }?;

@@ -115,6 +115,9 @@ fn written_files_survive_truncation_and_corruption() {
         ("h5-dsec", "ev_dsec.h5"),
         ("npy", "ev.npy"),
         ("npz", "ev.npz"),
+        ("bag", "ev.bag"),
+        ("mcap", "ev.mcap"),
+        ("mcap-dvs", "ev_dvs.mcap"),
     ];
     for (i, (format, file)) in formats.iter().enumerate() {
         let path = dir.path().join(file);

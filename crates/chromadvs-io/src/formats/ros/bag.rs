@@ -490,3 +490,423 @@ fn read_exact(input: &mut Input, buf: &mut [u8], pos: u64) -> Result<()> {
         }
     })
 }
+
+/// Topic the writers put events on (rpg_dvs_ros' and ESIM's).
+pub const DVS_TOPIC: &str = "/dvs/events";
+/// Chunk size the writer aims at before compression (`rosbag record`'s default, 768 KiB).
+const CHUNK_BYTES: usize = 768 << 10;
+
+/// How the writers cut a stream into messages: one message per `window_us` of event time (windows
+/// aligned to multiples of it), at most `max_events` events each (a longer window is split).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MessageSplit {
+    /// Window, µs.
+    pub window_us: i64,
+    /// Most events per message.
+    pub max_events: usize,
+}
+
+impl Default for MessageSplit {
+    /// 1/30 s windows, `rpg_dvs_ros`' default `streaming_rate` of 30 messages per second (its
+    /// `max_events` default, 0, sets no cap; here 2^20 keeps each message a few MiB).
+    fn default() -> Self {
+        MessageSplit {
+            window_us: 33_333,
+            max_events: 1 << 20,
+        }
+    }
+}
+
+/// Cuts time-ordered events into messages by [`MessageSplit`]: feeds ranges of each batch.
+#[derive(Clone, Debug, Default)]
+pub struct Windows {
+    split: MessageSplit,
+    /// Window index of the open message, and its events so far.
+    open: Option<i64>,
+    n: usize,
+}
+
+impl Windows {
+    /// Cutting by `split`.
+    pub fn new(split: MessageSplit) -> Windows {
+        Windows {
+            split,
+            open: None,
+            n: 0,
+        }
+    }
+
+    /// Splits `t` into runs for messages: calls `f(range, ends_message)` for each run of events of one
+    /// message (`ends_message` when the run closes it).
+    pub fn cut(&mut self, t: &[i64], mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
+        let w = self.split.window_us.max(1);
+        let mut i = 0;
+        while i < t.len() {
+            let k = t[i].div_euclid(w);
+            match self.open {
+                Some(o) if k <= o && self.n < self.split.max_events => {}
+                Some(_) => {
+                    f(i..i, true)?;
+                    self.open = Some(k);
+                    self.n = 0;
+                }
+                None => {
+                    self.open = Some(k);
+                    self.n = 0;
+                }
+            }
+            let o = self.open.expect("an open window");
+            let room = self.split.max_events - self.n;
+            let mut j = i;
+            while j < t.len() && j - i < room && t[j].div_euclid(w) <= o {
+                j += 1;
+            }
+            self.n += j - i;
+            f(i..j, false)?;
+            i = j;
+        }
+        Ok(())
+    }
+
+    /// Closes the open message, if any: calls `f` with an empty run ending it.
+    pub fn finish(&mut self, mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
+        if self.open.take().is_some() {
+            f(0..0, true)?;
+        }
+        Ok(())
+    }
+}
+
+/// A record header from its fields.
+fn record_header(fields: &[(&str, &[u8])]) -> Vec<u8> {
+    let mut h = Vec::new();
+    for (k, v) in fields {
+        h.extend_from_slice(&((k.len() + 1 + v.len()) as u32).to_le_bytes());
+        h.extend_from_slice(k.as_bytes());
+        h.push(b'=');
+        h.extend_from_slice(v);
+    }
+    h
+}
+
+/// Appends a record (header fields and data) to `out`.
+fn push_record(out: &mut Vec<u8>, fields: &[(&str, &[u8])], data: &[u8]) {
+    let h = record_header(fields);
+    out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(data);
+}
+
+/// A ROS `time` field value (u32 s, u32 ns) from ns.
+fn time_field(ns: i64) -> [u8; 8] {
+    let s = (ns / 1_000_000_000) as u32;
+    let n = (ns % 1_000_000_000) as u32;
+    let mut b = [0u8; 8];
+    b[..4].copy_from_slice(&s.to_le_bytes());
+    b[4..].copy_from_slice(&n.to_le_bytes());
+    b
+}
+
+/// Chunk compression the writer uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Compression {
+    None,
+    Lz4,
+    Bz2,
+}
+
+/// Writes a ROS 1 bag of `dvs_msgs/EventArray` messages.
+pub struct BagSink {
+    file: crate::io::atomic::AtomicFile,
+    path: std::path::PathBuf,
+    info: crate::formats::StreamInfo,
+    compression: Compression,
+    windows: Windows,
+    /// The open message's events, serialised (13 bytes each) and counted, and its last time.
+    events: Vec<u8>,
+    n: u32,
+    last_t: i64,
+    seq: u32,
+    /// The current chunk's records, its (time, offset) index and time span.
+    chunk: Vec<u8>,
+    index: Vec<u8>,
+    chunk_msgs: u32,
+    span: (i64, i64),
+    /// Bytes written so far.
+    pos: u64,
+    /// (position, start, end, messages) per chunk written.
+    infos: Vec<(u64, i64, i64, u32)>,
+    conn_data: Vec<u8>,
+    wrote_conn: bool,
+    scratch: Vec<u8>,
+}
+
+/// Creates a bag writer (`compression`: `none`, the default, `lz4` or `bz2`).
+pub fn create(
+    path: &std::path::Path,
+    info: &crate::formats::StreamInfo,
+    opts: &crate::formats::SinkOptions,
+) -> Result<Box<dyn crate::formats::EventSink>> {
+    let compression = match opts.compression.as_deref().map(|c| c.to_ascii_lowercase()) {
+        None => Compression::None,
+        Some(c) => match c.as_str() {
+            "none" => Compression::None,
+            "lz4" => Compression::Lz4,
+            "bz2" | "bzip2" => Compression::Bz2,
+            _ => {
+                return Err(Error::param(
+                    "--compression",
+                    format!("'{c}': bag chunks are none, lz4 or bz2"),
+                ))
+            }
+        },
+    };
+    if info.width > u32::MAX as usize || info.width > 65_536 || info.height > 65_536 {
+        return Err(Error::param("sensor size", "dvs_msgs/Event holds 16-bit coordinates"));
+    }
+    let mut file = crate::io::atomic::AtomicFile::create_seekable(path, &opts.outputs)?;
+    let mut conn = Vec::new();
+    let meta: Vec<(String, String)> = super::write_meta(info)
+        .into_iter()
+        .map(|(k, v)| (format!("{META_PREFIX}{k}"), v))
+        .collect();
+    let mut fields: Vec<(&str, &[u8])> = vec![
+        ("topic", DVS_TOPIC.as_bytes()),
+        ("type", b"dvs_msgs/EventArray"),
+        ("md5sum", super::msgs::DVS_ARRAY_MD5.as_bytes()),
+        ("message_definition", super::msgs::DVS_ARRAY_DEF.as_bytes()),
+        ("callerid", b"/chromadvs"),
+        ("latching", b"0"),
+    ];
+    for (k, v) in &meta {
+        fields.push((k.as_str(), v.as_bytes()));
+    }
+    conn.extend_from_slice(&record_header(&fields));
+    let mut head = MAGIC.to_vec();
+    bag_header(&mut head, 0, 0, 0);
+    use std::io::Write;
+    file.write_all(&head).map_err(|e| Error::io(path, e))?;
+    Ok(Box::new(BagSink {
+        file,
+        path: path.to_path_buf(),
+        info: info.clone(),
+        compression,
+        windows: Windows::new(MessageSplit::default()),
+        events: Vec::new(),
+        n: 0,
+        last_t: 0,
+        seq: 0,
+        chunk: Vec::with_capacity(CHUNK_BYTES + (1 << 16)),
+        index: Vec::new(),
+        chunk_msgs: 0,
+        span: (i64::MAX, i64::MIN),
+        pos: head.len() as u64,
+        infos: Vec::new(),
+        conn_data: conn,
+        wrote_conn: false,
+        scratch: Vec::new(),
+    }))
+}
+
+/// The bag header record, padded to 4096 bytes.
+fn bag_header(out: &mut Vec<u8>, index_pos: u64, conns: u32, chunks: u32) {
+    let h = record_header(&[
+        ("op", &[0x03]),
+        ("index_pos", &index_pos.to_le_bytes()),
+        ("conn_count", &conns.to_le_bytes()),
+        ("chunk_count", &chunks.to_le_bytes()),
+    ]);
+    let pad = 4096 - 8 - h.len();
+    out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&(pad as u32).to_le_bytes());
+    out.resize(out.len() + pad, b' ');
+}
+
+impl BagSink {
+    fn connection_record(&self, out: &mut Vec<u8>) {
+        push_record(
+            out,
+            &[
+                ("op", &[0x07]),
+                ("conn", &0u32.to_le_bytes()),
+                ("topic", DVS_TOPIC.as_bytes()),
+            ],
+            &self.conn_data,
+        );
+    }
+
+    /// Ends the open message: its record into the chunk.
+    fn end_message(&mut self) -> Result<()> {
+        if self.n == 0 {
+            return Ok(());
+        }
+        if !self.wrote_conn {
+            let mut c = std::mem::take(&mut self.chunk);
+            self.connection_record(&mut c);
+            self.chunk = c;
+            self.wrote_conn = true;
+        }
+        let stamp = self.last_t * 1000;
+        let mut m = super::msgs::Wr::new(Ser::Ros1, 32 + self.events.len());
+        m.header(self.seq, stamp);
+        m.u32(self.info.height as u32);
+        m.u32(self.info.width as u32);
+        m.u32(self.n);
+        let offset = self.chunk.len() as u32;
+        let time = time_field(stamp);
+        let h = record_header(&[("op", &[0x02]), ("conn", &0u32.to_le_bytes()), ("time", &time)]);
+        self.chunk.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        self.chunk.extend_from_slice(&h);
+        self.chunk
+            .extend_from_slice(&((m.b.len() + self.events.len()) as u32).to_le_bytes());
+        self.chunk.extend_from_slice(&m.b);
+        self.chunk.extend_from_slice(&self.events);
+        self.index.extend_from_slice(&time);
+        self.index.extend_from_slice(&offset.to_le_bytes());
+        self.chunk_msgs += 1;
+        self.span = (self.span.0.min(stamp), self.span.1.max(stamp));
+        self.seq = self.seq.wrapping_add(1);
+        self.events.clear();
+        self.n = 0;
+        if self.chunk.len() >= CHUNK_BYTES {
+            self.flush_chunk()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the current chunk and its index record.
+    fn flush_chunk(&mut self) -> Result<()> {
+        if self.chunk_msgs == 0 {
+            return Ok(());
+        }
+        let size = self.chunk.len() as u32;
+        let (name, data): (&[u8], &[u8]) = match self.compression {
+            Compression::None => (b"none", &self.chunk),
+            Compression::Lz4 => {
+                use std::io::Write;
+                self.scratch.clear();
+                let mut enc = lz4_flex::frame::FrameEncoder::new(std::mem::take(&mut self.scratch));
+                enc.write_all(&self.chunk).map_err(|e| Error::io(&self.path, e))?;
+                self.scratch = enc
+                    .finish()
+                    .map_err(|e| Error::io(&self.path, std::io::Error::other(e)))?;
+                (b"lz4", &self.scratch)
+            }
+            Compression::Bz2 => {
+                use std::io::Write;
+                self.scratch.clear();
+                let mut enc =
+                    bzip2::write::BzEncoder::new(std::mem::take(&mut self.scratch), bzip2::Compression::default());
+                enc.write_all(&self.chunk).map_err(|e| Error::io(&self.path, e))?;
+                self.scratch = enc.finish().map_err(|e| Error::io(&self.path, e))?;
+                (b"bz2", &self.scratch)
+            }
+        };
+        let mut out = Vec::with_capacity(data.len() + 256);
+        push_record(
+            &mut out,
+            &[("op", &[0x05]), ("compression", name), ("size", &size.to_le_bytes())],
+            data,
+        );
+        push_record(
+            &mut out,
+            &[
+                ("op", &[0x04]),
+                ("ver", &1u32.to_le_bytes()),
+                ("conn", &0u32.to_le_bytes()),
+                ("count", &self.chunk_msgs.to_le_bytes()),
+            ],
+            &self.index,
+        );
+        self.infos.push((self.pos, self.span.0, self.span.1, self.chunk_msgs));
+        self.write(&out)?;
+        self.chunk.clear();
+        self.index.clear();
+        self.chunk_msgs = 0;
+        self.span = (i64::MAX, i64::MIN);
+        Ok(())
+    }
+
+    fn write(&mut self, b: &[u8]) -> Result<()> {
+        use std::io::Write;
+        self.file.write_all(b).map_err(|e| Error::io(&self.path, e))?;
+        self.pos += b.len() as u64;
+        Ok(())
+    }
+}
+
+impl crate::formats::EventSink for BagSink {
+    fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
+        let n = b.len();
+        if let Some(i) = (0..n).find(|&i| b.t[i] < 0 || b.t[i] >= (u32::MAX as i64) * 1_000_000) {
+            return Err(Error::param(
+                "event times",
+                format!(
+                    "{}: t = {} µs cannot be a ROS time (0 to 2^32 s)",
+                    self.path.display(),
+                    b.t[i]
+                ),
+            ));
+        }
+        let mut w = std::mem::take(&mut self.windows);
+        let r = w.cut(&b.t[..n], |r, ends| {
+            self.events.reserve(r.len() * 13);
+            for i in r.clone() {
+                let t = b.t[i];
+                self.events.extend_from_slice(&b.x[i].to_le_bytes());
+                self.events.extend_from_slice(&b.y[i].to_le_bytes());
+                self.events.extend_from_slice(&time_field(t * 1000));
+                self.events.push(b.p[i] as u8);
+            }
+            if let Some(i) = r.clone().last() {
+                self.last_t = b.t[i];
+            }
+            self.n += r.len() as u32;
+            if ends {
+                self.end_message()?;
+            }
+            Ok(())
+        });
+        self.windows = w;
+        r
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<()> {
+        let mut w = std::mem::take(&mut self.windows);
+        w.finish(|_, _| self.end_message())?;
+        self.end_message()?;
+        self.flush_chunk()?;
+        let index_pos = self.pos;
+        let mut out = Vec::new();
+        self.connection_record(&mut out);
+        for &(pos, start, end, count) in &self.infos {
+            let mut data = Vec::with_capacity(8);
+            data.extend_from_slice(&0u32.to_le_bytes());
+            data.extend_from_slice(&count.to_le_bytes());
+            push_record(
+                &mut out,
+                &[
+                    ("op", &[0x06]),
+                    ("ver", &1u32.to_le_bytes()),
+                    ("chunk_pos", &pos.to_le_bytes()),
+                    ("start_time", &time_field(start)),
+                    ("end_time", &time_field(end)),
+                    ("count", &1u32.to_le_bytes()),
+                ],
+                &data,
+            );
+        }
+        self.write(&out)?;
+        let mut head = Vec::new();
+        bag_header(&mut head, index_pos, 1, self.infos.len() as u32);
+        use std::io::{Seek, Write};
+        let path = self.path.clone();
+        self.file
+            .seek(SeekFrom::Start(MAGIC.len() as u64))
+            .map_err(|e| Error::io(&path, e))?;
+        self.file.write_all(&head).map_err(|e| Error::io(&path, e))?;
+        self.file.commit()
+    }
+}

@@ -618,3 +618,418 @@ fn eof(path: &std::path::Path, pos: u64, e: std::io::Error) -> Error {
         Error::io(path, e)
     }
 }
+
+/// Topic the MCAP writer puts `EventPacket`s on (the ROS 2 drivers').
+pub const PACKET_TOPIC: &str = "/event_camera/events";
+/// Chunk size the writer aims at before compression, bytes.
+const CHUNK_BYTES: usize = 1 << 20;
+
+/// What the MCAP writer's messages are.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum McapMessages {
+    /// `event_camera_msgs/msg/EventPacket`, encoding `evt3`.
+    PacketEvt3,
+    /// `dvs_msgs/msg/EventArray`.
+    DvsArray,
+}
+
+/// Chunk compression of the MCAP writer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Compression {
+    None,
+    Zstd,
+    Lz4,
+}
+
+/// Writes an MCAP file (profile `ros2`, CDR messages).
+pub struct McapSink {
+    file: crate::io::atomic::AtomicFile,
+    path: PathBuf,
+    info: crate::formats::StreamInfo,
+    kind: McapMessages,
+    compression: Compression,
+    windows: super::bag::Windows,
+    /// The open message's payload (evt3 words, or serialised dvs events) and its events and times.
+    payload: Vec<u8>,
+    n: u32,
+    first_t: i64,
+    last_t: i64,
+    evt3: Option<crate::formats::evt3::WordEncoder>,
+    seq: u32,
+    /// The current chunk's records, its message index entries (log time, offset) and time span.
+    chunk: Vec<u8>,
+    index: Vec<(u64, u64)>,
+    span: (u64, u64),
+    pos: u64,
+    /// Chunk index entries: (start, end, chunk offset, chunk length, message index offset, its length,
+    /// compressed and uncompressed size).
+    chunks: Vec<[u64; 8]>,
+    messages: u64,
+    time_span: (u64, u64),
+    scratch: Vec<u8>,
+}
+
+fn put_str(b: &mut Vec<u8>, s: &str) {
+    b.extend_from_slice(&(s.len() as u32).to_le_bytes());
+    b.extend_from_slice(s.as_bytes());
+}
+
+fn put_record(out: &mut Vec<u8>, op: u8, body: &[u8]) {
+    out.push(op);
+    out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    out.extend_from_slice(body);
+}
+
+fn string_map(pairs: &[(String, String)]) -> Vec<u8> {
+    let mut m = Vec::new();
+    for (k, v) in pairs {
+        put_str(&mut m, k);
+        put_str(&mut m, v);
+    }
+    let mut b = (m.len() as u32).to_le_bytes().to_vec();
+    b.extend_from_slice(&m);
+    b
+}
+
+/// Creates an MCAP writer of `kind` messages (`compression`: `none`, the default, `zstd` or `lz4`).
+pub fn create(
+    path: &std::path::Path,
+    info: &crate::formats::StreamInfo,
+    opts: &crate::formats::SinkOptions,
+    kind: McapMessages,
+) -> Result<Box<dyn crate::formats::EventSink>> {
+    let compression = match opts.compression.as_deref().map(|c| c.to_ascii_lowercase()) {
+        None => Compression::None,
+        Some(c) => match c.as_str() {
+            "none" => Compression::None,
+            "zstd" => Compression::Zstd,
+            "lz4" => Compression::Lz4,
+            _ => {
+                return Err(Error::param(
+                    "--compression",
+                    format!("'{c}': MCAP chunks are none, zstd or lz4"),
+                ))
+            }
+        },
+    };
+    let evt3 = match kind {
+        McapMessages::PacketEvt3 => {
+            crate::formats::prophesee::check_sensor_side(info, crate::formats::evt3::MAX_SIDE, "EVT 3.0")?;
+            Some(crate::formats::evt3::WordEncoder::new(info.width, info.height))
+        }
+        McapMessages::DvsArray => {
+            if info.width > 65_536 || info.height > 65_536 {
+                return Err(Error::param("sensor size", "dvs_msgs/Event holds 16-bit coordinates"));
+            }
+            None
+        }
+    };
+    let file = crate::io::atomic::AtomicFile::create(path, &opts.outputs)?;
+    let mut s = McapSink {
+        file,
+        path: path.to_path_buf(),
+        info: info.clone(),
+        kind,
+        compression,
+        windows: super::bag::Windows::new(super::bag::MessageSplit::default()),
+        payload: Vec::new(),
+        n: 0,
+        first_t: 0,
+        last_t: 0,
+        evt3,
+        seq: 0,
+        chunk: Vec::with_capacity(CHUNK_BYTES + (1 << 16)),
+        index: Vec::new(),
+        span: (u64::MAX, 0),
+        pos: 0,
+        chunks: Vec::new(),
+        messages: 0,
+        time_span: (u64::MAX, 0),
+        scratch: Vec::new(),
+    };
+    let mut out = MAGIC.to_vec();
+    let mut h = Vec::new();
+    put_str(&mut h, "ros2");
+    put_str(&mut h, &format!("chromadvs {}", env!("CARGO_PKG_VERSION")));
+    put_record(&mut out, 0x01, &h);
+    s.definitions(&mut out);
+    s.write(&out)?;
+    Ok(Box::new(s))
+}
+
+impl McapSink {
+    /// The Schema and Channel records.
+    fn definitions(&self, out: &mut Vec<u8>) {
+        let (name, def, topic) = match self.kind {
+            McapMessages::PacketEvt3 => (
+                "event_camera_msgs/msg/EventPacket",
+                super::msgs::PACKET_DEF_ROS2,
+                PACKET_TOPIC,
+            ),
+            McapMessages::DvsArray => (
+                "dvs_msgs/msg/EventArray",
+                super::msgs::DVS_ARRAY_DEF_ROS2,
+                super::bag::DVS_TOPIC,
+            ),
+        };
+        let mut b = 1u16.to_le_bytes().to_vec();
+        put_str(&mut b, name);
+        put_str(&mut b, "ros2msg");
+        put_str(&mut b, def);
+        put_record(out, 0x03, &b);
+        let mut b = 1u16.to_le_bytes().to_vec();
+        b.extend_from_slice(&1u16.to_le_bytes());
+        put_str(&mut b, topic);
+        put_str(&mut b, "cdr");
+        b.extend_from_slice(&string_map(&[]));
+        put_record(out, 0x04, &b);
+    }
+
+    fn write(&mut self, b: &[u8]) -> Result<()> {
+        use std::io::Write;
+        self.file.write_all(b).map_err(|e| Error::io(&self.path, e))?;
+        self.pos += b.len() as u64;
+        Ok(())
+    }
+
+    /// Ends the open message: its Message record into the chunk.
+    fn end_message(&mut self) -> Result<()> {
+        if self.n == 0 {
+            return Ok(());
+        }
+        let stamp = self.first_t * 1000;
+        let mut m = super::msgs::Wr::new(Ser::Cdr, 64 + self.payload.len());
+        m.header(self.seq, stamp);
+        m.u32(self.info.height as u32);
+        m.u32(self.info.width as u32);
+        match self.kind {
+            McapMessages::PacketEvt3 => {
+                let enc = self.evt3.as_mut().expect("an evt3 encoder");
+                enc.flush(&mut self.payload);
+                m.u64(self.seq as u64);
+                m.u64(0); // time_base: unused by evt3
+                m.string("evt3");
+                m.u8(0);
+                m.u32(self.payload.len() as u32);
+                m.b.extend_from_slice(&self.payload);
+            }
+            McapMessages::DvsArray => {
+                m.u32(self.n);
+                // The events were aligned from a 4-aligned start, which the count's end always is.
+                debug_assert_eq!((m.b.len() - 4) % 4, 0);
+                m.b.extend_from_slice(&self.payload);
+            }
+        }
+        let log = (self.last_t * 1000) as u64;
+        let offset = self.chunk.len() as u64;
+        let mut body = Vec::with_capacity(22 + m.b.len());
+        body.extend_from_slice(&1u16.to_le_bytes());
+        body.extend_from_slice(&self.seq.to_le_bytes());
+        body.extend_from_slice(&log.to_le_bytes());
+        body.extend_from_slice(&log.to_le_bytes());
+        body.extend_from_slice(&m.b);
+        put_record(&mut self.chunk, 0x05, &body);
+        self.index.push((log, offset));
+        self.span = (self.span.0.min(log), self.span.1.max(log));
+        self.seq = self.seq.wrapping_add(1);
+        self.messages += 1;
+        self.payload.clear();
+        self.n = 0;
+        if self.chunk.len() >= CHUNK_BYTES {
+            self.flush_chunk()?;
+        }
+        Ok(())
+    }
+
+    fn flush_chunk(&mut self) -> Result<()> {
+        if self.index.is_empty() {
+            return Ok(());
+        }
+        let crc = crc32fast::hash(&self.chunk);
+        let (name, data): (&str, &[u8]) = match self.compression {
+            Compression::None => ("", &self.chunk),
+            Compression::Zstd => {
+                self.scratch = zstd::bulk::compress(&self.chunk, 3).map_err(|e| Error::io(&self.path, e))?;
+                ("zstd", &self.scratch)
+            }
+            Compression::Lz4 => {
+                use std::io::Write;
+                self.scratch.clear();
+                let mut enc = lz4_flex::frame::FrameEncoder::new(std::mem::take(&mut self.scratch));
+                enc.write_all(&self.chunk).map_err(|e| Error::io(&self.path, e))?;
+                self.scratch = enc
+                    .finish()
+                    .map_err(|e| Error::io(&self.path, std::io::Error::other(e)))?;
+                ("lz4", &self.scratch)
+            }
+        };
+        let mut b = Vec::with_capacity(data.len() + 64);
+        b.extend_from_slice(&self.span.0.to_le_bytes());
+        b.extend_from_slice(&self.span.1.to_le_bytes());
+        b.extend_from_slice(&(self.chunk.len() as u64).to_le_bytes());
+        b.extend_from_slice(&crc.to_le_bytes());
+        put_str(&mut b, name);
+        b.extend_from_slice(&(data.len() as u64).to_le_bytes());
+        b.extend_from_slice(data);
+        let compressed = data.len() as u64;
+        let mut out = Vec::with_capacity(b.len() + 9 + 16 * self.index.len() + 32);
+        put_record(&mut out, 0x06, &b);
+        let chunk_len = out.len() as u64;
+        // The message index of channel 1.
+        let mut mi = 1u16.to_le_bytes().to_vec();
+        mi.extend_from_slice(&((self.index.len() * 16) as u32).to_le_bytes());
+        for &(t, o) in &self.index {
+            mi.extend_from_slice(&t.to_le_bytes());
+            mi.extend_from_slice(&o.to_le_bytes());
+        }
+        put_record(&mut out, 0x07, &mi);
+        let mi_len = out.len() as u64 - chunk_len;
+        self.chunks.push([
+            self.span.0,
+            self.span.1,
+            self.pos,
+            chunk_len,
+            self.pos + chunk_len,
+            mi_len,
+            compressed,
+            self.chunk.len() as u64,
+        ]);
+        self.time_span = (self.time_span.0.min(self.span.0), self.time_span.1.max(self.span.1));
+        self.write(&out)?;
+        self.chunk.clear();
+        self.index.clear();
+        self.span = (u64::MAX, 0);
+        Ok(())
+    }
+}
+
+impl crate::formats::EventSink for McapSink {
+    fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
+        let n = b.len();
+        if let Some(i) = (0..n).find(|&i| b.t[i] < 0 || b.t[i] >= (i32::MAX as i64) * 1_000_000) {
+            return Err(Error::param(
+                "event times",
+                format!(
+                    "{}: t = {} µs cannot be a ROS 2 time (0 to 2^31 s)",
+                    self.path.display(),
+                    b.t[i]
+                ),
+            ));
+        }
+        let mut w = std::mem::take(&mut self.windows);
+        let path = self.path.clone();
+        let r = w.cut(&b.t[..n], |r, ends| {
+            if let Some(i) = r.clone().next() {
+                if self.n == 0 {
+                    self.first_t = b.t[i];
+                }
+                self.last_t = b.t[r.end - 1];
+            }
+            match self.kind {
+                McapMessages::PacketEvt3 => {
+                    let enc = self.evt3.as_mut().expect("an evt3 encoder");
+                    enc.encode(b, r.clone(), &mut self.payload, &path)?;
+                }
+                McapMessages::DvsArray => {
+                    // CDR alignment, counted from the payload's start (4-aligned in the message, after the
+                    // count): x and y 2-aligned, sec and nanosec 4-aligned, then the polarity byte; so the
+                    // first event takes 14 bytes with padding and the next ones 16, starting 2 bytes into a
+                    // 4-byte word.
+                    self.payload.reserve(r.len() * 16);
+                    for i in r.clone() {
+                        let t = b.t[i] * 1000;
+                        let p = &mut self.payload;
+                        if !p.len().is_multiple_of(2) {
+                            p.push(0);
+                        }
+                        p.extend_from_slice(&b.x[i].to_le_bytes());
+                        p.extend_from_slice(&b.y[i].to_le_bytes());
+                        while !p.len().is_multiple_of(4) {
+                            p.push(0);
+                        }
+                        p.extend_from_slice(&((t / 1_000_000_000) as u32).to_le_bytes());
+                        p.extend_from_slice(&((t % 1_000_000_000) as u32).to_le_bytes());
+                        p.push(b.p[i] as u8);
+                    }
+                }
+            }
+            self.n += r.len() as u32;
+            if ends {
+                self.end_message()?;
+            }
+            Ok(())
+        });
+        self.windows = w;
+        r
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<()> {
+        let mut w = std::mem::take(&mut self.windows);
+        w.finish(|_, _| self.end_message())?;
+        self.flush_chunk()?;
+        // Our metadata, with the evt3 time offset.
+        let mut meta = super::write_meta(&self.info);
+        if let Some(e) = &self.evt3 {
+            meta.push(("evt3_t0_us".into(), e.t0().to_string()));
+        }
+        let mut b = Vec::new();
+        put_str(&mut b, META_NAME);
+        b.extend_from_slice(&string_map(&meta));
+        let meta_at = self.pos;
+        let mut out = Vec::new();
+        put_record(&mut out, 0x0C, &b);
+        let meta_len = out.len() as u64;
+        put_record(&mut out, 0x0F, &0u32.to_le_bytes());
+        self.write(&out)?;
+        // The summary.
+        let summary_start = self.pos;
+        let mut out = Vec::new();
+        self.definitions(&mut out);
+        let mut st = Vec::new();
+        st.extend_from_slice(&self.messages.to_le_bytes());
+        st.extend_from_slice(&1u16.to_le_bytes());
+        st.extend_from_slice(&1u32.to_le_bytes());
+        st.extend_from_slice(&0u32.to_le_bytes());
+        st.extend_from_slice(&1u32.to_le_bytes());
+        st.extend_from_slice(&(self.chunks.len() as u32).to_le_bytes());
+        let (t0, t1) = if self.messages == 0 { (0, 0) } else { self.time_span };
+        st.extend_from_slice(&t0.to_le_bytes());
+        st.extend_from_slice(&t1.to_le_bytes());
+        st.extend_from_slice(&10u32.to_le_bytes());
+        st.extend_from_slice(&1u16.to_le_bytes());
+        st.extend_from_slice(&self.messages.to_le_bytes());
+        put_record(&mut out, 0x0B, &st);
+        let mut mi = Vec::new();
+        mi.extend_from_slice(&meta_at.to_le_bytes());
+        mi.extend_from_slice(&meta_len.to_le_bytes());
+        put_str(&mut mi, META_NAME);
+        put_record(&mut out, 0x0D, &mi);
+        let cname = match self.compression {
+            Compression::None => "",
+            Compression::Zstd => "zstd",
+            Compression::Lz4 => "lz4",
+        };
+        for c in &self.chunks {
+            let mut b = Vec::new();
+            for v in &c[..4] {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+            b.extend_from_slice(&10u32.to_le_bytes());
+            b.extend_from_slice(&1u16.to_le_bytes());
+            b.extend_from_slice(&c[4].to_le_bytes());
+            b.extend_from_slice(&c[5].to_le_bytes());
+            put_str(&mut b, cname);
+            b.extend_from_slice(&c[6].to_le_bytes());
+            b.extend_from_slice(&c[7].to_le_bytes());
+            put_record(&mut out, 0x08, &b);
+        }
+        let mut f = Vec::new();
+        f.extend_from_slice(&summary_start.to_le_bytes());
+        f.extend_from_slice(&0u64.to_le_bytes());
+        f.extend_from_slice(&0u32.to_le_bytes());
+        put_record(&mut out, 0x02, &f);
+        out.extend_from_slice(MAGIC);
+        self.write(&out)?;
+        self.file.commit()
+    }
+}

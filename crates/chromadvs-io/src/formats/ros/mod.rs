@@ -268,6 +268,8 @@ pub struct RosSource {
     evt3: Option<super::evt3::WordDecoder>,
     cmp: CmpState,
     triggers: u64,
+    /// Added to evt3 times: the writer's time offset, from our metadata (0 in other files).
+    evt3_t0: i64,
     /// libcaer: the last time in the packet (µs) and the rollovers seen in it.
     caer_last: i64,
     caer_wraps: i64,
@@ -302,6 +304,7 @@ impl RosSource {
             evt3: None,
             cmp: CmpState::default(),
             triggers: 0,
+            evt3_t0: 0,
             caer_last: 0,
             caer_wraps: 0,
             encoding: None,
@@ -332,6 +335,15 @@ impl RosSource {
         check_side_of(&path, w, h)?;
         let mut info = StreamInfo::mono(w, h);
         let has_cfa = read_meta(&path, &t.meta, &mut info)?;
+        if let Some((_, v)) = t.meta.iter().find(|(k, _)| k == "evt3_t0_us") {
+            s.evt3_t0 = v.parse().map_err(|_| {
+                Error::format(
+                    &path,
+                    format!("metadata {META_PREFIX}evt3_t0_us"),
+                    format!("'{v}' is not a number"),
+                )
+            })?;
+        }
         info.width = w;
         info.height = h;
         s.info = apply_overrides(info, opts, has_cfa);
@@ -449,9 +461,15 @@ impl RosSource {
                         let words = &msg[*pos..*pos + n];
                         let at = *pos;
                         let dec = self.evt3.as_mut().expect("an evt3 decoder for evt3 packets");
+                        let n0 = out.len();
                         if let Err((i, x, y)) = dec.decode(words, out) {
                             let place = format!("{}, payload byte {}", self.c.place(), at + i * 2);
                             return Err(off_sensor(&self.path, place, x as u64, y as u64, &self.info));
+                        }
+                        if self.evt3_t0 != 0 {
+                            for t in &mut out.t[n0..] {
+                                *t = t.wrapping_add(self.evt3_t0);
+                            }
                         }
                         *pos += n;
                         if n == 0 {
@@ -618,6 +636,7 @@ fn read_meta(path: &Path, meta: &[(String, String)], info: &mut StreamInfo) -> R
             "theta_on" => info.theta_on = v.parse().map_err(|_| bad("a number"))?,
             "theta_off" => info.theta_off = v.parse().map_err(|_| bad("a number"))?,
             "tool" => info.tool = v.clone(),
+            "evt3_t0_us" => {}
             other => {
                 if let Some(p) = other.strip_prefix("param_") {
                     info.params.push((p.to_string(), v.clone()));

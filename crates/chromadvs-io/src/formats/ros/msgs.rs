@@ -535,6 +535,153 @@ impl CmpState {
     }
 }
 
+/// A message writer in ROS 1 or CDR (little-endian) serialisation: the mirror of [`Rd`].
+pub struct Wr {
+    /// The bytes so far.
+    pub b: Vec<u8>,
+    cdr: bool,
+}
+
+impl Wr {
+    /// An empty message (CDR: the encapsulation header `00 01 00 00` first).
+    pub fn new(ser: Ser, capacity: usize) -> Wr {
+        let mut b = Vec::with_capacity(capacity);
+        let cdr = ser == Ser::Cdr;
+        if cdr {
+            b.extend_from_slice(&[0, 1, 0, 0]);
+        }
+        Wr { b, cdr }
+    }
+
+    fn align(&mut self, n: usize) {
+        if self.cdr {
+            let rel = self.b.len() - 4;
+            let pad = rel.div_ceil(n) * n - rel;
+            self.b.resize(self.b.len() + pad, 0);
+        }
+    }
+
+    /// A `u8`.
+    pub fn u8(&mut self, v: u8) {
+        self.b.push(v);
+    }
+
+    /// A `u16`.
+    pub fn u16(&mut self, v: u16) {
+        self.align(2);
+        self.b.extend_from_slice(&v.to_le_bytes());
+    }
+
+    /// A `u32`.
+    pub fn u32(&mut self, v: u32) {
+        self.align(4);
+        self.b.extend_from_slice(&v.to_le_bytes());
+    }
+
+    /// A `u64`.
+    pub fn u64(&mut self, v: u64) {
+        self.align(8);
+        self.b.extend_from_slice(&v.to_le_bytes());
+    }
+
+    /// A string (CDR: its length counts a closing NUL).
+    pub fn string(&mut self, s: &str) {
+        if self.cdr {
+            self.u32(s.len() as u32 + 1);
+            self.b.extend_from_slice(s.as_bytes());
+            self.b.push(0);
+        } else {
+            self.u32(s.len() as u32);
+            self.b.extend_from_slice(s.as_bytes());
+        }
+    }
+
+    /// A time, ns (non-negative, below 2^32 s).
+    pub fn time(&mut self, ns: i64) {
+        self.u32((ns / 1_000_000_000) as u32);
+        self.u32((ns % 1_000_000_000) as u32);
+    }
+
+    /// A `std_msgs/Header` with `stamp` (ns) and an empty frame id (ROS 1: `seq` first).
+    pub fn header(&mut self, seq: u32, stamp: i64) {
+        if !self.cdr {
+            self.u32(seq);
+        }
+        self.time(stamp);
+        self.string("");
+    }
+}
+
+/// `dvs_msgs/EventArray`'s definition as ROS 1 tools write it (`gendeps --cat`): the md5 of
+/// [`DVS_ARRAY_MD5`] is computed from it by the ROS rules.
+pub const DVS_ARRAY_DEF: &str = "# This message contains an array of events\n\
+# (0, 0) is at top-left corner of image\n\
+#\n\
+\n\
+Header header\n\
+\n\
+uint32 height         # image height, that is, number of rows\n\
+uint32 width          # image width, that is, number of columns\n\
+\n\
+# an array of events\n\
+Event[] events\n\
+\n\
+================================================================================\n\
+MSG: std_msgs/Header\n\
+# Standard metadata for higher-level stamped data types.\n\
+uint32 seq\n\
+time stamp\n\
+string frame_id\n\
+\n\
+================================================================================\n\
+MSG: dvs_msgs/Event\n\
+# A DVS event\n\
+uint16 x\n\
+uint16 y\n\
+time ts\n\
+bool polarity\n";
+
+/// The ROS 1 md5 of `dvs_msgs/EventArray` (as `rosbags` computes it from the definition).
+pub const DVS_ARRAY_MD5: &str = "5e8beee5a6c107e504c2e78903c224b8";
+
+/// `dvs_msgs/msg/EventArray` as a ROS 2 `ros2msg` schema.
+pub const DVS_ARRAY_DEF_ROS2: &str = "std_msgs/Header header\n\
+uint32 height\n\
+uint32 width\n\
+dvs_msgs/Event[] events\n\
+================================================================================\n\
+MSG: std_msgs/Header\n\
+builtin_interfaces/Time stamp\n\
+string frame_id\n\
+================================================================================\n\
+MSG: builtin_interfaces/Time\n\
+int32 sec\n\
+uint32 nanosec\n\
+================================================================================\n\
+MSG: dvs_msgs/Event\n\
+uint16 x\n\
+uint16 y\n\
+builtin_interfaces/Time ts\n\
+bool polarity\n";
+
+/// `event_camera_msgs/msg/EventPacket` as a ROS 2 `ros2msg` schema.
+pub const PACKET_DEF_ROS2: &str = "std_msgs/Header header\n\
+uint32 height\n\
+uint32 width\n\
+uint64 seq\n\
+uint64 time_base\n\
+string encoding\n\
+bool is_bigendian\n\
+uint8[] events\n\
+================================================================================\n\
+MSG: std_msgs/Header\n\
+builtin_interfaces/Time stamp\n\
+string frame_id\n\
+================================================================================\n\
+MSG: builtin_interfaces/Time\n\
+int32 sec\n\
+uint32 nanosec\n";
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -80,3 +80,92 @@ fn real_libcaer_db3_decodes_to_the_readme_counts_across_the_rollover() {
         assert_eq!(topics[0].messages, 201);
     }
 }
+
+fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> crate::event::EventBatch {
+    let mut m = crate::formats::fuzzing::Mutator::new(seed);
+    let mut b = crate::event::EventBatch::with_capacity(n);
+    let mut t = t0;
+    for _ in 0..n {
+        t += m.below(30) as i64;
+        b.t.push(t);
+        b.x.push(m.below(w as usize) as u16);
+        b.y.push(m.below(h as usize) as u16);
+        b.p.push(m.below(2) == 1);
+    }
+    b
+}
+
+fn colour_info() -> crate::formats::StreamInfo {
+    let mut info = crate::formats::StreamInfo::new(346, 260, crate::sensor::Cfa::parse("RG/GB").unwrap());
+    info.sensor_name = "davis346-color".into();
+    info.theta_on = 0.25;
+    info.theta_off = 0.3;
+    info
+}
+
+/// Every compression: the events come back exactly, with the CFA, thresholds and sensor name from our
+/// connection header fields, and the messages cut at 1/30 s windows.
+#[test]
+fn bag_writer_round_trips_events_and_metadata() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let ev = stream(200_000, 346, 260, 5_000_000, 3);
+    let info = colour_info();
+    for c in ["none", "lz4", "bz2"] {
+        let path = dir.path().join(format!("ev_{c}.bag"));
+        let opts = SinkOptions {
+            compression: Some(c.into()),
+            ..Default::default()
+        };
+        let mut sink = create_sink(&path, &opts, &info).unwrap();
+        sink.write_batch(&ev.slice(0..70_000)).unwrap();
+        sink.write_batch(&ev.slice(70_000..200_000)).unwrap();
+        sink.finish().unwrap();
+        let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+        assert_eq!(s.format(), "bag");
+        assert_eq!(s.info().cfa.to_string(), "RG/GB");
+        assert_eq!((s.info().theta_on, s.info().theta_off), (0.25, 0.3));
+        assert_eq!(s.info().sensor_name, "davis346-color");
+        let back = read_all(s.as_mut()).unwrap();
+        assert_eq!(back, ev, "{c}");
+        // One message per 33,333 µs window that holds events.
+        let windows: std::collections::BTreeSet<i64> = ev.t.iter().map(|t| t / 33_333).collect();
+        let topics = s.topics();
+        assert_eq!(topics[0].name, "/dvs/events");
+        assert_eq!(topics[0].msg_type, "dvs_msgs/EventArray");
+        assert_eq!(topics[0].messages, windows.len() as u64, "{c}");
+    }
+}
+
+/// Both MCAP message kinds and every compression: the events come back exactly (evt3 times through the
+/// writer's offset, recorded in our metadata record), with the metadata, from the summary.
+#[test]
+fn mcap_writer_round_trips_events_and_metadata() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    // Times past 2^24 µs, so the evt3 offset matters.
+    let ev = stream(150_000, 346, 260, 40_000_000, 5);
+    let info = colour_info();
+    for format in ["mcap", "mcap-dvs"] {
+        for c in ["none", "zstd", "lz4"] {
+            let path = dir.path().join(format!("ev_{format}_{c}.mcap"));
+            let opts = SinkOptions {
+                format: Some(format.into()),
+                compression: Some(c.into()),
+                ..Default::default()
+            };
+            let mut sink = create_sink(&path, &opts, &info).unwrap();
+            sink.write_batch(&ev.slice(0..1)).unwrap();
+            sink.write_batch(&ev.slice(1..150_000)).unwrap();
+            sink.finish().unwrap();
+            let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+            assert_eq!(s.format(), "mcap");
+            assert_eq!(s.info().cfa.to_string(), "RG/GB", "{format} {c}");
+            assert_eq!((s.info().theta_on, s.info().theta_off), (0.25, 0.3));
+            let back = read_all(s.as_mut()).unwrap();
+            assert_eq!(back, ev, "{format} {c}");
+            let windows: std::collections::BTreeSet<i64> = ev.t.iter().map(|t| t / 33_333).collect();
+            assert_eq!(s.topics()[0].messages, windows.len() as u64);
+        }
+    }
+}
