@@ -557,10 +557,10 @@ impl Windows {
             }
             let o = self.open.expect("an open window");
             let room = self.split.max_events - self.n;
-            let mut j = i;
-            while j < t.len() && j - i < room && t[j].div_euclid(w) <= o {
-                j += 1;
-            }
+            // Events before the next window's start (one compare per event, no division).
+            let end = o.saturating_add(1).saturating_mul(w);
+            let stop = t.len().min(i + room);
+            let j = i + t[i..stop].iter().position(|&x| x >= end).unwrap_or(stop - i);
             self.n += j - i;
             f(i..j, false)?;
             i = j;
@@ -804,12 +804,20 @@ impl BagSink {
                 (b"bz2", &self.scratch)
             }
         };
-        let mut out = Vec::with_capacity(data.len() + 256);
-        push_record(
-            &mut out,
-            &[("op", &[0x05]), ("compression", name), ("size", &size.to_le_bytes())],
-            data,
-        );
+        // The chunk record's header, then its data straight from the buffer.
+        let h = record_header(&[("op", &[0x05]), ("compression", name), ("size", &size.to_le_bytes())]);
+        let mut out = Vec::with_capacity(h.len() + 8);
+        out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        out.extend_from_slice(&h);
+        out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+        let chunk_pos = self.pos;
+        {
+            use std::io::Write;
+            self.file.write_all(&out).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(data).map_err(|e| Error::io(&self.path, e))?;
+        }
+        self.pos += (out.len() + data.len()) as u64;
+        out.clear();
         push_record(
             &mut out,
             &[
@@ -820,7 +828,7 @@ impl BagSink {
             ],
             &self.index,
         );
-        self.infos.push((self.pos, self.span.0, self.span.1, self.chunk_msgs));
+        self.infos.push((chunk_pos, self.span.0, self.span.1, self.chunk_msgs));
         self.write(&out)?;
         self.chunk.clear();
         self.index.clear();
@@ -852,13 +860,22 @@ impl crate::formats::EventSink for BagSink {
         }
         let mut w = std::mem::take(&mut self.windows);
         let r = w.cut(&b.t[..n], |r, ends| {
-            self.events.reserve(r.len() * 13);
-            for i in r.clone() {
-                let t = b.t[i];
-                self.events.extend_from_slice(&b.x[i].to_le_bytes());
-                self.events.extend_from_slice(&b.y[i].to_le_bytes());
-                self.events.extend_from_slice(&time_field(t * 1000));
-                self.events.push(b.p[i] as u8);
+            // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.
+            let at = self.events.len();
+            self.events.resize(at + r.len() * 13, 0);
+            let cols = b.t[r.clone()]
+                .iter()
+                .zip(&b.x[r.clone()])
+                .zip(&b.y[r.clone()])
+                .zip(&b.p[r.clone()]);
+            for (e, (((&t, &x), &y), &p)) in self.events[at..].chunks_exact_mut(13).zip(cols) {
+                let mut a = [0u8; 13];
+                a[0..2].copy_from_slice(&x.to_le_bytes());
+                a[2..4].copy_from_slice(&y.to_le_bytes());
+                a[4..8].copy_from_slice(&((t / 1_000_000) as u32).to_le_bytes());
+                a[8..12].copy_from_slice(&((t % 1_000_000 * 1000) as u32).to_le_bytes());
+                a[12] = p as u8;
+                e.copy_from_slice(&a);
             }
             if let Some(i) = r.clone().last() {
                 self.last_t = b.t[i];

@@ -798,7 +798,8 @@ impl McapSink {
             return Ok(());
         }
         let stamp = self.first_t * 1000;
-        let mut m = super::msgs::Wr::new(Ser::Cdr, 64 + self.payload.len());
+        // The CDR message up to its payload; the payload is copied once, into the chunk.
+        let mut m = super::msgs::Wr::new(Ser::Cdr, 64);
         m.header(self.seq, stamp);
         m.u32(self.info.height as u32);
         m.u32(self.info.width as u32);
@@ -811,24 +812,24 @@ impl McapSink {
                 m.string("evt3");
                 m.u8(0);
                 m.u32(self.payload.len() as u32);
-                m.b.extend_from_slice(&self.payload);
             }
             McapMessages::DvsArray => {
                 m.u32(self.n);
                 // The events were aligned from a 4-aligned start, which the count's end always is.
                 debug_assert_eq!((m.b.len() - 4) % 4, 0);
-                m.b.extend_from_slice(&self.payload);
             }
         }
         let log = (self.last_t * 1000) as u64;
         let offset = self.chunk.len() as u64;
-        let mut body = Vec::with_capacity(22 + m.b.len());
-        body.extend_from_slice(&1u16.to_le_bytes());
-        body.extend_from_slice(&self.seq.to_le_bytes());
-        body.extend_from_slice(&log.to_le_bytes());
-        body.extend_from_slice(&log.to_le_bytes());
-        body.extend_from_slice(&m.b);
-        put_record(&mut self.chunk, 0x05, &body);
+        let body_len = 22 + m.b.len() + self.payload.len();
+        self.chunk.push(0x05);
+        self.chunk.extend_from_slice(&(body_len as u64).to_le_bytes());
+        self.chunk.extend_from_slice(&1u16.to_le_bytes());
+        self.chunk.extend_from_slice(&self.seq.to_le_bytes());
+        self.chunk.extend_from_slice(&log.to_le_bytes());
+        self.chunk.extend_from_slice(&log.to_le_bytes());
+        self.chunk.extend_from_slice(&m.b);
+        self.chunk.extend_from_slice(&self.payload);
         self.index.push((log, offset));
         self.span = (self.span.0.min(log), self.span.1.max(log));
         self.seq = self.seq.wrapping_add(1);
@@ -863,18 +864,28 @@ impl McapSink {
                 ("lz4", &self.scratch)
             }
         };
-        let mut b = Vec::with_capacity(data.len() + 64);
+        let mut b = Vec::with_capacity(64);
         b.extend_from_slice(&self.span.0.to_le_bytes());
         b.extend_from_slice(&self.span.1.to_le_bytes());
         b.extend_from_slice(&(self.chunk.len() as u64).to_le_bytes());
         b.extend_from_slice(&crc.to_le_bytes());
         put_str(&mut b, name);
         b.extend_from_slice(&(data.len() as u64).to_le_bytes());
-        b.extend_from_slice(data);
         let compressed = data.len() as u64;
-        let mut out = Vec::with_capacity(b.len() + 9 + 16 * self.index.len() + 32);
-        put_record(&mut out, 0x06, &b);
-        let chunk_len = out.len() as u64;
+        let head_len = b.len();
+        let mut out = Vec::with_capacity(16 * self.index.len() + 32);
+        out.push(0x06);
+        out.extend_from_slice(&((head_len + data.len()) as u64).to_le_bytes());
+        out.extend_from_slice(&b);
+        let chunk_pos = self.pos;
+        {
+            use std::io::Write;
+            self.file.write_all(&out).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(data).map_err(|e| Error::io(&self.path, e))?;
+        }
+        let chunk_len = (out.len() + data.len()) as u64;
+        self.pos += chunk_len;
+        out.clear();
         // The message index of channel 1.
         let mut mi = 1u16.to_le_bytes().to_vec();
         mi.extend_from_slice(&((self.index.len() * 16) as u32).to_le_bytes());
@@ -883,13 +894,13 @@ impl McapSink {
             mi.extend_from_slice(&o.to_le_bytes());
         }
         put_record(&mut out, 0x07, &mi);
-        let mi_len = out.len() as u64 - chunk_len;
+        let mi_len = out.len() as u64;
         self.chunks.push([
             self.span.0,
             self.span.1,
-            self.pos,
+            chunk_pos,
             chunk_len,
-            self.pos + chunk_len,
+            chunk_pos + chunk_len,
             mi_len,
             compressed,
             self.chunk.len() as u64,

@@ -456,8 +456,9 @@ impl RosSource {
                 let base_us = *base_us;
                 match enc {
                     Encoding::Evt3 => {
-                        // Up to 12 events per word: a piece of PIECE_EVENTS / 12 words.
-                        let n = ((*end - *pos) / 2).min(PIECE_EVENTS / 12) * 2;
+                        // Pieces of PIECE_EVENTS / 2 words: PIECE_EVENTS events at one per word, and never more
+                        // than 6 × PIECE_EVENTS (a vector word adds at most 12).
+                        let n = ((*end - *pos) / 2).min(PIECE_EVENTS / 2) * 2;
                         let words = &msg[*pos..*pos + n];
                         let at = *pos;
                         let dec = self.evt3.as_mut().expect("an evt3 decoder for evt3 packets");
@@ -593,6 +594,39 @@ impl RosSource {
                         return Err(off_sensor(&self.path, place, x as u64, y as u64, &self.info));
                     }
                     *pos += need;
+                } else if self.ser == Ser::Cdr && self.layout.is_default() && msg.get(1) == Some(&1) {
+                    // CDR little-endian, dvs_msgs layout: each field's offset from its alignment (x and y to
+                    // 2 bytes, the time to 4, counted from the encapsulation header's end), element by element.
+                    let mut p = (*pos).max(4);
+                    out.t.reserve(n);
+                    out.x.reserve(n);
+                    out.y.reserve(n);
+                    out.p.reserve(n);
+                    for _ in 0..n {
+                        let xa = 4 + (p - 4).div_ceil(2) * 2;
+                        let sa = 4 + (xa + 4 - 4).div_ceil(4) * 4;
+                        let Some(e) = msg.get(xa..sa + 9) else {
+                            return Err(Error::format(
+                                &self.path,
+                                self.c.place(),
+                                format!("the message ends at byte {} inside its {} events", msg.len(), *left),
+                            ));
+                        };
+                        let o = sa - xa;
+                        let x = u16::from_le_bytes([e[0], e[1]]);
+                        let y = u16::from_le_bytes([e[2], e[3]]);
+                        let sec = i32::from_le_bytes([e[o], e[o + 1], e[o + 2], e[o + 3]]) as i64;
+                        let nsec = u32::from_le_bytes([e[o + 4], e[o + 5], e[o + 6], e[o + 7]]) as i64;
+                        if (x as i64) >= w || (y as i64) >= h {
+                            return Err(off_sensor(&self.path, self.c.place(), x as u64, y as u64, &self.info));
+                        }
+                        out.t.push((sec * 1_000_000_000 + nsec).div_euclid(1000));
+                        out.x.push(x);
+                        out.y.push(y);
+                        out.p.push(e[o + 8] != 0);
+                        p = sa + 9;
+                    }
+                    *pos = p;
                 } else {
                     let mut r = msgs::reader_at(msg, self.ser, *pos)
                         .map_err(|p| Error::format(&self.path, self.c.place(), p))?;

@@ -169,3 +169,96 @@ fn mcap_writer_round_trips_events_and_metadata() {
         }
     }
 }
+
+/// `--sensor`'s CFA and thresholds apply to bags that record none; ours keep their own.
+#[test]
+fn cfa_from_options_unless_our_metadata_records_one() {
+    use crate::formats::{create_sink, SinkOptions};
+    let given = SourceOptions {
+        cfa: Some(crate::sensor::Cfa::parse("GR/BG").unwrap()),
+        thresholds: Some((0.5, 0.5)),
+        ..Default::default()
+    };
+    if let Some(d) = ros_dir() {
+        let s = open_source(&d.join("evt3_640x480.bag"), &given).unwrap();
+        assert_eq!(s.info().cfa.to_string(), "GR/BG");
+        assert_eq!(s.info().theta_on, 0.5);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ours.bag");
+    let mut sink = create_sink(&path, &SinkOptions::default(), &colour_info()).unwrap();
+    sink.write_batch(&stream(100, 346, 260, 0, 1)).unwrap();
+    sink.finish().unwrap();
+    let s = open_source(&path, &given).unwrap();
+    assert_eq!(s.info().cfa.to_string(), "RG/GB");
+    assert_eq!(s.info().theta_on, 0.25);
+}
+
+fn topic(name: &str, ty: &str, count: u64) -> super::Topic {
+    super::Topic {
+        name: name.into(),
+        msg_type: ty.into(),
+        ser: super::msgs::Ser::Cdr,
+        definition: String::new(),
+        count,
+        meta: Vec::new(),
+    }
+}
+
+/// The default is the one event topic; several or none are errors listing every topic; `--topic` must
+/// name an event topic that exists.
+#[test]
+fn topic_choice() {
+    let p = std::path::Path::new("x.mcap");
+    let topics = vec![
+        topic("/imu", "sensor_msgs/msg/Imu", 40),
+        topic("/dvs/events", "dvs_msgs/msg/EventArray", 7),
+    ];
+    assert_eq!(super::choose_topic(p, &topics, None).unwrap(), 1);
+    let mut two = topics.clone();
+    two.push(topic("/cam2/events", "event_camera_msgs/msg/EventPacket", 3));
+    let e = super::choose_topic(p, &two, None).unwrap_err().to_string();
+    assert!(e.contains("2 event topics: pass --topic NAME"), "{e}");
+    assert!(e.contains("/imu (sensor_msgs/msg/Imu, 40 messages)"), "{e}");
+    assert!(
+        e.contains("/cam2/events (event_camera_msgs/msg/EventPacket, 3 messages)"),
+        "{e}"
+    );
+    assert_eq!(super::choose_topic(p, &two, Some("/cam2/events")).unwrap(), 2);
+    let e = super::choose_topic(p, &two, Some("/imu")).unwrap_err().to_string();
+    assert!(e.contains("not an event message"), "{e}");
+    let e = super::choose_topic(p, &two, Some("/none")).unwrap_err().to_string();
+    assert!(e.contains("'/none' is not in x.mcap"), "{e}");
+    let e = super::choose_topic(p, &topics[..1], None).unwrap_err().to_string();
+    assert!(e.contains("no topic holds event messages"), "{e}");
+}
+
+/// Cut files give one-line errors naming the file and the place; a tiny memory budget gives a limit
+/// error before the chunk's buffer is allocated.
+#[test]
+fn truncated_files_and_small_budgets_fail_cleanly() {
+    let Some(d) = ros_dir() else { return };
+    for (name, file) in [
+        ("evt3_640x480.bag", d.join("evt3_640x480.bag")),
+        ("x.mcap", d.join("libcaer_cmp_davis346/test_events_2_0.mcap")),
+        ("x.db3", d.join("libcaer_rollover/libcaer_rollover_0.db3")),
+    ] {
+        let bytes = std::fs::read(&file).unwrap();
+        let cut = bytes[..bytes.len() / 2].to_vec();
+        let r = crate::formats::open_input(crate::formats::Input::from_bytes(name, cut), &SourceOptions::default())
+            .and_then(|mut s| read_all(s.as_mut()));
+        let e = r.unwrap_err().to_string();
+        let placed = e.contains("byte") || e.contains("page") || e.contains("row");
+        assert!(e.starts_with(name) && placed, "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        let tiny = SourceOptions {
+            limits: crate::limits::Limits::with_max_bytes(4096),
+            ..Default::default()
+        };
+        let r = open_source(&file, &tiny).and_then(|mut s| read_all(s.as_mut()));
+        match r {
+            Err(crate::Error::Limit { .. }) => {}
+            other => panic!("{name}: {:?}", other.map(|b| b.len())),
+        }
+    }
+}
