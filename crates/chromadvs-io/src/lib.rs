@@ -6,7 +6,8 @@
 //!   ([`EventBatch`]) and APS frames ([`event::ApsFrame`]);
 //! - [`formats`]: stream metadata ([`formats::StreamInfo`]), the reader and writer traits
 //!   ([`formats::EventSource`], [`formats::EventSink`]), one module per format (text/CSV, AEDAT 2.0/3.1/4,
-//!   Prophesee EVT 2.0/3.0 and DAT, HDF5 in three layouts, `.npy`/`.npz`), the [`formats::Format`] enum
+//!   Prophesee EVT 2.0/3.0 and DAT, HDF5 in three layouts, `.npy`/`.npz`, ROS 1 bags, MCAP and
+//!   rosbag2 SQLite), the [`formats::Format`] enum
 //!   with content detection ([`formats::detect_format`]), and conversion ([`formats::convert()`],
 //!   [`formats::convert_through`]);
 //! - [`io`]: what writers need to write safely (temporary files renamed on success, outputs of one run

@@ -27,7 +27,7 @@
 //! Why not the `mcap` crate: its readers take the whole file as one slice (a memory map) or hand out
 //! records whose buffers it sizes from the file's length fields itself, so the sizes could not be checked
 //! against the file and reserved from [`crate::limits::Limits`] before allocating, and its lz4 support
-//! binds the C liblz4. The records needed here are the ten above, about 300 lines with the writer.
+//! binds the C liblz4. The records needed here are the ten above: the reader is about 500 lines.
 
 use super::msgs::Ser;
 use super::{Container, Held, Topic};
