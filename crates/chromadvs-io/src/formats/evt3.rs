@@ -433,6 +433,42 @@ fn speculate(words: &[u8], template: &State, out: &mut EventBatch, per_word: f64
     })
 }
 
+/// EVT 3.0 words decoded with the state carried from call to call: the decoder of [`Evt3Source`] for
+/// words that come in pieces other than a file's (ROS `event_camera_msgs/EventPacket` packets with
+/// encoding `evt3`, [`super::ros`]).
+pub(crate) struct WordDecoder {
+    st: State,
+}
+
+impl WordDecoder {
+    /// A decoder for a `width` × `height` sensor (each at most [`MAX_SIDE`]), time starting at 0.
+    pub(crate) fn new(width: usize, height: usize) -> WordDecoder {
+        WordDecoder {
+            st: State::new(0, &StreamInfo::mono(width, height)),
+        }
+    }
+
+    /// Decodes `words` (an even number of bytes) and appends the events to `out`; on an event off the
+    /// sensor returns the index of its word and its (x, y).
+    pub(crate) fn decode(&mut self, words: &[u8], out: &mut EventBatch) -> std::result::Result<(), (usize, u32, u32)> {
+        let words = &words[..words.len() / 2 * 2];
+        self.st.decode_all(words, out, 0.5).map_err(|(i, s)| match s {
+            Stop::OffSensor(x, y) => (i, x, y),
+            Stop::UnknownBase => unreachable!("only speculative decoding stops for an unknown base"),
+        })
+    }
+
+    /// EXT_TRIGGER words seen so far.
+    pub(crate) fn triggers(&self) -> u64 {
+        self.st.triggers
+    }
+
+    /// Words of the other rare types seen so far (IMU, others, continued, reserved).
+    pub(crate) fn skipped_words(&self) -> u64 {
+        self.st.imu + self.st.others + self.st.continued + self.st.reserved
+    }
+}
+
 impl Evt3Source {
     /// The error for a decoder stop at word `index` of the data starting at file offset `base`.
     fn stop_error(&self, base: u64, index: usize, stop: Stop) -> Error {
@@ -921,6 +957,65 @@ impl<'a> Words<'a> {
         // SAFETY: `len` starts at the vector's length and moves on only over bytes `put_if` wrote, all below
         // the capacity (see there); nothing else touched the vector since `ptr`, `len`, `cap` were read.
         unsafe { self.buf.set_len(self.len) };
+    }
+}
+
+/// EVT 3.0 words encoded into memory, the state carried from call to call: the encoder of [`Evt3Sink`]
+/// for ROS `EventPacket` packets with encoding `evt3` ([`super::ros`]). Times are written relative to
+/// [`WordEncoder::t0`] (a multiple of 2^24 µs at or before the first event, as in a `.raw` file), which
+/// the caller records.
+pub(crate) struct WordEncoder {
+    enc: Enc,
+    started: bool,
+}
+
+impl WordEncoder {
+    /// An encoder for a `width` × `height` sensor (each at most [`MAX_SIDE`]).
+    pub(crate) fn new(width: usize, height: usize) -> WordEncoder {
+        WordEncoder {
+            enc: Enc {
+                t0: 0,
+                width,
+                height,
+                high: 0,
+                low: NONE,
+                y: NONE,
+                g: Group::default(),
+            },
+            started: false,
+        }
+    }
+
+    /// The time subtracted from every event (0 before the first).
+    pub(crate) fn t0(&self) -> i64 {
+        self.enc.t0
+    }
+
+    /// Appends the words of events `r` of `b` to `buf` (the last ones may wait in a vector group until
+    /// [`WordEncoder::flush`]).
+    pub(crate) fn encode(
+        &mut self,
+        b: &EventBatch,
+        r: std::ops::Range<usize>,
+        buf: &mut Vec<u8>,
+        path: &Path,
+    ) -> Result<()> {
+        if r.is_empty() {
+            return Ok(());
+        }
+        if !self.started {
+            self.enc.t0 = writer_t0(b.t[r.start].max(0), 1 << 24);
+            push16(buf, 0x8000);
+            self.enc.high = 0;
+            self.started = true;
+        }
+        self.enc
+            .encode(&b.t[r.clone()], &b.x[r.clone()], &b.y[r.clone()], &b.p[r], buf, path)
+    }
+
+    /// Writes the pending vector group, so `buf` decodes to every event given so far.
+    pub(crate) fn flush(&mut self, buf: &mut Vec<u8>) {
+        self.enc.g.flush(buf);
     }
 }
 

@@ -60,6 +60,9 @@ fn real_recordings_decode_then_survive_truncation_and_corruption() {
         ("gen3_evt2.raw", 521_252),
         ("gen41_evt3.raw", 219_596),
         ("ncars_sample.dat", 2_009),
+        ("ros/evt3_640x480.bag", 343_474),
+        ("ros/libcaer_cmp_davis346/test_events_2_0.mcap", 571_266),
+        ("ros/libcaer_rollover/libcaer_rollover_0.db3", 334_331),
     ];
     let dir = real_dir();
     if !dir.exists() {
@@ -93,7 +96,7 @@ fn random_stream(n: usize, w: u16, h: u16, seed: u64) -> EventBatch {
 }
 
 /// The formats our writers produce, with a file name for each.
-const WRITTEN: [(&str, &str); 13] = [
+const WRITTEN: [(&str, &str); 16] = [
     ("txt", "ev.txt"),
     ("csv", "ev.csv"),
     ("aedat2", "ev.aedat"),
@@ -107,6 +110,9 @@ const WRITTEN: [(&str, &str); 13] = [
     ("h5-dsec", "ev_dsec.h5"),
     ("npy", "ev.npy"),
     ("npz", "ev.npz"),
+    ("bag", "ev.bag"),
+    ("mcap", "ev.mcap"),
+    ("mcap-dvs", "ev_dvs.mcap"),
 ];
 
 /// `events` written by our writer of `format` to `dir/file`; returns the file's bytes.

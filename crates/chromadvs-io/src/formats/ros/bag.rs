@@ -1,0 +1,929 @@
+//! The ROS 1 bag container, version 2.0: reader and writer.
+//!
+//! A bag is `#ROSBAG V2.0\n` and then records: a `u32` header length, the header (fields, each a `u32`
+//! length and `name=value`, the value binary), a `u32` data length and the data. The header's `op` field
+//! says what the record is:
+//!
+//! | op | record | header fields | data |
+//! |---|---|---|---|
+//! | `0x03` | bag header (padded to 4096 bytes) | `index_pos` u64, `conn_count` u32, `chunk_count` u32 | padding |
+//! | `0x05` | chunk | `compression` (`none`, `bz2`, `lz4`), `size` u32 (uncompressed) | records (messages, connections) |
+//! | `0x04` | index data (after each chunk) | `ver`, `conn`, `count` | (time, offset) pairs |
+//! | `0x07` | connection | `conn` u32, `topic` | a connection header: `topic`, `type`, `md5sum`, `message_definition`, … |
+//! | `0x02` | message data | `conn` u32, `time` (u32 s, u32 ns) | the serialised message |
+//! | `0x06` | chunk info (at the end) | `ver`, `chunk_pos` u64, `start_time`, `end_time`, `count` u32 | (conn u32, count u32) pairs |
+//!
+//! The reader takes the connections and chunk infos from the index at `index_pos` (so topics and message
+//! counts are known at open), then reads the chunks in file order, one at a time, skipping those without a
+//! message of the chosen topic. Bags without an index (a recording that was cut off) are refused with the
+//! fix (`rosbag reindex`). bz2 chunks are decompressed with the `bzip2` crate on its default back end,
+//! libbz2-rs-sys (a pure-Rust port of libbzip2, no C library); lz4 chunks (`roslz4`, the LZ4 frame format)
+//! with `lz4_flex`, already used here for AEDAT 4.
+//!
+//! The writer ([`BagSink`]) writes `dvs_msgs/EventArray` messages, the layout of ESIM, `rpg_dvs_ros` and
+//! the Color Event Camera Dataset, on one topic (`/dvs/events`), one message per time window (see
+//! [`BagSink`]), in uncompressed chunks with their index, so `rosbag` and `rosbags` read it with or
+//! without the index. Our metadata travels as `chromadvs_*` fields of the connection header.
+
+use super::msgs::Ser;
+use super::{Container, Held, Topic, META_PREFIX};
+use crate::error::{Error, Result};
+use crate::formats::Input;
+use crate::limits::Limits;
+use std::collections::HashMap;
+use std::io::{Read, Seek, SeekFrom};
+
+/// The first bytes of a bag.
+pub const MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+/// Largest record header read, bytes (connection headers with long definitions are a few KiB).
+const MAX_HEADER: u32 = 1 << 20;
+
+/// A record header's fields.
+struct Fields<'a>(Vec<(&'a [u8], &'a [u8])>);
+
+impl<'a> Fields<'a> {
+    fn parse(b: &'a [u8]) -> std::result::Result<Fields<'a>, String> {
+        let mut v = Vec::new();
+        let mut i = 0usize;
+        while i < b.len() {
+            if b.len() - i < 4 {
+                return Err(format!("a header field length cut at byte {i} of {}", b.len()));
+            }
+            let n = u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]) as usize;
+            i += 4;
+            if n > b.len() - i {
+                return Err(format!(
+                    "a header field of {n} bytes at byte {i}, past the header's {}",
+                    b.len()
+                ));
+            }
+            let f = &b[i..i + n];
+            i += n;
+            let eq = f
+                .iter()
+                .position(|&c| c == b'=')
+                .ok_or_else(|| format!("a header field without '=' at byte {}", i - n))?;
+            v.push((&f[..eq], &f[eq + 1..]));
+        }
+        Ok(Fields(v))
+    }
+
+    fn get(&self, name: &str) -> Option<&'a [u8]> {
+        self.0.iter().find(|(k, _)| *k == name.as_bytes()).map(|(_, v)| *v)
+    }
+
+    fn need(&self, name: &str) -> std::result::Result<&'a [u8], String> {
+        self.get(name)
+            .ok_or_else(|| format!("the record has no '{name}' field"))
+    }
+
+    fn u8(&self, name: &str) -> std::result::Result<u8, String> {
+        let v = self.need(name)?;
+        v.first()
+            .copied()
+            .filter(|_| v.len() == 1)
+            .ok_or_else(|| format!("'{name}' is not 1 byte"))
+    }
+
+    fn u32(&self, name: &str) -> std::result::Result<u32, String> {
+        let v = self.need(name)?;
+        let a: [u8; 4] = v
+            .try_into()
+            .map_err(|_| format!("'{name}' is {} bytes, not 4", v.len()))?;
+        Ok(u32::from_le_bytes(a))
+    }
+
+    fn u64(&self, name: &str) -> std::result::Result<u64, String> {
+        let v = self.need(name)?;
+        let a: [u8; 8] = v
+            .try_into()
+            .map_err(|_| format!("'{name}' is {} bytes, not 8", v.len()))?;
+        Ok(u64::from_le_bytes(a))
+    }
+
+    fn time(&self, name: &str) -> std::result::Result<i64, String> {
+        let v = self.u64(name)?;
+        Ok((v & 0xFFFF_FFFF) as i64 * 1_000_000_000 + (v >> 32) as i64)
+    }
+
+    fn text(&self, name: &str) -> std::result::Result<String, String> {
+        Ok(String::from_utf8_lossy(self.need(name)?).into_owned())
+    }
+}
+
+/// One chunk from the index: its position and the messages per connection in it.
+struct ChunkInfo {
+    pos: u64,
+    conns: Vec<(u32, u32)>,
+}
+
+/// Reads a ROS 1 bag, chunk by chunk.
+pub struct BagReader {
+    input: Input,
+    topics: Vec<Topic>,
+    conn_topic: HashMap<u32, usize>,
+    chunks: Vec<ChunkInfo>,
+    next_chunk: usize,
+    /// The current chunk's records, decompressed.
+    chunk: Vec<u8>,
+    chunk_held: Held,
+    /// Compressed bytes of the current chunk.
+    raw: Vec<u8>,
+    raw_held: Held,
+    chunk_pos: u64,
+    /// Next record in `chunk`.
+    at: usize,
+    msg: std::ops::Range<usize>,
+    msg_at: usize,
+    limits: Limits,
+}
+
+impl BagReader {
+    /// Reads the bag header and the index.
+    pub fn open(mut input: Input, limits: &Limits) -> Result<BagReader> {
+        let path = input.path.clone();
+        let mut magic = [0u8; 13];
+        read_exact(&mut input, &mut magic, 0)?;
+        if magic != MAGIC {
+            if magic.starts_with(b"#ROSBAG V") {
+                return Err(Error::format(
+                    &path,
+                    "byte 0",
+                    format!(
+                        "bag version '{}' (chromadvs reads version 2.0; `rosbag fix` converts older bags)",
+                        String::from_utf8_lossy(&magic[9..12])
+                    ),
+                ));
+            }
+            return Err(Error::format(
+                &path,
+                "byte 0",
+                "not a ROS 1 bag (no #ROSBAG V2.0 signature)",
+            ));
+        }
+        let mut r = BagReader {
+            input,
+            topics: Vec::new(),
+            conn_topic: HashMap::new(),
+            chunks: Vec::new(),
+            next_chunk: 0,
+            chunk: Vec::new(),
+            chunk_held: Held::new(limits),
+            raw: Vec::new(),
+            raw_held: Held::new(limits),
+            chunk_pos: 0,
+            at: 0,
+            msg: 0..0,
+            msg_at: 0,
+            limits: limits.clone(),
+        };
+        let (hdr, _, next) = r.read_record(13, false)?;
+        let f = Fields::parse(&hdr).map_err(|p| Error::format(&path, "bag header at byte 13", p))?;
+        let bad = |p: String| Error::format(&path, "bag header at byte 13", p);
+        if f.u8("op").map_err(bad)? != 0x03 {
+            return Err(Error::format(
+                &path,
+                "byte 13",
+                "the first record is not the bag header",
+            ));
+        }
+        let index_pos = f.u64("index_pos").map_err(bad)?;
+        if index_pos == 0 || index_pos < next || index_pos >= r.input.len {
+            return Err(Error::format(
+                &path,
+                "bag header at byte 13",
+                format!(
+                    "index_pos {index_pos} is not in the file: the bag has no index (a recording cut off?); \
+                     run `rosbag reindex` on it"
+                ),
+            ));
+        }
+        // The index: connections, then chunk infos.
+        let mut pos = index_pos;
+        let mut by_name: HashMap<String, usize> = HashMap::new();
+        while pos < r.input.len {
+            let (hdr, data, next) = r.read_record(pos, true)?;
+            let place = format!("index record at byte {pos}");
+            let f = Fields::parse(&hdr).map_err(|p| Error::format(&path, &place, p))?;
+            let bad = |p: String| Error::format(&path, &place, p);
+            match f.u8("op").map_err(bad)? {
+                0x07 => {
+                    let conn = f.u32("conn").map_err(bad)?;
+                    let topic = f.text("topic").map_err(bad)?;
+                    let ch = Fields::parse(&data)
+                        .map_err(|p| Error::format(&path, format!("{place}, connection header"), p))?;
+                    let msg_type = ch.text("type").map_err(bad)?;
+                    let definition = ch
+                        .get("message_definition")
+                        .map(|v| String::from_utf8_lossy(v).into_owned());
+                    let meta: Vec<(String, String)> =
+                        ch.0.iter()
+                            .filter_map(|(k, v)| {
+                                let k = std::str::from_utf8(k).ok()?.strip_prefix(META_PREFIX)?;
+                                Some((k.to_string(), String::from_utf8_lossy(v).into_owned()))
+                            })
+                            .collect();
+                    let i = *by_name.entry(topic.clone()).or_insert_with(|| {
+                        r.topics.push(Topic {
+                            name: topic.clone(),
+                            msg_type: msg_type.clone(),
+                            ser: Ser::Ros1,
+                            definition: definition.clone().unwrap_or_default(),
+                            count: 0,
+                            meta: meta.clone(),
+                        });
+                        r.topics.len() - 1
+                    });
+                    if r.topics[i].msg_type != msg_type {
+                        return Err(bad(format!(
+                            "topic {topic} has connections of two types, {} and {msg_type}",
+                            r.topics[i].msg_type
+                        )));
+                    }
+                    r.conn_topic.insert(conn, i);
+                }
+                0x06 => {
+                    let chunk_pos = f.u64("chunk_pos").map_err(bad)?;
+                    let count = f.u32("count").map_err(bad)? as usize;
+                    if count.checked_mul(8) != Some(data.len()) {
+                        return Err(bad(format!(
+                            "{count} connections in {} bytes of chunk info",
+                            data.len()
+                        )));
+                    }
+                    let conns = data
+                        .chunks_exact(8)
+                        .map(|c| {
+                            (
+                                u32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+                                u32::from_le_bytes([c[4], c[5], c[6], c[7]]),
+                            )
+                        })
+                        .collect();
+                    if chunk_pos >= index_pos {
+                        return Err(bad(format!("a chunk at byte {chunk_pos}, inside the index")));
+                    }
+                    r.chunks.push(ChunkInfo { pos: chunk_pos, conns });
+                }
+                _ => {}
+            }
+            pos = next;
+        }
+        r.chunks.sort_by_key(|c| c.pos);
+        for c in &r.chunks {
+            for &(conn, n) in &c.conns {
+                let i = *r.conn_topic.get(&conn).ok_or_else(|| {
+                    Error::format(
+                        &path,
+                        format!("chunk info for byte {}", c.pos),
+                        format!("unknown connection {conn}"),
+                    )
+                })?;
+                r.topics[i].count += n as u64;
+            }
+        }
+        Ok(r)
+    }
+
+    /// Reads the record at `pos`: its header, its data (when `data`, else skipped) and the next record's
+    /// position.
+    fn read_record(&mut self, pos: u64, data: bool) -> Result<(Vec<u8>, Vec<u8>, u64)> {
+        let path = self.input.path.clone();
+        let len = self.input.len;
+        let place = || format!("record at byte {pos}");
+        let mut n4 = [0u8; 4];
+        self.seek(pos)?;
+        read_exact(&mut self.input, &mut n4, pos)?;
+        let hl = u32::from_le_bytes(n4);
+        if hl > MAX_HEADER || hl as u64 > len - pos - 4 {
+            return Err(Error::format(
+                &path,
+                place(),
+                format!("a header of {hl} bytes, past the file's end or too long"),
+            ));
+        }
+        let mut hdr = vec![0u8; hl as usize];
+        read_exact(&mut self.input, &mut hdr, pos + 4)?;
+        read_exact(&mut self.input, &mut n4, pos + 4 + hl as u64)?;
+        let dl = u32::from_le_bytes(n4) as u64;
+        let data_at = pos + 8 + hl as u64;
+        if dl > len - data_at.min(len) {
+            return Err(Error::format(
+                &path,
+                place(),
+                format!("{dl} bytes of data, past the file's end"),
+            ));
+        }
+        let mut d = Vec::new();
+        if data {
+            self.limits
+                .reserve(dl, format!("{}: a bag record of {dl} bytes", path.display()))?;
+            d.resize(dl as usize, 0);
+            let r = read_exact(&mut self.input, &mut d, data_at);
+            self.limits.free(dl);
+            r?;
+        }
+        Ok((hdr, d, data_at + dl))
+    }
+
+    fn seek(&mut self, pos: u64) -> Result<()> {
+        self.input
+            .reader
+            .seek(SeekFrom::Start(pos))
+            .map_err(|e| Error::io(&self.input.path, e))?;
+        Ok(())
+    }
+
+    /// Loads chunk `k` into `chunk`.
+    fn load_chunk(&mut self, k: usize) -> Result<()> {
+        let path = self.input.path.clone();
+        let pos = self.chunks[k].pos;
+        let place = format!("chunk at byte {pos}");
+        let (hdr, _, next) = self.read_record(pos, false)?;
+        let f = Fields::parse(&hdr).map_err(|p| Error::format(&path, &place, p))?;
+        let bad = |p: String| Error::format(&path, &place, p);
+        if f.u8("op").map_err(bad)? != 0x05 {
+            return Err(bad("the chunk info points at a record that is not a chunk".into()));
+        }
+        let compression = f.text("compression").map_err(bad)?;
+        let size = f.u32("size").map_err(bad)? as u64;
+        let data_at = pos + 8 + hdr.len() as u64;
+        let dl = next - data_at;
+        self.chunk_held.grow(size, || {
+            format!("{}: a chunk of {size} bytes at byte {pos}", path.display())
+        })?;
+        self.chunk.clear();
+        self.seek(data_at)?;
+        match compression.as_str() {
+            "none" => {
+                if dl != size {
+                    return Err(bad(format!(
+                        "an uncompressed chunk of {dl} bytes says its size is {size}"
+                    )));
+                }
+                self.chunk.resize(size as usize, 0);
+                read_exact(&mut self.input, &mut self.chunk, data_at)?;
+            }
+            "bz2" | "lz4" => {
+                self.raw_held.grow(dl, || {
+                    format!("{}: a compressed chunk of {dl} bytes at byte {pos}", path.display())
+                })?;
+                self.raw.resize(dl as usize, 0);
+                read_exact(&mut self.input, &mut self.raw, data_at)?;
+                let raw = &self.raw[..];
+                let r = if compression == "bz2" {
+                    bzip2::read::BzDecoder::new(raw)
+                        .take(size + 1)
+                        .read_to_end(&mut self.chunk)
+                } else {
+                    lz4_flex::frame::FrameDecoder::new(raw)
+                        .take(size + 1)
+                        .read_to_end(&mut self.chunk)
+                };
+                r.map_err(|e| bad(format!("the {compression} data does not decompress: {e}")))?;
+                if self.chunk.len() as u64 != size {
+                    return Err(bad(format!(
+                        "the {compression} data decompresses to {}{} bytes, not the {size} the chunk says",
+                        self.chunk.len().min(size as usize),
+                        if self.chunk.len() as u64 > size { "+" } else { "" }
+                    )));
+                }
+            }
+            other => return Err(bad(format!("compression '{other}' (bags use none, bz2 or lz4)"))),
+        }
+        self.chunk_pos = pos;
+        self.at = 0;
+        Ok(())
+    }
+}
+
+impl Container for BagReader {
+    fn topics(&self) -> &[Topic] {
+        &self.topics
+    }
+
+    fn next(&mut self, want: usize) -> Result<Option<i64>> {
+        loop {
+            while self.at < self.chunk.len() {
+                let c = &self.chunk;
+                let at = self.at;
+                let place = || format!("chunk at byte {}, record at chunk byte {at}", self.chunk_pos);
+                let path = &self.input.path;
+                let rd =
+                    |i: usize| -> Option<u32> { c.get(i..i + 4).map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]])) };
+                let hl =
+                    rd(at).ok_or_else(|| Error::format(path, place(), "a record cut at the chunk's end"))? as usize;
+                let hdr = c.get(at + 4..(at + 4).saturating_add(hl)).ok_or_else(|| {
+                    Error::format(path, place(), format!("a header of {hl} bytes past the chunk's end"))
+                })?;
+                let dl = rd(at + 4 + hl)
+                    .ok_or_else(|| Error::format(path, place(), "a record cut at the chunk's end"))?
+                    as usize;
+                let d0 = at + 8 + hl;
+                if dl > c.len() - d0.min(c.len()) {
+                    return Err(Error::format(
+                        path,
+                        place(),
+                        format!("{dl} bytes of data past the chunk's end"),
+                    ));
+                }
+                self.at = d0 + dl;
+                let f = Fields::parse(hdr).map_err(|p| Error::format(path, place(), p))?;
+                let bad = |p: String| Error::format(path, place(), p);
+                if f.u8("op").map_err(bad)? != 0x02 {
+                    continue;
+                }
+                let conn = f.u32("conn").map_err(bad)?;
+                let Some(&t) = self.conn_topic.get(&conn) else {
+                    return Err(bad(format!(
+                        "a message on connection {conn}, which the index does not list"
+                    )));
+                };
+                if t == want {
+                    let time = f.time("time").map_err(bad)?;
+                    self.msg = d0..d0 + dl;
+                    self.msg_at = at;
+                    return Ok(Some(time));
+                }
+            }
+            // The next chunk holding a message of the topic.
+            let conn_topic = &self.conn_topic;
+            let k = (self.next_chunk..self.chunks.len()).find(|&k| {
+                self.chunks[k]
+                    .conns
+                    .iter()
+                    .any(|&(c, n)| n > 0 && conn_topic.get(&c) == Some(&want))
+            });
+            let Some(k) = k else {
+                self.chunk.clear();
+                self.at = 0;
+                self.next_chunk = self.chunks.len();
+                return Ok(None);
+            };
+            self.load_chunk(k)?;
+            self.next_chunk = k + 1;
+        }
+    }
+
+    fn message(&self) -> &[u8] {
+        &self.chunk[self.msg.clone()]
+    }
+
+    fn place(&self) -> String {
+        format!(
+            "chunk at byte {}, message record at chunk byte {}",
+            self.chunk_pos, self.msg_at
+        )
+    }
+}
+
+fn read_exact(input: &mut Input, buf: &mut [u8], pos: u64) -> Result<()> {
+    input.reader.read_exact(buf).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::UnexpectedEof {
+            Error::format(
+                &input.path,
+                format!("byte {pos}"),
+                format!("the file ends inside a {}-byte read", buf.len()),
+            )
+        } else {
+            Error::io(&input.path, e)
+        }
+    })
+}
+
+/// Topic the writers put events on (rpg_dvs_ros' and ESIM's).
+pub const DVS_TOPIC: &str = "/dvs/events";
+/// Chunk size the writer aims at before compression (`rosbag record`'s default, 768 KiB).
+const CHUNK_BYTES: usize = 768 << 10;
+
+/// How the writers cut a stream into messages: one message per `window_us` of event time (windows
+/// aligned to multiples of it), at most `max_events` events each (a longer window is split).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MessageSplit {
+    /// Window, µs.
+    pub window_us: i64,
+    /// Most events per message.
+    pub max_events: usize,
+}
+
+impl Default for MessageSplit {
+    /// 1/30 s windows, `rpg_dvs_ros`' default `streaming_rate` of 30 messages per second (its
+    /// `max_events` default, 0, sets no cap; here 2^20 keeps each message a few MiB).
+    fn default() -> Self {
+        MessageSplit {
+            window_us: 33_333,
+            max_events: 1 << 20,
+        }
+    }
+}
+
+/// Cuts time-ordered events into messages by [`MessageSplit`]: feeds ranges of each batch.
+#[derive(Clone, Debug, Default)]
+pub struct Windows {
+    split: MessageSplit,
+    /// Window index of the open message, and its events so far.
+    open: Option<i64>,
+    n: usize,
+}
+
+impl Windows {
+    /// Cutting by `split`.
+    pub fn new(split: MessageSplit) -> Windows {
+        Windows {
+            split,
+            open: None,
+            n: 0,
+        }
+    }
+
+    /// Splits `t` into runs for messages: calls `f(range, ends_message)` for each run of events of one
+    /// message (`ends_message` when the run closes it).
+    pub fn cut(&mut self, t: &[i64], mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
+        let w = self.split.window_us.max(1);
+        let mut i = 0;
+        while i < t.len() {
+            let k = t[i].div_euclid(w);
+            match self.open {
+                Some(o) if k <= o && self.n < self.split.max_events => {}
+                Some(_) => {
+                    f(i..i, true)?;
+                    self.open = Some(k);
+                    self.n = 0;
+                }
+                None => {
+                    self.open = Some(k);
+                    self.n = 0;
+                }
+            }
+            let o = self.open.expect("an open window");
+            let room = self.split.max_events - self.n;
+            // Events before the next window's start (one compare per event, no division).
+            let end = o.saturating_add(1).saturating_mul(w);
+            let stop = t.len().min(i + room);
+            let j = i + t[i..stop].iter().position(|&x| x >= end).unwrap_or(stop - i);
+            self.n += j - i;
+            f(i..j, false)?;
+            i = j;
+        }
+        Ok(())
+    }
+
+    /// Closes the open message, if any: calls `f` with an empty run ending it.
+    pub fn finish(&mut self, mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
+        if self.open.take().is_some() {
+            f(0..0, true)?;
+        }
+        Ok(())
+    }
+}
+
+/// A record header from its fields.
+fn record_header(fields: &[(&str, &[u8])]) -> Vec<u8> {
+    let mut h = Vec::new();
+    for (k, v) in fields {
+        h.extend_from_slice(&((k.len() + 1 + v.len()) as u32).to_le_bytes());
+        h.extend_from_slice(k.as_bytes());
+        h.push(b'=');
+        h.extend_from_slice(v);
+    }
+    h
+}
+
+/// Appends a record (header fields and data) to `out`.
+fn push_record(out: &mut Vec<u8>, fields: &[(&str, &[u8])], data: &[u8]) {
+    let h = record_header(fields);
+    out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(data);
+}
+
+/// A ROS `time` field value (u32 s, u32 ns) from ns.
+fn time_field(ns: i64) -> [u8; 8] {
+    let s = (ns / 1_000_000_000) as u32;
+    let n = (ns % 1_000_000_000) as u32;
+    let mut b = [0u8; 8];
+    b[..4].copy_from_slice(&s.to_le_bytes());
+    b[4..].copy_from_slice(&n.to_le_bytes());
+    b
+}
+
+/// Chunk compression the writer uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Compression {
+    None,
+    Lz4,
+    Bz2,
+}
+
+/// Writes a ROS 1 bag of `dvs_msgs/EventArray` messages.
+pub struct BagSink {
+    file: crate::io::atomic::AtomicFile,
+    path: std::path::PathBuf,
+    info: crate::formats::StreamInfo,
+    compression: Compression,
+    windows: Windows,
+    /// The open message's events, serialised (13 bytes each) and counted, and its last time.
+    events: Vec<u8>,
+    n: u32,
+    last_t: i64,
+    seq: u32,
+    /// The current chunk's records, its (time, offset) index and time span.
+    chunk: Vec<u8>,
+    index: Vec<u8>,
+    chunk_msgs: u32,
+    span: (i64, i64),
+    /// Bytes written so far.
+    pos: u64,
+    /// (position, start, end, messages) per chunk written.
+    infos: Vec<(u64, i64, i64, u32)>,
+    conn_data: Vec<u8>,
+    wrote_conn: bool,
+    scratch: Vec<u8>,
+}
+
+/// Creates a bag writer (`compression`: `none`, the default, `lz4` or `bz2`).
+pub fn create(
+    path: &std::path::Path,
+    info: &crate::formats::StreamInfo,
+    opts: &crate::formats::SinkOptions,
+) -> Result<Box<dyn crate::formats::EventSink>> {
+    let compression = match opts.compression.as_deref().map(|c| c.to_ascii_lowercase()) {
+        None => Compression::None,
+        Some(c) => match c.as_str() {
+            "none" => Compression::None,
+            "lz4" => Compression::Lz4,
+            "bz2" | "bzip2" => Compression::Bz2,
+            _ => {
+                return Err(Error::param(
+                    "--compression",
+                    format!("'{c}': bag chunks are none, lz4 or bz2"),
+                ))
+            }
+        },
+    };
+    if info.width > u32::MAX as usize || info.width > 65_536 || info.height > 65_536 {
+        return Err(Error::param("sensor size", "dvs_msgs/Event holds 16-bit coordinates"));
+    }
+    let mut file = crate::io::atomic::AtomicFile::create_seekable(path, &opts.outputs)?;
+    let mut conn = Vec::new();
+    let meta: Vec<(String, String)> = super::write_meta(info)
+        .into_iter()
+        .map(|(k, v)| (format!("{META_PREFIX}{k}"), v))
+        .collect();
+    let mut fields: Vec<(&str, &[u8])> = vec![
+        ("topic", DVS_TOPIC.as_bytes()),
+        ("type", b"dvs_msgs/EventArray"),
+        ("md5sum", super::msgs::DVS_ARRAY_MD5.as_bytes()),
+        ("message_definition", super::msgs::DVS_ARRAY_DEF.as_bytes()),
+        ("callerid", b"/chromadvs"),
+        ("latching", b"0"),
+    ];
+    for (k, v) in &meta {
+        fields.push((k.as_str(), v.as_bytes()));
+    }
+    conn.extend_from_slice(&record_header(&fields));
+    let mut head = MAGIC.to_vec();
+    bag_header(&mut head, 0, 0, 0);
+    use std::io::Write;
+    file.write_all(&head).map_err(|e| Error::io(path, e))?;
+    Ok(Box::new(BagSink {
+        file,
+        path: path.to_path_buf(),
+        info: info.clone(),
+        compression,
+        windows: Windows::new(MessageSplit::default()),
+        events: Vec::new(),
+        n: 0,
+        last_t: 0,
+        seq: 0,
+        chunk: Vec::with_capacity(CHUNK_BYTES + (1 << 16)),
+        index: Vec::new(),
+        chunk_msgs: 0,
+        span: (i64::MAX, i64::MIN),
+        pos: head.len() as u64,
+        infos: Vec::new(),
+        conn_data: conn,
+        wrote_conn: false,
+        scratch: Vec::new(),
+    }))
+}
+
+/// The bag header record, padded to 4096 bytes.
+fn bag_header(out: &mut Vec<u8>, index_pos: u64, conns: u32, chunks: u32) {
+    let h = record_header(&[
+        ("op", &[0x03]),
+        ("index_pos", &index_pos.to_le_bytes()),
+        ("conn_count", &conns.to_le_bytes()),
+        ("chunk_count", &chunks.to_le_bytes()),
+    ]);
+    let pad = 4096 - 8 - h.len();
+    out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&(pad as u32).to_le_bytes());
+    out.resize(out.len() + pad, b' ');
+}
+
+impl BagSink {
+    fn connection_record(&self, out: &mut Vec<u8>) {
+        push_record(
+            out,
+            &[
+                ("op", &[0x07]),
+                ("conn", &0u32.to_le_bytes()),
+                ("topic", DVS_TOPIC.as_bytes()),
+            ],
+            &self.conn_data,
+        );
+    }
+
+    /// Ends the open message: its record into the chunk.
+    fn end_message(&mut self) -> Result<()> {
+        if self.n == 0 {
+            return Ok(());
+        }
+        if !self.wrote_conn {
+            let mut c = std::mem::take(&mut self.chunk);
+            self.connection_record(&mut c);
+            self.chunk = c;
+            self.wrote_conn = true;
+        }
+        let stamp = self.last_t * 1000;
+        let mut m = super::msgs::Wr::new(Ser::Ros1, 32 + self.events.len());
+        m.header(self.seq, stamp);
+        m.u32(self.info.height as u32);
+        m.u32(self.info.width as u32);
+        m.u32(self.n);
+        let offset = self.chunk.len() as u32;
+        let time = time_field(stamp);
+        let h = record_header(&[("op", &[0x02]), ("conn", &0u32.to_le_bytes()), ("time", &time)]);
+        self.chunk.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        self.chunk.extend_from_slice(&h);
+        self.chunk
+            .extend_from_slice(&((m.b.len() + self.events.len()) as u32).to_le_bytes());
+        self.chunk.extend_from_slice(&m.b);
+        self.chunk.extend_from_slice(&self.events);
+        self.index.extend_from_slice(&time);
+        self.index.extend_from_slice(&offset.to_le_bytes());
+        self.chunk_msgs += 1;
+        self.span = (self.span.0.min(stamp), self.span.1.max(stamp));
+        self.seq = self.seq.wrapping_add(1);
+        self.events.clear();
+        self.n = 0;
+        if self.chunk.len() >= CHUNK_BYTES {
+            self.flush_chunk()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the current chunk and its index record.
+    fn flush_chunk(&mut self) -> Result<()> {
+        if self.chunk_msgs == 0 {
+            return Ok(());
+        }
+        let size = self.chunk.len() as u32;
+        let (name, data): (&[u8], &[u8]) = match self.compression {
+            Compression::None => (b"none", &self.chunk),
+            Compression::Lz4 => {
+                use std::io::Write;
+                self.scratch.clear();
+                let mut enc = lz4_flex::frame::FrameEncoder::new(std::mem::take(&mut self.scratch));
+                enc.write_all(&self.chunk).map_err(|e| Error::io(&self.path, e))?;
+                self.scratch = enc
+                    .finish()
+                    .map_err(|e| Error::io(&self.path, std::io::Error::other(e)))?;
+                (b"lz4", &self.scratch)
+            }
+            Compression::Bz2 => {
+                use std::io::Write;
+                self.scratch.clear();
+                let mut enc =
+                    bzip2::write::BzEncoder::new(std::mem::take(&mut self.scratch), bzip2::Compression::default());
+                enc.write_all(&self.chunk).map_err(|e| Error::io(&self.path, e))?;
+                self.scratch = enc.finish().map_err(|e| Error::io(&self.path, e))?;
+                (b"bz2", &self.scratch)
+            }
+        };
+        // The chunk record's header, then its data straight from the buffer.
+        let h = record_header(&[("op", &[0x05]), ("compression", name), ("size", &size.to_le_bytes())]);
+        let mut out = Vec::with_capacity(h.len() + 8);
+        out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        out.extend_from_slice(&h);
+        out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+        let chunk_pos = self.pos;
+        {
+            use std::io::Write;
+            self.file.write_all(&out).map_err(|e| Error::io(&self.path, e))?;
+            self.file.write_all(data).map_err(|e| Error::io(&self.path, e))?;
+        }
+        self.pos += (out.len() + data.len()) as u64;
+        out.clear();
+        push_record(
+            &mut out,
+            &[
+                ("op", &[0x04]),
+                ("ver", &1u32.to_le_bytes()),
+                ("conn", &0u32.to_le_bytes()),
+                ("count", &self.chunk_msgs.to_le_bytes()),
+            ],
+            &self.index,
+        );
+        self.infos.push((chunk_pos, self.span.0, self.span.1, self.chunk_msgs));
+        self.write(&out)?;
+        self.chunk.clear();
+        self.index.clear();
+        self.chunk_msgs = 0;
+        self.span = (i64::MAX, i64::MIN);
+        Ok(())
+    }
+
+    fn write(&mut self, b: &[u8]) -> Result<()> {
+        use std::io::Write;
+        self.file.write_all(b).map_err(|e| Error::io(&self.path, e))?;
+        self.pos += b.len() as u64;
+        Ok(())
+    }
+}
+
+impl crate::formats::EventSink for BagSink {
+    fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
+        let n = b.len();
+        if let Some(i) = (0..n).find(|&i| b.t[i] < 0 || b.t[i] >= (u32::MAX as i64) * 1_000_000) {
+            return Err(Error::param(
+                "event times",
+                format!(
+                    "{}: t = {} µs cannot be a ROS time (0 to 2^32 s)",
+                    self.path.display(),
+                    b.t[i]
+                ),
+            ));
+        }
+        let mut w = std::mem::take(&mut self.windows);
+        let r = w.cut(&b.t[..n], |r, ends| {
+            // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.
+            let at = self.events.len();
+            self.events.resize(at + r.len() * 13, 0);
+            let cols = b.t[r.clone()]
+                .iter()
+                .zip(&b.x[r.clone()])
+                .zip(&b.y[r.clone()])
+                .zip(&b.p[r.clone()]);
+            for (e, (((&t, &x), &y), &p)) in self.events[at..].chunks_exact_mut(13).zip(cols) {
+                let mut a = [0u8; 13];
+                a[0..2].copy_from_slice(&x.to_le_bytes());
+                a[2..4].copy_from_slice(&y.to_le_bytes());
+                a[4..8].copy_from_slice(&((t / 1_000_000) as u32).to_le_bytes());
+                a[8..12].copy_from_slice(&((t % 1_000_000 * 1000) as u32).to_le_bytes());
+                a[12] = p as u8;
+                e.copy_from_slice(&a);
+            }
+            if let Some(i) = r.clone().last() {
+                self.last_t = b.t[i];
+            }
+            self.n += r.len() as u32;
+            if ends {
+                self.end_message()?;
+            }
+            Ok(())
+        });
+        self.windows = w;
+        r
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<()> {
+        let mut w = std::mem::take(&mut self.windows);
+        w.finish(|_, _| self.end_message())?;
+        self.end_message()?;
+        self.flush_chunk()?;
+        let index_pos = self.pos;
+        let mut out = Vec::new();
+        self.connection_record(&mut out);
+        for &(pos, start, end, count) in &self.infos {
+            let mut data = Vec::with_capacity(8);
+            data.extend_from_slice(&0u32.to_le_bytes());
+            data.extend_from_slice(&count.to_le_bytes());
+            push_record(
+                &mut out,
+                &[
+                    ("op", &[0x06]),
+                    ("ver", &1u32.to_le_bytes()),
+                    ("chunk_pos", &pos.to_le_bytes()),
+                    ("start_time", &time_field(start)),
+                    ("end_time", &time_field(end)),
+                    ("count", &1u32.to_le_bytes()),
+                ],
+                &data,
+            );
+        }
+        self.write(&out)?;
+        let mut head = Vec::new();
+        bag_header(&mut head, index_pos, 1, self.infos.len() as u32);
+        use std::io::{Seek, Write};
+        let path = self.path.clone();
+        self.file
+            .seek(SeekFrom::Start(MAGIC.len() as u64))
+            .map_err(|e| Error::io(&path, e))?;
+        self.file.write_all(&head).map_err(|e| Error::io(&path, e))?;
+        self.file.commit()
+    }
+}

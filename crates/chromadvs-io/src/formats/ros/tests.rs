@@ -1,0 +1,264 @@
+//! ROS readers against the real recordings and hand-built containers.
+
+use crate::formats::{open_source, read_all, EventSource, SourceOptions};
+use std::path::PathBuf;
+
+fn ros_dir() -> Option<PathBuf> {
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real/ros");
+    if d.exists() {
+        Some(d)
+    } else {
+        crate::test_skips::skip(&format!("skipping: {} not found", d.display()));
+        None
+    }
+}
+
+fn on_count(src: &mut dyn EventSource) -> (u64, u64, Vec<i64>) {
+    let b = read_all(src).unwrap();
+    (b.len() as u64, b.p.iter().filter(|&&p| p).count() as u64, b.t)
+}
+
+/// The README's counts: 343,474 events, 125,183 ON, 4,157 trigger words, on a 640 × 480 sensor.
+#[test]
+fn real_evt3_bag_decodes_to_the_readme_counts() {
+    let Some(d) = ros_dir() else { return };
+    let mut s = open_source(&d.join("evt3_640x480.bag"), &SourceOptions::default()).unwrap();
+    assert_eq!(s.format(), "bag");
+    assert_eq!((s.info().width, s.info().height), (640, 480));
+    let (n, on, _) = on_count(s.as_mut());
+    assert_eq!((n, on), (343_474, 125_183));
+    assert_eq!(s.extras().triggers, 4_157);
+    let topics = s.topics();
+    assert_eq!(topics.len(), 1);
+    assert_eq!(topics[0].name, "/event_camera/events");
+    assert_eq!(topics[0].msg_type, "event_camera_msgs/EventPacket");
+    assert_eq!(topics[0].messages, 517);
+}
+
+/// The README's counts for the DAVIS346 MCAP (571,266 events, about 36.9 % ON, 346 × 260), read
+/// through its rosbag2 folder (whose `metadata.yaml` leaves `storage_identifier` empty) and directly.
+#[test]
+fn real_libcaer_cmp_mcap_decodes_to_the_readme_counts() {
+    let Some(d) = ros_dir() else { return };
+    let dir = d.join("libcaer_cmp_davis346");
+    for path in [dir.clone(), dir.join("test_events_2_0.mcap")] {
+        let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+        assert_eq!(s.format(), "mcap");
+        assert_eq!((s.info().width, s.info().height), (346, 260));
+        let (n, on, t) = on_count(s.as_mut());
+        assert_eq!(n, 571_266);
+        let share = on as f64 / n as f64;
+        assert!((share - 0.369).abs() < 0.0005, "{share}");
+        // Times are time_base (ns since the epoch, 2025-04-09) plus µs offsets.
+        assert!(t[0] > 1_744_227_144_000_000 && t[0] < 1_744_227_146_000_000, "{}", t[0]);
+        let topics = s.topics();
+        assert_eq!(topics.len(), 1);
+        assert_eq!(topics[0].msg_type, "event_camera_msgs/msg/EventPacket");
+        assert_eq!(topics[0].messages, 100);
+    }
+}
+
+/// The README's counts for the libcaer rosbag2 SQLite file (334,331 events, 181,908 ON, 640 × 480),
+/// through its folder and directly; the libcaer counter rolls over inside it, and the times stay
+/// monotonic across the rollover.
+#[test]
+fn real_libcaer_db3_decodes_to_the_readme_counts_across_the_rollover() {
+    let Some(d) = ros_dir() else { return };
+    let dir = d.join("libcaer_rollover");
+    for path in [dir.clone(), dir.join("libcaer_rollover_0.db3")] {
+        let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+        assert_eq!(s.format(), "db3");
+        assert_eq!((s.info().width, s.info().height), (640, 480));
+        let (n, on, t) = on_count(s.as_mut());
+        assert_eq!((n, on), (334_331, 181_908));
+        let back = t.windows(2).filter(|w| w[1] < w[0]).count();
+        assert_eq!(back, 0, "times step back {back} times");
+        // The recording lasts 1.99 s (metadata.yaml): so do its event times.
+        let span = t[t.len() - 1] - t[0];
+        assert!((1_500_000..2_100_000).contains(&span), "{span} µs");
+        let topics = s.topics();
+        assert_eq!(topics[0].messages, 201);
+    }
+}
+
+fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> crate::event::EventBatch {
+    let mut m = crate::formats::fuzzing::Mutator::new(seed);
+    let mut b = crate::event::EventBatch::with_capacity(n);
+    let mut t = t0;
+    for _ in 0..n {
+        t += m.below(30) as i64;
+        b.t.push(t);
+        b.x.push(m.below(w as usize) as u16);
+        b.y.push(m.below(h as usize) as u16);
+        b.p.push(m.below(2) == 1);
+    }
+    b
+}
+
+fn colour_info() -> crate::formats::StreamInfo {
+    let mut info = crate::formats::StreamInfo::new(346, 260, crate::sensor::Cfa::parse("RG/GB").unwrap());
+    info.sensor_name = "davis346-color".into();
+    info.theta_on = 0.25;
+    info.theta_off = 0.3;
+    info
+}
+
+/// Every compression: the events come back exactly, with the CFA, thresholds and sensor name from our
+/// connection header fields, and the messages cut at 1/30 s windows.
+#[test]
+fn bag_writer_round_trips_events_and_metadata() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let ev = stream(200_000, 346, 260, 5_000_000, 3);
+    let info = colour_info();
+    for c in ["none", "lz4", "bz2"] {
+        let path = dir.path().join(format!("ev_{c}.bag"));
+        let opts = SinkOptions {
+            compression: Some(c.into()),
+            ..Default::default()
+        };
+        let mut sink = create_sink(&path, &opts, &info).unwrap();
+        sink.write_batch(&ev.slice(0..70_000)).unwrap();
+        sink.write_batch(&ev.slice(70_000..200_000)).unwrap();
+        sink.finish().unwrap();
+        let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+        assert_eq!(s.format(), "bag");
+        assert_eq!(s.info().cfa.to_string(), "RG/GB");
+        assert_eq!((s.info().theta_on, s.info().theta_off), (0.25, 0.3));
+        assert_eq!(s.info().sensor_name, "davis346-color");
+        let back = read_all(s.as_mut()).unwrap();
+        assert_eq!(back, ev, "{c}");
+        // One message per 33,333 µs window that holds events.
+        let windows: std::collections::BTreeSet<i64> = ev.t.iter().map(|t| t / 33_333).collect();
+        let topics = s.topics();
+        assert_eq!(topics[0].name, "/dvs/events");
+        assert_eq!(topics[0].msg_type, "dvs_msgs/EventArray");
+        assert_eq!(topics[0].messages, windows.len() as u64, "{c}");
+    }
+}
+
+/// Both MCAP message kinds and every compression: the events come back exactly (evt3 times through the
+/// writer's offset, recorded in our metadata record), with the metadata, from the summary.
+#[test]
+fn mcap_writer_round_trips_events_and_metadata() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    // Times past 2^24 µs, so the evt3 offset matters.
+    let ev = stream(150_000, 346, 260, 40_000_000, 5);
+    let info = colour_info();
+    for format in ["mcap", "mcap-dvs"] {
+        for c in ["none", "zstd", "lz4"] {
+            let path = dir.path().join(format!("ev_{format}_{c}.mcap"));
+            let opts = SinkOptions {
+                format: Some(format.into()),
+                compression: Some(c.into()),
+                ..Default::default()
+            };
+            let mut sink = create_sink(&path, &opts, &info).unwrap();
+            sink.write_batch(&ev.slice(0..1)).unwrap();
+            sink.write_batch(&ev.slice(1..150_000)).unwrap();
+            sink.finish().unwrap();
+            let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+            assert_eq!(s.format(), "mcap");
+            assert_eq!(s.info().cfa.to_string(), "RG/GB", "{format} {c}");
+            assert_eq!((s.info().theta_on, s.info().theta_off), (0.25, 0.3));
+            let back = read_all(s.as_mut()).unwrap();
+            assert_eq!(back, ev, "{format} {c}");
+            let windows: std::collections::BTreeSet<i64> = ev.t.iter().map(|t| t / 33_333).collect();
+            assert_eq!(s.topics()[0].messages, windows.len() as u64);
+        }
+    }
+}
+
+/// `--sensor`'s CFA and thresholds apply to bags that record none; ours keep their own.
+#[test]
+fn cfa_from_options_unless_our_metadata_records_one() {
+    use crate::formats::{create_sink, SinkOptions};
+    let given = SourceOptions {
+        cfa: Some(crate::sensor::Cfa::parse("GR/BG").unwrap()),
+        thresholds: Some((0.5, 0.5)),
+        ..Default::default()
+    };
+    if let Some(d) = ros_dir() {
+        let s = open_source(&d.join("evt3_640x480.bag"), &given).unwrap();
+        assert_eq!(s.info().cfa.to_string(), "GR/BG");
+        assert_eq!(s.info().theta_on, 0.5);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ours.bag");
+    let mut sink = create_sink(&path, &SinkOptions::default(), &colour_info()).unwrap();
+    sink.write_batch(&stream(100, 346, 260, 0, 1)).unwrap();
+    sink.finish().unwrap();
+    let s = open_source(&path, &given).unwrap();
+    assert_eq!(s.info().cfa.to_string(), "RG/GB");
+    assert_eq!(s.info().theta_on, 0.25);
+}
+
+fn topic(name: &str, ty: &str, count: u64) -> super::Topic {
+    super::Topic {
+        name: name.into(),
+        msg_type: ty.into(),
+        ser: super::msgs::Ser::Cdr,
+        definition: String::new(),
+        count,
+        meta: Vec::new(),
+    }
+}
+
+/// The default is the one event topic; several or none are errors listing every topic; `--topic` must
+/// name an event topic that exists.
+#[test]
+fn topic_choice() {
+    let p = std::path::Path::new("x.mcap");
+    let topics = vec![
+        topic("/imu", "sensor_msgs/msg/Imu", 40),
+        topic("/dvs/events", "dvs_msgs/msg/EventArray", 7),
+    ];
+    assert_eq!(super::choose_topic(p, &topics, None).unwrap(), 1);
+    let mut two = topics.clone();
+    two.push(topic("/cam2/events", "event_camera_msgs/msg/EventPacket", 3));
+    let e = super::choose_topic(p, &two, None).unwrap_err().to_string();
+    assert!(e.contains("2 event topics: pass --topic NAME"), "{e}");
+    assert!(e.contains("/imu (sensor_msgs/msg/Imu, 40 messages)"), "{e}");
+    assert!(
+        e.contains("/cam2/events (event_camera_msgs/msg/EventPacket, 3 messages)"),
+        "{e}"
+    );
+    assert_eq!(super::choose_topic(p, &two, Some("/cam2/events")).unwrap(), 2);
+    let e = super::choose_topic(p, &two, Some("/imu")).unwrap_err().to_string();
+    assert!(e.contains("not an event message"), "{e}");
+    let e = super::choose_topic(p, &two, Some("/none")).unwrap_err().to_string();
+    assert!(e.contains("'/none' is not in x.mcap"), "{e}");
+    let e = super::choose_topic(p, &topics[..1], None).unwrap_err().to_string();
+    assert!(e.contains("no topic holds event messages"), "{e}");
+}
+
+/// Cut files give one-line errors naming the file and the place; a tiny memory budget gives a limit
+/// error before the chunk's buffer is allocated.
+#[test]
+fn truncated_files_and_small_budgets_fail_cleanly() {
+    let Some(d) = ros_dir() else { return };
+    for (name, file) in [
+        ("evt3_640x480.bag", d.join("evt3_640x480.bag")),
+        ("x.mcap", d.join("libcaer_cmp_davis346/test_events_2_0.mcap")),
+        ("x.db3", d.join("libcaer_rollover/libcaer_rollover_0.db3")),
+    ] {
+        let bytes = std::fs::read(&file).unwrap();
+        let cut = bytes[..bytes.len() / 2].to_vec();
+        let r = crate::formats::open_input(crate::formats::Input::from_bytes(name, cut), &SourceOptions::default())
+            .and_then(|mut s| read_all(s.as_mut()));
+        let e = r.unwrap_err().to_string();
+        let placed = e.contains("byte") || e.contains("page") || e.contains("row");
+        assert!(e.starts_with(name) && placed, "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        let tiny = SourceOptions {
+            limits: crate::limits::Limits::with_max_bytes(4096),
+            ..Default::default()
+        };
+        let r = open_source(&file, &tiny).and_then(|mut s| read_all(s.as_mut()));
+        match r {
+            Err(crate::Error::Limit { .. }) => {}
+            other => panic!("{name}: {:?}", other.map(|b| b.len())),
+        }
+    }
+}
