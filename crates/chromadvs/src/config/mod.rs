@@ -764,57 +764,63 @@ pub fn override_list(o: &PixelOverrides) -> Vec<(&'static str, f64)> {
     .collect()
 }
 
+/// What a sink records for a run of `sensor` with `config` on `input` (a description): sensor, CFA,
+/// thresholds and every parameter. It holds no thread count, path of a sensor file or time of day, so
+/// equal runs give equal headers. [`PreparedSimulation::stream_info`] and the Python bindings use it.
+pub fn run_stream_info(s: &Sensor, config: &SimulationConfig, realism: Realism, input: &str) -> StreamInfo {
+    let mut info = StreamInfo::new(s.width, s.height, s.cfa.clone());
+    info.sensor_name = s.name.clone();
+    info.theta_on = s.pixel.theta_on;
+    info.theta_off = s.pixel.theta_off;
+    let mut p: Vec<(String, String)> = vec![
+        ("input".into(), input.to_string()),
+        ("sensor_description".into(), s.description.clone()),
+        ("fill_factor".into(), num(s.fill_factor)),
+        ("qe_source".into(), s.qe_source.clone()),
+        (
+            "primaries_nm".into(),
+            s.primaries_nm.iter().map(|v| num(*v)).collect::<Vec<_>>().join(","),
+        ),
+        (
+            "input_gamma".into(),
+            match config.input_gamma {
+                InputGamma::Srgb => "srgb".into(),
+                InputGamma::Linear => "linear".into(),
+            },
+        ),
+        ("log_eps".into(), num(config.log_eps)),
+        ("seed".into(), config.seed.to_string()),
+        ("realism".into(), realism.name().into()),
+    ];
+    for (k, v) in pixel_param_list(&s.pixel) {
+        if k != "theta_on" && k != "theta_off" {
+            p.push((k.into(), num(v)));
+        }
+    }
+    for ch in Channel::ALL {
+        for (k, v) in override_list(s.channel.get(ch)) {
+            p.push((format!("channel.{ch}.{k}"), num(v)));
+        }
+    }
+    match &config.aps {
+        Some(a) => {
+            p.push(("aps_fps".into(), num(a.fps)));
+            p.push(("aps_exposure_us".into(), num(a.exposure_us)));
+            p.push(("aps_read_noise_dn".into(), num(a.read_noise_dn)));
+            p.push(("aps_bits".into(), a.bits.to_string()));
+        }
+        None => p.push(("aps".into(), "off".into())),
+    }
+    p.push(("time_rounding".into(), "nearest microsecond".into()));
+    info.params = p;
+    info
+}
+
 impl PreparedSimulation {
     /// What the sink records: sensor, CFA, thresholds and every parameter of the run. It holds no
     /// thread count, path of a sensor file or time of day, so equal runs give equal headers.
     pub fn stream_info(&self) -> StreamInfo {
-        let s = &self.sensor;
-        let mut info = StreamInfo::new(s.width, s.height, s.cfa.clone());
-        info.sensor_name = s.name.clone();
-        info.theta_on = s.pixel.theta_on;
-        info.theta_off = s.pixel.theta_off;
-        let mut p: Vec<(String, String)> = vec![
-            ("input".into(), self.input_description.clone()),
-            ("sensor_description".into(), s.description.clone()),
-            ("fill_factor".into(), num(s.fill_factor)),
-            ("qe_source".into(), s.qe_source.clone()),
-            (
-                "primaries_nm".into(),
-                s.primaries_nm.iter().map(|v| num(*v)).collect::<Vec<_>>().join(","),
-            ),
-            (
-                "input_gamma".into(),
-                match self.config.input_gamma {
-                    InputGamma::Srgb => "srgb".into(),
-                    InputGamma::Linear => "linear".into(),
-                },
-            ),
-            ("log_eps".into(), num(self.config.log_eps)),
-            ("seed".into(), self.config.seed.to_string()),
-            ("realism".into(), self.realism.name().into()),
-        ];
-        for (k, v) in pixel_param_list(&s.pixel) {
-            if k != "theta_on" && k != "theta_off" {
-                p.push((k.into(), num(v)));
-            }
-        }
-        for ch in Channel::ALL {
-            for (k, v) in override_list(s.channel.get(ch)) {
-                p.push((format!("channel.{ch}.{k}"), num(v)));
-            }
-        }
-        match &self.config.aps {
-            Some(a) => {
-                p.push(("aps_fps".into(), num(a.fps)));
-                p.push(("aps_exposure_us".into(), num(a.exposure_us)));
-                p.push(("aps_read_noise_dn".into(), num(a.read_noise_dn)));
-                p.push(("aps_bits".into(), a.bits.to_string()));
-            }
-            None => p.push(("aps".into(), "off".into())),
-        }
-        p.push(("time_rounding".into(), "nearest microsecond".into()));
-        info.params = p;
-        info
+        run_stream_info(&self.sensor, &self.config, self.realism, &self.input_description)
     }
 
     /// Runs the simulation on `threads` worker threads (all cores when `None`), writing the event file,

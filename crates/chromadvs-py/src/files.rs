@@ -1,0 +1,202 @@
+//! `chromadvs.read`, `chromadvs.open` and `chromadvs.write`: every event format the CLI reads and
+//! writes, through chromadvs-io's sources and sinks. Reading and writing run with the GIL released.
+
+use crate::error::IntoPy;
+use crate::events::{parse_cfa, Events};
+use chromadvs::formats::{self, EventSource, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::io::output::Outputs;
+use chromadvs::EventBatch;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+/// Source options from the Python keywords.
+fn source_options(
+    format: Option<String>,
+    sensor_size: Option<(usize, usize)>,
+    cfa: Option<&str>,
+) -> PyResult<SourceOptions> {
+    Ok(SourceOptions {
+        format,
+        sensor_size,
+        cfa: cfa.map(parse_cfa).transpose()?,
+        ..SourceOptions::default()
+    })
+}
+
+/// Reads the whole file at `path`.
+#[pyfunction]
+#[pyo3(signature = (path, format = None, sensor_size = None, cfa = None))]
+pub fn read(
+    py: Python<'_>,
+    path: PathBuf,
+    format: Option<String>,
+    sensor_size: Option<(usize, usize)>,
+    cfa: Option<&str>,
+) -> PyResult<Events> {
+    let opts = source_options(format, sensor_size, cfa)?;
+    let (batch, info) = py
+        .allow_threads(|| -> chromadvs::Result<(EventBatch, StreamInfo)> {
+            let mut src = formats::open_source(&path, &opts)?;
+            let all = formats::read_all(src.as_mut())?;
+            Ok((all, src.info().clone()))
+        })
+        .py()?;
+    Ok(Events::from_batch(py, batch, Arc::new(info)))
+}
+
+/// A file opened for reading in chunks of `n_events` events or of `window_us` µs.
+#[pyclass(module = "chromadvs._chromadvs", name = "Reader")]
+pub struct Reader {
+    /// The decoder (a `Mutex` because Python objects may be shared between threads).
+    source: Mutex<Box<dyn EventSource>>,
+    info: Arc<StreamInfo>,
+    n_events: usize,
+    window_us: Option<i64>,
+    /// Events read but not yet handed out (time windows).
+    pending: EventBatch,
+    /// End of the next time window, µs.
+    window_end: Option<i64>,
+    done: bool,
+}
+
+#[pymethods]
+impl Reader {
+    #[new]
+    #[pyo3(signature = (path, n_events = None, window_us = None, format = None, sensor_size = None, cfa = None))]
+    fn new(
+        py: Python<'_>,
+        path: PathBuf,
+        n_events: Option<usize>,
+        window_us: Option<i64>,
+        format: Option<String>,
+        sensor_size: Option<(usize, usize)>,
+        cfa: Option<&str>,
+    ) -> PyResult<Reader> {
+        if n_events == Some(0) || window_us.is_some_and(|w| w <= 0) {
+            return Err(PyValueError::new_err("n_events and window_us must be positive"));
+        }
+        if n_events.is_some() && window_us.is_some() {
+            return Err(PyValueError::new_err("give n_events or window_us, not both"));
+        }
+        let opts = source_options(format, sensor_size, cfa)?;
+        let source = py.allow_threads(|| formats::open_source(&path, &opts)).py()?;
+        let info = Arc::new(source.info().clone());
+        Ok(Reader {
+            source: Mutex::new(source),
+            info,
+            n_events: n_events.unwrap_or(1 << 20),
+            window_us,
+            pending: EventBatch::default(),
+            window_end: None,
+            done: false,
+        })
+    }
+
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<Events>> {
+        let batch = match self.window_us {
+            None => self.next_count(py)?,
+            Some(w) => self.next_window(py, w)?,
+        };
+        Ok(batch.map(|b| Events::from_batch(py, b, self.info.clone())))
+    }
+
+    /// Sensor width, pixels.
+    #[getter]
+    fn width(&self) -> usize {
+        self.info.width
+    }
+
+    /// Sensor height, pixels.
+    #[getter]
+    fn height(&self) -> usize {
+        self.info.height
+    }
+
+    /// The format read (e.g. `"aedat4"`).
+    #[getter]
+    fn format(&self) -> &'static str {
+        self.source.lock().map(|s| s.format().name()).unwrap_or("")
+    }
+}
+impl Reader {
+    fn fill(&mut self, py: Python<'_>, want: usize) -> PyResult<()> {
+        let source = self
+            .source
+            .get_mut()
+            .map_err(|_| PyValueError::new_err("reader poisoned by an earlier panic"))?;
+        let pending = &mut self.pending;
+        let mut done = self.done;
+        py.allow_threads(|| -> chromadvs::Result<()> {
+            while !done && pending.len() < want {
+                if source.read_batch(pending, want - pending.len())? == 0 {
+                    done = true;
+                }
+            }
+            Ok(())
+        })
+        .py()?;
+        self.done = done;
+        Ok(())
+    }
+
+    fn next_count(&mut self, py: Python<'_>) -> PyResult<Option<EventBatch>> {
+        self.fill(py, self.n_events)?;
+        if self.pending.is_empty() {
+            return Ok(None);
+        }
+        Ok(Some(std::mem::take(&mut self.pending)))
+    }
+
+    fn next_window(&mut self, py: Python<'_>, w: i64) -> PyResult<Option<EventBatch>> {
+        loop {
+            if self.pending.is_empty() {
+                self.fill(py, 1 << 16)?;
+                if self.pending.is_empty() {
+                    return Ok(None);
+                }
+            }
+            let end = *self.window_end.get_or_insert(self.pending.t[0] + w);
+            let cut = self.pending.t.partition_point(|&t| t < end);
+            if cut < self.pending.len() || self.done {
+                let out = self.pending.slice(0..cut);
+                self.pending = self.pending.slice(cut..self.pending.len());
+                self.window_end = Some(end + w);
+                return Ok(Some(out));
+            }
+            let more = self.pending.len() + (1 << 16);
+            self.fill(py, more)?;
+        }
+    }
+}
+
+/// Writes `events` to `path` in `format` (default: from the extension).
+#[pyfunction]
+#[pyo3(signature = (events, path, format = None, compression = None, overwrite = false))]
+pub fn write(
+    py: Python<'_>,
+    events: &Events,
+    path: PathBuf,
+    format: Option<String>,
+    compression: Option<String>,
+    overwrite: bool,
+) -> PyResult<()> {
+    let batch = events.to_batch(py)?;
+    let info = events.info().clone();
+    let opts = SinkOptions {
+        format,
+        compression,
+        outputs: Outputs::new(overwrite),
+    };
+    py.allow_threads(|| -> chromadvs::Result<()> {
+        let mut sink = formats::create_sink(&path, &opts, &info)?;
+        sink.write_batch(&batch)?;
+        sink.finish()
+    })
+    .py()
+}

@@ -1,0 +1,276 @@
+//! `chromadvs.simulate` and `chromadvs.Simulator`: frames (NumPy arrays) or any input the CLI takes
+//! (a path, `stimulus:NAME`) to colour events, with every `chromadvs simulate` option as a keyword.
+//!
+//! Options arrive as JSON (the Python wrapper serialises the keywords) and are read into the CLI's
+//! own [`SimulateOptions`] (same names, same defaults, unknown names refused), so the two interfaces
+//! cannot drift apart. Each frame is simulated with the GIL released; between frames the caller's
+//! signals are checked, so Ctrl-C stops a long run within a frame.
+
+use crate::error::IntoPy;
+use crate::events::Events;
+use chromadvs::config::{run_stream_info, SimulateOptions};
+use chromadvs::formats::StreamInfo;
+use chromadvs::frames::{Frame, Pixels};
+use chromadvs::sensor::Sensor;
+use chromadvs::simulate::SimulationConfig;
+use chromadvs::simulate::Simulator as Core;
+use chromadvs::EventBatch;
+use numpy::{PyArrayDyn, PyArrayMethods};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use std::sync::Arc;
+
+/// `SimulateOptions` from the JSON of the Python keywords.
+fn options(json: &str) -> PyResult<SimulateOptions> {
+    serde_json::from_str(json).map_err(|e| PyValueError::new_err(format!("simulate options: {e}")))
+}
+
+/// A rayon pool of `threads` threads, or `None` for the global pool (all cores).
+fn pool(threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
+    match threads {
+        Some(0) => Err(PyValueError::new_err("threads: 0 (must be at least 1)")),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map(Some)
+            .map_err(|e| PyValueError::new_err(format!("cannot start {n} threads: {e}"))),
+        None => Ok(None),
+    }
+}
+
+/// One frame of `array` ((H, W, 3) or (H, W), uint8, uint16 or float32) as the simulator's input.
+fn frame_from(array: &Bound<'_, PyAny>, t_s: f64, width: usize, height: usize) -> PyResult<Frame> {
+    fn pixels<T: numpy::Element + Copy>(a: &Bound<'_, PyArrayDyn<T>>, grey: bool) -> PyResult<Vec<T>> {
+        let view = a.try_readonly()?;
+        let v = view.as_array();
+        Ok(if grey {
+            v.iter().flat_map(|&g| [g, g, g]).collect()
+        } else {
+            v.iter().copied().collect()
+        })
+    }
+    let shape: Vec<usize> = array
+        .getattr("shape")?
+        .extract()
+        .map_err(|_| PyTypeError::new_err("a frame must be a NumPy array"))?;
+    let grey = match shape.as_slice() {
+        [h, w] if (*w, *h) == (width, height) => true,
+        [h, w, 3] if (*w, *h) == (width, height) => false,
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "frame of shape {shape:?}: expected ({height}, {width}, 3) or ({height}, {width})"
+            )))
+        }
+    };
+    let px = if let Ok(a) = array.downcast::<PyArrayDyn<u8>>() {
+        Pixels::Rgb8(pixels(a, grey)?)
+    } else if let Ok(a) = array.downcast::<PyArrayDyn<u16>>() {
+        Pixels::Rgb16(pixels(a, grey)?)
+    } else if let Ok(a) = array.downcast::<PyArrayDyn<f32>>() {
+        Pixels::RgbF32(pixels(a, grey)?)
+    } else {
+        let dtype = array.getattr("dtype")?.str()?.to_string();
+        return Err(PyTypeError::new_err(format!(
+            "frames of dtype {dtype}: use uint8, uint16 or float32 (1.0 = full scale)"
+        )));
+    };
+    if !(t_s.is_finite() && t_s >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "frame time {t_s} s: must be finite and >= 0"
+        )));
+    }
+    Ok(Frame {
+        t_s,
+        width,
+        height,
+        pixels: px,
+    })
+}
+
+/// A streaming simulator: frames in one by one, events out.
+#[pyclass(module = "chromadvs._chromadvs", name = "Simulator")]
+pub struct Simulator {
+    core: Core,
+    info: Arc<StreamInfo>,
+    pool: Option<rayon::ThreadPool>,
+    last_t: Option<f64>,
+}
+
+impl Simulator {
+    fn create(options_json: &str, width: Option<usize>, height: Option<usize>) -> PyResult<Simulator> {
+        let opts = options(options_json)?;
+        let mut sensor = opts.resolve_sensor().py()?;
+        if let (Some(w), Some(h)) = (width, height) {
+            sensor = sensor.with_size(w, h);
+        }
+        let config = opts.resolve_config().py()?;
+        let info = run_stream_info(&sensor, &config, opts.realism().py()?, "NumPy frames (Python)");
+        Simulator::from_parts(sensor, config, info, pool(opts.threads)?)
+    }
+
+    fn from_parts(
+        sensor: Sensor,
+        config: SimulationConfig,
+        info: StreamInfo,
+        pool: Option<rayon::ThreadPool>,
+    ) -> PyResult<Simulator> {
+        let core = Core::new(sensor, config).py()?;
+        let info = Arc::new(info);
+        Ok(Simulator {
+            core,
+            info,
+            pool,
+            last_t: None,
+        })
+    }
+
+    /// Simulates one frame with the GIL released.
+    fn step(&mut self, py: Python<'_>, frame: Frame) -> PyResult<EventBatch> {
+        if let Some(t) = self.last_t {
+            if frame.t_s <= t {
+                return Err(PyValueError::new_err(format!(
+                    "frame time {} s: must be after the previous frame's {t} s",
+                    frame.t_s
+                )));
+            }
+        }
+        self.last_t = Some(frame.t_s);
+        let (core, pool) = (&mut self.core, &self.pool);
+        py.allow_threads(|| {
+            let mut out = EventBatch::default();
+            let mut aps = Vec::new();
+            let mut run = || core.process_frame(&frame, &mut out, &mut aps);
+            match pool {
+                Some(p) => p.install(run),
+                None => run(),
+            }
+            .map(|_| out)
+        })
+        .py()
+    }
+}
+
+#[pymethods]
+impl Simulator {
+    #[new]
+    #[pyo3(signature = (options_json, width, height))]
+    fn new(options_json: &str, width: usize, height: usize) -> PyResult<Simulator> {
+        Simulator::create(options_json, Some(width), Some(height))
+    }
+
+    /// Simulates `frame` at `t_s` seconds; returns the events since the previous frame.
+    fn feed(&mut self, py: Python<'_>, frame: &Bound<'_, PyAny>, t_s: f64) -> PyResult<Events> {
+        let f = frame_from(frame, t_s, self.info.width, self.info.height)?;
+        let batch = self.step(py, f)?;
+        Ok(Events::from_batch(py, batch, self.info.clone()))
+    }
+
+    /// Ends the stream: events still held back (the last frame's ordering window).
+    fn finish(&mut self, py: Python<'_>) -> Events {
+        let mut out = EventBatch::default();
+        self.core.finish(&mut out);
+        Events::from_batch(py, out, self.info.clone())
+    }
+
+    /// Sensor width, pixels.
+    #[getter]
+    fn width(&self) -> usize {
+        self.info.width
+    }
+
+    /// Sensor height, pixels.
+    #[getter]
+    fn height(&self) -> usize {
+        self.info.height
+    }
+
+    /// Frames simulated so far.
+    #[getter]
+    fn frames(&self) -> u64 {
+        self.core.frames()
+    }
+}
+
+/// Appends `b` to `all`.
+fn append(all: &mut EventBatch, b: EventBatch) {
+    all.t.extend_from_slice(&b.t);
+    all.x.extend_from_slice(&b.x);
+    all.y.extend_from_slice(&b.y);
+    all.p.extend_from_slice(&b.p);
+}
+
+/// Simulates a whole array of frames `(T, H, W[, 3])` at `times_s`.
+#[pyfunction]
+#[pyo3(signature = (frames, times_s, options_json, progress = None))]
+pub fn simulate_array(
+    py: Python<'_>,
+    frames: &Bound<'_, PyAny>,
+    times_s: Vec<f64>,
+    options_json: &str,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<Events> {
+    let shape: Vec<usize> = frames.getattr("shape")?.extract()?;
+    if shape.len() < 3 || shape.len() > 4 || (shape.len() == 4 && shape[3] != 3) {
+        return Err(PyValueError::new_err(format!(
+            "frames of shape {shape:?}: expected (T, H, W, 3) or (T, H, W)"
+        )));
+    }
+    if times_s.len() != shape[0] {
+        return Err(PyValueError::new_err(format!(
+            "{} frame times for {} frames",
+            times_s.len(),
+            shape[0]
+        )));
+    }
+    let mut sim = Simulator::create(options_json, Some(shape[2]), Some(shape[1]))?;
+    let mut all = EventBatch::default();
+    for (k, &t) in times_s.iter().enumerate() {
+        let f = frame_from(&frames.get_item(k)?, t, shape[2], shape[1])?;
+        append(&mut all, sim.step(py, f)?);
+        py.check_signals()?;
+        if let Some(cb) = &progress {
+            cb.call1((k + 1, shape[0]))?;
+        }
+    }
+    let mut rest = EventBatch::default();
+    sim.core.finish(&mut rest);
+    append(&mut all, rest);
+    Ok(Events::from_batch(py, all, sim.info.clone()))
+}
+
+/// Simulates any input the CLI reads (`stimulus:NAME`, an image folder, a GIF, a video).
+#[pyfunction]
+#[pyo3(signature = (input, options_json, progress = None))]
+pub fn simulate_input(
+    py: Python<'_>,
+    input: &str,
+    options_json: &str,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<Events> {
+    let mut opts = options(options_json)?;
+    opts.input = Some(input.to_string());
+    // The events stay in memory: the output is only named for the checks `prepare` makes.
+    opts.output = Some("events.null".into());
+    opts.format = Some("null".into());
+    let mut prepared = opts.prepare().py()?;
+    let total = prepared.source.len_hint();
+    let info = prepared.stream_info();
+    let pool = pool(prepared.threads)?;
+    let mut sim = Simulator::from_parts(prepared.sensor.clone(), prepared.config.clone(), info, pool)?;
+    let mut all = EventBatch::default();
+    let mut k = 0usize;
+    loop {
+        let next = py.allow_threads(|| prepared.source.next_frame()).py()?;
+        let Some(frame) = next else { break };
+        append(&mut all, sim.step(py, frame)?);
+        py.check_signals()?;
+        k += 1;
+        if let Some(cb) = &progress {
+            cb.call1((k, total))?;
+        }
+    }
+    let mut rest = EventBatch::default();
+    sim.core.finish(&mut rest);
+    append(&mut all, rest);
+    Ok(Events::from_batch(py, all, sim.info.clone()))
+}

@@ -1,0 +1,219 @@
+"""chromadvs: colour event cameras (colour DVS) from Python, NumPy in and out.
+
+Simulate colour events from frames held in memory or from any input the command line reads, read and
+write every event format chromadvs knows, and turn events into the arrays learning pipelines use::
+
+    import numpy as np, chromadvs
+    frames = np.random.default_rng(0).integers(0, 256, (10, 48, 64, 3), dtype=np.uint8)
+    ev = chromadvs.simulate(frames, np.arange(10) / 100.0, sensor="davis346-color", seed=1)
+    ev.t, ev.x, ev.y, ev.p          # int64 µs, uint16, uint16, uint8 (1 = ON)
+    ev.channel                      # CFA channel of each event (0 R, 1 G, 2 B, 3 W)
+    chromadvs.write(ev, "events.aedat4")
+    grid = chromadvs.voxel_grid(chromadvs.read("events.aedat4"), n_bins=5)
+
+Times are in microseconds (int64) in events and seconds (float) for frames. Every long call releases
+the GIL and can be stopped with Ctrl-C; errors are ``ValueError`` (bad input or parameter, with the
+file and place) or ``OSError`` (a file that cannot be read or written).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Any, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _chromadvs as _native
+from ._chromadvs import Events, Reader, channel_histogram, histogram, time_surface, voxel_grid
+
+__version__: str = _native.__version__
+
+__all__ = [
+    "Events",
+    "Reader",
+    "Simulator",
+    "simulate",
+    "read",
+    "open",
+    "write",
+    "histogram",
+    "channel_histogram",
+    "voxel_grid",
+    "time_surface",
+]
+
+# Options of `chromadvs simulate` that name output files: in Python the events come back in memory.
+_FILE_OPTIONS = frozenset(
+    {"input", "output", "format", "compression", "save_frames", "noise_labels", "aps_dir", "quiet",
+     "summary_json", "overwrite"}
+)
+# Options that only apply when the input is a path or a stimulus.
+_INPUT_OPTIONS = frozenset({"fps", "size", "resize", "resize_fit", "duration", "illuminant"})
+
+
+def _options_json(sensor: str, options: dict, array_input: bool) -> str:
+    bad = sorted(set(options) & _FILE_OPTIONS)
+    if bad:
+        raise ValueError(
+            f"option(s) {', '.join(bad)} name output files; in Python the events are returned "
+            "(write them with chromadvs.write)"
+        )
+    if array_input:
+        bad = sorted(set(options) & _INPUT_OPTIONS)
+        if bad:
+            raise ValueError(f"option(s) {', '.join(bad)} apply to a path or stimulus input, not to arrays")
+    d = {"sensor": os.fspath(sensor)}
+    for k, v in options.items():
+        if v is None:
+            continue
+        if isinstance(v, os.PathLike):
+            v = os.fspath(v)
+        elif isinstance(v, np.generic):
+            v = v.item()
+        d[k] = v
+    return json.dumps(d)
+
+
+class _Progress:
+    """A one-line progress counter on stderr."""
+
+    def __init__(self, what: str):
+        self.what = what
+
+    def __call__(self, done: int, total: Optional[int]) -> None:
+        of = f"/{total}" if total else ""
+        sys.stderr.write(f"\r{self.what}: {done}{of} frames")
+        if total and done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def simulate(
+    frames: Union[np.ndarray, str, os.PathLike],
+    times_s: Optional[Sequence[float]] = None,
+    sensor: Union[str, os.PathLike] = "sdavis192",
+    *,
+    progress: bool = False,
+    **options: Any,
+) -> Events:
+    """Simulates the colour events of a video.
+
+    Parameters
+    ----------
+    frames
+        A NumPy array ``(T, H, W, 3)`` (RGB) or ``(T, H, W)`` (grey), ``uint8``, ``uint16`` or
+        ``float32`` (1.0 = full scale), sRGB-encoded unless ``input_gamma="linear"``; or any input of
+        ``chromadvs simulate``: a video file, an image folder, a GIF, ``"stimulus:checker"``.
+    times_s
+        Time of each frame, seconds, increasing (arrays only). Default: ``k / fps`` with ``fps``
+        (default 1000).
+    sensor
+        A preset (``"sdavis192"``, ``"davis346-color"``, ``"mono"``) or a sensor TOML file. The sensor
+        takes the frames' size.
+    progress
+        Show a frame counter on stderr.
+    **options
+        Every option of ``chromadvs simulate`` under its config-file name, with the same default:
+        ``theta_on``, ``theta_off`` (log units), ``sigma_theta``, ``refractory_us`` (µs), ``cutoff_hz``,
+        ``leak_hz``, ``shot_hz``, ``hot_pixel_fraction``, ``hot_pixel_hz``, ``realism``
+        (``"ideal"``/``"typical"``), ``seed``, ``input_gamma`` (``"srgb"``/``"linear"``), ``log_eps``,
+        ``qe``, ``ir_cut_nm``, ``primaries_nm``, ``threads``; for path inputs also ``fps``, ``size``,
+        ``resize``, ``resize_fit``, ``duration``, ``illuminant``.
+
+    Returns
+    -------
+    Events
+        Every event, time-ordered, with the sensor's metadata.
+    """
+    cb = _Progress("simulate") if progress else None
+    if isinstance(frames, (str, os.PathLike)):
+        if times_s is not None:
+            raise ValueError("times_s applies to arrays; a path or stimulus input has its own frame times")
+        return _native.simulate_input(os.fspath(frames), _options_json(sensor, options, False), cb)
+    arr = np.asarray(frames)
+    if times_s is None:
+        fps = options.pop("fps", None) or 1000.0
+        times_s = np.arange(arr.shape[0]) / float(fps)
+    times = [float(t) for t in np.asarray(times_s, dtype=np.float64).ravel()]
+    return _native.simulate_array(arr, times, _options_json(sensor, options, True), cb)
+
+
+class Simulator:
+    """A streaming simulator for frames produced one by one (a data loader)::
+
+        sim = chromadvs.Simulator("davis346-color", width=346, height=260, seed=1)
+        for t, frame in video:
+            events = sim.feed(frame, t)
+        events = sim.finish()
+
+    Feeding the frames of one ``simulate`` call gives the same events (concatenated).
+    """
+
+    def __init__(self, sensor: Union[str, os.PathLike] = "sdavis192", *, width: int, height: int, **options: Any):
+        self._native = _native.Simulator(_options_json(sensor, options, True), int(width), int(height))
+
+    def feed(self, frame: np.ndarray, t_s: float) -> Events:
+        """Simulates ``frame`` (``(H, W, 3)`` or ``(H, W)``, ``uint8``/``uint16``/``float32``) at
+        ``t_s`` seconds (after the previous frame's); returns the events this frame completed."""
+        return self._native.feed(np.asarray(frame), float(t_s))
+
+    def finish(self) -> Events:
+        """Ends the stream and returns the events still held back for time ordering."""
+        return self._native.finish()
+
+    @property
+    def width(self) -> int:
+        """Sensor width, pixels."""
+        return self._native.width
+
+    @property
+    def height(self) -> int:
+        """Sensor height, pixels."""
+        return self._native.height
+
+    @property
+    def frames(self) -> int:
+        """Frames simulated so far."""
+        return self._native.frames
+
+
+def read(
+    path: Union[str, os.PathLike],
+    *,
+    format: Optional[str] = None,
+    sensor_size: Optional[tuple] = None,
+    cfa: Optional[str] = None,
+) -> Events:
+    """Reads every event of ``path`` (any format ``chromadvs info`` reads; ``format`` overrides
+    detection, ``sensor_size=(w, h)`` and ``cfa`` (e.g. ``"RG/GB"``) where the file records none)."""
+    return _native.read(os.fspath(path), format, sensor_size, cfa)
+
+
+def open(
+    path: Union[str, os.PathLike],
+    *,
+    n_events: Optional[int] = None,
+    window_us: Optional[int] = None,
+    format: Optional[str] = None,
+    sensor_size: Optional[tuple] = None,
+    cfa: Optional[str] = None,
+) -> Reader:
+    """Opens ``path`` for reading in bounded memory: iterating gives ``Events`` chunks of
+    ``n_events`` events (default 2**20) or of ``window_us`` µs time windows."""
+    return Reader(os.fspath(path), n_events, window_us, format, sensor_size, cfa)
+
+
+def write(
+    events: Events,
+    path: Union[str, os.PathLike],
+    format: Optional[str] = None,
+    *,
+    compression: Optional[str] = None,
+    overwrite: bool = False,
+) -> None:
+    """Writes ``events`` to ``path`` in ``format`` (default: from the extension; every format
+    ``chromadvs convert`` writes). The file appears under its name only once complete; an existing
+    file is an error unless ``overwrite``."""
+    _native.write(events, os.fspath(path), format, compression, overwrite)

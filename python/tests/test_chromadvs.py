@@ -1,0 +1,280 @@
+"""Tests of the Python package, run by crates/chromadvs-py/tests/python.rs (or directly with the
+built package on sys.path): `python python/tests/test_chromadvs.py`.
+
+Expected values come from the pixel model (log-intensity steps over the threshold), the CFA layout,
+the formats' own round trips, the representations' definitions and the real recordings' independent
+counts in ../shared/data/real/README.md, not from this package's output.
+"""
+
+import math
+import os
+import sys
+import tempfile
+import threading
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+import chromadvs
+
+SHARED = Path(os.environ.get("CHROMADVS_SHARED", Path(__file__).resolve().parents[3] / "shared"))
+
+
+def step_frames(v0, v1, h=6, w=8, dtype=np.float32):
+    """Two uniform grey frames: v0 then v1 (full scale 1.0)."""
+    return np.stack([np.full((h, w), v0), np.full((h, w), v1)]).astype(dtype)
+
+
+def test_step_gives_the_threshold_crossings():
+    # Ideal mono pixels, linear input: L = ln(I + eps); a step 0.2 -> 0.8 crosses the ON threshold
+    # floor(dL / theta_on) times in every pixel, and nothing else happens.
+    theta, eps = 0.25, 1e-3
+    n = math.floor(math.log((0.8 + eps) / (0.2 + eps)) / theta)
+    ev = chromadvs.simulate(step_frames(0.2, 0.8), [0.0, 0.01], sensor="mono", input_gamma="linear",
+                            theta_on=theta, log_eps=eps)
+    assert len(ev) == n * 6 * 8, (len(ev), n)
+    assert ev.p.dtype == np.uint8 and np.all(ev.p == 1)
+    assert ev.t.dtype == np.int64 and np.all(np.diff(ev.t) >= 0)
+    assert ev.t.min() > 0 and ev.t.max() <= 10_000
+    counts = np.bincount(ev.y.astype(np.int64) * 8 + ev.x, minlength=48)
+    assert np.all(counts == n), counts
+    # The reverse step gives OFF events, floor(dL / theta_off) per pixel.
+    off = chromadvs.simulate(step_frames(0.8, 0.2), [0.0, 0.01], sensor="mono", input_gamma="linear",
+                             theta_off=0.2, log_eps=eps)
+    m = math.floor(math.log((0.8 + eps) / (0.2 + eps)) / 0.2)
+    assert len(off) == m * 48 and np.all(off.p == 0)
+
+
+def test_dtypes_agree():
+    # The same scene as uint8, uint16 and float32 codes gives the same events.
+    f8 = (step_frames(0.2, 0.8) * 255).round().astype(np.uint8)
+    f16 = f8.astype(np.uint16) * 257
+    f32 = f8.astype(np.float32) / 255
+    runs = [chromadvs.simulate(f, [0.0, 0.01], sensor="mono", seed=3) for f in (f8, f16, f32)]
+    for r in runs[1:]:
+        assert np.array_equal(r.t, runs[0].t) and np.array_equal(r.x, runs[0].x)
+
+
+def test_streaming_equals_one_call_and_seed_reproduces():
+    rng = np.random.default_rng(1)
+    frames = rng.integers(0, 256, (6, 20, 24, 3), dtype=np.uint8)
+    times = np.arange(6) / 200.0
+    opts = dict(sensor="davis346-color", realism="typical", seed=7)
+    whole = chromadvs.simulate(frames, times, **opts)
+    again = chromadvs.simulate(frames, times, threads=1, **opts)
+    sim = chromadvs.Simulator(width=24, height=20, **opts)
+    parts = [sim.feed(f, t) for f, t in zip(frames, times)] + [sim.finish()]
+    assert sim.frames == 6
+    for col in "txyp":
+        a = getattr(whole, col)
+        assert np.array_equal(a, getattr(again, col)), col
+        assert np.array_equal(a, np.concatenate([getattr(p, col) for p in parts])), col
+    assert len(whole) > 0
+
+
+def test_metadata_and_channels():
+    frames = np.random.default_rng(2).integers(0, 256, (3, 8, 10, 3), dtype=np.uint8)
+    ev = chromadvs.simulate(frames, [0, 0.01, 0.02], sensor="davis346-color", theta_on=0.3)
+    assert (ev.width, ev.height) == (10, 8)
+    assert ev.cfa == "RG/GB", ev.cfa
+    assert ev.sensor == "davis346-color" and ev.theta_on == 0.3
+    assert ev.params["seed"] == "0"
+    # RG/GB: R at even x, even y; B at odd x, odd y; G elsewhere (channel 0 R, 1 G, 2 B).
+    expect = np.where((ev.x % 2 == 0) & (ev.y % 2 == 0), 0,
+                      np.where((ev.x % 2 == 1) & (ev.y % 2 == 1), 2, 1))
+    assert np.array_equal(ev.channel, expect)
+
+
+def test_indexing_slicing_and_time_windows():
+    ev = chromadvs.Events(np.array([0, 5, 5, 9, 20], np.int64), np.array([0, 1, 2, 3, 4], np.uint16),
+                          np.zeros(5, np.uint16), np.array([1, 0, 1, 1, 0], np.uint8), width=5, height=1)
+    assert len(ev) == 5 and ev[1] == (5, 1, 0, 0) and ev[-1] == (20, 4, 0, 0)
+    s = ev[1:4]
+    assert len(s) == 3 and np.shares_memory(s.t, ev.t)
+    w = ev.between(5, 20)
+    assert list(w.t) == [5, 5, 9]
+    assert len(ev[ev.p == 1]) == 3
+    arr = ev.to_numpy()
+    assert arr.dtype.names == ("t", "x", "y", "p") and arr["p"].dtype == np.bool_
+    assert list(arr["x"]) == [0, 1, 2, 3, 4]
+    for bad in (lambda: ev[5], lambda: ev["x"]):
+        try:
+            bad()
+        except (IndexError, TypeError):
+            pass
+        else:
+            raise AssertionError("bad index accepted")
+    try:
+        chromadvs.Events(np.array([3, 1], np.int64), np.zeros(2, np.uint16), np.zeros(2, np.uint16),
+                         np.zeros(2, np.uint8), width=2, height=2)
+    except ValueError as e:
+        assert "non-decreasing" in str(e)
+    else:
+        raise AssertionError("unordered times accepted")
+
+
+WRITABLE = ["txt", "csv", "aedat2", "aedat3", "aedat4", "evt2", "evt3", "dat", "h5", "h5-v2e", "h5-dsec",
+            "npy", "npz"]
+EXT = {"h5-v2e": "h5", "h5-dsec": "h5"}
+
+
+def test_every_format_round_trips():
+    frames = np.random.default_rng(3).integers(0, 256, (4, 16, 20, 3), dtype=np.uint8)
+    ev = chromadvs.simulate(frames, np.arange(4) / 100.0, sensor="davis346-color", seed=1)
+    assert len(ev) > 100
+    with tempfile.TemporaryDirectory() as d:
+        for f in WRITABLE:
+            path = Path(d) / f"e_{f}.{EXT.get(f, f)}"
+            chromadvs.write(ev, path, format=f)
+            back = chromadvs.read(path, sensor_size=(20, 16))
+            for col in "txyp":
+                assert np.array_equal(getattr(back, col), getattr(ev, col)), (f, col)
+            assert (back.width, back.height) == (20, 16), f
+        # An existing file is kept unless overwrite=True.
+        p = Path(d) / "e_txt.txt"
+        try:
+            chromadvs.write(ev, p)
+        except (OSError, ValueError) as e:
+            assert "e_txt.txt" in str(e), e
+        else:
+            raise AssertionError("existing file replaced without overwrite")
+        chromadvs.write(ev[:10], p, overwrite=True)
+        assert len(chromadvs.read(p)) == 10
+
+
+def test_chunked_reading_in_bounded_pieces():
+    path = SHARED / "data/real/dvxplorer_sample.aedat4"
+    whole = chromadvs.read(path)
+    # The README's independent count (faery, dv-processing).
+    assert len(whole) == 111_954 and int(whole.p.sum()) == 55_023
+    assert (whole.width, whole.height) == (320, 240)
+    chunks = list(chromadvs.open(path, n_events=10_000))
+    assert all(len(c) <= 10_000 for c in chunks)
+    assert np.array_equal(np.concatenate([c.t for c in chunks]), whole.t)
+    windows = list(chromadvs.open(path, window_us=50_000))
+    t0 = whole.t[0]
+    for k, c in enumerate(windows):
+        if len(c):
+            assert c.t.min() >= t0 + 50_000 * k and c.t.max() < t0 + 50_000 * (k + 1), k
+    assert sum(len(c) for c in windows) == len(whole)
+
+
+def test_real_recordings_read_to_their_counts():
+    for name, n, on in [("gen3_evt2.raw", 521_252, 185_861), ("ncars_sample.dat", 2_009, 1_350)]:
+        ev = chromadvs.read(SHARED / "data/real" / name)
+        assert (len(ev), int(ev.p.sum())) == (n, on), name
+
+
+def test_representations_follow_their_definitions():
+    ev = chromadvs.Events(np.array([0, 50, 100], np.int64), np.array([0, 1, 1], np.uint16),
+                          np.array([0, 0, 1], np.uint16), np.array([1, 0, 1], np.uint8), width=2, height=2,
+                          cfa="RG/GB")
+    h = chromadvs.histogram(ev, n_time_bins=2)
+    assert h.shape == (2, 2, 2, 2) and h.dtype == np.uint32
+    assert h[0, 1, 0, 0] == 1 and h[1, 0, 0, 1] == 1 and h[1, 1, 1, 1] == 1 and h.sum() == 3
+    v = chromadvs.voxel_grid(ev, n_bins=3)
+    # tau = 2 t / 100: 0 -> bin 0; 50 -> bin 1 (tau 1.0); 100 -> bin 2.
+    assert v.shape == (3, 2, 2) and v.dtype == np.float32
+    assert v[0, 0, 0] == 1 and v[1, 0, 1] == -1 and v[2, 1, 1] == 1 and abs(v.sum() - 1) < 1e-6
+    ts = chromadvs.time_surface(ev, tau_us=100.0)
+    assert ts.shape == (2, 2, 2)
+    assert abs(ts[1, 0, 0] - math.exp(-1.0)) < 1e-6 and ts[1, 1, 1] == 1.0 and ts[0, 0, 1] == np.float32(math.exp(-0.5))
+    c = chromadvs.channel_histogram(ev)
+    assert c.shape == (4, 2, 2, 2)
+    assert c[0, 1, 0, 0] == 1 and c[1, 0, 0, 1] == 1 and c[2, 1, 1, 1] == 1 and c.sum() == 3
+
+
+def test_errors_name_the_file_and_place():
+    with tempfile.TemporaryDirectory() as d:
+        missing = Path(d) / "nope.aedat4"
+        try:
+            chromadvs.read(missing)
+        except OSError as e:
+            assert "nope.aedat4" in str(e)
+        else:
+            raise AssertionError("missing file read")
+        bad = Path(d) / "bad.txt"
+        bad.write_text("0.1 1 2 1\nnot an event\n")
+        try:
+            chromadvs.read(bad, sensor_size=(4, 4))
+        except ValueError as e:
+            assert "bad.txt" in str(e) and "line 2" in str(e), e
+        else:
+            raise AssertionError("corrupt file read")
+    for call in (lambda: chromadvs.simulate(step_frames(0.1, 0.2), [0, 1], theta_onn=0.2),
+                 lambda: chromadvs.simulate(step_frames(0.1, 0.2), [0, 1], theta_on=-1),
+                 lambda: chromadvs.simulate(step_frames(0.1, 0.2), [0, 1, 2]),
+                 lambda: chromadvs.simulate(step_frames(0.1, 0.2), [0, 1], output="x.txt"),
+                 lambda: chromadvs.simulate(step_frames(0.1, 0.2), [1, 0])):
+        try:
+            call()
+        except ValueError:
+            pass
+        else:
+            raise AssertionError("bad option accepted")
+    try:
+        chromadvs.simulate(step_frames(0.1, 0.2).astype(np.float64), [0, 1])
+    except TypeError as e:
+        assert "float64" in str(e)
+    else:
+        raise AssertionError("float64 frames accepted")
+
+
+def test_stimulus_input_equals_the_cli():
+    opts = dict(duration=0.1, fps=200, seed=1, realism="typical")
+    ev = chromadvs.simulate("stimulus:checker", sensor="sdavis192", **opts)
+    assert (ev.width, ev.height) == (32, 32) and ev.cfa == "RG/BW" and len(ev) > 0
+    cli = os.environ.get("CHROMADVS_CLI")
+    if not cli:
+        print("  (no CHROMADVS_CLI: the comparison with the command line was not run)")
+        return
+    import subprocess
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "cli.npz"
+        subprocess.run([cli, "simulate", "stimulus:checker", "--sensor", "sdavis192", "--duration", "0.1",
+                        "--fps", "200", "--seed", "1", "--realism", "typical", "--quiet", "-o", str(out)],
+                       check=True)
+        back = chromadvs.read(out)
+    for col in "txyp":
+        assert np.array_equal(getattr(back, col), getattr(ev, col)), col
+    assert back.params == ev.params
+
+
+def test_gil_is_released_during_simulation():
+    frames = np.random.default_rng(4).integers(0, 256, (40, 120, 160, 3), dtype=np.uint8)
+    ticks = []
+    stop = threading.Event()
+
+    def tick():
+        while not stop.is_set():
+            ticks.append(1)
+            stop.wait(0.001)
+
+    th = threading.Thread(target=tick)
+    th.start()
+    n0 = len(ticks)
+    chromadvs.simulate(frames, np.arange(40) / 100.0, sensor="davis346-color", threads=1)
+    ran = len(ticks) - n0
+    stop.set()
+    th.join()
+    assert ran > 5, f"the other thread ran only {ran} times during simulate"
+
+
+def main():
+    tests = [(k, v) for k, v in sorted(globals().items()) if k.startswith("test_") and callable(v)]
+    failed = 0
+    for name, fn in tests:
+        try:
+            fn()
+            print(f"ok   {name}")
+        except Exception:
+            failed += 1
+            print(f"FAIL {name}")
+            traceback.print_exc()
+    print(f"python tests: {len(tests) - failed} passed, {failed} failed")
+    sys.exit(1 if failed else 0)
+
+
+if __name__ == "__main__":
+    main()
