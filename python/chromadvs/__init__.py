@@ -38,6 +38,7 @@ __all__ = [
     "read",
     "open",
     "write",
+    "reconstruct",
     "histogram",
     "channel_histogram",
     "voxel_grid",
@@ -217,3 +218,43 @@ def write(
     ``chromadvs convert`` writes). The file appears under its name only once complete; an existing
     file is an error unless ``overwrite``."""
     _native.write(events, os.fspath(path), format, compression, overwrite)
+
+
+def reconstruct(
+    events: Events,
+    method: Optional[str] = None,
+    *,
+    bin_ms: Optional[float] = None,
+    frame_times_s: Optional[Sequence[float]] = None,
+    start_s: Optional[float] = None,
+    end_s: Optional[float] = None,
+    init: Optional[str] = None,
+    white_balance: Optional[str] = None,
+    demosaic: Optional[str] = None,
+    cutoff_hz: Optional[float] = None,
+    anchor: Optional[str] = None,
+    sensor: Optional[Union[str, os.PathLike]] = None,
+    theta_on: Optional[float] = None,
+    theta_off: Optional[float] = None,
+    return_log: bool = False,
+):
+    """Reconstructs colour frames from ``events`` with ``chromadvs reconstruct``'s pipeline.
+
+    ``method`` is ``"naive"``, ``"poisson"``, ``"complementary"`` or ``"learned"`` (default: the best
+    events-only method, as the CLI). Frames every ``bin_ms`` ms (default 2) from ``start_s``, or at
+    ``frame_times_s`` (seconds); ``init`` is ``"white"``, ``"gray"``, a frame file, or ``"aps"``;
+    ``sensor`` (a preset or TOML) and ``theta_on``/``theta_off`` (log units) fill in what the events
+    do not record. The other keywords are the CLI's flags of the same names.
+
+    Returns ``(frames, times_s)``: ``frames`` ``(N, H, W, 3)`` ``uint8`` display sRGB, ``times_s``
+    ``(N,)`` float64 seconds; with ``return_log=True`` also the ``(N, H, W)`` float32 mosaic log
+    brightness before demosaicking (natural log of the photocurrent) and the run's summary dict.
+    """
+    frames, times, log, summary = _native.reconstruct(
+        events, method, bin_ms, None if frame_times_s is None else [float(t) for t in frame_times_s], start_s,
+        end_s, init, white_balance, demosaic, cutoff_hz, anchor, None if sensor is None else os.fspath(sensor),
+        theta_on, theta_off,
+    )
+    if return_log:
+        return frames, times, log, summary
+    return frames, times

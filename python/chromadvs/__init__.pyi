@@ -129,3 +129,22 @@ def voxel_grid(events: Events, n_bins: int = 5) -> npt.NDArray[np.float32]:
     """(n_bins, H, W) E2VID voxel grid, bilinear in time, +1 ON / -1 OFF."""
 def time_surface(events: Events, tau_us: float = 50000.0, t_ref_us: Optional[int] = None) -> npt.NDArray[np.float32]:
     """(2, H, W) exp(-(t_ref - t_last) / tau) per polarity."""
+def reconstruct(
+    events: Events,
+    method: Optional[str] = None,
+    *,
+    bin_ms: Optional[float] = None,
+    frame_times_s: Optional[Sequence[float]] = None,
+    start_s: Optional[float] = None,
+    end_s: Optional[float] = None,
+    init: Optional[str] = None,
+    white_balance: Optional[str] = None,
+    demosaic: Optional[str] = None,
+    cutoff_hz: Optional[float] = None,
+    anchor: Optional[str] = None,
+    sensor: Optional[PathLike] = None,
+    theta_on: Optional[float] = None,
+    theta_off: Optional[float] = None,
+    return_log: bool = False,
+) -> Any:
+    """(frames (N, H, W, 3) uint8 sRGB, times_s (N,) float64) [, log (N, H, W) float32, summary]."""

@@ -1,5 +1,5 @@
-"""Tests of the Python package, run by crates/chromadvs-py/tests/python.rs (or directly with the
-built package on sys.path): `python python/tests/test_chromadvs.py`.
+"""Tests of the Python package (pytest), run by crates/chromadvs-py/tests/python.rs against the
+extension the test build made, or with an installed package: `python -m pytest python/tests`.
 
 Expected values come from the pixel model (log-intensity steps over the threshold), the CFA layout,
 the formats' own round trips, the representations' definitions and the real recordings' independent
@@ -241,6 +241,44 @@ def test_stimulus_input_equals_the_cli():
     assert back.params == ev.params
 
 
+def test_reconstruct_equals_the_cli():
+    ev = chromadvs.simulate("stimulus:checker-wave", sensor="sdavis192", duration=0.2, fps=200, seed=1)
+    frames, times, log, summary = chromadvs.reconstruct(ev, "naive", init="white", bin_ms=5, start_s=0.0,
+                                                        return_log=True)
+    assert frames.dtype == np.uint8 and frames.shape[1:] == (32, 32, 3) and log.shape == frames.shape[:3]
+    # One frame per 5 ms bin from 0 to the last event: frame k at 5k ms.
+    assert np.allclose(times, np.arange(len(times)) * 0.005) and len(times) >= 40, times
+    assert summary["method"] == "naive" and summary["frames"] == len(times)
+    cli = os.environ.get("CHROMADVS_CLI")
+    if not cli:
+        print("  (no CHROMADVS_CLI: the comparison with the command line was not run)")
+        return
+    import subprocess
+    with tempfile.TemporaryDirectory() as d:
+        src, out = Path(d) / "ev.aedat4", Path(d) / "rec"
+        chromadvs.write(ev, src)
+        subprocess.run([cli, "reconstruct", str(src), "--method", "naive", "--init", "white", "--bin-ms", "5",
+                        "--start", "0", "--quiet", "-o", str(out)], check=True)
+        cli_times = np.loadtxt(out / "timestamps.txt", ndmin=1)
+        assert np.allclose(cli_times, times, atol=1e-9)
+        logs = sorted((out / "log").glob("*.npy"))
+        assert len(logs) == len(times)
+        for k, f in enumerate(logs):
+            assert np.array_equal(np.load(f), log[k]), f.name
+
+
+def test_tonic_transforms_take_to_numpy():
+    import tonic
+
+    ev = chromadvs.read(SHARED / "data/real/dvxplorer_sample.aedat4")
+    frame = tonic.transforms.ToFrame(sensor_size=(ev.width, ev.height, 2), n_time_bins=1)(ev.to_numpy())
+    ours = chromadvs.histogram(ev)
+    assert frame.shape == ours.shape == (1, 2, 240, 320)
+    # tonic's time slicing leaves out the last event (its last bin is open); every other count agrees.
+    diff = ours.astype(np.int64) - frame
+    assert diff.sum() == 1 and diff[0, ev.p[-1], ev.y[-1], ev.x[-1]] == 1
+
+
 def test_gil_is_released_during_simulation():
     frames = np.random.default_rng(4).integers(0, 256, (40, 120, 160, 3), dtype=np.uint8)
     ticks = []
@@ -259,22 +297,3 @@ def test_gil_is_released_during_simulation():
     stop.set()
     th.join()
     assert ran > 5, f"the other thread ran only {ran} times during simulate"
-
-
-def main():
-    tests = [(k, v) for k, v in sorted(globals().items()) if k.startswith("test_") and callable(v)]
-    failed = 0
-    for name, fn in tests:
-        try:
-            fn()
-            print(f"ok   {name}")
-        except Exception:
-            failed += 1
-            print(f"FAIL {name}")
-            traceback.print_exc()
-    print(f"python tests: {len(tests) - failed} passed, {failed} failed")
-    sys.exit(1 if failed else 0)
-
-
-if __name__ == "__main__":
-    main()

@@ -7,12 +7,14 @@
 //! | [`events`] | `Events`: NumPy columns and stream metadata |
 //! | [`simulate`] | `simulate` on arrays or any CLI input, the streaming `Simulator` |
 //! | [`files`] | `read`, `open` (chunked `Reader`), `write` for every format |
+//! | [`reconstruct`] | `reconstruct`: frames in memory from the library's pipeline |
 //! | [`represent`] | histograms, voxel grid, time surface |
 //! | [`error`] | library errors as `ValueError` / `OSError` / `KeyboardInterrupt` |
 
 pub mod error;
 pub mod events;
 pub mod files;
+pub mod reconstruct;
 pub mod represent;
 pub mod simulate;
 
@@ -27,6 +29,7 @@ fn _chromadvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::simulate_array, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate_input, m)?)?;
     m.add_function(wrap_pyfunction!(files::read, m)?)?;
+    m.add_function(wrap_pyfunction!(reconstruct::reconstruct, m)?)?;
     m.add_function(wrap_pyfunction!(files::write, m)?)?;
     m.add_function(wrap_pyfunction!(represent::histogram, m)?)?;
     m.add_function(wrap_pyfunction!(represent::channel_histogram, m)?)?;

@@ -1,7 +1,7 @@
-//! Runs the Python package's tests (`python/tests/test_chromadvs.py`) against the extension this
+//! Runs the Python package's tests (`python/tests/`, pytest) against the extension this
 //! build made: the package folder `python/chromadvs` and the built `lib_chromadvs.so` are put
 //! together in a temporary folder, as a wheel would install them, and the peer Python (NumPy; the
-//! same one the peer tests use) runs the tests. The CLI binary of the same build, when present, is
+//! same one the peer tests use, with pytest) runs the tests. The CLI binary of the same build, when present, is
 //! handed over for the test that compares the two interfaces.
 
 use std::path::{Path, PathBuf};
@@ -58,7 +58,8 @@ fn python_package_tests_pass() {
     }
     std::fs::copy(&so, pkg.join("_chromadvs.abi3.so")).unwrap();
     let mut cmd = Command::new(&python);
-    cmd.arg(repo_root().join("python/tests/test_chromadvs.py"))
+    cmd.args(["-m", "pytest", "-q", "-p", "no:cacheprovider"])
+        .arg(repo_root().join("python/tests"))
         .env("PYTHONPATH", site.path())
         .env("CHROMADVS_SHARED", repo_root().join("../shared"));
     let cli = dir.join("chromadvs");

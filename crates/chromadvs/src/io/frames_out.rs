@@ -69,6 +69,56 @@ pub trait FrameWriter {
     }
 }
 
+/// Frames kept in memory: a [`FrameWriter`] whose clones share one store, so the caller keeps a
+/// clone and reads the frames after the writer is finished.
+#[derive(Clone, Debug, Default)]
+pub struct MemoryFrames {
+    store: std::sync::Arc<std::sync::Mutex<StoredFrames>>,
+}
+
+/// What [`MemoryFrames`] holds.
+#[derive(Clone, Debug, Default)]
+pub struct StoredFrames {
+    /// Frame times, s.
+    pub t_s: Vec<f64>,
+    /// The frames' interleaved 8-bit sRGB pixels, one after the other.
+    pub rgb: Vec<u8>,
+    /// The frames' log mosaics (float32 H×W each), one after the other, where every frame had one.
+    pub log: Vec<f32>,
+}
+
+impl MemoryFrames {
+    /// An empty store.
+    pub fn new() -> MemoryFrames {
+        MemoryFrames::default()
+    }
+
+    /// Takes the frames written so far.
+    pub fn take(&self) -> StoredFrames {
+        std::mem::take(&mut *self.store.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+}
+
+impl FrameWriter for MemoryFrames {
+    fn write(&mut self, frame: &OutFrame) -> Result<()> {
+        let mut s = self.store.lock().unwrap_or_else(|e| e.into_inner());
+        s.t_s.push(frame.t_s);
+        s.rgb.extend_from_slice(frame.rgb);
+        if let Some(l) = frame.log {
+            s.log.extend_from_slice(l);
+        }
+        Ok(())
+    }
+
+    fn frames(&self) -> u64 {
+        self.store.lock().map(|s| s.t_s.len() as u64).unwrap_or(0)
+    }
+
+    fn finish(self: Box<Self>) -> Result<()> {
+        Ok(())
+    }
+}
+
 /// Which kind of output a path names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OutputKind {

@@ -28,7 +28,9 @@ use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::{open_source, EventSource, SourceOptions, StreamInfo};
 use crate::frames::folder::parse_timestamps;
-use crate::io::frames_out::{open_writer, output_kind, OutputKind, WriterOptions, GIF_MAX_FPS};
+use crate::io::frames_out::{
+    open_writer, output_kind, FrameWriter, MemoryFrames, OutputKind, WriterOptions, GIF_MAX_FPS,
+};
 use crate::io::output::Outputs;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -201,8 +203,7 @@ pub(super) struct Checked {
 
 impl Checked {
     /// Checks every option of `opts` that needs no input, and the output's kind.
-    pub fn new(opts: &ReconstructOptions, output: &Path) -> Result<Checked> {
-        let kind = output_kind(output)?;
+    pub fn new(opts: &ReconstructOptions, kind: OutputKind) -> Result<Checked> {
         if !(opts.bin_ms > 0.0 && opts.bin_ms.is_finite()) {
             return Err(Error::param("--bin-ms", format!("{} (must be > 0)", opts.bin_ms)));
         }
@@ -323,8 +324,30 @@ pub fn reconstruct_stream(
     opts: &ReconstructOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<ReconstructReport> {
+    reconstruct_into(open, FrameOutput::Path(output), opts, progress)
+}
+
+/// Where a reconstruction's frames go.
+pub enum FrameOutput<'a> {
+    /// A folder, `.gif` or video ([`open_writer`] picks the writer).
+    Path(&'a Path),
+    /// Frames kept in memory (the Python bindings): each frame with its log mosaic, as a folder gets.
+    Memory(MemoryFrames),
+}
+
+/// Reconstructs the stream `open` yields into `output` (a path or memory).
+pub fn reconstruct_into(
+    open: &mut dyn FnMut() -> Result<Box<dyn EventSource>>,
+    output: FrameOutput<'_>,
+    opts: &ReconstructOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<ReconstructReport> {
     let started = Instant::now();
-    let checked = Checked::new(opts, output)?;
+    let kind = match &output {
+        FrameOutput::Path(p) => output_kind(p)?,
+        FrameOutput::Memory(_) => OutputKind::Folder,
+    };
+    let checked = Checked::new(opts, kind)?;
     let mut source = open()?;
     reserve_memory(source.info(), opts)?;
     let model = ReconSensor::resolve(source.info(), &opts.sensor)?;
@@ -364,7 +387,11 @@ pub fn reconstruct_stream(
                 .map(|end| ((end - grid.origin_us()) as f64 / grid.bin_us()).floor().max(0.0) as u64 + 1),
         };
         let pixels = (model.width * model.height * opts.scale * opts.scale) as u64;
-        if let Some(w) = frames.and_then(|n| gif_size_warning(output, n.div_ceil(gif_stride as u64), pixels)) {
+        let path = match &output {
+            FrameOutput::Path(p) => *p,
+            FrameOutput::Memory(_) => Path::new(""),
+        };
+        if let Some(w) = frames.and_then(|n| gif_size_warning(path, n.div_ceil(gif_stride as u64), pixels)) {
             notes.push(w.clone());
             progress(Progress {
                 frames: 0,
@@ -373,17 +400,24 @@ pub fn reconstruct_stream(
             });
         }
     }
-    let writer = open_writer(
-        output,
-        &WriterOptions {
-            width: model.width,
-            height: model.height,
-            playback_fps: playback,
-            scale: opts.scale,
-            outputs: opts.outputs.clone(),
-            gif_stride,
-        },
-    )?;
+    let path = match &output {
+        FrameOutput::Path(p) => Some(*p),
+        FrameOutput::Memory(_) => None,
+    };
+    let writer: Box<dyn FrameWriter> = match output {
+        FrameOutput::Path(p) => open_writer(
+            p,
+            &WriterOptions {
+                width: model.width,
+                height: model.height,
+                playback_fps: playback,
+                scale: opts.scale,
+                outputs: opts.outputs.clone(),
+                gif_stride,
+            },
+        )?,
+        FrameOutput::Memory(m) => Box::new(m),
+    };
     let run = Run {
         sink: Sink {
             state,
@@ -402,7 +436,7 @@ pub fn reconstruct_stream(
         end_us: checked.end_us,
     };
     let outcome = run.run(&mut *source, lead)?;
-    if let Some(note) = size_note(output, outcome.bytes_written) {
+    if let Some(note) = path.and_then(|p| size_note(p, outcome.bytes_written)) {
         notes.push(note);
     }
     let setup = Resolved {

@@ -1,0 +1,137 @@
+//! `chromadvs.reconstruct`: colour frames from events in memory, by the library's streaming
+//! pipeline (the same code as `chromadvs reconstruct`), the frames kept in memory instead of a
+//! folder. The keywords are the CLI's flags under their long names (`bin_ms`, `init`, ...); those
+//! that name files (`--ccm`, `--frame-times FILE`) take values here (`frame_times_s`).
+
+use crate::error::IntoPy;
+use crate::events::Events;
+use chromadvs::config::load_sensor;
+use chromadvs::io::frames_out::MemoryFrames;
+use chromadvs::reconstruct::complementary::Anchor;
+use chromadvs::reconstruct::pipeline::{reconstruct_into, FrameOutput, FrameTimes};
+use chromadvs::reconstruct::{
+    DemosaicMethod, InitSpec, MemorySource, Method, ReconstructOptions, SensorFallback, WhiteBalance,
+};
+use chromadvs::formats::EventSource;
+use numpy::ndarray::{Array1, Array3, Array4};
+use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// The options `chromadvs reconstruct` would build from the same flags.
+#[allow(clippy::too_many_arguments)]
+fn options(
+    method: Option<&str>,
+    bin_ms: Option<f64>,
+    frame_times_s: Option<Vec<f64>>,
+    start_s: Option<f64>,
+    end_s: Option<f64>,
+    init: Option<&str>,
+    white_balance: Option<&str>,
+    demosaic: Option<&str>,
+    cutoff_hz: Option<f64>,
+    anchor: Option<&str>,
+    sensor: Option<&str>,
+    theta_on: Option<f64>,
+    theta_off: Option<f64>,
+) -> chromadvs::Result<ReconstructOptions> {
+    let d = ReconstructOptions::default();
+    let sensor = sensor.map(load_sensor).transpose()?;
+    Ok(ReconstructOptions {
+        method: method.map(Method::parse).transpose()?.unwrap_or_else(Method::blind_default),
+        bin_ms: bin_ms.unwrap_or(d.bin_ms),
+        frame_times: frame_times_s.map(FrameTimes::Seconds),
+        start_s,
+        end_s,
+        init: init.map(InitSpec::parse).transpose()?.unwrap_or_else(InitSpec::blind_default),
+        init_defaulted: init.is_none(),
+        white_balance: WhiteBalance::parse(white_balance.unwrap_or("paper"))?,
+        demosaic: demosaic.map(DemosaicMethod::parse).transpose()?,
+        cutoff_hz: cutoff_hz.unwrap_or(d.cutoff_hz),
+        anchor: anchor.map(Anchor::parse).transpose()?,
+        sensor: SensorFallback {
+            sensor,
+            theta_on,
+            theta_off,
+        },
+        ..d
+    })
+}
+
+/// Reconstructs `events`; returns (frames (N, H, W, 3) uint8 sRGB, times_s (N,) float64, log
+/// (N, H, W) float32 mosaic log brightness, summary dict).
+#[pyfunction]
+#[pyo3(signature = (events, method = None, bin_ms = None, frame_times_s = None, start_s = None, end_s = None,
+    init = None, white_balance = None, demosaic = None, cutoff_hz = None, anchor = None, sensor = None,
+    theta_on = None, theta_off = None))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub fn reconstruct<'py>(
+    py: Python<'py>,
+    events: &Events,
+    method: Option<&str>,
+    bin_ms: Option<f64>,
+    frame_times_s: Option<Vec<f64>>,
+    start_s: Option<f64>,
+    end_s: Option<f64>,
+    init: Option<&str>,
+    white_balance: Option<&str>,
+    demosaic: Option<&str>,
+    cutoff_hz: Option<f64>,
+    anchor: Option<&str>,
+    sensor: Option<&str>,
+    theta_on: Option<f64>,
+    theta_off: Option<f64>,
+) -> PyResult<(
+    Bound<'py, PyArray4<u8>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray3<f32>>,
+    Bound<'py, PyDict>,
+)> {
+    let opts = options(
+        method, bin_ms, frame_times_s, start_s, end_s, init, white_balance, demosaic, cutoff_hz, anchor, sensor,
+        theta_on, theta_off,
+    )
+    .py()?;
+    let batch = events.to_batch(py)?;
+    let mut info = events.info().clone();
+    if let Some(s) = &opts.sensor.sensor {
+        if info.cfa.is_mono() {
+            info.cfa = s.cfa.clone();
+        }
+    }
+    let (w, h) = (info.width, info.height);
+    let store = MemoryFrames::new();
+    let writer = store.clone();
+    let report = py
+        .allow_threads(move || {
+            let mut once = Some(MemorySource::new(info, batch, Vec::new()));
+            let mut open = move || -> chromadvs::Result<Box<dyn EventSource>> {
+                Ok(Box::new(once.take().ok_or_else(|| {
+                    chromadvs::Error::param("auto_thresholds", "events in memory can be read once")
+                })?))
+            };
+            reconstruct_into(&mut open, FrameOutput::Memory(writer), &opts, &mut |_| {})
+        })
+        .py()?;
+    let frames = store.take();
+    let n = frames.t_s.len();
+    let rgb = Array4::from_shape_vec((n, h, w, 3), frames.rgb).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    let log = if frames.log.len() == n * w * h {
+        Array3::from_shape_vec((n, h, w), frames.log).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?
+    } else {
+        Array3::zeros((0, h, w))
+    };
+    let summary = PyDict::new(py);
+    summary.set_item("method", report.method)?;
+    summary.set_item("init", &report.init)?;
+    summary.set_item("init_is_guess", report.init_is_guess)?;
+    summary.set_item("demosaic", report.demosaic)?;
+    summary.set_item("white_balance", report.white_balance)?;
+    summary.set_item("frames", report.frames)?;
+    Ok((
+        rgb.into_pyarray(py),
+        Array1::from_vec(frames.t_s).into_pyarray(py),
+        log.into_pyarray(py),
+        summary,
+    ))
+}
