@@ -27,7 +27,7 @@ pub struct Events {
 impl Events {
     /// Moves `batch`'s columns into NumPy arrays.
     pub fn from_batch(py: Python<'_>, batch: EventBatch, info: Arc<StreamInfo>) -> Events {
-        let p: Vec<u8> = batch.p.iter().map(|&b| b as u8).collect();
+        let p = bools_as_bytes(batch.p);
         Events {
             t: PyArray1::from_vec(py, batch.t).unbind(),
             x: PyArray1::from_vec(py, batch.x).unbind(),
@@ -101,6 +101,16 @@ impl Events {
             info: self.info.clone(),
         })
     }
+}
+
+/// `v` as its bytes (0 or 1), without a copy.
+fn bools_as_bytes(v: Vec<bool>) -> Vec<u8> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    let (ptr, len, cap) = (v.as_mut_ptr(), v.len(), v.capacity());
+    // SAFETY: `bool` has the size and alignment of `u8` and its values (0, 1) are valid `u8`s, so the
+    // allocation, length and capacity of the `Vec<bool>` describe a valid `Vec<u8>`; `v` is not used
+    // or dropped again.
+    unsafe { Vec::from_raw_parts(ptr as *mut u8, len, cap) }
 }
 
 /// The CFA a Python caller names (`"RGBW"`-style rows separated by `/`, e.g. `"RG/GB"`).

@@ -28,6 +28,7 @@ fn _chromadvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<files::Reader>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate_array, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate_input, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::_bench_library_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(files::read, m)?)?;
     m.add_function(wrap_pyfunction!(reconstruct::reconstruct, m)?)?;
     m.add_function(wrap_pyfunction!(files::write, m)?)?;

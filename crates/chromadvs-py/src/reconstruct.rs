@@ -6,13 +6,13 @@
 use crate::error::IntoPy;
 use crate::events::Events;
 use chromadvs::config::load_sensor;
+use chromadvs::formats::EventSource;
 use chromadvs::io::frames_out::MemoryFrames;
 use chromadvs::reconstruct::complementary::Anchor;
 use chromadvs::reconstruct::pipeline::{reconstruct_into, FrameOutput, FrameTimes};
 use chromadvs::reconstruct::{
     DemosaicMethod, InitSpec, MemorySource, Method, ReconstructOptions, SensorFallback, WhiteBalance,
 };
-use chromadvs::formats::EventSource;
 use numpy::ndarray::{Array1, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4};
 use pyo3::prelude::*;
@@ -38,12 +38,18 @@ fn options(
     let d = ReconstructOptions::default();
     let sensor = sensor.map(load_sensor).transpose()?;
     Ok(ReconstructOptions {
-        method: method.map(Method::parse).transpose()?.unwrap_or_else(Method::blind_default),
+        method: method
+            .map(Method::parse)
+            .transpose()?
+            .unwrap_or_else(Method::blind_default),
         bin_ms: bin_ms.unwrap_or(d.bin_ms),
         frame_times: frame_times_s.map(FrameTimes::Seconds),
         start_s,
         end_s,
-        init: init.map(InitSpec::parse).transpose()?.unwrap_or_else(InitSpec::blind_default),
+        init: init
+            .map(InitSpec::parse)
+            .transpose()?
+            .unwrap_or_else(InitSpec::blind_default),
         init_defaulted: init.is_none(),
         white_balance: WhiteBalance::parse(white_balance.unwrap_or("paper"))?,
         demosaic: demosaic.map(DemosaicMethod::parse).transpose()?,
@@ -88,8 +94,19 @@ pub fn reconstruct<'py>(
     Bound<'py, PyDict>,
 )> {
     let opts = options(
-        method, bin_ms, frame_times_s, start_s, end_s, init, white_balance, demosaic, cutoff_hz, anchor, sensor,
-        theta_on, theta_off,
+        method,
+        bin_ms,
+        frame_times_s,
+        start_s,
+        end_s,
+        init,
+        white_balance,
+        demosaic,
+        cutoff_hz,
+        anchor,
+        sensor,
+        theta_on,
+        theta_off,
     )
     .py()?;
     let batch = events.to_batch(py)?;
@@ -115,9 +132,11 @@ pub fn reconstruct<'py>(
         .py()?;
     let frames = store.take();
     let n = frames.t_s.len();
-    let rgb = Array4::from_shape_vec((n, h, w, 3), frames.rgb).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    let rgb = Array4::from_shape_vec((n, h, w, 3), frames.rgb)
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     let log = if frames.log.len() == n * w * h {
-        Array3::from_shape_vec((n, h, w), frames.log).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?
+        Array3::from_shape_vec((n, h, w), frames.log)
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?
     } else {
         Array3::zeros((0, h, w))
     };

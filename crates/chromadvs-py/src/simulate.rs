@@ -42,6 +42,14 @@ fn pool(threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
 fn frame_from(array: &Bound<'_, PyAny>, t_s: f64, width: usize, height: usize) -> PyResult<Frame> {
     fn pixels<T: numpy::Element + Copy>(a: &Bound<'_, PyArrayDyn<T>>, grey: bool) -> PyResult<Vec<T>> {
         let view = a.try_readonly()?;
+        if let Ok(flat) = view.as_slice() {
+            // C-contiguous (the usual case): one copy into the frame, no per-element iteration.
+            return Ok(if grey {
+                flat.iter().flat_map(|&g| [g, g, g]).collect()
+            } else {
+                flat.to_vec()
+            });
+        }
         let v = view.as_array();
         Ok(if grey {
             v.iter().flat_map(|&g| [g, g, g]).collect()
@@ -126,6 +134,13 @@ impl Simulator {
 
     /// Simulates one frame with the GIL released.
     fn step(&mut self, py: Python<'_>, frame: Frame) -> PyResult<EventBatch> {
+        let mut out = EventBatch::default();
+        self.step_into(py, frame, &mut out)?;
+        Ok(out)
+    }
+
+    /// Simulates one frame with the GIL released, appending its events to `out`.
+    fn step_into(&mut self, py: Python<'_>, frame: Frame, out: &mut EventBatch) -> PyResult<()> {
         if let Some(t) = self.last_t {
             if frame.t_s <= t {
                 return Err(PyValueError::new_err(format!(
@@ -137,14 +152,12 @@ impl Simulator {
         self.last_t = Some(frame.t_s);
         let (core, pool) = (&mut self.core, &self.pool);
         py.allow_threads(|| {
-            let mut out = EventBatch::default();
             let mut aps = Vec::new();
-            let mut run = || core.process_frame(&frame, &mut out, &mut aps);
+            let mut run = || core.process_frame(&frame, out, &mut aps);
             match pool {
                 Some(p) => p.install(run),
                 None => run(),
             }
-            .map(|_| out)
         })
         .py()
     }
@@ -191,12 +204,17 @@ impl Simulator {
     }
 }
 
-/// Appends `b` to `all`.
-fn append(all: &mut EventBatch, b: EventBatch) {
-    all.t.extend_from_slice(&b.t);
-    all.x.extend_from_slice(&b.x);
-    all.y.extend_from_slice(&b.y);
-    all.p.extend_from_slice(&b.p);
+/// Grows `all` once for the frames still to come, from the events per frame so far (plus 10 %), so
+/// the columns are not copied again and again as they double.
+fn reserve_ahead(all: &mut EventBatch, done: usize, total: usize) {
+    let expect = all.len() / done * total + all.len() / done * total / 10;
+    if expect > all.t.capacity() {
+        let more = expect - all.len();
+        all.t.reserve_exact(more);
+        all.x.reserve_exact(more);
+        all.y.reserve_exact(more);
+        all.p.reserve_exact(more);
+    }
 }
 
 /// Simulates a whole array of frames `(T, H, W[, 3])` at `times_s`.
@@ -226,15 +244,14 @@ pub fn simulate_array(
     let mut all = EventBatch::default();
     for (k, &t) in times_s.iter().enumerate() {
         let f = frame_from(&frames.get_item(k)?, t, shape[2], shape[1])?;
-        append(&mut all, sim.step(py, f)?);
+        sim.step_into(py, f, &mut all)?;
+        reserve_ahead(&mut all, k + 1, shape[0]);
         py.check_signals()?;
         if let Some(cb) = &progress {
             cb.call1((k + 1, shape[0]))?;
         }
     }
-    let mut rest = EventBatch::default();
-    sim.core.finish(&mut rest);
-    append(&mut all, rest);
+    sim.core.finish(&mut all);
     Ok(Events::from_batch(py, all, sim.info.clone()))
 }
 
@@ -262,15 +279,50 @@ pub fn simulate_input(
     loop {
         let next = py.allow_threads(|| prepared.source.next_frame()).py()?;
         let Some(frame) = next else { break };
-        append(&mut all, sim.step(py, frame)?);
+        sim.step_into(py, frame, &mut all)?;
         py.check_signals()?;
         k += 1;
         if let Some(cb) = &progress {
             cb.call1((k, total))?;
         }
     }
-    let mut rest = EventBatch::default();
-    sim.core.finish(&mut rest);
-    append(&mut all, rest);
+    sim.core.finish(&mut all);
     Ok(Events::from_batch(py, all, sim.info.clone()))
+}
+
+/// Benchmark support (`scripts/bench_python.py`): converts every frame first, then times the
+/// library's `Simulator` alone on them, keeping the events in one batch, and returns (seconds,
+/// events): the in-memory speed the Python path is compared with in the same process.
+#[pyfunction]
+pub fn _bench_library_simulate(
+    py: Python<'_>,
+    frames: &Bound<'_, PyAny>,
+    times_s: Vec<f64>,
+    options_json: &str,
+) -> PyResult<(f64, usize)> {
+    let shape: Vec<usize> = frames.getattr("shape")?.extract()?;
+    let mut sim = Simulator::create(options_json, Some(shape[2]), Some(shape[1]))?;
+    let all: Vec<Frame> = (0..shape[0])
+        .map(|k| frame_from(&frames.get_item(k)?, times_s[k], shape[2], shape[1]))
+        .collect::<PyResult<_>>()?;
+    let (core, pool) = (&mut sim.core, &sim.pool);
+    py.allow_threads(|| {
+        let start = std::time::Instant::now();
+        // The events are kept in one batch, as a Rust caller holding a video's events in memory would.
+        let mut out = EventBatch::default();
+        let mut aps = Vec::new();
+        let mut run = || -> chromadvs::Result<()> {
+            for f in &all {
+                core.process_frame(f, &mut out, &mut aps)?;
+            }
+            core.finish(&mut out);
+            Ok(())
+        };
+        match pool {
+            Some(p) => p.install(run),
+            None => run(),
+        }
+        .map(|_| (start.elapsed().as_secs_f64(), out.len()))
+    })
+    .py()
 }
