@@ -297,3 +297,46 @@ def test_gil_is_released_during_simulation():
     stop.set()
     th.join()
     assert ran > 5, f"the other thread ran only {ran} times during simulate"
+
+
+def test_iterating_a_large_file_keeps_memory_flat():
+    import subprocess
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "big.raw"
+        ev = chromadvs.simulate("stimulus:blobs", size="320x240", fps=2000, duration=1.0, theta_on=0.05,
+                                theta_off=0.05, seed=1)
+        chromadvs.write(ev, path)
+        n = len(ev)
+        del ev
+        assert n > 5_000_000, n  # 13 bytes per event in memory: at least 65 MB if read whole
+        code = (
+            "import resource, sys, chromadvs\n"
+            "rss = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024\n"
+            "r0 = rss(); n = 0\n"
+            "for c in chromadvs.open(sys.argv[1], n_events=65536):\n"
+            "    n += len(c)\n"
+            "print(n, rss() - r0)\n"
+        )
+        out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, check=True,
+                             env=dict(os.environ))
+        count, grew_mb = out.stdout.split()
+        assert int(count) == n
+        assert float(grew_mb) < 20, f"peak memory grew by {grew_mb} MB while iterating {n} events"
+
+
+def test_the_example_runs():
+    import subprocess
+
+    example = Path(__file__).resolve().parents[2] / "examples/python/simulate_and_reconstruct.py"
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "rec.npz"
+        subprocess.run([sys.executable, str(example), str(out)], check=True, capture_output=True,
+                       env=dict(os.environ))
+        rec = np.load(out)
+        assert rec["frames"].shape == (50, 48, 64, 3) or rec["frames"].shape[1:] == (48, 64, 3)
+        # The disc is red: in the last frame, the reconstruction is redder where the disc is.
+        f = rec["frames"][-1].astype(float)
+        disc = f[20:28, 44:52]
+        back = f[20:28, 5:13]
+        assert (disc[..., 0] - disc[..., 2]).mean() > (back[..., 0] - back[..., 2]).mean()
