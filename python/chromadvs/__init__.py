@@ -39,6 +39,7 @@ __all__ = [
     "open",
     "write",
     "reconstruct",
+    "evaluate",
     "histogram",
     "channel_histogram",
     "voxel_grid",
@@ -78,14 +79,22 @@ def _options_json(sensor: str, options: dict, array_input: bool) -> str:
 
 
 class _Progress:
-    """A one-line progress counter on stderr."""
+    """A progress bar on stderr: ``simulate [#####-----] 12/30 frames, 3.1 s, about 4.6 s left``."""
 
     def __init__(self, what: str):
-        self.what = what
+        import time
+
+        self.what, self.clock, self.start = what, time.monotonic, time.monotonic()
 
     def __call__(self, done: int, total: Optional[int]) -> None:
-        of = f"/{total}" if total else ""
-        sys.stderr.write(f"\r{self.what}: {done}{of} frames")
+        spent = self.clock() - self.start
+        if total:
+            fill = int(20 * done / total)
+            left = spent / done * (total - done) if done else 0.0
+            line = f"{self.what} [{'#' * fill}{'-' * (20 - fill)}] {done}/{total} frames, {spent:.1f} s, about {left:.1f} s left"
+        else:
+            line = f"{self.what}: {done} frames, {spent:.1f} s"
+        sys.stderr.write("\r" + line)
         if total and done >= total:
             sys.stderr.write("\n")
         sys.stderr.flush()
@@ -258,3 +267,36 @@ def reconstruct(
     if return_log:
         return frames, times, log, summary
     return frames, times
+
+
+def evaluate(
+    recon: Union[np.ndarray, str, os.PathLike],
+    truth: Union[np.ndarray, str, os.PathLike],
+    *,
+    recon_times_s: Optional[Sequence[float]] = None,
+    truth_times_s: Optional[Sequence[float]] = None,
+    checker: Optional[str] = None,
+    raw: bool = False,
+    fit_luma: bool = False,
+    tolerance_ms: float = 1.0,
+) -> dict:
+    """Scores a reconstruction against the truth, as ``chromadvs eval --json`` does: frames matched by
+    time (within ``tolerance_ms``), SSIM and MSE/PSNR of BT.601 luma, mean CIEDE2000, and with
+    ``checker="checker"``/``"checker-wave"`` the 24 ColorChecker patches, ``raw`` the log mosaics,
+    ``fit_luma`` the luma after a per-frame gain and offset.
+
+    ``recon`` and ``truth`` are folders (``reconstruct -o DIR``, ``simulate --save-frames DIR``) or
+    ``(N, H, W, 3)`` ``uint8`` sRGB arrays with their times in seconds. Returns the report as a dict
+    (keys as in the JSON: ``overall`` and one entry per frame in ``frames``).
+    """
+    import json as _json
+
+    def arg(x):
+        return os.fspath(x) if isinstance(x, (str, os.PathLike)) else np.ascontiguousarray(x, dtype=np.uint8)
+
+    def times(t):
+        return None if t is None else [float(v) for v in t]
+
+    text = _native.evaluate(arg(recon), arg(truth), times(recon_times_s), times(truth_times_s), checker, raw,
+                            fit_luma, tolerance_ms)
+    return _json.loads(text)

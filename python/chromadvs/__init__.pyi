@@ -148,3 +148,15 @@ def reconstruct(
     return_log: bool = False,
 ) -> Any:
     """(frames (N, H, W, 3) uint8 sRGB, times_s (N,) float64) [, log (N, H, W) float32, summary]."""
+def evaluate(
+    recon: Union[np.ndarray, PathLike],
+    truth: Union[np.ndarray, PathLike],
+    *,
+    recon_times_s: Optional[Sequence[float]] = None,
+    truth_times_s: Optional[Sequence[float]] = None,
+    checker: Optional[str] = None,
+    raw: bool = False,
+    fit_luma: bool = False,
+    tolerance_ms: float = 1.0,
+) -> dict[str, Any]:
+    """The report of `chromadvs eval --json`: {'overall': {...}, 'frames': [...], ...}."""

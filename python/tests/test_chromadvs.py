@@ -340,3 +340,78 @@ def test_the_example_runs():
         disc = f[20:28, 44:52]
         back = f[20:28, 5:13]
         assert (disc[..., 0] - disc[..., 2]).mean() > (back[..., 0] - back[..., 2]).mean()
+
+
+def test_evaluate_gives_the_cli_numbers():
+    # Identical frames score perfectly (SSIM 1, ΔE00 0, MSE 0) by the metrics' definitions.
+    rng = np.random.default_rng(5)
+    truth = rng.integers(0, 256, (3, 24, 32, 3), dtype=np.uint8)
+    t = [0.0, 0.01, 0.02]
+    r = chromadvs.evaluate(truth, truth, recon_times_s=t, truth_times_s=t)
+    assert abs(r["overall"]["ssim"] - 1) < 1e-12 and r["overall"]["delta_e00_mean"] == 0, r["overall"]
+    cli = os.environ.get("CHROMADVS_CLI")
+    if not cli:
+        print("  (no CHROMADVS_CLI: the comparison with the command line was not run)")
+        return
+    import json
+    import subprocess
+    with tempfile.TemporaryDirectory() as d:
+        tdir, rdir = Path(d) / "truth", Path(d) / "rec"
+        subprocess.run([cli, "simulate", "stimulus:checker", "--size", "48x48", "--duration", "0.1", "--fps", "200",
+                        "--save-frames", str(tdir), "--quiet", "-o", str(Path(d) / "e.aedat4")], check=True)
+        ev = chromadvs.read(Path(d) / "e.aedat4")
+        frames, times = chromadvs.reconstruct(ev, "naive", init="white", bin_ms=5, start_s=0.0)
+        ours = chromadvs.evaluate(frames, tdir, recon_times_s=times, checker="checker")
+        subprocess.run([cli, "reconstruct", str(Path(d) / "e.aedat4"), "--method", "naive", "--init", "white",
+                        "--bin-ms", "5", "--start", "0", "--quiet", "-o", str(rdir)], check=True)
+        out = subprocess.run([cli, "eval", "--truth", str(tdir), "--recon", str(rdir), "--checker", "--json"],
+                             check=True, capture_output=True, text=True).stdout
+        theirs = json.loads(out)
+    for k in ("ssim", "delta_e00_mean", "mse", "frames_matched", "patches_delta_e00_mean"):
+        assert ours["overall"][k] == theirs["overall"][k], (k, ours["overall"][k], theirs["overall"][k])
+
+
+def test_ctrl_c_stops_a_long_simulation_promptly():
+    import signal
+    import subprocess
+    import time
+
+    code = (
+        "import numpy as np, chromadvs, sys\n"
+        "f = np.random.default_rng(0).integers(0, 256, (2000, 240, 320, 3), dtype=np.uint8)\n"
+        "print('start', flush=True)\n"
+        "try:\n"
+        "    chromadvs.simulate(f, np.arange(2000) / 1000.0, threads=1, progress=True)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True); sys.exit(3)\n"
+        "print('finished', flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ))
+    assert p.stdout.readline().strip() == "start"
+    time.sleep(1.0)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    waited = time.monotonic() - sent
+    assert p.returncode == 3 and "interrupted" in out, (p.returncode, out, err[-500:])
+    assert waited < 2.0, f"took {waited:.2f} s to stop"
+    assert "frames" in err and "[" in err, "no progress bar on stderr"
+
+
+def test_events_written_equal_the_cli_file_byte_for_byte():
+    cli = os.environ.get("CHROMADVS_CLI")
+    if not cli:
+        print("  (no CHROMADVS_CLI: the comparison with the command line was not run)")
+        return
+    import subprocess
+    with tempfile.TemporaryDirectory() as d:
+        for ext in ("txt", "aedat4", "h5"):
+            ours, theirs = Path(d) / f"py.{ext}", Path(d) / f"cli.{ext}"
+            ev = chromadvs.simulate("stimulus:blobs", sensor="davis346-color", size="40x30", duration=0.2, fps=500,
+                                    seed=9, realism="typical")
+            chromadvs.write(ev, ours)
+            subprocess.run([cli, "simulate", "stimulus:blobs", "--sensor", "davis346-color", "--size", "40x30",
+                            "--duration", "0.2", "--fps", "500", "--seed", "9", "--realism", "typical", "--quiet",
+                            "-o", str(theirs)], check=True)
+            assert ours.read_bytes() == theirs.read_bytes(), ext

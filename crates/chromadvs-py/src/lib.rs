@@ -4,6 +4,7 @@
 //!
 //! | file | job |
 //! |---|---|
+//! | [`evaluate`] | `evaluate`: `chromadvs eval`'s report for folders or arrays |
 //! | [`events`] | `Events`: NumPy columns and stream metadata |
 //! | [`simulate`] | `simulate` on arrays or any CLI input, the streaming `Simulator` |
 //! | [`files`] | `read`, `open` (chunked `Reader`), `write` for every format |
@@ -12,6 +13,7 @@
 //! | [`error`] | library errors as `ValueError` / `OSError` / `KeyboardInterrupt` |
 
 pub mod error;
+pub mod evaluate;
 pub mod events;
 pub mod files;
 pub mod reconstruct;
@@ -31,6 +33,7 @@ fn _chromadvs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate::_bench_library_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(files::read, m)?)?;
     m.add_function(wrap_pyfunction!(reconstruct::reconstruct, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(files::write, m)?)?;
     m.add_function(wrap_pyfunction!(represent::histogram, m)?)?;
     m.add_function(wrap_pyfunction!(represent::channel_histogram, m)?)?;
