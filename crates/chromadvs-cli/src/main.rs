@@ -9,6 +9,7 @@
 //! files; a run that does not get there within [`SIGNAL_GRACE`] (blocked on a pipe, say), or a second
 //! signal, has its temporary files removed by the signal thread, which then exits.
 
+mod batch;
 mod convert;
 mod demo;
 mod eval;
@@ -72,6 +73,8 @@ enum Command {
     Filter(Box<filter::FilterArgs>),
     /// Convert an event file to another format (AEDAT 2/3.1/4, EVT 2/3, DAT, HDF5, NumPy, text).
     Convert(convert::ConvertArgs),
+    /// Convert a whole dataset of clips (a manifest), sharded over machines or cluster array jobs.
+    Batch(Box<batch::BatchArgs>),
     /// Show what an event file holds: format, sensor, CFA, counts per channel, times, rates.
     Info(info::InfoArgs),
     /// Render events as frames: DVS histogram, colour events or time surface (PNG folder, GIF, mp4).
@@ -225,6 +228,7 @@ fn main() -> ExitCode {
         Command::Filter(args) => filter::run(*args),
         Command::Convert(args) => convert::run(args),
         Command::Info(args) => info::run(args),
+        Command::Batch(args) => batch::run(*args),
         Command::Render(args) => render::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Sensors(args) => sensors::run(args),

@@ -11,6 +11,7 @@
 //! is re-exported here at its old paths: [`event`], [`formats`], [`limits`], [`error`], and the file
 //! helpers under [`io`].
 
+pub mod batch;
 pub mod config;
 pub mod demo;
 pub mod denoise;
