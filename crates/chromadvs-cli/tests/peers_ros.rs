@@ -49,7 +49,7 @@ fn rosbags_read(py: &Path, file: &Path, dir: &Path) -> (EventBatch, String) {
 
 fn write(path: &Path, format: &str, compression: &str, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
-        format: Some(format.into()),
+        format: Some(format.parse().unwrap()),
         compression: Some(compression.into()),
         outputs: chromadvs::io::output::Outputs::new(true),
     };

@@ -3,7 +3,7 @@
 
 use crate::error::IntoPy;
 use crate::events::{parse_cfa, Events};
-use chromadvs::formats::{self, EventSource, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::formats::{self, EventSource, Format, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::io::output::Outputs;
 use chromadvs::EventBatch;
 use pyo3::exceptions::PyValueError;
@@ -18,7 +18,7 @@ fn source_options(
     cfa: Option<&str>,
 ) -> PyResult<SourceOptions> {
     Ok(SourceOptions {
-        format,
+        format: format.as_deref().map(Format::parse).transpose().py()?,
         sensor_size,
         cfa: cfa.map(parse_cfa).transpose()?,
         ..SourceOptions::default()
@@ -189,7 +189,7 @@ pub fn write(
     let batch = events.to_batch(py)?;
     let info = events.info().clone();
     let opts = SinkOptions {
-        format,
+        format: format.as_deref().map(Format::parse).transpose().py()?,
         compression,
         outputs: Outputs::new(overwrite),
     };

@@ -150,7 +150,7 @@ fn mcap_writer_round_trips_events_and_metadata() {
         for c in ["none", "zstd", "lz4"] {
             let path = dir.path().join(format!("ev_{format}_{c}.mcap"));
             let opts = SinkOptions {
-                format: Some(format.into()),
+                format: Some(format.parse().unwrap()),
                 compression: Some(c.into()),
                 ..Default::default()
             };
