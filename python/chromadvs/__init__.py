@@ -240,30 +240,51 @@ def reconstruct(
     init: Optional[str] = None,
     white_balance: Optional[str] = None,
     demosaic: Optional[str] = None,
+    crosstalk: Optional[str] = None,
     cutoff_hz: Optional[float] = None,
     anchor: Optional[str] = None,
+    denoise: Optional[str] = None,
+    iterations: Optional[int] = None,
+    blend: Optional[float] = None,
+    screen: Optional[float] = None,
+    shrink: Optional[float] = None,
+    support_ms: Optional[float] = None,
+    auto_thresholds: bool = False,
+    balance: Optional[float] = None,
     sensor: Optional[Union[str, os.PathLike]] = None,
     theta_on: Optional[float] = None,
     theta_off: Optional[float] = None,
+    dtype: Any = np.float32,
     return_log: bool = False,
 ):
     """Reconstructs colour frames from ``events`` with ``chromadvs reconstruct``'s pipeline.
 
     ``method`` is ``"naive"``, ``"poisson"``, ``"complementary"`` or ``"learned"`` (default: the best
-    events-only method, as the CLI). Frames every ``bin_ms`` ms (default 2) from ``start_s``, or at
-    ``frame_times_s`` (seconds); ``init`` is ``"white"``, ``"gray"``, a frame file, or ``"aps"``;
-    ``sensor`` (a preset or TOML) and ``theta_on``/``theta_off`` (log units) fill in what the events
-    do not record. The other keywords are the CLI's flags of the same names.
+    events-only method, as the CLI). Frames every ``bin_ms`` ms (default 2) from ``start_s`` to
+    ``end_s``, or at ``frame_times_s`` (seconds); ``init`` is ``"white"``, ``"gray"``, a frame file, or
+    ``"aps"``; ``sensor`` (a preset or TOML) and ``theta_on``/``theta_off`` (log units) fill in what the
+    events do not record. The other keywords are the CLI's flags of the same names: ``white_balance``,
+    ``demosaic``, ``crosstalk`` (``"undo"``/``"keep"``), ``cutoff_hz`` and ``anchor`` (complementary),
+    ``iterations``, ``blend``, ``screen``, ``shrink``, ``support_ms`` (Poisson), ``denoise``
+    (``"default"``, ``"all"`` or filter names), ``auto_thresholds``, ``balance``.
 
-    Returns ``(frames, times_s)``: ``frames`` ``(N, H, W, 3)`` ``uint8`` display sRGB, ``times_s``
-    ``(N,)`` float64 seconds; with ``return_log=True`` also the ``(N, H, W)`` float32 mosaic log
-    brightness before demosaicking (natural log of the photocurrent) and the run's summary dict.
+    Returns ``(frames, times_s)``: ``frames`` ``(N, H, W, 3)`` display sRGB, ``float32`` in [0, 1]
+    (the pipeline's 8-bit output divided by 255; ``dtype=np.uint8`` gives the codes themselves),
+    ``times_s`` ``(N,)`` float64 seconds; with ``return_log=True`` also the ``(N, H, W)`` float32 mosaic
+    log brightness before demosaicking (natural log of the photocurrent) and the run's summary dict.
     """
     frames, times, log, summary = _native.reconstruct(
         events, method, bin_ms, None if frame_times_s is None else [float(t) for t in frame_times_s], start_s,
-        end_s, init, white_balance, demosaic, cutoff_hz, anchor, None if sensor is None else os.fspath(sensor),
-        theta_on, theta_off,
+        end_s, init, white_balance, demosaic, crosstalk, cutoff_hz, anchor, denoise, iterations, blend, screen,
+        shrink, support_ms, auto_thresholds, balance, None if sensor is None else os.fspath(sensor), theta_on,
+        theta_off,
     )
+    if np.dtype(dtype) == np.uint8:
+        pass
+    elif np.dtype(dtype) == np.float32:
+        frames = frames.astype(np.float32) / np.float32(255.0)
+    else:
+        raise ValueError(f"dtype {np.dtype(dtype)}: use numpy.float32 or numpy.uint8")
     if return_log:
         return frames, times, log, summary
     return frames, times

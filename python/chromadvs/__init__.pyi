@@ -140,14 +140,24 @@ def reconstruct(
     init: Optional[str] = None,
     white_balance: Optional[str] = None,
     demosaic: Optional[str] = None,
+    crosstalk: Optional[str] = None,
     cutoff_hz: Optional[float] = None,
     anchor: Optional[str] = None,
+    denoise: Optional[str] = None,
+    iterations: Optional[int] = None,
+    blend: Optional[float] = None,
+    screen: Optional[float] = None,
+    shrink: Optional[float] = None,
+    support_ms: Optional[float] = None,
+    auto_thresholds: bool = False,
+    balance: Optional[float] = None,
     sensor: Optional[PathLike] = None,
     theta_on: Optional[float] = None,
     theta_off: Optional[float] = None,
+    dtype: Any = ...,
     return_log: bool = False,
 ) -> Any:
-    """(frames (N, H, W, 3) uint8 sRGB, times_s (N,) float64) [, log (N, H, W) float32, summary]."""
+    """(frames (N, H, W, 3) float32 sRGB in [0, 1] (or uint8), times_s (N,) float64) [, log, summary]."""
 def evaluate(
     recon: Union[np.ndarray, PathLike],
     truth: Union[np.ndarray, PathLike],

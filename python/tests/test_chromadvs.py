@@ -245,7 +245,9 @@ def test_reconstruct_equals_the_cli():
     ev = chromadvs.simulate("stimulus:checker-wave", sensor="sdavis192", duration=0.2, fps=200, seed=1)
     frames, times, log, summary = chromadvs.reconstruct(ev, "naive", init="white", bin_ms=5, start_s=0.0,
                                                         return_log=True)
-    assert frames.dtype == np.uint8 and frames.shape[1:] == (32, 32, 3) and log.shape == frames.shape[:3]
+    assert frames.dtype == np.float32 and frames.shape[1:] == (32, 32, 3) and log.shape == frames.shape[:3]
+    codes, _ = chromadvs.reconstruct(ev, "naive", init="white", bin_ms=5, start_s=0.0, dtype=np.uint8)
+    assert codes.dtype == np.uint8 and np.array_equal(codes.astype(np.float32) / 255, frames)
     # One frame per 5 ms bin from 0 to the last event: frame k at 5k ms.
     assert np.allclose(times, np.arange(len(times)) * 0.005) and len(times) >= 40, times
     assert summary["method"] == "naive" and summary["frames"] == len(times)
@@ -265,6 +267,18 @@ def test_reconstruct_equals_the_cli():
         assert len(logs) == len(times)
         for k, f in enumerate(logs):
             assert np.array_equal(np.load(f), log[k]), f.name
+        # Poisson with its options and the default denoising, against the CLI's.
+        p_frames, p_times, p_log, _ = chromadvs.reconstruct(ev, "poisson", init="white", bin_ms=5, start_s=0.0,
+                                                            iterations=2, support_ms=0, denoise="default",
+                                                            return_log=True)
+        out2 = Path(d) / "rec2"
+        subprocess.run([cli, "reconstruct", str(src), "--method", "poisson", "--init", "white", "--bin-ms", "5",
+                        "--start", "0", "--iterations", "2", "--support-ms", "0", "--denoise", "default",
+                        "--quiet", "-o", str(out2)], check=True)
+        logs2 = sorted((out2 / "log").glob("*.npy"))
+        assert len(logs2) == len(p_times)
+        for k, f in enumerate(logs2):
+            assert np.array_equal(np.load(f), p_log[k]), f.name
 
 
 def test_tonic_transforms_take_to_numpy():
@@ -360,7 +374,7 @@ def test_evaluate_gives_the_cli_numbers():
         subprocess.run([cli, "simulate", "stimulus:checker", "--size", "48x48", "--duration", "0.1", "--fps", "200",
                         "--save-frames", str(tdir), "--quiet", "-o", str(Path(d) / "e.aedat4")], check=True)
         ev = chromadvs.read(Path(d) / "e.aedat4")
-        frames, times = chromadvs.reconstruct(ev, "naive", init="white", bin_ms=5, start_s=0.0)
+        frames, times = chromadvs.reconstruct(ev, "naive", init="white", bin_ms=5, start_s=0.0, dtype=np.uint8)
         ours = chromadvs.evaluate(frames, tdir, recon_times_s=times, checker="checker")
         subprocess.run([cli, "reconstruct", str(Path(d) / "e.aedat4"), "--method", "naive", "--init", "white",
                         "--bin-ms", "5", "--start", "0", "--quiet", "-o", str(rdir)], check=True)

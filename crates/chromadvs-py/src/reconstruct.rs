@@ -1,11 +1,14 @@
 //! `chromadvs.reconstruct`: colour frames from events in memory, by the library's streaming
 //! pipeline (the same code as `chromadvs reconstruct`), the frames kept in memory instead of a
-//! folder. The keywords are the CLI's flags under their long names (`bin_ms`, `init`, ...); those
-//! that name files (`--ccm`, `--frame-times FILE`) take values here (`frame_times_s`).
+//! folder. The keywords are the CLI's flags under their long names (`bin_ms`, `init`, `denoise`,
+//! `support_ms`, ...); `--frame-times FILE` takes the times themselves here (`frame_times_s`);
+//! not offered: `--ccm` (a file), the GIF/video options (`--scale`, `--playback-fps`) and
+//! `--summary-json` (the summary is returned).
 
 use crate::error::IntoPy;
 use crate::events::Events;
 use chromadvs::config::load_sensor;
+use chromadvs::denoise::DenoiseOptions;
 use chromadvs::formats::EventSource;
 use chromadvs::io::frames_out::MemoryFrames;
 use chromadvs::reconstruct::complementary::Anchor;
@@ -18,47 +21,90 @@ use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// The options `chromadvs reconstruct` would build from the same flags.
-#[allow(clippy::too_many_arguments)]
-fn options(
-    method: Option<&str>,
-    bin_ms: Option<f64>,
-    frame_times_s: Option<Vec<f64>>,
-    start_s: Option<f64>,
-    end_s: Option<f64>,
-    init: Option<&str>,
-    white_balance: Option<&str>,
-    demosaic: Option<&str>,
-    cutoff_hz: Option<f64>,
-    anchor: Option<&str>,
-    sensor: Option<&str>,
-    theta_on: Option<f64>,
-    theta_off: Option<f64>,
-) -> chromadvs::Result<ReconstructOptions> {
+/// The keywords of `chromadvs.reconstruct`: the CLI's flags under their long names.
+#[derive(Default)]
+pub struct Keywords<'a> {
+    pub method: Option<&'a str>,
+    pub bin_ms: Option<f64>,
+    pub frame_times_s: Option<Vec<f64>>,
+    pub start_s: Option<f64>,
+    pub end_s: Option<f64>,
+    pub init: Option<&'a str>,
+    pub white_balance: Option<&'a str>,
+    pub demosaic: Option<&'a str>,
+    pub crosstalk: Option<&'a str>,
+    pub cutoff_hz: Option<f64>,
+    pub anchor: Option<&'a str>,
+    pub denoise: Option<&'a str>,
+    pub iterations: Option<usize>,
+    pub blend: Option<f64>,
+    pub screen: Option<f64>,
+    pub shrink: Option<f64>,
+    pub support_ms: Option<f64>,
+    pub auto_thresholds: bool,
+    pub balance: Option<f64>,
+    pub sensor: Option<&'a str>,
+    pub theta_on: Option<f64>,
+    pub theta_off: Option<f64>,
+}
+
+/// The options `chromadvs reconstruct` builds from the same flags.
+fn options(k: Keywords<'_>) -> chromadvs::Result<ReconstructOptions> {
     let d = ReconstructOptions::default();
-    let sensor = sensor.map(load_sensor).transpose()?;
+    let sensor = k.sensor.map(load_sensor).transpose()?;
+    let mut poisson = d.poisson.clone();
+    poisson.iterations = k.iterations.unwrap_or(poisson.iterations);
+    poisson.blend = k.blend.unwrap_or(poisson.blend);
+    poisson.screen = k.screen.unwrap_or(poisson.screen);
+    poisson.shrink = k.shrink.unwrap_or(poisson.shrink);
+    if let Some(ms) = k.support_ms {
+        if !(ms >= 0.0 && ms.is_finite()) {
+            return Err(chromadvs::Error::param("support_ms", format!("{ms} (must be >= 0)")));
+        }
+        poisson.support_us = Some((ms * 1000.0).round() as i64);
+    }
+    let undo_crosstalk = match k.crosstalk.map(|c| c.trim().to_ascii_lowercase()).as_deref() {
+        None | Some("undo") => true,
+        Some("keep") => false,
+        Some(other) => {
+            return Err(chromadvs::Error::param(
+                "crosstalk",
+                format!("'{other}' (use undo or keep)"),
+            ))
+        }
+    };
     Ok(ReconstructOptions {
-        method: method
+        method: k
+            .method
             .map(Method::parse)
             .transpose()?
             .unwrap_or_else(Method::blind_default),
-        bin_ms: bin_ms.unwrap_or(d.bin_ms),
-        frame_times: frame_times_s.map(FrameTimes::Seconds),
-        start_s,
-        end_s,
-        init: init
+        bin_ms: k.bin_ms.unwrap_or(d.bin_ms),
+        frame_times: k.frame_times_s.map(FrameTimes::Seconds),
+        start_s: k.start_s,
+        end_s: k.end_s,
+        init: k
+            .init
             .map(InitSpec::parse)
             .transpose()?
             .unwrap_or_else(InitSpec::blind_default),
-        init_defaulted: init.is_none(),
-        white_balance: WhiteBalance::parse(white_balance.unwrap_or("paper"))?,
-        demosaic: demosaic.map(DemosaicMethod::parse).transpose()?,
-        cutoff_hz: cutoff_hz.unwrap_or(d.cutoff_hz),
-        anchor: anchor.map(Anchor::parse).transpose()?,
+        init_defaulted: k.init.is_none(),
+        white_balance: WhiteBalance::parse(k.white_balance.unwrap_or("paper"))?,
+        demosaic: k.demosaic.map(DemosaicMethod::parse).transpose()?,
+        undo_crosstalk,
+        cutoff_hz: k.cutoff_hz.unwrap_or(d.cutoff_hz),
+        anchor: k.anchor.map(Anchor::parse).transpose()?,
+        denoise: DenoiseOptions {
+            filters: DenoiseOptions::parse_filters(k.denoise.unwrap_or("none"), "denoise")?,
+            ..DenoiseOptions::default()
+        },
+        poisson,
+        auto_thresholds: k.auto_thresholds,
+        balance: k.balance.unwrap_or(d.balance),
         sensor: SensorFallback {
             sensor,
-            theta_on,
-            theta_off,
+            theta_on: k.theta_on,
+            theta_off: k.theta_off,
         },
         ..d
     })
@@ -68,8 +114,9 @@ fn options(
 /// (N, H, W) float32 mosaic log brightness, summary dict).
 #[pyfunction]
 #[pyo3(signature = (events, method = None, bin_ms = None, frame_times_s = None, start_s = None, end_s = None,
-    init = None, white_balance = None, demosaic = None, cutoff_hz = None, anchor = None, sensor = None,
-    theta_on = None, theta_off = None))]
+    init = None, white_balance = None, demosaic = None, crosstalk = None, cutoff_hz = None, anchor = None,
+    denoise = None, iterations = None, blend = None, screen = None, shrink = None, support_ms = None,
+    auto_thresholds = false, balance = None, sensor = None, theta_on = None, theta_off = None))]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 pub fn reconstruct<'py>(
     py: Python<'py>,
@@ -82,8 +129,17 @@ pub fn reconstruct<'py>(
     init: Option<&str>,
     white_balance: Option<&str>,
     demosaic: Option<&str>,
+    crosstalk: Option<&str>,
     cutoff_hz: Option<f64>,
     anchor: Option<&str>,
+    denoise: Option<&str>,
+    iterations: Option<usize>,
+    blend: Option<f64>,
+    screen: Option<f64>,
+    shrink: Option<f64>,
+    support_ms: Option<f64>,
+    auto_thresholds: bool,
+    balance: Option<f64>,
     sensor: Option<&str>,
     theta_on: Option<f64>,
     theta_off: Option<f64>,
@@ -93,7 +149,7 @@ pub fn reconstruct<'py>(
     Bound<'py, PyArray3<f32>>,
     Bound<'py, PyDict>,
 )> {
-    let opts = options(
+    let opts = options(Keywords {
         method,
         bin_ms,
         frame_times_s,
@@ -102,12 +158,21 @@ pub fn reconstruct<'py>(
         init,
         white_balance,
         demosaic,
+        crosstalk,
         cutoff_hz,
         anchor,
+        denoise,
+        iterations,
+        blend,
+        screen,
+        shrink,
+        support_ms,
+        auto_thresholds,
+        balance,
         sensor,
         theta_on,
         theta_off,
-    )
+    })
     .py()?;
     let batch = events.to_batch(py)?;
     let mut info = events.info().clone();
@@ -121,11 +186,9 @@ pub fn reconstruct<'py>(
     let writer = store.clone();
     let report = py
         .allow_threads(move || {
-            let mut once = Some(MemorySource::new(info, batch, Vec::new()));
+            // Called once, or twice with auto_thresholds (a first pass over the same events).
             let mut open = move || -> chromadvs::Result<Box<dyn EventSource>> {
-                Ok(Box::new(once.take().ok_or_else(|| {
-                    chromadvs::Error::param("auto_thresholds", "events in memory can be read once")
-                })?))
+                Ok(Box::new(MemorySource::new(info.clone(), batch.clone(), Vec::new())))
             };
             reconstruct_into(&mut open, FrameOutput::Memory(writer), &opts, &mut |_| {})
         })
