@@ -39,7 +39,8 @@ Examples:
   chromadvs batch init videos/ --output-dir events -o dataset.toml --sensor davis346-color
   chromadvs batch dataset.toml --jobs 2
   chromadvs batch dataset.toml --shard 0/4          # the first of 4 disjoint parts
-  chromadvs batch dataset.toml --emit slurm --shards 16 --time 02:00:00 > run.sbatch && sbatch run.sbatch
+  chromadvs batch dataset.toml --emit slurm --shards 16 --time 02:00:00 > run.sbatch
+  sbatch run.sbatch
   chromadvs batch dataset.toml --emit k8s --shards 16 --image registry/chromadvs:0.1 > job.yaml
 
 Exit status: 0 every job done or skipped, 1 a job failed (listed at the end), 2 bad usage.";
