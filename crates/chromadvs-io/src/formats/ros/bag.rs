@@ -189,7 +189,14 @@ impl BagReader {
         }
         let index_pos = f.u64("index_pos").map_err(bad)?;
         if index_pos == 0 || index_pos < next || index_pos >= r.input.len {
-            return Err(Error::format(
+            // An index past the end is a file cut short; a zero or backward one, a bag never indexed.
+            let kind = if index_pos >= r.input.len {
+                crate::error::ErrorKind::Truncated
+            } else {
+                crate::error::ErrorKind::Malformed
+            };
+            return Err(Error::format_of(
+                kind,
                 &path,
                 "bag header at byte 13",
                 format!(
@@ -480,7 +487,7 @@ impl Container for BagReader {
 fn read_exact(input: &mut Input, buf: &mut [u8], pos: u64) -> Result<()> {
     input.reader.read_exact(buf).map_err(|e| {
         if e.kind() == std::io::ErrorKind::UnexpectedEof {
-            Error::format(
+            Error::truncated(
                 &input.path,
                 format!("byte {pos}"),
                 format!("the file ends inside a {}-byte read", buf.len()),

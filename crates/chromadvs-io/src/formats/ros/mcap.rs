@@ -223,8 +223,15 @@ impl McapReader {
     fn record_at(&mut self, pos: u64, stop: u64) -> Result<(u8, u64)> {
         let mut h = [0u8; 9];
         self.seek(pos)?;
+        // A section that ends at the end of the file ends there because the file was cut short.
+        let kind = if stop >= self.input.len {
+            crate::error::ErrorKind::Truncated
+        } else {
+            crate::error::ErrorKind::Malformed
+        };
         if stop < pos + 9 {
-            return Err(Error::format(
+            return Err(Error::format_of(
+                kind,
                 &self.path,
                 format!("byte {pos}"),
                 "a record cut off by the end of its section",
@@ -236,7 +243,8 @@ impl McapReader {
             .map_err(|e| eof(&self.path, pos, e))?;
         let n = u64::from_le_bytes(h[1..9].try_into().expect("8 bytes"));
         if n > stop - pos - 9 {
-            return Err(Error::format(
+            return Err(Error::format_of(
+                kind,
                 &self.path,
                 format!("record at byte {pos}"),
                 format!("a body of {n} bytes, past the end of its section at byte {stop}"),
@@ -613,7 +621,7 @@ impl Container for McapReader {
 
 fn eof(path: &std::path::Path, pos: u64, e: std::io::Error) -> Error {
     if e.kind() == std::io::ErrorKind::UnexpectedEof {
-        Error::format(path, format!("byte {pos}"), "the file ends inside a record")
+        Error::truncated(path, format!("byte {pos}"), "the file ends inside a record")
     } else {
         Error::io(path, e)
     }

@@ -563,7 +563,7 @@ impl Container for Rosbag2Reader {
 
 fn eof(path: &std::path::Path, pos: u64, e: std::io::Error) -> Error {
     if e.kind() == std::io::ErrorKind::UnexpectedEof {
-        Error::format(path, format!("byte {pos}"), "the file ends inside a page")
+        Error::truncated(path, format!("byte {pos}"), "the file ends inside a page")
     } else {
         Error::io(path, e)
     }
