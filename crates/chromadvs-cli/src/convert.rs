@@ -74,17 +74,19 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
         .map(|s| parse_size(s, "--sensor-size"))
         .transpose()?;
     let sensor = args.sensor.as_deref().map(load_sensor).transpose()?;
+    let in_format = crate::parse_format(args.input_format.as_deref())?;
+    let out_format = crate::parse_format(args.format.as_deref())?;
     let opts = ConvertOptions {
         source: SourceOptions {
-            format: crate::parse_format(args.input_format.as_deref())?,
+            format: in_format,
             sensor_size,
             limits: crate::budget(),
             ..Default::default()
         }
         .assume_sensor(sensor.as_ref()),
         sink: SinkOptions {
-            format: crate::parse_format(args.format.as_deref())?,
-            compression: args.compression.clone(),
+            format: out_format,
+            compression: crate::parse_compression(args.compression.as_deref(), &args.output, out_format)?,
             outputs: Outputs::new(args.overwrite),
         },
         start_us: args.start_us,

@@ -147,17 +147,19 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
         .map(|s| parse_size(s, "--sensor-size"))
         .transpose()?;
     let cfa = args.sensor.as_deref().map(load_sensor).transpose()?.map(|s| s.cfa);
+    let in_format = crate::parse_format(args.input_format.as_deref())?;
+    let out_format = crate::parse_format(args.format.as_deref())?;
     let opts = FilterOptions {
         source: SourceOptions {
-            format: crate::parse_format(args.input_format.as_deref())?,
+            format: in_format,
             sensor_size,
             cfa,
             limits: crate::budget(),
             ..Default::default()
         },
         sink: SinkOptions {
-            format: crate::parse_format(args.format.as_deref())?,
-            compression: args.compression.clone(),
+            format: out_format,
+            compression: crate::parse_compression(args.compression.as_deref(), &args.output, out_format)?,
             outputs: Outputs::new(args.overwrite),
         },
         denoise: args.filters.options(&args.method, "--method")?,

@@ -70,6 +70,21 @@ pub fn parse_format(name: Option<&str>) -> Result<Option<chromadvs::formats::For
     name.map(chromadvs::formats::Format::parse).transpose()
 }
 
+/// A `--compression` value as the library's [`chromadvs::formats::Compression`], parsed once here
+/// against the format `output` is written in (`format`, else its extension); a value that format does
+/// not take is a parameter error listing its choices.
+pub fn parse_compression(
+    text: Option<&str>,
+    output: &std::path::Path,
+    format: Option<chromadvs::formats::Format>,
+) -> Result<Option<chromadvs::formats::Compression>, chromadvs::Error> {
+    let Some(text) = text else {
+        return Ok(None);
+    };
+    let format = chromadvs::formats::sink_format(output, format)?;
+    chromadvs::formats::Compression::parse(text, format).map(Some)
+}
+
 /// The run's memory budget: every source and sensor-sized buffer of the command reserves from it, so
 /// their reservations add up.
 pub fn budget() -> chromadvs::limits::Limits {

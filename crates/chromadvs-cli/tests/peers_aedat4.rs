@@ -40,7 +40,9 @@ fn write_ours(path: &Path, compression: &str) -> (StreamInfo, EventBatch, Vec<Ap
         .collect();
     let opts = SinkOptions {
         format: None,
-        compression: Some(compression.into()),
+        compression: Some(
+            chromadvs::formats::Compression::parse(compression, chromadvs::formats::Format::Aedat4).unwrap(),
+        ),
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
     };

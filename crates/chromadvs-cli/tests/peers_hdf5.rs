@@ -30,7 +30,7 @@ fn colour_info(w: usize, h: usize) -> StreamInfo {
 fn write(path: &Path, format: &str, compression: Option<&str>, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
         format: Some(format.parse().unwrap()),
-        compression: compression.map(String::from),
+        compression: compression.map(|c| chromadvs::formats::Compression::parse(c, format.parse().unwrap()).unwrap()),
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
     };

@@ -16,7 +16,9 @@ use std::path::Path;
 fn write(path: &Path, compression: Option<&str>, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
         format: None,
-        compression: compression.map(String::from),
+        compression: compression.map(|c| {
+            chromadvs::formats::Compression::parse(c, chromadvs::formats::sink_format(path, None).unwrap()).unwrap()
+        }),
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
     };

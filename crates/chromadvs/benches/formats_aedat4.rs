@@ -32,7 +32,9 @@ fn info() -> StreamInfo {
 fn write(path: &Path, compression: &str, ev: &EventBatch) {
     let opts = SinkOptions {
         format: Some("aedat4".parse().unwrap()),
-        compression: Some(compression.into()),
+        compression: Some(
+            chromadvs::formats::Compression::parse(compression, chromadvs::formats::Format::Aedat4).unwrap(),
+        ),
         outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, &info()).unwrap();

@@ -72,7 +72,7 @@ fn bench(c: &mut Criterion) {
     ] {
         let opts = SinkOptions {
             format: Some(format.parse().unwrap()),
-            compression: Some(compression.into()),
+            compression: Some(chromadvs::formats::Compression::parse(compression, format.parse().unwrap()).unwrap()),
             outputs: chromadvs::io::output::Outputs::new(true),
         };
         let path = dir.path().join(format!("{name}.h5"));

@@ -3,6 +3,7 @@
 //! exhaustive, so a new variant does not compile until reading, writing, detection and the tables here
 //! say what it does.
 
+use super::Compression;
 use crate::error::{Error, Result};
 use std::fmt;
 use std::path::Path;
@@ -149,13 +150,14 @@ impl Format {
 
     /// The `--compression` values the format's writer accepts, its default first; empty when output
     /// is never compressed (then only `none` is accepted).
-    pub const fn compressions(self) -> &'static [&'static str] {
+    pub const fn compressions(self) -> &'static [Compression] {
+        use Compression as C;
         match self {
-            Format::Aedat4 => &["lz4", "zstd", "none"],
-            Format::H5 | Format::H5V2e => &["gzip", "none", "blosc-zstd", "blosc-lz4"],
-            Format::H5Dsec => &["blosc-zstd", "gzip", "none", "blosc-lz4"],
-            Format::Npz => &["none", "deflate"],
-            Format::Npy => &["none"],
+            Format::Aedat4 => &[C::Lz4, C::Zstd, C::None],
+            Format::H5 | Format::H5V2e => &[C::Gzip, C::None, C::BloscZstd, C::BloscLz4],
+            Format::H5Dsec => &[C::BloscZstd, C::Gzip, C::None, C::BloscLz4],
+            Format::Npz => &[C::None, C::Deflate],
+            Format::Npy => &[C::None],
             Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::Evt3 => &[],
             Format::Dat | Format::Null | Format::Memory => &[],
         }

@@ -25,6 +25,7 @@
 pub mod aedat2;
 pub mod aedat3;
 pub mod aedat4;
+pub mod compression;
 pub mod convert;
 pub mod counting;
 pub mod dat;
@@ -48,6 +49,7 @@ use crate::event::EventBatch;
 use crate::io::output::Outputs;
 use crate::limits::Limits;
 use crate::sensor::{Cfa, SensorMeta, MAX_SENSOR_SIDE};
+pub use compression::Compression;
 use format::extension;
 pub use format::Format;
 use std::io::{Read, Seek};
@@ -286,9 +288,11 @@ impl SourceOptions {
 pub struct SinkOptions {
     /// The format, overriding the extension (`--format`, parsed once with [`Format::parse`]).
     pub format: Option<Format>,
-    /// Compression, for formats that have a choice: AEDAT 4 `lz4` (default), `zstd`, `none`; HDF5
-    /// `gzip` (default), `none` and, for the DSEC layout, `blosc-zstd` (its default).
-    pub compression: Option<String>,
+    /// Compression, for formats that have a choice (`None`: the format's default): AEDAT 4 `lz4`
+    /// (default), `zstd`, `none`; HDF5 `gzip` (default), `none`, `blosc-lz4` and `blosc-zstd` (the DSEC
+    /// layout's default); `.npz` `none` (default) or `deflate`. Parse `--compression` once with
+    /// [`Compression::parse`]; see [`Format::compressions`].
+    pub compression: Option<Compression>,
     /// How the output file is written: may it replace an existing file, is it committed with the run's
     /// other outputs (see [`crate::io::output`]).
     pub outputs: Outputs,
@@ -304,7 +308,7 @@ pub fn sink_format(path: &Path, format: Option<Format>) -> Result<Format> {
 pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result<Box<dyn EventSink>> {
     let f = sink_format(path, opts.format)?;
     check_geometry(info)?;
-    check_compression(f, opts.compression.as_deref())?;
+    check_compression(f, opts.compression)?;
     Ok(match f {
         Format::Txt => Box::new(TextSink::create(path, info, &opts.outputs)?),
         Format::Csv => text::create_csv(path, info, &opts.outputs)?,
@@ -322,26 +326,10 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
     })
 }
 
-/// `--compression` for a format without a choice: only `none` (or nothing) is accepted; the formats with a
-/// choice check their own values.
-fn check_compression(format: Format, compression: Option<&str>) -> Result<()> {
-    match compression {
-        Some(c) if format.compressions().is_empty() && !c.eq_ignore_ascii_case("none") => {
-            let choices: Vec<String> = Format::ALL
-                .iter()
-                .filter(|f| f.compressions().len() > 1)
-                .map(|f| format!("{f} ({})", f.compressions().join(", ")))
-                .collect();
-            Err(Error::param(
-                "--compression",
-                format!(
-                    "'{c}': {format} output is never compressed; --compression applies to {}",
-                    choices.join(", ")
-                ),
-            ))
-        }
-        _ => Ok(()),
-    }
+/// `--compression` for the format: a value its writer does not take is refused here, before the file is
+/// created, with the words [`Compression::parse`] gives (the writers with a choice match on it again).
+fn check_compression(format: Format, compression: Option<Compression>) -> Result<()> {
+    Compression::check(compression, format).map(drop)
 }
 
 fn check_geometry(info: &StreamInfo) -> Result<()> {

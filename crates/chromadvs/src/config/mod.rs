@@ -52,7 +52,7 @@
 //! ```
 
 use crate::error::{Error, Result, ResultExt};
-use crate::formats::{self, Format, SinkOptions, StreamInfo};
+use crate::formats::{self, Compression, Format, SinkOptions, StreamInfo};
 use crate::frames::open::{open_input, InputOptions, STIMULUS_PREFIX};
 use crate::frames::resize::Fit;
 use crate::frames::FrameSource;
@@ -465,6 +465,12 @@ impl SimulateOptions {
             .ok_or_else(|| Error::param("-o/--output", "missing (the event file to write, e.g. -o events.txt)"))?;
         // The config file's format name is parsed here, once; SinkOptions carries the Format.
         let format = formats::sink_format(&output, self.format.as_deref().map(Format::parse).transpose()?)?;
+        // And the compression, against that format.
+        let compression = self
+            .compression
+            .as_deref()
+            .map(|c| Compression::parse(c, format))
+            .transpose()?;
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
         }
@@ -619,7 +625,7 @@ impl SimulateOptions {
             input,
             output,
             format,
-            compression: self.compression.clone(),
+            compression,
             save_frames: self.save_frames.clone(),
             noise_labels: self.noise_labels.clone(),
             aps_dir: self.aps_dir.clone(),
@@ -708,8 +714,8 @@ pub struct PreparedSimulation {
     pub output: PathBuf,
     /// The output format.
     pub format: formats::Format,
-    /// Output compression, where the format has a choice.
-    pub compression: Option<String>,
+    /// Output compression, where the format has a choice (parsed against `format`).
+    pub compression: Option<Compression>,
     /// `--save-frames` folder.
     pub save_frames: Option<PathBuf>,
     /// `--noise-labels` file.
@@ -851,7 +857,7 @@ impl PreparedSimulation {
         let source = &mut self.source;
         let sink_opts = SinkOptions {
             format: Some(self.format),
-            compression: self.compression.clone(),
+            compression: self.compression,
             outputs: outputs.clone(),
         };
         let (output, save_frames, aps_dir) = (&self.output, &self.save_frames, &self.aps_dir);

@@ -6,7 +6,8 @@
 //! inflate beyond it gives [`Inflate::TooBig`] without allocating more than the limit.
 
 use super::lz4;
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::formats::{Compression as Choice, Format};
 use std::cell::RefCell;
 use std::io::{Read, Write};
 
@@ -64,15 +65,14 @@ impl Compression {
     }
 
     /// The writer's choice from `SinkOptions::compression`: `lz4` (default), `zstd` or `none`.
-    pub fn for_writing(option: Option<&str>) -> Result<Compression> {
-        match option.map(|s| s.to_ascii_lowercase()).as_deref() {
-            None | Some("lz4") => Ok(Compression::Lz4),
-            Some("zstd") => Ok(Compression::Zstd),
-            Some("none") => Ok(Compression::None),
-            Some(other) => Err(Error::param(
-                "--compression",
-                format!("'{other}' for AEDAT 4 (choose lz4, zstd or none)"),
-            )),
+    pub fn for_writing(option: Option<Choice>) -> Result<Compression> {
+        match option.unwrap_or(Choice::Lz4) {
+            Choice::Lz4 => Ok(Compression::Lz4),
+            Choice::Zstd => Ok(Compression::Zstd),
+            Choice::None => Ok(Compression::None),
+            c @ (Choice::Gzip | Choice::BloscZstd | Choice::BloscLz4 | Choice::Deflate) => {
+                Err(c.refused(Format::Aedat4))
+            }
         }
     }
 }
@@ -201,9 +201,10 @@ mod tests {
         assert_eq!(Compression::from_code(-1), None);
         assert_eq!(Compression::Lz4High.dv_name(), "LZ4_HIGH");
         assert_eq!(Compression::for_writing(None).unwrap(), Compression::Lz4);
-        assert_eq!(Compression::for_writing(Some("ZSTD")).unwrap(), Compression::Zstd);
-        assert_eq!(Compression::for_writing(Some("none")).unwrap(), Compression::None);
-        assert!(Compression::for_writing(Some("gzip"))
+        let parsed = |s| Some(Choice::parse(s, Format::Aedat4).unwrap());
+        assert_eq!(Compression::for_writing(parsed("ZSTD")).unwrap(), Compression::Zstd);
+        assert_eq!(Compression::for_writing(parsed("none")).unwrap(), Compression::None);
+        assert!(Compression::for_writing(Some(Choice::Gzip))
             .unwrap_err()
             .to_string()
             .contains("lz4, zstd or none"));

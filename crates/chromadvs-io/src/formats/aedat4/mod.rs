@@ -47,7 +47,7 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
     Ok(Box::new(writer::Aedat4Sink::create(
         path,
         info,
-        opts.compression.as_deref(),
+        opts.compression,
         &opts.outputs,
     )?))
 }

@@ -352,7 +352,7 @@ fn write_file(
 ) -> crate::error::Result<()> {
     let opts = SinkOptions {
         format: None,
-        compression: Some(compression.into()),
+        compression: Some(crate::formats::Compression::parse(compression, crate::formats::Format::Aedat4).unwrap()),
         ..Default::default()
     };
     let mut sink = create_sink(path, &opts, info)?;
@@ -593,7 +593,7 @@ fn writer_refuses_bad_input_and_leaves_no_file() {
         .to_string()
         .contains("16-bit"));
     let bad = SinkOptions {
-        compression: Some("gzip".into()),
+        compression: Some(crate::formats::Compression::Gzip),
         ..SinkOptions::default()
     };
     assert!(create_sink(&path, &bad, &info).is_err());

@@ -117,7 +117,7 @@ impl Aedat4Sink {
     pub(crate) fn create(
         path: &Path,
         info: &StreamInfo,
-        compression: Option<&str>,
+        compression: Option<crate::formats::Compression>,
         outputs: &crate::io::output::Outputs,
     ) -> Result<Aedat4Sink> {
         let codec = Compression::for_writing(compression)?;

@@ -38,7 +38,7 @@ pub(crate) struct Sink {
 impl Sink {
     /// Creates `path` (through a temporary file).
     pub(crate) fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Sink> {
-        let enc = pipeline(opts, "blosc-zstd", true)?;
+        let enc = pipeline(opts, crate::formats::Format::H5Dsec, true)?;
         let mut w = H5Writer::create(path, &opts.outputs)?;
         w.add_group("/events");
         let int = |size, signed| IntType { size, signed };

@@ -60,7 +60,7 @@ mod source;
 mod v2e;
 mod writer;
 
-use super::{EventSink, EventSource, Input, SinkOptions, SourceOptions, StreamInfo};
+use super::{Compression, EventSink, EventSource, Format, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::{Error, Result};
 use crate::sensor::Cfa;
 use chunks::DatasetStream;
@@ -127,11 +127,10 @@ pub fn create(path: &Path, layout: &str, info: &StreamInfo, opts: &SinkOptions) 
     }
 }
 
-/// The filter pipeline for `--compression` (`default` when none is given). Shuffle goes with deflate
-/// in our layout (it roughly halves the size of the time column) but not in v2e's, which uses plain
-/// gzip.
-fn pipeline(opts: &SinkOptions, default: &str, shuffle_gzip: bool) -> Result<Vec<Encode>> {
-    let c = opts.compression.as_deref().unwrap_or(default).to_ascii_lowercase();
+/// The filter pipeline for `--compression` (the `layout`'s default when none is given). Shuffle goes with
+/// deflate in our layout (it roughly halves the size of the time column) but not in v2e's, which uses
+/// plain gzip.
+fn pipeline(opts: &SinkOptions, layout: Format, shuffle_gzip: bool) -> Result<Vec<Encode>> {
     let blosc = |codec| {
         Encode::Blosc(blosc::Params {
             clevel: 2,
@@ -139,18 +138,13 @@ fn pipeline(opts: &SinkOptions, default: &str, shuffle_gzip: bool) -> Result<Vec
             codec,
         })
     };
-    Ok(match c.as_str() {
-        "none" => Vec::new(),
-        "gzip" | "deflate" | "zlib" if shuffle_gzip => vec![Encode::Shuffle, Encode::Deflate(GZIP_LEVEL)],
-        "gzip" | "deflate" | "zlib" => vec![Encode::Deflate(GZIP_LEVEL)],
-        "blosc-zstd" | "blosc" => vec![blosc(blosc::Codec::Zstd)],
-        "blosc-lz4" => vec![blosc(blosc::Codec::Lz4)],
-        other => {
-            return Err(Error::param(
-                "--compression",
-                format!("'{other}' for HDF5 (choose gzip, none, blosc-zstd or blosc-lz4)"),
-            ))
-        }
+    Ok(match opts.compression.unwrap_or(Compression::default_for(layout)) {
+        Compression::None => Vec::new(),
+        Compression::Gzip if shuffle_gzip => vec![Encode::Shuffle, Encode::Deflate(GZIP_LEVEL)],
+        Compression::Gzip => vec![Encode::Deflate(GZIP_LEVEL)],
+        Compression::BloscZstd => vec![blosc(blosc::Codec::Zstd)],
+        Compression::BloscLz4 => vec![blosc(blosc::Codec::Lz4)],
+        c @ (Compression::Lz4 | Compression::Zstd | Compression::Deflate) => return Err(c.refused(layout)),
     })
 }
 

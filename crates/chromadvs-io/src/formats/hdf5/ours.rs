@@ -23,7 +23,7 @@ pub(crate) struct Sink {
 impl Sink {
     /// Creates `path` (through a temporary file).
     pub(crate) fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Sink> {
-        let enc = pipeline(opts, "gzip", true)?;
+        let enc = pipeline(opts, crate::formats::Format::H5, true)?;
         let mut w = H5Writer::create(path, &opts.outputs)?;
         w.add_group("/events");
         let int = |size, signed| IntType { size, signed };

@@ -54,7 +54,7 @@ fn stream(n: usize, w: u16, h: u16, t0: i64, seed: u64) -> EventBatch {
 fn write_file(path: &Path, layout: &str, comp: Option<&str>, info: &StreamInfo, b: &EventBatch, batch: usize) {
     let opts = SinkOptions {
         format: None,
-        compression: comp.map(String::from),
+        compression: comp.map(|c| Compression::parse(c, Format::parse(layout).unwrap()).unwrap()),
         outputs: crate::io::output::Outputs::new(true),
     };
     let mut s = create(path, layout, info, &opts).unwrap();
@@ -762,16 +762,23 @@ fn v2e_offsets_large_times_and_refuses_overflow() {
 #[test]
 fn unknown_compression_is_a_parameter_error() {
     let dir = tempfile::tempdir().unwrap();
+    // Parsed where the option enters: an unknown name never reaches the writer.
+    let err = Compression::parse("lzma", Format::H5).unwrap_err();
+    assert_eq!(err.kind(), crate::error::ErrorKind::Parameter);
+    let err = err.to_string();
+    assert!(err.contains("lzma") && err.contains("gzip"), "{err}");
+    // A typed value HDF5 has no filter for is refused before anything is written.
     let opts = SinkOptions {
         format: None,
-        compression: Some("lzma".into()),
+        compression: Some(Compression::Zstd),
         ..Default::default()
     };
     let err = create(&dir.path().join("x.h5"), "h5", &info(), &opts)
         .err()
         .unwrap()
         .to_string();
-    assert!(err.contains("lzma") && err.contains("gzip"), "{err}");
+    assert!(err.contains("'zstd' for HDF5") && err.contains("gzip"), "{err}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
 
 #[test]

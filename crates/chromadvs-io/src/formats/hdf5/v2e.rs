@@ -29,7 +29,7 @@ pub(crate) struct Sink {
 impl Sink {
     /// Creates `path` (through a temporary file).
     pub(crate) fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Sink> {
-        let enc = pipeline(opts, "gzip", false)?;
+        let enc = pipeline(opts, crate::formats::Format::H5V2e, false)?;
         let mut w = H5Writer::create(path, &opts.outputs)?;
         let id = w.add_dataset("/events", IntType { size: 4, signed: false }, 4, CHUNK_ROWS, enc);
         write_info(&mut w, "/", info)?;

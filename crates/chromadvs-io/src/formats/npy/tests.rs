@@ -5,7 +5,7 @@ use super::*;
 use crate::error::Result;
 use crate::event::EventBatch;
 use crate::formats::{open_input, read_all};
-use crate::formats::{EventSource, Input, SinkOptions, SourceOptions, StreamInfo};
+use crate::formats::{Compression, EventSource, Format, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::sensor::Cfa;
 use proptest::prelude::*;
 use std::io::Write;
@@ -249,7 +249,7 @@ fn bad_headers_and_records_are_errors() {
 fn every_truncation_is_an_error() {
     let dir = tempfile::tempdir().unwrap();
     let b = batch(&[(1, 1, 1, true), (2, 2, 2, false), (3, 3, 3, true)]);
-    for (name, comp) in [("t.npy", None), ("t.npz", None), ("t.npz", Some("deflate".to_string()))] {
+    for (name, comp) in [("t.npy", None), ("t.npz", None), ("t.npz", Some(Compression::Deflate))] {
         let p = dir.path().join(name);
         let opts = SinkOptions {
             compression: comp,
@@ -277,7 +277,7 @@ fn npz_round_trip_keeps_metadata_and_numpy_layout() {
     for comp in [None, Some("deflate")] {
         let p = dir.path().join("m.npz");
         let opts = SinkOptions {
-            compression: comp.map(String::from),
+            compression: comp.map(|c| Compression::parse(c, Format::Npz).unwrap()),
             outputs: crate::io::output::Outputs::new(true),
             ..Default::default()
         };
@@ -423,7 +423,7 @@ fn too_large_sensors_and_options_are_refused() {
     let p = dir.path().join("w.npy");
     assert!(create_npy(&p, &StreamInfo::mono(40_000, 10), &SinkOptions::default()).is_err());
     let zopts = SinkOptions {
-        compression: Some("lz4".into()),
+        compression: Some(Compression::Lz4),
         ..Default::default()
     };
     assert!(create_npz(&dir.path().join("w.npz"), &StreamInfo::mono(10, 10), &zopts).is_err());
@@ -468,7 +468,7 @@ proptest! {
         for name in ["r.npy", "r.npz"] {
             let p = dir.path().join(name);
             let opts = SinkOptions {
-                compression: (deflate && name.ends_with("npz")).then(|| "deflate".to_string()),
+                compression: (deflate && name.ends_with("npz")).then_some(Compression::Deflate),
                 ..Default::default()
             };
             write(&p, &info, &opts, &b).unwrap();
@@ -497,7 +497,7 @@ proptest! {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join(if npz { "c.npz" } else { "c.npy" });
         let b = batch(&(0..200).map(|i| (i as i64, (i % 9) as u16, (i % 4) as u16, i % 3 == 0)).collect::<Vec<_>>());
-        let opts = SinkOptions { compression: npz.then(|| "deflate".to_string()), ..Default::default() };
+        let opts = SinkOptions { compression: npz.then_some(Compression::Deflate), ..Default::default() };
         write(&p, &StreamInfo::mono(9, 4), &opts, &b).unwrap();
         let mut bytes = std::fs::read(&p).unwrap();
         let k = k % bytes.len();

@@ -7,7 +7,7 @@ use super::header::npy_header;
 use super::npz::NPZ_EVENTS;
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
-use crate::formats::{EventSink, SinkOptions, StreamInfo};
+use crate::formats::{Compression, EventSink, Format, SinkOptions, StreamInfo};
 use crate::io::atomic::AtomicFile;
 use crate::io::output::ScratchFile;
 use std::fs::File;
@@ -92,11 +92,14 @@ pub struct NpySink {
 
 /// Creates an `.npy` writer for `path` (through a temporary file).
 pub fn create_npy(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
-    if let Some(c) = opts.compression.as_deref().filter(|c| *c != "none") {
-        return Err(Error::param(
-            "--compression",
-            format!("'{c}': .npy is uncompressed (use .npz with --compression deflate)"),
-        ));
+    match opts.compression.unwrap_or(Compression::None) {
+        Compression::None => {}
+        c @ (Compression::Lz4
+        | Compression::Zstd
+        | Compression::Gzip
+        | Compression::BloscZstd
+        | Compression::BloscLz4
+        | Compression::Deflate) => return Err(c.refused(Format::Npy)),
     }
     check_size(path, info)?;
     // Room for the largest count, patched at finish.
@@ -159,15 +162,14 @@ pub struct NpzSink {
 /// `opts.compression`: `none` (default, stored like `numpy.savez`) or `deflate` (like
 /// `numpy.savez_compressed`).
 pub fn create_npz(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
-    let deflate = match opts.compression.as_deref() {
-        None | Some("none") | Some("stored") => false,
-        Some("deflate") => true,
-        Some(other) => {
-            return Err(Error::param(
-                "--compression",
-                format!("'{other}' for .npz (choose none or deflate)"),
-            ))
-        }
+    let deflate = match opts.compression.unwrap_or(Compression::None) {
+        Compression::None => false,
+        Compression::Deflate => true,
+        c @ (Compression::Lz4
+        | Compression::Zstd
+        | Compression::Gzip
+        | Compression::BloscZstd
+        | Compression::BloscLz4) => return Err(c.refused(Format::Npz)),
     };
     check_size(path, info)?;
     let out = AtomicFile::create_seekable(path, &opts.outputs)?;
