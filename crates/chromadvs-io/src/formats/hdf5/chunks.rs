@@ -8,9 +8,10 @@
 //! file cannot make the reader allocate without bound, loop, or revisit a node.
 
 use super::checksum::lookup3;
+use super::error::{Hdf5Error, Result};
 use super::filters::{check_supported, decode_chunk, Filter};
 use super::reader::{ChunkIndex, Cur, Datatype, Layout, Object, H5, MAX_BTREE_DEPTH, UNDEF};
-use crate::error::{ErrorKind, Result};
+use crate::error::ErrorKind;
 use crate::limits::Reservation;
 
 /// Largest decoded chunk accepted, bytes.
@@ -969,7 +970,7 @@ impl DatasetStream {
             return Ok(());
         };
         decode_chunk(filters, mask, self.esize, chunk_bytes, &mut self.raw, &mut self.scratch).map_err(|m| {
-            crate::error::Error::format(
+            Hdf5Error::format(
                 path,
                 format!("byte {addr}"),
                 format!("{} chunk at row {row}: {m}", self.name),

@@ -110,12 +110,12 @@ impl EventSink for Sink {
         self.w.push(t, &self.t)?;
         self.w.push(x, &b.x)?;
         self.w.push(y, &b.y)?;
-        self.w.push(ms, &self.ms)
+        Ok(self.w.push(ms, &self.ms)?)
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.w.add_scalar("/t_offset", self.offset.unwrap_or(0));
-        self.w.finish()
+        Ok(self.w.finish()?)
     }
 }
 

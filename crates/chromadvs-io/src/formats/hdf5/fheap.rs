@@ -6,8 +6,9 @@
 //! objects, over 64 KiB, are an error naming them). Every block is checksummed, every count bounded.
 
 use super::checksum::lookup3;
+use super::error::Result;
 use super::reader::{Attr, Cur, H5, MAX_BTREE_DEPTH, MAX_MEMBERS, UNDEF};
-use crate::error::{ErrorKind, Result};
+use crate::error::ErrorKind;
 
 /// What a fractal heap header says about how to find objects.
 struct Heap {

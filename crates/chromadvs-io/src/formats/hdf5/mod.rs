@@ -43,6 +43,12 @@
 //!   shared-message table, filtered fractal heaps, szip / N-bit / scale-offset and other plugin
 //!   filters, compound or float event columns.
 //!
+//! The container code (`reader`, `chunks`, `fheap`, `writer`; `filters`, `blosc` and `checksum` below
+//! them) never names an event: it returns its own [`error::Hdf5Error`] (place, problem and kind, or
+//! the I/O failure), which becomes the crate's [`Error`], with the same words and kind, where the
+//! event layouts (`ours`, `v2e`, `dsec`, `source` and this file) call it. What the layouts find wrong
+//! with a file's content as events they report themselves (`layout_err`).
+//!
 //! The reader streams: each column keeps one decoded chunk in memory (chunks are bounded to 64 MiB),
 //! columns that need their next chunk at the same time are decoded in parallel, and every address and
 //! size is checked against the file length before use. A chunk that was never written (which HDF5
@@ -52,6 +58,7 @@ mod blosc;
 mod checksum;
 mod chunks;
 mod dsec;
+mod error;
 mod fheap;
 mod filters;
 mod ours;
@@ -93,7 +100,8 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
             }
             return ours::open(h5, root, &inner, "/events", opts);
         }
-        return Err(h5.err(
+        return Err(layout_err(
+            &h5,
             0,
             format!(
                 "/events holds {:?}, not the datasets t, x, y and p of an event file",
@@ -105,7 +113,8 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
         return ours::open(h5, root.clone(), &members, "", opts);
     }
     let names: Vec<&str> = members.iter().map(|(n, _)| n.as_str()).collect();
-    Err(h5.err(
+    Err(layout_err(
+        &h5,
         0,
         format!(
             "no event data found (expected /events as an (N, 4) dataset, or /events/t, x, y, p); the root \
@@ -146,6 +155,12 @@ fn pipeline(opts: &SinkOptions, layout: Format, shuffle_gzip: bool) -> Result<Ve
         Compression::BloscLz4 => vec![blosc(blosc::Codec::Lz4)],
         c @ (Compression::Lz4 | Compression::Zstd | Compression::Deflate) => return Err(c.refused(layout)),
     })
+}
+
+/// An error of an event layout at byte `at` of the container's file: what the file holds is not
+/// events as the layout expects (the container's own errors come from its code as [`error::Hdf5Error`]).
+fn layout_err(h5: &H5, at: u64, problem: impl Into<String>) -> Error {
+    Error::format(&h5.path, format!("byte {at}"), problem.into())
 }
 
 /// Records `info` as attributes of the object at `obj`.
@@ -238,7 +253,8 @@ fn scan_extent(h5: &mut H5, xs: &mut DatasetStream, ys: Option<&mut DatasetStrea
         }
     }
     if mx > 65_535 || my > 65_535 {
-        return Err(h5.err(
+        return Err(layout_err(
+            h5,
             0,
             format!("events reach x = {mx}, y = {my}, beyond any sensor (pass --sensor-size)"),
         ));

@@ -48,11 +48,11 @@ impl EventSink for Sink {
         self.w.push(y, &b.y)?;
         self.p.clear();
         self.p.extend(b.p.iter().map(|&on| on as u8));
-        self.w.push(p, &self.p)
+        Ok(self.w.push(p, &self.p)?)
     }
 
     fn finish(self: Box<Self>) -> Result<()> {
-        self.w.finish()
+        Ok(self.w.finish()?)
     }
 }
 

@@ -11,8 +11,9 @@
 //! version-2 structures are verified.
 
 use super::checksum::lookup3;
+use super::error::{Hdf5Error as Error, IoAt, Result};
 use super::filters::Filter;
-use crate::error::{Error, ErrorKind, Result, ResultExt};
+use crate::error::ErrorKind;
 use crate::formats::{Input, ReadSeek};
 use crate::limits::{Limits, Reservation};
 use std::collections::HashSet;

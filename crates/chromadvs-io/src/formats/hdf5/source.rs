@@ -4,6 +4,7 @@
 //! (plus the layout's time offset) must fit an i64, and p is ON when positive.
 
 use super::chunks::DatasetStream;
+use super::layout_err;
 use super::reader::{Datatype, H5};
 use crate::error::Result;
 use crate::event::EventBatch;
@@ -55,7 +56,8 @@ impl ColumnSource {
         for (c, name) in cols.iter().zip(["t", "x", "y", "p"]) {
             let s = &streams[c.stream];
             if s.rows != total {
-                return Err(h5.err(
+                return Err(layout_err(
+                    &h5,
                     0,
                     format!(
                         "event columns differ in length: {} has {} rows, {} has {total}",
@@ -66,14 +68,19 @@ impl ColumnSource {
             match s.dtype {
                 Datatype::Int { size, .. } if size <= 8 => {}
                 ref other => {
-                    return Err(h5.err(
+                    return Err(layout_err(
+                        &h5,
                         0,
                         format!("column {name} ({}) is {}, expected integers", s.name, other.describe()),
                     ))
                 }
             }
             if c.col >= s.cols {
-                return Err(h5.err(0, format!("{} has {} columns, column {} needed", s.name, s.cols, c.col)));
+                return Err(layout_err(
+                    &h5,
+                    0,
+                    format!("{} has {} columns, column {} needed", s.name, s.cols, c.col),
+                ));
             }
         }
         let n = streams.len();
@@ -223,7 +230,11 @@ impl EventSource for ColumnSource {
             for (s, p) in self.streams.iter_mut().zip(self.pos.iter_mut()) {
                 if *p >= s.block_len {
                     if !s.fetch(&mut self.h5)? {
-                        return Err(self.h5.err(0, format!("{} ended before its {} rows", s.name, s.rows)));
+                        return Err(layout_err(
+                            &self.h5,
+                            0,
+                            format!("{} ended before its {} rows", s.name, s.rows),
+                        ));
                     }
                     *p = 0;
                     fetched += 1;
@@ -247,7 +258,7 @@ impl EventSource for ColumnSource {
                 .min(max - (out.len() - start))
                 .min((self.total - self.emitted) as usize);
             if n == 0 {
-                return Err(self.h5.err(0, "event datasets are inconsistent (empty block)"));
+                return Err(layout_err(&self.h5, 0, "event datasets are inconsistent (empty block)"));
             }
             let base = out.len();
             let event0 = self.emitted;

@@ -7,7 +7,7 @@ use super::chunks::DatasetStream;
 use super::reader::{Object, Value, H5};
 use super::source::{Column, ColumnSource};
 use super::writer::{AttrVal, DsetId, H5Writer, IntType};
-use super::{pipeline, read_info, scan_extent, write_info};
+use super::{layout_err, pipeline, read_info, scan_extent, write_info};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::formats::{EventSink, EventSource, SinkOptions, SourceOptions, StreamInfo};
@@ -81,14 +81,14 @@ impl EventSink for Sink {
             self.rows
                 .extend_from_slice(&[t as u32, b.x[i] as u32, b.y[i] as u32, b.p[i] as u32]);
         }
-        self.w.push(self.id, &self.rows)
+        Ok(self.w.push(self.id, &self.rows)?)
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         if let Some(off) = self.offset.filter(|&o| o != 0) {
             self.w.set_attr("/events", "t_offset", AttrVal::I64(off))?;
         }
-        self.w.finish()
+        Ok(self.w.finish()?)
     }
 }
 
@@ -99,7 +99,8 @@ pub(crate) fn open(mut h5: H5, root: Object, events: Object, opts: &SourceOption
         null: true,
     });
     if space.dims.len() != 2 || space.dims[1] != 4 {
-        return Err(h5.err(
+        return Err(layout_err(
+            &h5,
             events.addr,
             format!(
                 "/events has shape {:?}; the v2e layout is (N, 4) rows [t, x, y, p]",

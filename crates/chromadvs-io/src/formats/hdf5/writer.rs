@@ -11,9 +11,10 @@
 //! and the superblock at byte 0 is rewritten last. Memory holds one partial chunk per dataset plus the
 //! queue and a list of chunk addresses (16 bytes per chunk).
 
+use super::error::{Hdf5Error, Result};
 use super::filters::{encode_chunk, Encode, BLOSC, DEFLATE, SHUFFLE};
 use super::reader::{SIGNATURE, UNDEF};
-use crate::error::{Error, Result};
+use crate::error::Error;
 use crate::io::atomic::AtomicFile;
 use rayon::prelude::*;
 use std::io::{Seek, SeekFrom, Write};
@@ -124,8 +125,11 @@ pub(crate) struct H5Writer {
     group_tables: Vec<(String, u64, (u64, u64))>,
 }
 
-fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
-    move |e| Error::io(path, e)
+fn io(path: &Path) -> impl Fn(std::io::Error) -> Hdf5Error + '_ {
+    move |source| Hdf5Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 impl H5Writer {
@@ -383,7 +387,7 @@ impl H5Writer {
         debug_assert_eq!(sb.len(), SUPERBLOCK_BYTES);
         self.file.seek(SeekFrom::Start(0)).map_err(io(&self.path))?;
         self.file.write_all(&sb).map_err(io(&self.path))?;
-        self.file.commit()
+        Ok(self.file.commit()?)
     }
 
     fn attr_messages(&self, obj: &str, msgs: &mut Vec<(u16, u8, Vec<u8>)>) {
@@ -474,14 +478,14 @@ impl H5Writer {
     /// Writes a group's local heap, symbol table node and B-tree; returns (B-tree, heap) addresses.
     fn group_table(&mut self, members: &[Member], group: &str) -> Result<(u64, u64)> {
         if members.len() > 2 * GROUP_LEAF_K {
-            return Err(Error::param(
+            return Err(Hdf5Error::Outside(Error::param(
                 "HDF5 writer",
                 format!(
                     "group {group} has {} members (at most {})",
                     members.len(),
                     2 * GROUP_LEAF_K
                 ),
-            ));
+            )));
         }
         // Local heap: the empty name at offset 0, then each name, 8-byte aligned.
         let mut data = vec![0u8; 8];
@@ -679,14 +683,14 @@ fn attribute(name: &str, value: &AttrVal, path: &Path) -> Result<Vec<u8>> {
     pad8(&mut v);
     v.extend_from_slice(&data);
     if v.len() > 65_000 {
-        return Err(Error::param(
+        return Err(Hdf5Error::Outside(Error::param(
             "HDF5 writer",
             format!(
                 "{}: attribute '{name}' needs {} bytes (at most 65000)",
                 path.display(),
                 v.len()
             ),
-        ));
+        )));
     }
     Ok(v)
 }
