@@ -38,7 +38,7 @@ pub(crate) struct Sink {
 impl Sink {
     /// Creates `path` (through a temporary file).
     pub(crate) fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Sink> {
-        let enc = pipeline(opts, "blosc-zstd", true)?;
+        let enc = pipeline(opts, crate::formats::Format::H5Dsec, true)?;
         let mut w = H5Writer::create(path, &opts.outputs)?;
         w.add_group("/events");
         let int = |size, signed| IntType { size, signed };
@@ -110,12 +110,12 @@ impl EventSink for Sink {
         self.w.push(t, &self.t)?;
         self.w.push(x, &b.x)?;
         self.w.push(y, &b.y)?;
-        self.w.push(ms, &self.ms)
+        Ok(self.w.push(ms, &self.ms)?)
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.w.add_scalar("/t_offset", self.offset.unwrap_or(0));
-        self.w.finish()
+        Ok(self.w.finish()?)
     }
 }
 
