@@ -50,7 +50,7 @@ fn rosbags_read(py: &Path, file: &Path, dir: &Path) -> (EventBatch, String) {
 fn write(path: &Path, format: &str, compression: &str, info: &StreamInfo, events: &EventBatch) {
     let opts = SinkOptions {
         format: Some(format.parse().unwrap()),
-        compression: Some(compression.into()),
+        compression: Some(chromadvs::formats::Compression::parse(compression, format.parse().unwrap()).unwrap()),
         outputs: chromadvs::io::output::Outputs::new(true),
     };
     let mut sink = create_sink(path, &opts, info).unwrap();

@@ -3,7 +3,7 @@
 
 use crate::error::IntoPy;
 use crate::events::{parse_cfa, Events};
-use chromadvs::formats::{self, EventSource, Format, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::formats::{self, Compression, EventSource, Format, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::io::output::Outputs;
 use chromadvs::EventBatch;
 use pyo3::exceptions::PyValueError;
@@ -188,8 +188,11 @@ pub fn write(
 ) -> PyResult<()> {
     let batch = events.to_batch(py)?;
     let info = events.info().clone();
+    let format = format.as_deref().map(Format::parse).transpose().py()?;
+    let target = Format::for_output(&path, format).py()?;
+    let compression = compression.as_deref().map(|c| Compression::parse(c, target)).transpose().py()?;
     let opts = SinkOptions {
-        format: format.as_deref().map(Format::parse).transpose().py()?,
+        format,
         compression,
         outputs: Outputs::new(overwrite),
     };

@@ -30,7 +30,7 @@ fn info(w: usize, h: usize) -> StreamInfo {
 /// Writes the stream in batches of 65536 events, as `convert` does.
 fn write(path: &Path, format: &str, ev: &EventBatch, info: &StreamInfo) {
     let opts = SinkOptions {
-        format: Some(format.into()),
+        format: Some(format.parse().unwrap()),
         compression: None,
         outputs: chromadvs::io::output::Outputs::new(true),
     };

@@ -29,6 +29,8 @@ pub enum Compression {
     BloscLz4,
     /// `.npz`: members deflated, as `numpy.savez_compressed` (a zip method, not HDF5's zlib stream).
     Deflate,
+    /// ROS 1 bag: bz2 chunks (also accepted as `bzip2`).
+    Bz2,
 }
 
 impl Compression {
@@ -42,6 +44,7 @@ impl Compression {
             Compression::BloscZstd => "blosc-zstd",
             Compression::BloscLz4 => "blosc-lz4",
             Compression::Deflate => "deflate",
+            Compression::Bz2 => "bz2",
         }
     }
 
@@ -73,12 +76,25 @@ impl Compression {
             Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::Evt3 => {
                 lower.eq("none").then_some(Compression::None)
             }
-            Format::Dat | Format::Null | Format::Memory => lower.eq("none").then_some(Compression::None),
+            Format::Dat | Format::Null | Format::Memory | Format::Db3 => lower.eq("none").then_some(Compression::None),
+            Format::Bag => match lower.as_str() {
+                "none" => Some(Compression::None),
+                "lz4" => Some(Compression::Lz4),
+                "bz2" | "bzip2" => Some(Compression::Bz2),
+                _ => None,
+            },
+            Format::Mcap | Format::McapDvs => match lower.as_str() {
+                "none" => Some(Compression::None),
+                "zstd" => Some(Compression::Zstd),
+                "lz4" => Some(Compression::Lz4),
+                _ => None,
+            },
         };
         let shown = match format {
             Format::Aedat4 | Format::H5 | Format::H5V2e | Format::H5Dsec => lower.as_str(),
+            Format::Bag | Format::Mcap | Format::McapDvs => lower.as_str(),
             Format::Npz | Format::Npy | Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 => text,
-            Format::Evt2 | Format::Evt3 | Format::Dat | Format::Null | Format::Memory => text,
+            Format::Evt2 | Format::Evt3 | Format::Dat | Format::Null | Format::Memory | Format::Db3 => text,
         };
         c.ok_or_else(|| refused(shown, format))
     }
@@ -126,7 +142,9 @@ fn refused(shown: &str, format: Format) -> Error {
         Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::Evt3 => {
             never_compressed(shown, format)
         }
-        Format::Dat | Format::Null | Format::Memory => never_compressed(shown, format),
+        Format::Dat | Format::Null | Format::Memory | Format::Db3 => never_compressed(shown, format),
+        Format::Bag => format!("'{shown}': bag chunks are none, lz4 or bz2"),
+        Format::Mcap | Format::McapDvs => format!("'{shown}': MCAP chunks are none, zstd or lz4"),
     };
     Error::param("--compression", problem)
 }

@@ -187,8 +187,8 @@ impl Format {
             Format::Npy => &[C::None],
             Format::Txt | Format::Csv | Format::Aedat2 | Format::Aedat3 | Format::Evt2 | Format::Evt3 => &[],
             Format::Dat | Format::Null | Format::Memory => &[],
-            Format::Bag => &["none", "lz4", "bz2"],
-            Format::Mcap | Format::McapDvs => &["none", "zstd", "lz4"],
+            Format::Bag => &[C::None, C::Lz4, C::Bz2],
+            Format::Mcap | Format::McapDvs => &[C::None, C::Zstd, C::Lz4],
             Format::Db3 => &[],
         }
     }

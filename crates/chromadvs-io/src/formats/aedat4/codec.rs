@@ -70,7 +70,7 @@ impl Compression {
             Choice::Lz4 => Ok(Compression::Lz4),
             Choice::Zstd => Ok(Compression::Zstd),
             Choice::None => Ok(Compression::None),
-            c @ (Choice::Gzip | Choice::BloscZstd | Choice::BloscLz4 | Choice::Deflate) => {
+            c @ (Choice::Gzip | Choice::BloscZstd | Choice::BloscLz4 | Choice::Deflate | Choice::Bz2) => {
                 Err(c.refused(Format::Aedat4))
             }
         }

@@ -153,7 +153,9 @@ fn pipeline(opts: &SinkOptions, layout: Format, shuffle_gzip: bool) -> Result<Ve
         Compression::Gzip => vec![Encode::Deflate(GZIP_LEVEL)],
         Compression::BloscZstd => vec![blosc(blosc::Codec::Zstd)],
         Compression::BloscLz4 => vec![blosc(blosc::Codec::Lz4)],
-        c @ (Compression::Lz4 | Compression::Zstd | Compression::Deflate) => return Err(c.refused(layout)),
+        c @ (Compression::Lz4 | Compression::Zstd | Compression::Deflate | Compression::Bz2) => {
+            return Err(c.refused(layout))
+        }
     })
 }
 

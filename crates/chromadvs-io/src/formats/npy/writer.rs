@@ -99,7 +99,8 @@ pub fn create_npy(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<
         | Compression::Gzip
         | Compression::BloscZstd
         | Compression::BloscLz4
-        | Compression::Deflate) => return Err(c.refused(Format::Npy)),
+        | Compression::Deflate
+        | Compression::Bz2) => return Err(c.refused(Format::Npy)),
     }
     check_size(path, info)?;
     // Room for the largest count, patched at finish.
@@ -169,7 +170,8 @@ pub fn create_npz(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<
         | Compression::Zstd
         | Compression::Gzip
         | Compression::BloscZstd
-        | Compression::BloscLz4) => return Err(c.refused(Format::Npz)),
+        | Compression::BloscLz4
+        | Compression::Bz2) => return Err(c.refused(Format::Npz)),
     };
     check_size(path, info)?;
     let out = AtomicFile::create_seekable(path, &opts.outputs)?;

@@ -655,19 +655,13 @@ pub fn create(
     info: &crate::formats::StreamInfo,
     opts: &crate::formats::SinkOptions,
 ) -> Result<Box<dyn crate::formats::EventSink>> {
-    let compression = match opts.compression.as_deref().map(|c| c.to_ascii_lowercase()) {
-        None => Compression::None,
-        Some(c) => match c.as_str() {
-            "none" => Compression::None,
-            "lz4" => Compression::Lz4,
-            "bz2" | "bzip2" => Compression::Bz2,
-            _ => {
-                return Err(Error::param(
-                    "--compression",
-                    format!("'{c}': bag chunks are none, lz4 or bz2"),
-                ))
-            }
-        },
+    use crate::formats::Compression as C;
+    let format = crate::formats::Format::Bag;
+    let compression = match C::check(opts.compression, format)? {
+        C::None => Compression::None,
+        C::Lz4 => Compression::Lz4,
+        C::Bz2 => Compression::Bz2,
+        other => return Err(other.refused(format)),
     };
     if info.width > u32::MAX as usize || info.width > 65_536 || info.height > 65_536 {
         return Err(Error::param("sensor size", "dvs_msgs/Event holds 16-bit coordinates"));

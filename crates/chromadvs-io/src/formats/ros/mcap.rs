@@ -706,19 +706,16 @@ pub fn create(
     opts: &crate::formats::SinkOptions,
     kind: McapMessages,
 ) -> Result<Box<dyn crate::formats::EventSink>> {
-    let compression = match opts.compression.as_deref().map(|c| c.to_ascii_lowercase()) {
-        None => Compression::None,
-        Some(c) => match c.as_str() {
-            "none" => Compression::None,
-            "zstd" => Compression::Zstd,
-            "lz4" => Compression::Lz4,
-            _ => {
-                return Err(Error::param(
-                    "--compression",
-                    format!("'{c}': MCAP chunks are none, zstd or lz4"),
-                ))
-            }
-        },
+    use crate::formats::Compression as C;
+    let format = match kind {
+        McapMessages::PacketEvt3 => crate::formats::Format::Mcap,
+        McapMessages::DvsArray => crate::formats::Format::McapDvs,
+    };
+    let compression = match C::check(opts.compression, format)? {
+        C::None => Compression::None,
+        C::Zstd => Compression::Zstd,
+        C::Lz4 => Compression::Lz4,
+        other => return Err(other.refused(format)),
     };
     let evt3 = match kind {
         McapMessages::PacketEvt3 => {

@@ -113,8 +113,9 @@ fn bag_writer_round_trips_events_and_metadata() {
     let info = colour_info();
     for c in ["none", "lz4", "bz2"] {
         let path = dir.path().join(format!("ev_{c}.bag"));
+        let compression = crate::formats::Compression::parse(c, crate::formats::Format::Bag).unwrap();
         let opts = SinkOptions {
-            compression: Some(c.into()),
+            compression: Some(compression),
             ..Default::default()
         };
         let mut sink = create_sink(&path, &opts, &info).unwrap();
@@ -149,9 +150,10 @@ fn mcap_writer_round_trips_events_and_metadata() {
     for format in ["mcap", "mcap-dvs"] {
         for c in ["none", "zstd", "lz4"] {
             let path = dir.path().join(format!("ev_{format}_{c}.mcap"));
+            let compression = crate::formats::Compression::parse(c, format.parse().unwrap()).unwrap();
             let opts = SinkOptions {
                 format: Some(format.parse().unwrap()),
-                compression: Some(c.into()),
+                compression: Some(compression),
                 ..Default::default()
             };
             let mut sink = create_sink(&path, &opts, &info).unwrap();
