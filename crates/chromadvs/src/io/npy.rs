@@ -11,16 +11,18 @@ use std::io::{Read, Write};
 use std::path::Path;
 
 use crate::error::{Error, Result, ResultExt};
-use crate::formats::npy::{read_npy_header, Lit};
+use crate::formats::npy::{npy_header_v1, read_npy_header, Lit};
 use crate::io::atomic::AtomicFile;
 
+#[cfg(test)]
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
 /// Alignment of the data start, in bytes (the NPY spec asks for 64).
 const ALIGN: usize = 64;
 
-/// The header bytes (magic, version, length, dict, padding, `\n`) of a version 1.0 `<f4` C-order
-/// file with `shape`. Its length is a multiple of 64.
-fn header_v1(shape: &[usize]) -> Vec<u8> {
+/// The header bytes of a version 1.0 `<f4` C-order file with `shape` (written by the event writers'
+/// [`npy_header_v1`], so there is one `.npy` header writer); its length is a multiple of 64. `None`
+/// when the shape is too long for a 1.0 header.
+fn header_v1(shape: &[usize]) -> Option<Vec<u8>> {
     let shape_str = match shape.len() {
         0 => "()".to_string(),
         1 => format!("({},)", shape[0]),
@@ -29,18 +31,9 @@ fn header_v1(shape: &[usize]) -> Vec<u8> {
             shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
         ),
     };
-    let mut dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_str}, }}");
-    let unpadded = MAGIC.len() + 2 + 2 + dict.len() + 1;
-    let padded = unpadded.div_ceil(ALIGN) * ALIGN;
-    dict.extend(std::iter::repeat_n(' ', padded - unpadded));
-    dict.push('\n');
-    let mut out = Vec::with_capacity(padded);
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&[1, 0]);
-    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
-    out.extend_from_slice(dict.as_bytes());
+    let out = npy_header_v1("'<f4'", &shape_str)?;
     debug_assert_eq!(out.len() % ALIGN, 0);
-    out
+    Some(out)
 }
 
 /// Writes `data` (C order, row-major) as a little-endian float32 `.npy` file (format 1.0) with
@@ -60,13 +53,12 @@ pub fn write_npy_f32(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
             ),
         ));
     }
-    let header = header_v1(shape);
-    if header.len() > u16::MAX as usize {
+    let Some(header) = header_v1(shape).filter(|h| h.len() <= u16::MAX as usize) else {
         return Err(Error::param(
             "npy shape",
             format!("{shape:?} gives a header too long for .npy 1.0"),
         ));
-    }
+    };
     let mut f = AtomicFile::create(path, &crate::io::output::Outputs::default())?;
     let io = |e| Error::io(path, e);
     f.write_all(&header).map_err(io)?;
@@ -219,6 +211,37 @@ mod tests {
         let (shape, back) = read_npy_f32(&p).unwrap();
         assert_eq!(shape, vec![3, 4]);
         assert_eq!(back, data);
+    }
+
+    #[test]
+    fn header_is_the_bytes_numpy_writes() {
+        // NPY 1.0 as numpy.save writes it: magic, 1.0, the dict's length (u16 LE), the dict, spaces and
+        // `\n` up to a multiple of 64 bytes. These four dicts all end up in a 128-byte header (118 after
+        // the 10-byte preamble).
+        for (shape, literal) in [
+            (vec![2, 3], "(2, 3)"),
+            (vec![5], "(5,)"),
+            (vec![], "()"),
+            (vec![346, 260, 3], "(346, 260, 3)"),
+        ] {
+            let dict = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {literal}, }}");
+            let mut want = b"\x93NUMPY\x01\x00\x76\x00".to_vec();
+            want.extend_from_slice(dict.as_bytes());
+            want.resize(127, b' ');
+            want.push(b'\n');
+            assert_eq!(header_v1(&shape).unwrap(), want, "{literal}");
+            // And the file starts with it.
+            let dir = tempfile::tempdir().unwrap();
+            let p = dir.path().join("h.npy");
+            let n: usize = shape.iter().product();
+            write_npy_f32(&p, &shape, &vec![0.25; n]).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            assert_eq!(&bytes[..128], &want[..], "{literal}");
+            assert_eq!(bytes.len(), 128 + 4 * n);
+        }
+        // A shape whose dict no 16-bit length can hold is refused, not written with a wrapped length.
+        let long = vec![1usize; 30_000];
+        assert!(header_v1(&long).is_none());
     }
 
     #[test]

@@ -316,6 +316,16 @@ pub(super) fn read_header(r: &mut dyn Fill, avail: u64, path: &Path, place: &dyn
     })
 }
 
+/// The format 1.0 `.npy` header (magic, version, length, dict, spaces, `\n`) for `descr` and `shape`,
+/// given as Python literals (`"'<f4'"`, `"(2, 3)"`), C order, padded so the data starts at a multiple
+/// of 64 bytes; `None` when the dict is longer than format 1.0's 16-bit length can say. The one
+/// `.npy` header writer: the event sinks use it, and so do other `.npy` writers (`chromadvs::io::npy`).
+pub fn npy_header_v1(descr: &str, shape: &str) -> Option<Vec<u8>> {
+    let dict = "{'descr': , 'fortran_order': False, 'shape': , }".len() + descr.len() + shape.len();
+    let unpadded = MAGIC.len() + 2 + 2 + dict + 1;
+    (unpadded.div_ceil(64) * 64 - 10 <= u16::MAX as usize).then(|| npy_header(descr, shape, 0))
+}
+
 /// A format 1.0 `.npy` header for `descr` and `shape` (Python literals), padded with spaces to exactly
 /// `total` bytes, or to the next multiple of 64 when `total` is 0.
 pub(super) fn npy_header(descr: &str, shape: &str, total: usize) -> Vec<u8> {

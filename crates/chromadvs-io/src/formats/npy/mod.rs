@@ -46,7 +46,7 @@ mod tests;
 mod unzip;
 mod writer;
 
-pub use header::{read_npy_header, Header, Lit};
+pub use header::{npy_header_v1, read_npy_header, Header, Lit};
 pub use npz::open_npz;
 pub use reader::{open_npy, NpySource};
 pub use writer::{create_npy, create_npz, NpySink, NpzSink};
