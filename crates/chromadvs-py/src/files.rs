@@ -190,7 +190,11 @@ pub fn write(
     let info = events.info().clone();
     let format = format.as_deref().map(Format::parse).transpose().py()?;
     let target = Format::for_output(&path, format).py()?;
-    let compression = compression.as_deref().map(|c| Compression::parse(c, target)).transpose().py()?;
+    let compression = compression
+        .as_deref()
+        .map(|c| Compression::parse(c, target))
+        .transpose()
+        .py()?;
     let opts = SinkOptions {
         format,
         compression,
