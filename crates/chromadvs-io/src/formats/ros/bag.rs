@@ -849,16 +849,7 @@ impl BagSink {
 impl crate::formats::EventSink for BagSink {
     fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
         let n = b.len();
-        if let Some(i) = (0..n).find(|&i| b.t[i] < 0 || b.t[i] >= (u32::MAX as i64) * 1_000_000) {
-            return Err(Error::param(
-                "event times",
-                format!(
-                    "{}: t = {} µs cannot be a ROS time (0 to 2^32 s)",
-                    self.path.display(),
-                    b.t[i]
-                ),
-            ));
-        }
+        super::check_ros_times(&self.path, &b.t[..n], u32::MAX as i64, "ROS time (0 to 2^32 s)")?;
         let mut w = std::mem::take(&mut self.windows);
         let r = w.cut(&b.t[..n], |r, ends| {
             // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.

@@ -922,16 +922,7 @@ impl McapSink {
 impl crate::formats::EventSink for McapSink {
     fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
         let n = b.len();
-        if let Some(i) = (0..n).find(|&i| b.t[i] < 0 || b.t[i] >= (i32::MAX as i64) * 1_000_000) {
-            return Err(Error::param(
-                "event times",
-                format!(
-                    "{}: t = {} µs cannot be a ROS 2 time (0 to 2^31 s)",
-                    self.path.display(),
-                    b.t[i]
-                ),
-            ));
-        }
+        super::check_ros_times(&self.path, &b.t[..n], i32::MAX as i64, "ROS 2 time (0 to 2^31 s)")?;
         let mut w = std::mem::take(&mut self.windows);
         let path = self.path.clone();
         let r = w.cut(&b.t[..n], |r, ends| {

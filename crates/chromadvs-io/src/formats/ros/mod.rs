@@ -753,3 +753,15 @@ impl EventSource for RosSource {
 
 #[cfg(test)]
 mod tests;
+
+/// The first event of `t` (µs) that a ROS time of `what` cannot hold (0 to `max_s` seconds), as the
+/// parameter error the writers give.
+pub(crate) fn check_ros_times(path: &std::path::Path, t: &[i64], max_s: i64, what: &str) -> Result<()> {
+    match t.iter().find(|&&v| v < 0 || v >= max_s * 1_000_000) {
+        Some(v) => Err(Error::param(
+            "event times",
+            format!("{}: t = {v} µs cannot be a {what}", path.display()),
+        )),
+        None => Ok(()),
+    }
+}

@@ -264,3 +264,28 @@ fn truncated_files_and_small_budgets_fail_cleanly() {
         }
     }
 }
+
+/// A time a ROS message cannot hold (before 0, or past 2^32 s in ROS 1 / 2^31 s in ROS 2) is refused
+/// by name, before anything is written.
+#[test]
+fn writers_refuse_times_ros_cannot_hold() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let info = colour_info();
+    for (file, bad_t, what) in [
+        ("a.bag", -1, "ROS time (0 to 2^32 s)"),
+        ("b.bag", (u32::MAX as i64) * 1_000_000, "ROS time (0 to 2^32 s)"),
+        ("c.mcap", (i32::MAX as i64) * 1_000_000, "ROS 2 time (0 to 2^31 s)"),
+    ] {
+        let path = dir.path().join(file);
+        let mut sink = create_sink(&path, &SinkOptions::default(), &info).unwrap();
+        let mut ev = stream(3, 346, 260, 0, 1);
+        ev.t[2] = bad_t;
+        let e = sink.write_batch(&ev).unwrap_err();
+        assert_eq!(e.kind(), crate::error::ErrorKind::Parameter, "{e}");
+        assert!(
+            e.to_string().contains(&format!("t = {bad_t} µs cannot be a {what}")),
+            "{e}"
+        );
+    }
+}
