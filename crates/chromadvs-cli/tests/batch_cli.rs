@@ -288,7 +288,7 @@ impl Slurm {
         std::fs::write(
             &conf,
             format!(
-                "ClusterName=chromadvs-test\nSlurmctldHost={host}\nSlurmctldPort={port}\nSlurmdPort={}\n\
+                "ClusterName=chromadvs-test\nSlurmctldHost={host}(127.0.0.1)\nSlurmctldPort={port}\nSlurmdPort={}\n\
                  AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket={d}/munge/sock\n\
                  ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\nJobAcctGatherType=jobacct_gather/none\n\
                  AccountingStorageType=accounting_storage/none\nSchedulerType=sched/builtin\n\
@@ -296,7 +296,7 @@ impl Slurm {
                  SlurmdSpoolDir={d}/spool\nSlurmctldPidFile={d}/slurmctld.pid\nSlurmdPidFile={d}/slurmd.pid\n\
                  SlurmctldLogFile={d}/log/slurmctld.log\nSlurmdLogFile={d}/log/slurmd.log\nSlurmUser=root\n\
                  ReturnToService=2\nMpiDefault=none\n\
-                 NodeName={host} CPUs=2 RealMemory=1000 State=UNKNOWN\n\
+                 NodeName={host} NodeAddr=127.0.0.1 CPUs=2 RealMemory=1000 State=UNKNOWN\n\
                  PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP\n",
                 port + 1
             ),
