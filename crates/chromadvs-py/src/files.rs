@@ -39,7 +39,7 @@ pub fn read(
     let (batch, info) = py
         .allow_threads(|| -> chromadvs::Result<(EventBatch, StreamInfo)> {
             let mut src = formats::open_source(&path, &opts)?;
-            let all = formats::read_all(src.as_mut())?;
+            let all = formats::read_all_pipelined(src.as_mut())?;
             Ok((all, src.info().clone()))
         })
         .py()?;

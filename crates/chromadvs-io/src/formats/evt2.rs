@@ -339,7 +339,7 @@ pub(crate) fn bad_event(path: &Path, t: i64, x: u16, y: u16, info: &StreamInfo) 
 mod tests {
     use super::*;
     use crate::formats::prophesee::test_support::*;
-    use crate::formats::{open_input, read_all};
+    use crate::formats::{open_input, read_all, read_all_pipelined};
     use crate::sensor::Cfa;
     use proptest::prelude::*;
 
@@ -415,9 +415,12 @@ mod tests {
         assert!(e.contains("outside the 4x4 sensor") && e.contains("byte 25"), "{e}");
         let mut f = file("% evt 2.0\n% geometry 4x4\n", &[cd(true, 0, 1, 0)]);
         f.extend_from_slice(&[1, 2]);
-        let e = decode(f, &SourceOptions::default()).unwrap_err();
+        let e = decode(f.clone(), &SourceOptions::default()).unwrap_err();
         assert_eq!(e.kind(), crate::error::ErrorKind::Truncated, "{e}");
         assert!(e.to_string().contains("byte 29"), "{e}");
+        // The two-thread reader hands the decoder's error back unchanged.
+        let mut s = open(Input::from_bytes("t.raw", f), &SourceOptions::default()).unwrap();
+        assert_eq!(read_all_pipelined(s.as_mut()).unwrap_err().to_string(), e.to_string());
         let e = decode(file("% evt 2.0\n", &[]), &SourceOptions::default())
             .unwrap_err()
             .to_string();
@@ -435,10 +438,16 @@ mod tests {
         let Some(bytes) = real_sample("gen3_evt2.raw") else {
             return;
         };
-        let mut s = open_input(Input::from_bytes("gen3_evt2.raw", bytes), &SourceOptions::default()).unwrap();
+        let mut s = open_input(
+            Input::from_bytes("gen3_evt2.raw", bytes.clone()),
+            &SourceOptions::default(),
+        )
+        .unwrap();
         assert_eq!(s.format(), "evt2");
         assert_eq!((s.info().width, s.info().height), (640, 480));
         let b = read_all(s.as_mut()).unwrap();
+        let mut again = open_input(Input::from_bytes("gen3_evt2.raw", bytes), &SourceOptions::default()).unwrap();
+        assert_eq!(read_all_pipelined(again.as_mut()).unwrap(), b);
         assert_eq!(b.len(), 521_252);
         assert_eq!(b.p.iter().filter(|&&p| p).count(), 185_861);
         assert_eq!((b.t[0], *b.t.last().unwrap()), (913_716_224, 913_812_095));

@@ -614,6 +614,42 @@ pub fn read_all(source: &mut dyn EventSource) -> Result<EventBatch> {
     Ok(all)
 }
 
+/// Reads a whole source into one batch on two threads: the decoder fills small batches on a scoped
+/// thread while this one appends them to the result. For large files the result's first touch (page
+/// faults, about a quarter of a fast decoder's time at 13 bytes per event) then overlaps decoding
+/// instead of adding to it. Same events as [`read_all`].
+pub fn read_all_pipelined(source: &mut dyn EventSource) -> Result<EventBatch> {
+    const CHUNK: usize = 1 << 16;
+    const IN_FLIGHT: usize = 4;
+    let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<EventBatch>(IN_FLIGHT);
+    let (empty_tx, empty_rx) = std::sync::mpsc::channel::<EventBatch>();
+    for _ in 0..IN_FLIGHT {
+        let _ = empty_tx.send(EventBatch::with_capacity(CHUNK));
+    }
+    std::thread::scope(|scope| {
+        let decoder = scope.spawn(move || -> Result<()> {
+            // Buffers come back from the appending side; a closed channel means it stopped.
+            while let Ok(mut chunk) = empty_rx.recv() {
+                chunk.clear();
+                if source.read_batch(&mut chunk, CHUNK)? == 0 || full_tx.send(chunk).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        });
+        let mut all = EventBatch::default();
+        for chunk in full_rx {
+            all.extend_from(&chunk, 0..chunk.len());
+            let _ = empty_tx.send(chunk);
+        }
+        drop(empty_tx);
+        match decoder.join() {
+            Ok(result) => result.map(|()| all),
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
+    })
+}
+
 /// Applies `opts.sensor_size` and `opts.cfa` over what a file's header said. Readers call this once
 /// they have parsed their header.
 pub fn apply_overrides(mut info: StreamInfo, opts: &SourceOptions, header_has_cfa: bool) -> StreamInfo {
