@@ -125,11 +125,11 @@ def simulate(
     progress
         Show a frame counter on stderr.
     **options
-        Every option of ``chromadvs simulate`` under its config-file name, with the same default:
+        Every option of ``chromadvs simulate`` under its flag's name, with the same default:
         ``theta_on``, ``theta_off`` (log units), ``sigma_theta``, ``refractory_us`` (µs), ``cutoff_hz``,
         ``leak_hz``, ``shot_hz``, ``hot_pixel_fraction``, ``hot_pixel_hz``, ``realism``
         (``"ideal"``/``"typical"``), ``seed``, ``input_gamma`` (``"srgb"``/``"linear"``), ``log_eps``,
-        ``qe``, ``ir_cut_nm``, ``primaries_nm``, ``threads``; for path inputs also ``fps``, ``size``,
+        ``qe``, ``ir_cut`` (nm; also ``ir_cut_nm``, its config-file name), ``primaries_nm``, ``threads``; for path inputs also ``fps``, ``size``,
         ``resize``, ``resize_fit``, ``duration``, ``illuminant``.
 
     Returns

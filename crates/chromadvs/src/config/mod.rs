@@ -209,7 +209,9 @@ pub struct SimulateOptions {
     /// `--qe FILE`: QE curves CSV replacing the sensor's.
     pub qe: Option<PathBuf>,
     /// `--ir-cut NM`: an IR-cut (hot mirror) filter in front of the sensor, 50 % at NM nm
-    /// ([`QeCurves::with_ir_cut`]).
+    /// ([`QeCurves::with_ir_cut`]). Also read under the flag's own name, `ir_cut` (the Python
+    /// keyword is the flag's name).
+    #[serde(alias = "ir_cut")]
     pub ir_cut_nm: Option<f64>,
     /// `--illuminant d65|a|led|e`: render a chart stimulus from reflectance spectra under this
     /// light, or light a cube folder's reflectances ([`crate::spectral`]).
