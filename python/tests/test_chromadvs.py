@@ -221,6 +221,28 @@ def test_errors_name_the_file_and_place():
         raise AssertionError("float64 frames accepted")
 
 
+def test_options_follow_the_cli_flags():
+    # `--ir-cut NM` is `ir_cut` here as on the command line (and `ir_cut_nm` in config files).
+    frames = (np.stack([np.full((8, 8, 3), 0.2), np.full((8, 8, 3), 0.8)]) * 255).astype(np.uint8)
+    base = chromadvs.simulate(frames, [0.0, 0.01], sensor="sdavis192", seed=1)
+    cut = chromadvs.simulate(frames, [0.0, 0.01], sensor="sdavis192", seed=1, ir_cut=600)
+    same = chromadvs.simulate(frames, [0.0, 0.01], sensor="sdavis192", seed=1, ir_cut_nm=600)
+    assert np.array_equal(cut.t, same.t) and np.array_equal(cut.x, same.x)
+    assert "IR cut at 600 nm" in cut.params["qe_source"], cut.params
+    assert "IR cut" not in base.params["qe_source"], base.params
+    # A choice for another method is refused by its keyword, as the CLI refuses its flag.
+    ev = chromadvs.simulate(frames, [0.0, 0.01], sensor="sdavis192", seed=1)
+    for kw, method, named in ((dict(cutoff_hz=2.0), "naive", "method='complementary'"),
+                              (dict(support_ms=0.0), "complementary", "method='poisson'"),
+                              (dict(init="gray"), "learned", "learned starts blind")):
+        try:
+            chromadvs.reconstruct(ev, method=method, **kw)
+        except ValueError as e:
+            assert list(kw)[0] in str(e) and named in str(e), e
+        else:
+            raise AssertionError(f"{kw} accepted with method={method}")
+
+
 def test_stimulus_input_equals_the_cli():
     opts = dict(duration=0.1, fps=200, seed=1, realism="typical")
     ev = chromadvs.simulate("stimulus:checker", sensor="sdavis192", **opts)

@@ -7,12 +7,9 @@ use chromadvs::formats::SourceOptions;
 use chromadvs::io::atomic::write_atomic;
 use chromadvs::io::output::Outputs;
 use chromadvs::reconstruct::calibrate::{read_ccm, write_ccm};
-use chromadvs::reconstruct::complementary::Anchor;
 use chromadvs::reconstruct::pipeline::FrameTimes;
-use chromadvs::reconstruct::poisson::PoissonOptions;
 use chromadvs::reconstruct::{
-    calibrate, reconstruct, CalibrateOptions, Ccm, DemosaicMethod, InitSpec, Method, ReconSensor, ReconstructOptions,
-    SensorFallback, WhiteBalance,
+    calibrate, reconstruct, CalibrateOptions, Ccm, ReconSensor, ReconstructChoices, ReconstructOptions, Spelling,
 };
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -228,101 +225,35 @@ pub struct ReconstructArgs {
 impl ReconstructArgs {
     fn options(&self) -> Result<ReconstructOptions, CliError> {
         let sensor = self.sensor.as_deref().map(load_sensor).transpose()?;
-        let mut poisson = PoissonOptions::default();
-        if let Some(v) = self.iterations {
-            poisson.iterations = v;
-        }
-        if let Some(v) = self.blend {
-            poisson.blend = v;
-        }
-        if let Some(v) = self.screen {
-            poisson.screen = v;
-        }
-        if let Some(v) = self.shrink {
-            poisson.shrink = v;
-        }
-        if let Some(ms) = self.support_ms {
-            if !(ms >= 0.0 && ms.is_finite()) {
-                return Err(chromadvs::Error::param("--support-ms", format!("{ms} (must be >= 0)")).into());
-            }
-            poisson.support_us = Some((ms * 1000.0).round() as i64);
-        }
-        let method = match &self.method {
-            Some(m) => Method::parse(m)?,
-            None => Method::blind_default(),
-        };
-        let only = |set: bool, flag: &str, m: Method| -> Result<(), CliError> {
-            if set && method != m {
-                return Err(chromadvs::Error::param(flag, format!("applies to --method {} only", m.name())).into());
-            }
-            Ok(())
-        };
-        only(
-            self.iterations.is_some()
-                || self.blend.is_some()
-                || self.screen.is_some()
-                || self.shrink.is_some()
-                || self.support_ms.is_some(),
-            "--iterations/--blend/--screen/--shrink/--support-ms",
-            Method::Poisson,
-        )?;
-        only(
-            self.cutoff_hz.is_some() || self.anchor.is_some(),
-            "--cutoff-hz/--anchor",
-            Method::Complementary,
-        )?;
-        if method == Method::Learned {
-            for (set, flag) in [
-                (self.init.is_some(), "--init"),
-                (self.white_balance.is_some(), "--white-balance"),
-                (self.demosaic.is_some(), "--demosaic"),
-                (self.ccm.is_some(), "--ccm"),
-            ] {
-                if set {
-                    return Err(chromadvs::Error::param(
-                        flag,
-                        "applies to --method naive, poisson or complementary (learned starts blind and outputs sRGB)",
-                    )
-                    .into());
-                }
-            }
-        }
-        Ok(ReconstructOptions {
-            method,
-            bin_ms: self.bin_ms.unwrap_or(ReconstructOptions::default().bin_ms),
+        let choices = ReconstructChoices {
+            method: self.method.clone(),
+            bin_ms: self.bin_ms,
             frame_times: self.frame_times.clone().map(FrameTimes::File),
             start_s: self.start,
             end_s: self.end,
+            init: self.init.clone(),
+            white_balance: self.white_balance.clone(),
+            demosaic: self.demosaic.clone(),
+            crosstalk: Some(self.crosstalk.clone()),
+            ccm_given: self.ccm.is_some(),
+            cutoff_hz: self.cutoff_hz,
+            anchor: self.anchor.clone(),
+            denoise: Some(
+                self.denoise_flags
+                    .options(self.denoise.as_deref().unwrap_or("none"), "--denoise")?,
+            ),
+            iterations: self.iterations,
+            blend: self.blend,
+            screen: self.screen,
+            shrink: self.shrink,
+            support_ms: self.support_ms,
             auto_thresholds: self.auto_thresholds,
-            balance: self.balance,
-            init: match &self.init {
-                Some(i) => InitSpec::parse(i)?,
-                None => InitSpec::blind_default(),
-            },
-            init_defaulted: self.init.is_none(),
-            denoise: self
-                .denoise_flags
-                .options(self.denoise.as_deref().unwrap_or("none"), "--denoise")?,
-            demosaic: self.demosaic.as_deref().map(DemosaicMethod::parse).transpose()?,
-            white_balance: WhiteBalance::parse(self.white_balance.as_deref().unwrap_or("paper"))?,
-            undo_crosstalk: match self.crosstalk.trim().to_ascii_lowercase().as_str() {
-                "undo" => true,
-                "keep" => false,
-                other => {
-                    return Err(chromadvs::Error::param("--crosstalk", format!("'{other}' (use undo or keep)")).into())
-                }
-            },
-            ccm: None,
-            poisson,
-            cutoff_hz: self
-                .cutoff_hz
-                .unwrap_or(chromadvs::reconstruct::complementary::DEFAULT_CUTOFF_HZ),
-            anchor: self.anchor.as_deref().map(Anchor::parse).transpose()?,
-            sensor: SensorFallback {
-                sensor: sensor.clone(),
-                theta_on: self.theta_on,
-                theta_off: self.theta_off,
-            },
+            balance: Some(self.balance),
+            sensor: sensor.clone(),
+            theta_on: self.theta_on,
+            theta_off: self.theta_off,
+        };
+        Ok(ReconstructOptions {
             source: SourceOptions {
                 format: crate::parse_format(self.format.as_deref())?,
                 sensor_size: self
@@ -338,6 +269,7 @@ impl ReconstructArgs {
             playback_fps: self.playback_fps,
             scale: self.scale,
             outputs: Outputs::new(self.overwrite),
+            ..choices.options(Spelling::Cli)?
         })
     }
 }

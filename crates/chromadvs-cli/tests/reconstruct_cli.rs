@@ -163,6 +163,16 @@ fn bad_input_gives_one_line_errors_and_exit_codes() {
         (vec!["--method", "magic"], 2, "--method"),
         (vec!["--bin-ms", "0"], 2, "--bin-ms"),
         (vec!["--screen", "0.1"], 2, "poisson only"),
+        (
+            vec!["--method", "naive", "--cutoff-hz", "1"],
+            2,
+            "--cutoff-hz: applies to --method complementary only",
+        ),
+        (
+            vec!["--method", "learned", "--white-balance", "none"],
+            2,
+            "learned starts blind",
+        ),
         (vec!["--demosaic", "malvar"], 2, "Bayer"),
         (vec!["--white-balance", "auto"], 2, "--white-balance"),
         (vec!["--init", "/nonexistent/init.npy"], 1, "init.npy"),

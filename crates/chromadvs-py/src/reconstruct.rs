@@ -11,103 +11,23 @@ use chromadvs::config::load_sensor;
 use chromadvs::denoise::DenoiseOptions;
 use chromadvs::formats::EventSource;
 use chromadvs::io::frames_out::MemoryFrames;
-use chromadvs::reconstruct::complementary::Anchor;
 use chromadvs::reconstruct::pipeline::{reconstruct_into, FrameOutput, FrameTimes};
-use chromadvs::reconstruct::{
-    DemosaicMethod, InitSpec, MemorySource, Method, ReconstructOptions, SensorFallback, WhiteBalance,
-};
+use chromadvs::reconstruct::{MemorySource, ReconstructChoices, Spelling};
 use numpy::ndarray::{Array1, Array3, Array4};
 use numpy::{IntoPyArray, PyArray1, PyArray3, PyArray4};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// The keywords of `chromadvs.reconstruct`: the CLI's flags under their long names.
-#[derive(Default)]
-pub struct Keywords<'a> {
-    pub method: Option<&'a str>,
-    pub bin_ms: Option<f64>,
-    pub frame_times_s: Option<Vec<f64>>,
-    pub start_s: Option<f64>,
-    pub end_s: Option<f64>,
-    pub init: Option<&'a str>,
-    pub white_balance: Option<&'a str>,
-    pub demosaic: Option<&'a str>,
-    pub crosstalk: Option<&'a str>,
-    pub cutoff_hz: Option<f64>,
-    pub anchor: Option<&'a str>,
-    pub denoise: Option<&'a str>,
-    pub iterations: Option<usize>,
-    pub blend: Option<f64>,
-    pub screen: Option<f64>,
-    pub shrink: Option<f64>,
-    pub support_ms: Option<f64>,
-    pub auto_thresholds: bool,
-    pub balance: Option<f64>,
-    pub sensor: Option<&'a str>,
-    pub theta_on: Option<f64>,
-    pub theta_off: Option<f64>,
-}
-
-/// The options `chromadvs reconstruct` builds from the same flags.
-fn options(k: Keywords<'_>) -> chromadvs::Result<ReconstructOptions> {
-    let d = ReconstructOptions::default();
-    let sensor = k.sensor.map(load_sensor).transpose()?;
-    let mut poisson = d.poisson.clone();
-    poisson.iterations = k.iterations.unwrap_or(poisson.iterations);
-    poisson.blend = k.blend.unwrap_or(poisson.blend);
-    poisson.screen = k.screen.unwrap_or(poisson.screen);
-    poisson.shrink = k.shrink.unwrap_or(poisson.shrink);
-    if let Some(ms) = k.support_ms {
-        if !(ms >= 0.0 && ms.is_finite()) {
-            return Err(chromadvs::Error::param("support_ms", format!("{ms} (must be >= 0)")));
-        }
-        poisson.support_us = Some((ms * 1000.0).round() as i64);
-    }
-    let undo_crosstalk = match k.crosstalk.map(|c| c.trim().to_ascii_lowercase()).as_deref() {
-        None | Some("undo") => true,
-        Some("keep") => false,
-        Some(other) => {
-            return Err(chromadvs::Error::param(
-                "crosstalk",
-                format!("'{other}' (use undo or keep)"),
-            ))
-        }
-    };
-    Ok(ReconstructOptions {
-        method: k
-            .method
-            .map(Method::parse)
-            .transpose()?
-            .unwrap_or_else(Method::blind_default),
-        bin_ms: k.bin_ms.unwrap_or(d.bin_ms),
-        frame_times: k.frame_times_s.map(FrameTimes::Seconds),
-        start_s: k.start_s,
-        end_s: k.end_s,
-        init: k
-            .init
-            .map(InitSpec::parse)
-            .transpose()?
-            .unwrap_or_else(InitSpec::blind_default),
-        init_defaulted: k.init.is_none(),
-        white_balance: WhiteBalance::parse(k.white_balance.unwrap_or("paper"))?,
-        demosaic: k.demosaic.map(DemosaicMethod::parse).transpose()?,
-        undo_crosstalk,
-        cutoff_hz: k.cutoff_hz.unwrap_or(d.cutoff_hz),
-        anchor: k.anchor.map(Anchor::parse).transpose()?,
-        denoise: DenoiseOptions {
-            filters: DenoiseOptions::parse_filters(k.denoise.unwrap_or("none"), "denoise")?,
-            ..DenoiseOptions::default()
-        },
-        poisson,
-        auto_thresholds: k.auto_thresholds,
-        balance: k.balance.unwrap_or(d.balance),
-        sensor: SensorFallback {
-            sensor,
-            theta_on: k.theta_on,
-            theta_off: k.theta_off,
-        },
-        ..d
-    })
+/// Event denoising from the `denoise` keyword (filter names, each with its defaults).
+fn denoise_options(names: Option<&str>) -> chromadvs::Result<Option<DenoiseOptions>> {
+    names
+        .map(|n| {
+            Ok(DenoiseOptions {
+                filters: DenoiseOptions::parse_filters(n, "denoise")?,
+                ..DenoiseOptions::default()
+            })
+        })
+        .transpose()
 }
 
 /// Reconstructs `events`; returns (frames (N, H, W, 3) uint8 sRGB, times_s (N,) float64, log
@@ -149,19 +69,22 @@ pub fn reconstruct<'py>(
     Bound<'py, PyArray3<f32>>,
     Bound<'py, PyDict>,
 )> {
-    let opts = options(Keywords {
-        method,
+    let owned = |s: Option<&str>| s.map(str::to_string);
+    // The library's choices: the CLI accepts and refuses the same ones.
+    let opts = ReconstructChoices {
+        method: owned(method),
         bin_ms,
-        frame_times_s,
+        frame_times: frame_times_s.map(FrameTimes::Seconds),
         start_s,
         end_s,
-        init,
-        white_balance,
-        demosaic,
-        crosstalk,
+        init: owned(init),
+        white_balance: owned(white_balance),
+        demosaic: owned(demosaic),
+        crosstalk: owned(crosstalk),
+        ccm_given: false,
         cutoff_hz,
-        anchor,
-        denoise,
+        anchor: owned(anchor),
+        denoise: denoise_options(denoise).py()?,
         iterations,
         blend,
         screen,
@@ -169,10 +92,11 @@ pub fn reconstruct<'py>(
         support_ms,
         auto_thresholds,
         balance,
-        sensor,
+        sensor: sensor.map(load_sensor).transpose().py()?,
         theta_on,
         theta_off,
-    })
+    }
+    .options(Spelling::Python)
     .py()?;
     let batch = events.to_batch(py)?;
     let mut info = events.info().clone();

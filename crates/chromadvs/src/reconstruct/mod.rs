@@ -28,6 +28,7 @@
 
 pub mod binning;
 pub mod calibrate;
+mod choices;
 pub mod colour;
 pub mod complementary;
 pub mod demosaic;
@@ -49,6 +50,7 @@ pub mod timesurface;
 mod tests;
 
 pub use calibrate::{calibrate, CalibrateOptions, CalibrationReport};
+pub use choices::{ReconstructChoices, Spelling};
 pub use colour::{Ccm, WhiteBalance};
 pub use demosaic::DemosaicMethod;
 pub use integrate::InitSpec;
