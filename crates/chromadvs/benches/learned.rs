@@ -2,7 +2,8 @@
 //! ColorChecker held in memory, one output frame per 33.3 ms window (30 frames/s video):
 //!
 //! * `learned_frames`: the whole method per output frame: the window's voxel grid, one network
-//!   step (tract, all cores), cropping to sRGB and the log mosaic; elements = frames.
+//!   step (tract, all cores), cropping to sRGB and the log mosaic; elements = frames. The network
+//!   is loaded before the clock starts; `model_load` times that, once per run.
 //! * `network_step`: the network step alone, on one and on all threads.
 //! * `baseline_step`: the same for another ONNX export of the network (e.g. an earlier graph of the
 //!   same weights), when `CHROMADVS_BENCH_ONNX` names one: a before/after in one run.
@@ -18,7 +19,7 @@ use chromadvs::reconstruct::learned::net::Network;
 use chromadvs::reconstruct::learned::voxel::{VoxelGrid, BINS};
 use chromadvs::reconstruct::learned::LearnedState;
 use chromadvs::{EventBatch, Result};
-use criterion::{criterion_group, Criterion, Throughput};
+use criterion::{criterion_group, BatchSize, Criterion, Throughput};
 use std::ops::Range;
 
 #[path = "common/recon.rs"]
@@ -93,18 +94,25 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("learned_346x260");
     g.sample_size(10);
     g.throughput(Throughput::Elements(windows as u64 + 1));
+    // Per frame in a running reconstruction: the network is loaded before the clock starts
+    // (`model_load` times that once-per-run cost).
     g.bench_function("learned_frames", |b| {
-        b.iter(|| {
-            let mut l = Learned {
+        b.iter_batched(
+            || Learned {
                 state: LearnedState::new(&model, threads).unwrap(),
                 frames: 0,
-            };
-            let mut binner = Binner::new(TimeGrid::new(0, BIN_US as f64).unwrap(), i64::MAX);
-            binner.push(&ev, &mut l).unwrap();
-            binner.finish(Some(windows * BIN_US), &mut l).unwrap();
-            l.frames
-        })
+            },
+            |mut l| {
+                let mut binner = Binner::new(TimeGrid::new(0, BIN_US as f64).unwrap(), i64::MAX);
+                binner.push(&ev, &mut l).unwrap();
+                binner.finish(Some(windows * BIN_US), &mut l).unwrap();
+                l.frames
+            },
+            BatchSize::PerIteration,
+        )
     });
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("model_load", |b| b.iter(|| LearnedState::new(&model, threads).is_ok()));
     let mut grid = VoxelGrid::new(&model).unwrap();
     grid.push(&ev, 0..ev.len().min(200_000));
     let voxels = grid.build(0, BIN_US).to_vec();

@@ -26,6 +26,7 @@ use crate::error::Result;
 use crate::event::EventBatch;
 use crate::sensor::srgb_to_linear;
 use net::Network;
+use rayon::prelude::*;
 use std::ops::Range;
 use voxel::VoxelGrid;
 
@@ -34,7 +35,6 @@ pub struct LearnedState {
     voxel: VoxelGrid,
     net: Network,
     width: usize,
-    height: usize,
     /// End of the previous frame window, µs.
     prev_us: Option<i64>,
     /// Spectral weights of the channel at each tile position, for the log mosaic.
@@ -62,7 +62,6 @@ impl LearnedState {
             voxel,
             net,
             width: model.width,
-            height: model.height,
             prev_us: None,
             weights,
             log_eps: model.log_eps as f32,
@@ -84,25 +83,21 @@ impl LearnedState {
         self.prev_us = Some(t_us);
         let (cols, rows) = self.net.size();
         let tiles = self.net.step(self.voxel.build(t0, t_us))?;
-        let plane = cols * rows;
-        for y in 0..self.height {
-            let tile_row = (y >> 1) * cols;
-            for x in 0..self.width {
-                let p = (x & 1) + 2 * (y & 1);
-                let at = tile_row + (x >> 1);
-                let i = y * self.width + x;
-                let mut lin = [0.0f32; 3];
-                for (c, l) in lin.iter_mut().enumerate() {
-                    let v = tiles[(3 * p + c) * plane + at];
-                    let code = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-                    self.rgb[3 * i + c] = code;
-                    *l = self.to_linear[code as usize];
-                }
-                let w = &self.weights[p];
-                let current = w[0] * lin[0] + w[1] * lin[1] + w[2] * lin[2];
-                self.log[i] = (current + self.log_eps).ln();
-            }
-        }
+        let crop = Crop {
+            tiles,
+            plane: cols * rows,
+            cols,
+            weights: &self.weights,
+            log_eps: self.log_eps,
+            to_linear: &self.to_linear,
+        };
+        // Rows are independent: spread over the cores (a few ms per frame on one at 346 × 260).
+        let w = self.width;
+        self.rgb
+            .par_chunks_mut(3 * w)
+            .zip(self.log.par_chunks_mut(w))
+            .enumerate()
+            .for_each(|(y, (rgb, log))| crop.row(y, rgb, log));
         Ok(())
     }
 
@@ -114,6 +109,38 @@ impl LearnedState {
     /// The last frame's mosaic log brightness (the prediction through the sensor model).
     pub fn log(&self) -> &[f32] {
         &self.log
+    }
+}
+
+/// The network's tile planes cropped to the sensor, one row at a time.
+struct Crop<'a> {
+    tiles: &'a [f32],
+    /// Values per tile plane (cols × rows).
+    plane: usize,
+    cols: usize,
+    weights: &'a [[f32; 3]; 4],
+    log_eps: f32,
+    to_linear: &'a [f32; 256],
+}
+
+impl Crop<'_> {
+    /// Row `y`: its interleaved 8-bit sRGB into `rgb` and its mosaic log brightness into `log`.
+    fn row(&self, y: usize, rgb: &mut [u8], log: &mut [f32]) {
+        let tile_row = (y >> 1) * self.cols;
+        for (x, (px, l_out)) in rgb.chunks_exact_mut(3).zip(log.iter_mut()).enumerate() {
+            let p = (x & 1) + 2 * (y & 1);
+            let at = tile_row + (x >> 1);
+            let mut lin = [0.0f32; 3];
+            for (c, l) in lin.iter_mut().enumerate() {
+                let v = self.tiles[(3 * p + c) * self.plane + at];
+                let code = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                px[c] = code;
+                *l = self.to_linear[code as usize];
+            }
+            let w = &self.weights[p];
+            let current = w[0] * lin[0] + w[1] * lin[1] + w[2] * lin[2];
+            *l_out = (current + self.log_eps).ln();
+        }
     }
 }
 

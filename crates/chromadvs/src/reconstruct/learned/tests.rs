@@ -262,3 +262,50 @@ fn a_brighter_light_gives_a_brighter_frame_and_a_dimmer_one_a_darker_frame() {
         }
     }
 }
+
+/// Each output pixel is its tile plane's value (channel 3 · p + c, p = x % 2 + 2 · (y % 2), at tile
+/// (x / 2, y / 2)) as an 8-bit code, and its log brightness ln(Σ_k w_ck v_k + ε) of the codes' linear
+/// values, on every row (the rows are cropped in parallel): checked against the network run alone.
+#[test]
+fn frames_are_the_tile_planes_cropped_to_the_sensor() {
+    use super::voxel::VoxelGrid;
+    use crate::sensor::srgb_to_linear;
+    let (w, h) = (38usize, 22usize); // odd tiles per row and column, padding on both sides
+    let s = crate::sensor::presets::preset("davis346-color")
+        .unwrap()
+        .with_size(w, h);
+    let model = crate::reconstruct::ReconSensor::from_sensor(&s, crate::simulate::DEFAULT_LOG_EPS);
+    let mut ev = crate::event::EventBatch::default();
+    for i in 0..4000u32 {
+        ev.t.push(i as i64 * 7);
+        ev.x.push(((i * 37) % w as u32) as u16);
+        ev.y.push(((i * 11 + i / 5) % h as u32) as u16);
+        ev.p.push(i % 3 != 0);
+    }
+    let t1 = 4000 * 7;
+    let mut state = super::LearnedState::new(&model, 2).unwrap();
+    state.events(&ev, 0..ev.len());
+    state.frame(t1).unwrap();
+    let mut grid = VoxelGrid::new(&model).unwrap();
+    grid.push(&ev, 0..ev.len());
+    let (cols, rows) = grid.size();
+    let mut net = Network::new(cols, rows, 1).unwrap();
+    let tiles = net.step(grid.build(t1, t1)).unwrap().to_vec();
+    let plane = cols * rows;
+    for y in 0..h {
+        for x in 0..w {
+            let p = x % 2 + 2 * (y % 2);
+            let ch = model.cfa.channel_at(x % 2, y % 2).index();
+            let mut current = 0.0f64;
+            for c in 0..3 {
+                let v = tiles[(3 * p + c) * plane + (y / 2) * cols + x / 2];
+                let code = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                assert_eq!(state.rgb()[3 * (y * w + x) + c], code, "({x}, {y}) colour {c}");
+                current += model.weights[ch][c] * srgb_to_linear(code as f32 / 255.0) as f64;
+            }
+            let want = (current + model.log_eps).ln();
+            let got = state.log()[y * w + x] as f64;
+            assert!((got - want).abs() < 1e-5, "({x}, {y}): {got} against {want}");
+        }
+    }
+}
