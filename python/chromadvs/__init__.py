@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 import sys
 from typing import Any, Optional, Sequence, Union
 
@@ -135,7 +136,8 @@ def simulate(
     Returns
     -------
     Events
-        Every event, time-ordered, with the sensor's metadata.
+        Every event, time-ordered, with the sensor's metadata and, with ``aps_fps``, the APS frames
+        (``Events.aps_frames``).
     """
     cb = _Progress("simulate") if progress else None
     if isinstance(frames, (str, os.PathLike)):
@@ -211,7 +213,8 @@ def open(
     cfa: Optional[str] = None,
 ) -> Reader:
     """Opens ``path`` for reading in bounded memory: iterating gives ``Events`` chunks of
-    ``n_events`` events (default 2**20) or of ``window_us`` µs time windows."""
+    ``n_events`` events (default 2**20) or of ``window_us`` µs time windows, each with the APS
+    frames decoded while reading it."""
     return Reader(os.fspath(path), n_events, window_us, format, sensor_size, cfa)
 
 
@@ -225,8 +228,12 @@ def write(
 ) -> None:
     """Writes ``events`` to ``path`` in ``format`` (default: from the extension; every format
     ``chromadvs convert`` writes). The file appears under its name only once complete; an existing
-    file is an error unless ``overwrite``."""
-    _native.write(events, os.fspath(path), format, compression, overwrite)
+    file is an error unless ``overwrite``. APS frames are written with the events where the format
+    holds frames (AEDAT 4, in 8 bits as DV stores them); elsewhere a ``UserWarning`` says how many were left out."""
+    left_out = _native.write(events, os.fspath(path), format, compression, overwrite)
+    if left_out:
+        warnings.warn(f"{os.fspath(path)}: {left_out} APS frames not written (the format holds no frames)",
+                      stacklevel=2)
 
 
 def reconstruct(

@@ -41,6 +41,17 @@ class Events:
     def channel(self) -> npt.NDArray[np.uint8]:
         """CFA channel of each event: 0 R, 1 G, 2 B, 3 W."""
     @property
+    def aps_frames(self) -> npt.NDArray[np.uint16]:
+        """APS frames (N, H, W), raw mosaic digital numbers 0 .. 2**aps_bits - 1 (a copy); N = 0
+        without frames. Every selection keeps them; ``between`` keeps those whose exposure ends
+        in its window."""
+    @property
+    def aps_times_us(self) -> npt.NDArray[np.int64]:
+        """APS exposure (N, 2): start and end of each frame's exposure, µs."""
+    @property
+    def aps_bits(self) -> int:
+        """ADC bits of the APS values (0 without frames)."""
+    @property
     def width(self) -> int: ...
     @property
     def height(self) -> int: ...

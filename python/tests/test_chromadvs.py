@@ -451,3 +451,54 @@ def test_events_written_equal_the_cli_file_byte_for_byte():
                             "--duration", "0.2", "--fps", "500", "--seed", "9", "--realism", "typical", "--quiet",
                             "-o", str(theirs)], check=True)
             assert ours.read_bytes() == theirs.read_bytes(), ext
+
+
+def test_aps_frames_travel_with_the_events():
+    # `aps_fps` frames: one per 1/aps_fps s of the 0.2 s input, raw mosaic values on the sensor,
+    # kept through write/read (AEDAT 4 holds frames), equal to the CLI's, and usable as --init aps.
+    opts = dict(sensor="davis346-color", size="64x48", duration=0.2, fps=200, seed=1, aps_fps=25)
+    ev = chromadvs.simulate("stimulus:checker-wave", **opts)
+    n = len(ev.aps_frames)
+    assert 4 <= n <= 5, n
+    assert ev.aps_frames.shape == (n, 48, 64) and ev.aps_frames.dtype == np.uint16
+    assert ev.aps_bits > 0 and ev.aps_frames.max() < 2 ** ev.aps_bits and ev.aps_frames.max() > 0
+    start, end = ev.aps_times_us[:, 0], ev.aps_times_us[:, 1]
+    assert np.all(end > start) and np.all(np.diff(start) == 40_000), ev.aps_times_us
+    assert len(ev.between(0, int(end[1]) + 1).aps_frames) == 2 and len(ev[:10].aps_frames) == n
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "aps.aedat4"
+        chromadvs.write(ev, path)
+        back = chromadvs.read(path)
+        # AEDAT 4 frames hold 8 bits (DV's format): the values scaled to 255, rounded.
+        full = 2 ** ev.aps_bits - 1
+        assert back.aps_bits == 8
+        assert np.array_equal(back.aps_frames, (ev.aps_frames.astype(np.int64) * 255 + full // 2) // full)
+        assert np.array_equal(back.aps_times_us, ev.aps_times_us) and np.array_equal(back.t, ev.t)
+        chunks = list(chromadvs.open(path, n_events=5000))
+        assert np.array_equal(np.concatenate([c.aps_frames for c in chunks]), back.aps_frames)
+        import warnings
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            chromadvs.write(ev, Path(d) / "aps.txt")
+        assert any(f"{n} APS frames not written" in str(w.message) for w in caught), caught
+        frames, _, log = chromadvs.reconstruct(back, "naive", init="aps", bin_ms=10, return_log=True)[:3]
+        assert len(frames) > 0
+        cli = os.environ.get("CHROMADVS_CLI")
+        if not cli:
+            print("  (no CHROMADVS_CLI: the comparison with the command line was not run)")
+            return
+        import subprocess
+        out = Path(d) / "cli.aedat4"
+        subprocess.run([cli, "simulate", "stimulus:checker-wave", "--sensor", "davis346-color", "--size", "64x48",
+                        "--duration", "0.2", "--fps", "200", "--seed", "1", "--aps-fps", "25", "--quiet", "-o",
+                        str(out)], check=True)
+        theirs = chromadvs.read(out)
+        for col in ("t", "x", "y", "p", "aps_frames", "aps_times_us"):
+            assert np.array_equal(getattr(theirs, col), getattr(back, col)), col
+        rec = Path(d) / "rec"
+        subprocess.run([cli, "reconstruct", str(out), "--method", "naive", "--init", "aps", "--bin-ms", "10",
+                        "--quiet", "-o", str(rec)], check=True)
+        logs = sorted((rec / "log").glob("*.npy"))
+        assert len(logs) == len(log)
+        for k, f in enumerate(logs):
+            assert np.array_equal(np.load(f), log[k]), f.name

@@ -3,12 +3,15 @@
 //!
 //! The columns are handed to NumPy without a copy: a batch's `t`, `x` and `y` vectors become the
 //! arrays' buffers (`p` is converted from `bool` once). Slicing by index or time gives views of the
-//! same arrays.
+//! same arrays. APS frames (with `aps_fps`, or read from a file that holds them) travel with the
+//! events: every selection keeps them, `between` only those whose exposure ends in its window.
 
+use chromadvs::event::ApsFrame;
 use chromadvs::formats::StreamInfo;
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::ndarray::{Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyIndexError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PySlice, PyTuple};
@@ -22,6 +25,8 @@ pub struct Events {
     y: Py<PyArray1<u16>>,
     p: Py<PyArray1<u8>>,
     info: Arc<StreamInfo>,
+    /// APS frames, in time order.
+    aps: Arc<Vec<ApsFrame>>,
 }
 
 impl Events {
@@ -34,7 +39,21 @@ impl Events {
             y: PyArray1::from_vec(py, batch.y).unbind(),
             p: PyArray1::from_vec(py, p).unbind(),
             info,
+            aps: Arc::default(),
         }
+    }
+
+    /// The same events with `frames` as their APS frames.
+    pub fn with_aps(self, frames: Vec<ApsFrame>) -> Events {
+        Events {
+            aps: Arc::new(frames),
+            ..self
+        }
+    }
+
+    /// The APS frames, in time order.
+    pub fn aps(&self) -> &[ApsFrame] {
+        &self.aps
     }
 
     /// The stream's metadata.
@@ -99,6 +118,7 @@ impl Events {
             y: pick(self.y.bind(py), key)?,
             p: pick(self.p.bind(py), key)?,
             info: self.info.clone(),
+            aps: self.aps.clone(),
         })
     }
 }
@@ -292,7 +312,46 @@ impl Events {
         let a = t.partition_point(|&v| v < t0_us);
         let b = t.partition_point(|&v| v < t1_us).max(a);
         let slice = PySlice::new(py, a as isize, b as isize, 1);
-        self.select(py, slice.as_any())
+        let mut out = self.select(py, slice.as_any())?;
+        if !self.aps.is_empty() {
+            let inside = |f: &&ApsFrame| (t0_us..t1_us).contains(&f.t_end_us);
+            out.aps = Arc::new(self.aps.iter().filter(inside).cloned().collect());
+        }
+        Ok(out)
+    }
+
+    /// APS frames as (N, H, W) uint16 digital numbers (0 .. 2**aps_bits − 1; a copy); (0, H, W)
+    /// without frames.
+    #[getter]
+    fn aps_frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u16>>> {
+        let (w, h) = (self.info.width, self.info.height);
+        let mut values = Vec::with_capacity(self.aps.len() * w * h);
+        for f in self.aps.iter() {
+            if (f.width, f.height) != (w, h) {
+                return Err(PyValueError::new_err(format!(
+                    "APS frame {} is {}x{}, the sensor {w}x{h}",
+                    f.index, f.width, f.height
+                )));
+            }
+            values.extend_from_slice(&f.values);
+        }
+        let a =
+            Array3::from_shape_vec((self.aps.len(), h, w), values).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(a.into_pyarray(py))
+    }
+
+    /// APS exposure times as (N, 2) int64 µs: start and end of each frame's exposure.
+    #[getter]
+    fn aps_times_us<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let flat: Vec<i64> = self.aps.iter().flat_map(|f| [f.t_start_us, f.t_end_us]).collect();
+        let a = Array2::from_shape_vec((self.aps.len(), 2), flat).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(a.into_pyarray(py))
+    }
+
+    /// ADC bits of the APS values (0 without frames).
+    #[getter]
+    fn aps_bits(&self) -> u32 {
+        self.aps.first().map_or(0, |f| f.bits)
     }
 
     /// A structured array with tonic's field names: `t` (int64 µs), `x`, `y` (int16) and `p` (bool, True = ON).
@@ -314,12 +373,16 @@ impl Events {
 
     fn __repr__(&self, py: Python<'_>) -> String {
         format!(
-            "Events({} events, {}x{}, cfa {}, sensor {:?})",
+            "Events({} events, {}x{}, cfa {}, sensor {:?}{})",
             self.__len__(py),
             self.info.width,
             self.info.height,
             self.info.cfa,
-            self.info.sensor_name
+            self.info.sensor_name,
+            match self.aps.len() {
+                0 => String::new(),
+                n => format!(", {n} APS frames"),
+            }
         )
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::error::IntoPy;
 use crate::events::{parse_cfa, Events};
+use chromadvs::event::ApsFrame;
 use chromadvs::formats::{self, Compression, EventSource, Format, SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::io::output::Outputs;
 use chromadvs::EventBatch;
@@ -36,17 +37,18 @@ pub fn read(
     cfa: Option<&str>,
 ) -> PyResult<Events> {
     let opts = source_options(format, sensor_size, cfa)?;
-    let (batch, info) = py
-        .allow_threads(|| -> chromadvs::Result<(EventBatch, StreamInfo)> {
+    let (batch, aps, info) = py
+        .allow_threads(|| -> chromadvs::Result<(EventBatch, Vec<ApsFrame>, StreamInfo)> {
             let mut src = formats::open_source(&path, &opts)?;
-            let all = formats::read_all_pipelined(src.as_mut())?;
-            Ok((all, src.info().clone()))
+            let (all, aps) = formats::read_all_pipelined(src.as_mut())?;
+            Ok((all, aps, src.info().clone()))
         })
         .py()?;
-    Ok(Events::from_batch(py, batch, Arc::new(info)))
+    Ok(Events::from_batch(py, batch, Arc::new(info)).with_aps(aps))
 }
 
-/// A file opened for reading in chunks of `n_events` events or of `window_us` µs.
+/// A file opened for reading in chunks of `n_events` events or of `window_us` µs; each chunk
+/// carries the APS frames decoded while reading it.
 #[pyclass(module = "chromadvs._chromadvs", name = "Reader")]
 pub struct Reader {
     /// The decoder (a `Mutex` because Python objects may be shared between threads).
@@ -56,6 +58,8 @@ pub struct Reader {
     window_us: Option<i64>,
     /// Events read but not yet handed out (time windows).
     pending: EventBatch,
+    /// APS frames decoded but not yet handed out (with the next chunk).
+    pending_aps: Vec<ApsFrame>,
     /// End of the next time window, µs.
     window_end: Option<i64>,
     done: bool,
@@ -89,6 +93,7 @@ impl Reader {
             n_events: n_events.unwrap_or(1 << 20),
             window_us,
             pending: EventBatch::default(),
+            pending_aps: Vec::new(),
             window_end: None,
             done: false,
         })
@@ -103,7 +108,8 @@ impl Reader {
             None => self.next_count(py)?,
             Some(w) => self.next_window(py, w)?,
         };
-        Ok(batch.map(|b| Events::from_batch(py, b, self.info.clone())))
+        let aps = std::mem::take(&mut self.pending_aps);
+        Ok(batch.map(|b| Events::from_batch(py, b, self.info.clone()).with_aps(aps)))
     }
 
     /// Sensor width, pixels.
@@ -130,13 +136,14 @@ impl Reader {
             .source
             .get_mut()
             .map_err(|_| PyValueError::new_err("reader poisoned by an earlier panic"))?;
-        let pending = &mut self.pending;
+        let (pending, pending_aps) = (&mut self.pending, &mut self.pending_aps);
         let mut done = self.done;
         py.allow_threads(|| -> chromadvs::Result<()> {
             while !done && pending.len() < want {
                 if source.read_batch(pending, want - pending.len())? == 0 {
                     done = true;
                 }
+                pending_aps.extend(source.take_frames());
             }
             Ok(())
         })
@@ -175,7 +182,9 @@ impl Reader {
     }
 }
 
-/// Writes `events` to `path` in `format` (default: from the extension).
+/// Writes `events` to `path` in `format` (default: from the extension), with their APS frames where
+/// the format holds frames; returns how many frames the format could not hold (the Python wrapper
+/// warns about them).
 #[pyfunction]
 #[pyo3(signature = (events, path, format = None, compression = None, overwrite = false))]
 pub fn write(
@@ -185,7 +194,7 @@ pub fn write(
     format: Option<String>,
     compression: Option<String>,
     overwrite: bool,
-) -> PyResult<()> {
+) -> PyResult<usize> {
     let batch = events.to_batch(py)?;
     let info = events.info().clone();
     let format = format.as_deref().map(Format::parse).transpose().py()?;
@@ -200,10 +209,25 @@ pub fn write(
         compression,
         outputs: Outputs::new(overwrite),
     };
-    py.allow_threads(|| -> chromadvs::Result<()> {
+    let aps = events.aps();
+    py.allow_threads(|| -> chromadvs::Result<usize> {
         let mut sink = formats::create_sink(&path, &opts, &info)?;
-        sink.write_batch(&batch)?;
-        sink.finish()
+        if !sink.supports_frames() {
+            sink.write_batch(&batch)?;
+            sink.finish()?;
+            return Ok(aps.len());
+        }
+        // Each frame after the events up to its exposure's end, as the simulator writes them.
+        let mut from = 0;
+        for f in aps {
+            let to = from + batch.t[from..].partition_point(|&t| t <= f.t_end_us);
+            sink.write_batch(&batch.slice(from..to))?;
+            sink.write_aps_frame(f)?;
+            from = to;
+        }
+        sink.write_batch(&batch.slice(from..batch.len()))?;
+        sink.finish()?;
+        Ok(0)
     })
     .py()
 }

@@ -99,6 +99,7 @@ pub fn reconstruct<'py>(
     .options(Spelling::Python)
     .py()?;
     let batch = events.to_batch(py)?;
+    let aps = events.aps().to_vec();
     let mut info = events.info().clone();
     if let Some(s) = &opts.sensor.sensor {
         if info.cfa.is_mono() {
@@ -112,7 +113,7 @@ pub fn reconstruct<'py>(
         .allow_threads(move || {
             // Called once, or twice with auto_thresholds (a first pass over the same events).
             let mut open = move || -> chromadvs::Result<Box<dyn EventSource>> {
-                Ok(Box::new(MemorySource::new(info.clone(), batch.clone(), Vec::new())))
+                Ok(Box::new(MemorySource::new(info.clone(), batch.clone(), aps.clone())))
             };
             reconstruct_into(&mut open, FrameOutput::Memory(writer), &opts, &mut |_| {})
         })

@@ -9,6 +9,7 @@
 use crate::error::IntoPy;
 use crate::events::Events;
 use chromadvs::config::{run_stream_info, SimulateOptions};
+use chromadvs::event::ApsFrame;
 use chromadvs::formats::StreamInfo;
 use chromadvs::frames::{Frame, Pixels};
 use chromadvs::sensor::Sensor;
@@ -132,15 +133,22 @@ impl Simulator {
         })
     }
 
-    /// Simulates one frame with the GIL released.
-    fn step(&mut self, py: Python<'_>, frame: Frame) -> PyResult<EventBatch> {
-        let mut out = EventBatch::default();
-        self.step_into(py, frame, &mut out)?;
-        Ok(out)
+    /// Simulates one frame with the GIL released: its events and the APS frames it completed.
+    fn step(&mut self, py: Python<'_>, frame: Frame) -> PyResult<(EventBatch, Vec<ApsFrame>)> {
+        let (mut out, mut aps) = (EventBatch::default(), Vec::new());
+        self.step_into(py, frame, &mut out, &mut aps)?;
+        Ok((out, aps))
     }
 
-    /// Simulates one frame with the GIL released, appending its events to `out`.
-    fn step_into(&mut self, py: Python<'_>, frame: Frame, out: &mut EventBatch) -> PyResult<()> {
+    /// Simulates one frame with the GIL released, appending its events to `out` and the APS frames
+    /// it completed (with `aps_fps`) to `aps`.
+    fn step_into(
+        &mut self,
+        py: Python<'_>,
+        frame: Frame,
+        out: &mut EventBatch,
+        aps: &mut Vec<ApsFrame>,
+    ) -> PyResult<()> {
         if let Some(t) = self.last_t {
             if frame.t_s <= t {
                 return Err(PyValueError::new_err(format!(
@@ -152,8 +160,7 @@ impl Simulator {
         self.last_t = Some(frame.t_s);
         let (core, pool) = (&mut self.core, &self.pool);
         py.allow_threads(|| {
-            let mut aps = Vec::new();
-            let mut run = || core.process_frame(&frame, out, &mut aps);
+            let mut run = || core.process_frame(&frame, out, aps);
             match pool {
                 Some(p) => p.install(run),
                 None => run(),
@@ -174,8 +181,8 @@ impl Simulator {
     /// Simulates `frame` at `t_s` seconds; returns the events since the previous frame.
     fn feed(&mut self, py: Python<'_>, frame: &Bound<'_, PyAny>, t_s: f64) -> PyResult<Events> {
         let f = frame_from(frame, t_s, self.info.width, self.info.height)?;
-        let batch = self.step(py, f)?;
-        Ok(Events::from_batch(py, batch, self.info.clone()))
+        let (batch, aps) = self.step(py, f)?;
+        Ok(Events::from_batch(py, batch, self.info.clone()).with_aps(aps))
     }
 
     /// Ends the stream: events still held back (the last frame's ordering window).
@@ -241,10 +248,10 @@ pub fn simulate_array(
         )));
     }
     let mut sim = Simulator::create(options_json, Some(shape[2]), Some(shape[1]))?;
-    let mut all = EventBatch::default();
+    let (mut all, mut aps) = (EventBatch::default(), Vec::new());
     for (k, &t) in times_s.iter().enumerate() {
         let f = frame_from(&frames.get_item(k)?, t, shape[2], shape[1])?;
-        sim.step_into(py, f, &mut all)?;
+        sim.step_into(py, f, &mut all, &mut aps)?;
         reserve_ahead(&mut all, k + 1, shape[0]);
         py.check_signals()?;
         if let Some(cb) = &progress {
@@ -252,7 +259,7 @@ pub fn simulate_array(
         }
     }
     sim.core.finish(&mut all);
-    Ok(Events::from_batch(py, all, sim.info.clone()))
+    Ok(Events::from_batch(py, all, sim.info.clone()).with_aps(aps))
 }
 
 /// Simulates any input the CLI reads (`stimulus:NAME`, an image folder, a GIF, a video).
@@ -274,12 +281,12 @@ pub fn simulate_input(
     let info = prepared.stream_info();
     let pool = pool(prepared.threads)?;
     let mut sim = Simulator::from_parts(prepared.sensor.clone(), prepared.config.clone(), info, pool)?;
-    let mut all = EventBatch::default();
+    let (mut all, mut aps) = (EventBatch::default(), Vec::new());
     let mut k = 0usize;
     loop {
         let next = py.allow_threads(|| prepared.source.next_frame()).py()?;
         let Some(frame) = next else { break };
-        sim.step_into(py, frame, &mut all)?;
+        sim.step_into(py, frame, &mut all, &mut aps)?;
         py.check_signals()?;
         k += 1;
         if let Some(cb) = &progress {
@@ -287,7 +294,7 @@ pub fn simulate_input(
         }
     }
     sim.core.finish(&mut all);
-    Ok(Events::from_batch(py, all, sim.info.clone()))
+    Ok(Events::from_batch(py, all, sim.info.clone()).with_aps(aps))
 }
 
 /// Benchmark support (`scripts/bench_python.py`): converts every frame first, then times the

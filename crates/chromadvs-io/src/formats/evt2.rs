@@ -447,7 +447,7 @@ mod tests {
         assert_eq!((s.info().width, s.info().height), (640, 480));
         let b = read_all(s.as_mut()).unwrap();
         let mut again = open_input(Input::from_bytes("gen3_evt2.raw", bytes), &SourceOptions::default()).unwrap();
-        assert_eq!(read_all_pipelined(again.as_mut()).unwrap(), b);
+        assert_eq!(read_all_pipelined(again.as_mut()).unwrap(), (b.clone(), Vec::new()));
         assert_eq!(b.len(), 521_252);
         assert_eq!(b.p.iter().filter(|&&p| p).count(), 185_861);
         assert_eq!((b.t[0], *b.t.last().unwrap()), (913_716_224, 913_812_095));

@@ -614,14 +614,14 @@ pub fn read_all(source: &mut dyn EventSource) -> Result<EventBatch> {
     Ok(all)
 }
 
-/// Reads a whole source into one batch on two threads: the decoder fills small batches on a scoped
-/// thread while this one appends them to the result. For large files the result's first touch (page
-/// faults, about a quarter of a fast decoder's time at 13 bytes per event) then overlaps decoding
-/// instead of adding to it. Same events as [`read_all`].
-pub fn read_all_pipelined(source: &mut dyn EventSource) -> Result<EventBatch> {
+/// Reads a whole source into one batch, with its APS frames, on two threads: the decoder fills
+/// small batches on a scoped thread while this one appends them to the result. For large files the
+/// result's first touch (page faults, about a quarter of a fast decoder's time at 13 bytes per
+/// event) then overlaps decoding instead of adding to it. Same events as [`read_all`].
+pub fn read_all_pipelined(source: &mut dyn EventSource) -> Result<(EventBatch, Vec<ApsFrame>)> {
     const CHUNK: usize = 1 << 16;
     const IN_FLIGHT: usize = 4;
-    let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<EventBatch>(IN_FLIGHT);
+    let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<(EventBatch, Vec<ApsFrame>)>(IN_FLIGHT);
     let (empty_tx, empty_rx) = std::sync::mpsc::channel::<EventBatch>();
     for _ in 0..IN_FLIGHT {
         let _ = empty_tx.send(EventBatch::with_capacity(CHUNK));
@@ -631,20 +631,23 @@ pub fn read_all_pipelined(source: &mut dyn EventSource) -> Result<EventBatch> {
             // Buffers come back from the appending side; a closed channel means it stopped.
             while let Ok(mut chunk) = empty_rx.recv() {
                 chunk.clear();
-                if source.read_batch(&mut chunk, CHUNK)? == 0 || full_tx.send(chunk).is_err() {
+                let n = source.read_batch(&mut chunk, CHUNK)?;
+                let frames = source.take_frames();
+                if (n == 0 && frames.is_empty()) || full_tx.send((chunk, frames)).is_err() {
                     break;
                 }
             }
             Ok(())
         });
-        let mut all = EventBatch::default();
-        for chunk in full_rx {
+        let (mut all, mut aps) = (EventBatch::default(), Vec::new());
+        for (chunk, frames) in full_rx {
             all.extend_from(&chunk, 0..chunk.len());
+            aps.extend(frames);
             let _ = empty_tx.send(chunk);
         }
         drop(empty_tx);
         match decoder.join() {
-            Ok(result) => result.map(|()| all),
+            Ok(result) => result.map(|()| (all, aps)),
             Err(panic) => std::panic::resume_unwind(panic),
         }
     })

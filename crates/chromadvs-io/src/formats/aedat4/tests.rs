@@ -524,6 +524,10 @@ fn frames_round_trip_interleaved_with_events() {
     }
     assert_eq!(all, want);
     assert_eq!(got_frames.len(), 3);
+    // The two-thread whole-file reader gives the same events and frames.
+    let mut again = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
+    let (events, aps) = crate::formats::read_all_pipelined(again.as_mut()).unwrap();
+    assert!(events == all && aps == got_frames);
     for (k, (g, (_, w))) in got_frames.iter().zip(&frames).enumerate() {
         assert_eq!(
             (g.t_start_us, g.t_end_us, g.index, g.width, g.height),
