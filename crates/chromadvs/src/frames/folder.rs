@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use image::DynamicImage;
+use image::{DynamicImage, ImageDecoder};
 
 use crate::error::{Error, Result, ResultExt};
 use crate::frames::ahead::ReadAhead;
@@ -32,25 +32,57 @@ pub fn is_image_file(path: &Path) -> bool {
 ///
 /// Returns (width, height, pixels). Errors name the file.
 pub fn decode_image(path: &Path) -> Result<(usize, usize, Pixels)> {
-    let reader = image::ImageReader::open(path)
+    let cannot = |e: image::ImageError| Error::format(path, "image", format!("cannot decode: {e}"));
+    let decoder = image::ImageReader::open(path)
         .at(path)?
         .with_guessed_format()
-        .at(path)?;
-    let img = reader
-        .decode()
-        .map_err(|e| Error::format(path, "image", format!("cannot decode: {e}")))?;
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    use DynamicImage as D;
-    let pixels = match img {
-        D::ImageLuma8(_) | D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => {
-            Pixels::Rgb8(img.into_rgb8().into_raw())
+        .at(path)?
+        .into_decoder()
+        .map_err(cannot)?;
+    let (w, h) = decoder.dimensions();
+    let (w, h) = (w as usize, h as usize);
+    // The same allocation check `ImageReader::decode` makes before it decodes.
+    image::Limits::default()
+        .reserve(decoder.total_bytes())
+        .map_err(cannot)?;
+    match decoder.color_type() {
+        // 8-bit grey and RGB: decoded straight into a buffer, grey replicated into R = G = B (as
+        // the PNG and TIFF specifications define a grey sample). `DynamicImage::into_rgb8` did the
+        // same through a per-sample float conversion that took more CPU than the decoding itself.
+        image::ColorType::L8 => {
+            let mut grey = vec![0u8; w * h];
+            decoder.read_image(&mut grey).map_err(cannot)?;
+            Ok((w, h, Pixels::Rgb8(grey_to_rgb(&grey))))
         }
-        D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
-            Pixels::Rgb16(img.into_rgb16().into_raw())
+        image::ColorType::Rgb8 => {
+            let mut rgb = vec![0u8; w * h * 3];
+            decoder.read_image(&mut rgb).map_err(cannot)?;
+            Ok((w, h, Pixels::Rgb8(rgb)))
         }
-        _ => Pixels::RgbF32(img.into_rgb32f().into_raw()),
-    };
-    Ok((w, h, pixels))
+        _ => {
+            let img = DynamicImage::from_decoder(decoder).map_err(cannot)?;
+            use DynamicImage as D;
+            let pixels = match img {
+                D::ImageLuma8(_) | D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => {
+                    Pixels::Rgb8(img.into_rgb8().into_raw())
+                }
+                D::ImageLuma16(_) | D::ImageLumaA16(_) | D::ImageRgb16(_) | D::ImageRgba16(_) => {
+                    Pixels::Rgb16(img.into_rgb16().into_raw())
+                }
+                _ => Pixels::RgbF32(img.into_rgb32f().into_raw()),
+            };
+            Ok((w, h, pixels))
+        }
+    }
+}
+
+/// Grey samples as RGB with R = G = B.
+fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
+    let mut rgb = vec![0u8; grey.len() * 3];
+    for (o, &g) in rgb.chunks_exact_mut(3).zip(grey) {
+        o.copy_from_slice(&[g, g, g]);
+    }
+    rgb
 }
 
 /// Parses a `timestamps.txt`: one time in seconds per line; blank lines and lines starting with
@@ -360,6 +392,30 @@ mod tests {
         rgba.save(&p).unwrap();
         let (_, _, px) = decode_image(&p).unwrap();
         assert_eq!(px, Pixels::Rgb8(vec![10, 20, 30, 10, 20, 30, 10, 20, 30, 10, 20, 30]));
+    }
+
+    /// Every 8-bit grey level, from PNG and from TIFF, reads as R = G = B = that level (a grey
+    /// sample's meaning in both specifications), at every position of a row and past the first row.
+    #[test]
+    fn eight_bit_grey_is_every_level_replicated() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (256u32, 3u32);
+        let level = |x: u32, y: u32| (x as u8).wrapping_add((y * 101) as u8);
+        let img: ImageBuffer<Luma<u8>, Vec<u8>> = ImageBuffer::from_fn(w, h, |x, y| Luma([level(x, y)]));
+        for name in ["g.png", "g.tif"] {
+            let p = dir.path().join(name);
+            img.save(&p).unwrap();
+            let (dw, dh, px) = decode_image(&p).unwrap();
+            assert_eq!((dw, dh), (w as usize, h as usize));
+            let Pixels::Rgb8(v) = px else { panic!("expected Rgb8") };
+            for y in 0..h {
+                for x in 0..w {
+                    let i = 3 * (y * w + x) as usize;
+                    let g = level(x, y);
+                    assert_eq!(&v[i..i + 3], &[g, g, g], "{name} ({x}, {y})");
+                }
+            }
+        }
     }
 
     #[test]
