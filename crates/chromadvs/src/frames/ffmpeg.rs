@@ -25,6 +25,8 @@ const STDERR_KEEP: usize = 16 * 1024;
 ///   tools see, so event counts compare with simulators that read the video through them (ffmpeg's
 ///   `rgb48le` conversion of 8-bit video differs from `rgb24 · 257` by up to 2 levels). Deeper video
 ///   (10, 12, 16 bits) is decoded to [`Pixels::Rgb16`] (`rgb48le`) and keeps its precision.
+///   8-bit grey video (`gray`) read at its own size is decoded as grey to [`Pixels::Grey8`], a
+///   third of the bytes through the pipe; ffmpeg's `rgb24` of it is the same value in R, G and B.
 /// * Times: the container's per-frame presentation timestamps (ffprobe's
 ///   `best_effort_timestamp` in the stream time base), made relative to the first frame, so the
 ///   first frame is at t = 0 s. They must strictly increase, otherwise reading fails at that frame.
@@ -38,6 +40,8 @@ pub struct VideoSource {
     path: PathBuf,
     /// More than 8 bits per sample: decode to 16-bit RGB.
     deep: bool,
+    /// 8-bit grey read as grey (one byte per pixel).
+    grey: bool,
     width: usize,
     height: usize,
     /// The video's own (displayed) size, before any `resize`.
@@ -239,7 +243,14 @@ impl VideoSource {
             cmd.arg("-vf").arg(format!("scale={w}:{h}:flags=area"));
         }
         let deep = info.is_deep();
-        let pix_fmt = if deep { "rgb48le" } else { "rgb24" };
+        let grey = !deep && resize.is_none() && info.pix_fmt.as_deref() == Some("gray");
+        let pix_fmt = if deep {
+            "rgb48le"
+        } else if grey {
+            "gray"
+        } else {
+            "rgb24"
+        };
         cmd.args(["-f", "rawvideo", "-pix_fmt", pix_fmt, "-fps_mode", "passthrough", "-"]);
         cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
         let mut child = match spawn(&mut cmd) {
@@ -269,7 +280,19 @@ impl VideoSource {
             prev_t: f64::NEG_INFINITY,
             done: false,
             deep,
-            buf: vec![0u8; width * height * if deep { 6 } else { 3 }],
+            grey,
+            buf: vec![
+                0u8;
+                width
+                    * height
+                    * if deep {
+                        6
+                    } else if grey {
+                        1
+                    } else {
+                        3
+                    }
+            ],
         })
     }
 
@@ -382,6 +405,8 @@ impl FrameSource for VideoSource {
                     .map(|b| u16::from_le_bytes([b[0], b[1]]))
                     .collect(),
             )
+        } else if self.grey {
+            Pixels::Grey8(self.buf.clone())
         } else {
             Pixels::Rgb8(self.buf.clone())
         };
@@ -452,6 +477,39 @@ mod tests {
             .unwrap();
         assert!(st.success());
         out
+    }
+
+    /// A grey video reads as grey, each pixel R = G = B = the value ffmpeg decodes to `rgb24` (the
+    /// same frames read through `rgb24`, forced by a resize to the video's own size, agree).
+    #[test]
+    fn grey_video_is_grey() {
+        if !have_ffmpeg() {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = make_video(dir.path(), "gray");
+        let mut grey = VideoSource::open(&p, None).unwrap();
+        let mut rgb = VideoSource::open(&p, Some((32, 24))).unwrap();
+        let mut n = 0;
+        while let Some(g) = grey.next_frame().unwrap() {
+            let c = rgb.next_frame().unwrap().unwrap();
+            let Pixels::Grey8(gv) = &g.pixels else {
+                panic!("a grey video must decode to Grey8")
+            };
+            let Pixels::Rgb8(cv) = &c.pixels else {
+                panic!("a resized 8-bit video decodes to Rgb8")
+            };
+            assert_eq!(gv.len(), 32 * 24);
+            assert_eq!(g.t_s, c.t_s);
+            for (i, &v) in gv.iter().enumerate() {
+                assert_eq!(cv[3 * i..3 * i + 3], [v; 3], "frame {n} pixel {i}");
+            }
+            let (mn, mx) = (gv.iter().min().unwrap(), gv.iter().max().unwrap());
+            assert!(mx - mn > 80, "not a blank picture: {mn}..{mx}");
+            n += 1;
+        }
+        assert_eq!(n, 3);
+        assert!(rgb.next_frame().unwrap().is_none());
     }
 
     #[test]

@@ -26,7 +26,8 @@ pub fn is_image_file(path: &Path) -> bool {
         .unwrap_or(false)
 }
 
-/// Decodes one image file at its full precision: 8-bit images give [`Pixels::Rgb8`], 16-bit
+/// Decodes one image file at its full precision: 8-bit grey images give [`Pixels::Grey8`], other
+/// 8-bit images [`Pixels::Rgb8`], 16-bit
 /// (PNG, TIFF) [`Pixels::Rgb16`], float (EXR, HDR, 32-bit float TIFF) [`Pixels::RgbF32`]. Gray,
 /// gray+alpha and RGBA are converted to RGB at the same depth; alpha is dropped (not composited).
 ///
@@ -46,13 +47,14 @@ pub fn decode_image(path: &Path) -> Result<(usize, usize, Pixels)> {
         .reserve(decoder.total_bytes())
         .map_err(cannot)?;
     match decoder.color_type() {
-        // 8-bit grey and RGB: decoded straight into a buffer, grey replicated into R = G = B (as
-        // the PNG and TIFF specifications define a grey sample). `DynamicImage::into_rgb8` did the
-        // same through a per-sample float conversion that took more CPU than the decoding itself.
+        // 8-bit grey and RGB: decoded straight into the frame's buffer, grey kept as grey (it
+        // reads as R = G = B, as the PNG and TIFF specifications define a grey sample).
+        // `DynamicImage::into_rgb8` made RGB of it through a per-sample float conversion that
+        // took more CPU than the decoding itself.
         image::ColorType::L8 => {
             let mut grey = vec![0u8; w * h];
             decoder.read_image(&mut grey).map_err(cannot)?;
-            Ok((w, h, Pixels::Rgb8(grey_to_rgb(&grey))))
+            Ok((w, h, Pixels::Grey8(grey)))
         }
         image::ColorType::Rgb8 => {
             let mut rgb = vec![0u8; w * h * 3];
@@ -74,15 +76,6 @@ pub fn decode_image(path: &Path) -> Result<(usize, usize, Pixels)> {
             Ok((w, h, pixels))
         }
     }
-}
-
-/// Grey samples as RGB with R = G = B.
-fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
-    let mut rgb = vec![0u8; grey.len() * 3];
-    for (o, &g) in rgb.chunks_exact_mut(3).zip(grey) {
-        o.copy_from_slice(&[g, g, g]);
-    }
-    rgb
 }
 
 /// Parses a `timestamps.txt`: one time in seconds per line; blank lines and lines starting with
@@ -407,12 +400,17 @@ mod tests {
             img.save(&p).unwrap();
             let (dw, dh, px) = decode_image(&p).unwrap();
             assert_eq!((dw, dh), (w as usize, h as usize));
-            let Pixels::Rgb8(v) = px else { panic!("expected Rgb8") };
+            assert!(matches!(px, Pixels::Grey8(_)), "{name}: grey stays grey");
+            let frame = Frame {
+                t_s: 0.0,
+                width: dw,
+                height: dh,
+                pixels: px,
+            };
             for y in 0..h {
                 for x in 0..w {
-                    let i = 3 * (y * w + x) as usize;
-                    let g = level(x, y);
-                    assert_eq!(&v[i..i + 3], &[g, g, g], "{name} ({x}, {y})");
+                    let g = level(x, y) as f32 / 255.0;
+                    assert_eq!(frame.rgb(x as usize, y as usize), [g, g, g], "{name} ({x}, {y})");
                 }
             }
         }

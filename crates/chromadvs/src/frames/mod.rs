@@ -21,6 +21,10 @@ use crate::spectral::SpectralPlane;
 pub enum Pixels {
     /// 8 bits per channel, 0..=255 full scale.
     Rgb8(Vec<u8>),
+    /// 8-bit grey, one value per pixel, 0..=255 full scale: the pixel reads as R = G = B = that
+    /// value (so a grey image decoded to this or to the same values in [`Pixels::Rgb8`] is the same
+    /// frame; this keeps a third of the bytes and of the conversion work).
+    Grey8(Vec<u8>),
     /// 16 bits per channel, 0..=65535 full scale.
     Rgb16(Vec<u16>),
     /// 32-bit float per channel, 1.0 = full scale (HDR inputs may exceed 1).
@@ -48,6 +52,7 @@ impl Pixels {
     pub fn len(&self) -> usize {
         match self {
             Pixels::Rgb8(v) => v.len(),
+            Pixels::Grey8(v) => v.len() * 3,
             Pixels::Rgb16(v) => v.len(),
             Pixels::RgbF32(v) => v.len(),
             Pixels::Spectral(p) => p.pixels() * 3,
@@ -64,11 +69,21 @@ impl Pixels {
     pub fn value(&self, i: usize) -> f32 {
         match self {
             Pixels::Rgb8(v) => v[i] as f32 / 255.0,
+            Pixels::Grey8(v) => v[i / 3] as f32 / 255.0,
             Pixels::Rgb16(v) => v[i] as f32 / 65535.0,
             Pixels::RgbF32(v) => v[i],
             Pixels::Spectral(p) => p.display_srgb_pixel(i / 3)[i % 3],
         }
     }
+}
+
+/// Grey samples as RGB with R = G = B.
+pub fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
+    let mut rgb = vec![0u8; grey.len() * 3];
+    for (o, &g) in rgb.chunks_exact_mut(3).zip(grey) {
+        o.copy_from_slice(&[g, g, g]);
+    }
+    rgb
 }
 
 /// One input frame: a time and an RGB image.

@@ -105,6 +105,7 @@ pub fn resample(frame: &Frame, w1: usize, h1: usize) -> Vec<f32> {
     let mut mid = vec![0f32; h0 * w1 * 3];
     match &frame.pixels {
         Pixels::Rgb8(v) => horizontal(v, |x| x as f32 / 255.0, w0, &tx, &mut mid),
+        Pixels::Grey8(v) => horizontal(&super::grey_to_rgb(v), |x| x as f32 / 255.0, w0, &tx, &mut mid),
         Pixels::Rgb16(v) => horizontal(v, |x| x as f32 / 65535.0, w0, &tx, &mut mid),
         Pixels::RgbF32(v) => horizontal(v, |x| x, w0, &tx, &mut mid),
         Pixels::Spectral(p) => horizontal(&p.display_srgb(), |x| x, w0, &tx, &mut mid),

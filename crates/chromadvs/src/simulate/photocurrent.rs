@@ -129,6 +129,29 @@ impl Photocurrent {
                 }
                 weighted(out, [wr, wg, wb], blocks * B, offset, |i| lut[row[i] as usize]);
             }
+            Pixels::Grey8(v) => {
+                // R = G = B: one lookup per pixel, weighted exactly as the RGB path weights three
+                // equal values (same products, same order of the sums), so the photocurrent is
+                // bit-for-bit that of the same frame as Rgb8.
+                let row = &v[y * w..(y + 1) * w];
+                let lut: &[f32; 256] = self.lut8[..256].try_into().unwrap();
+                const B: usize = 16;
+                let blocks = w / B;
+                for i in 0..blocks {
+                    let o = i * B;
+                    let px: &[u8; B] = row[o..o + B].try_into().unwrap();
+                    let wr: &[f32; B] = wr[o..o + B].try_into().unwrap();
+                    let wg: &[f32; B] = wg[o..o + B].try_into().unwrap();
+                    let wb: &[f32; B] = wb[o..o + B].try_into().unwrap();
+                    let mut block = [0.0f32; B];
+                    for j in 0..B {
+                        let l = lut[px[j] as usize];
+                        block[j] = wr[j] * l + wg[j] * l + wb[j] * l + offset;
+                    }
+                    out[o..o + B].copy_from_slice(&block);
+                }
+                weighted(out, [wr, wg, wb], blocks * B, offset, |i| lut[row[i / 3] as usize]);
+            }
             Pixels::Rgb16(v) => {
                 let row = &v[start..start + 3 * w];
                 let lut = &self.lut16[..65536];
@@ -231,5 +254,41 @@ mod spectral_tests {
         p.prepare(&w);
         p.row(&w, 1, &mut row1);
         assert!((row1[1] - 1.0).abs() < 1e-6, "W sees white as 1: {row1:?}");
+    }
+}
+
+#[cfg(test)]
+mod grey_tests {
+    use super::*;
+    use crate::sensor::presets::preset;
+
+    /// A grey frame is the RGB frame with R = G = B: every pixel's photocurrent is the same to the
+    /// bit, on a mono and a Bayer sensor, for both input curves, with and without an offset, at a
+    /// width that leaves a partial block of 16.
+    #[test]
+    fn grey_is_rgb_with_equal_channels() {
+        for name in ["mono", "davis346-color"] {
+            let (w, h) = (53, 4);
+            let sensor = preset(name).unwrap().with_size(w, h);
+            let grey: Vec<u8> = (0..w * h).map(|i| (i * 37 % 256) as u8).collect();
+            let rgb = crate::frames::grey_to_rgb(&grey);
+            assert_eq!(rgb[3 * 5..3 * 6], [grey[5]; 3]);
+            for gamma in [InputGamma::Srgb, InputGamma::Linear] {
+                let p = Photocurrent::new(&sensor, gamma);
+                let (g, c) = (Pixels::Grey8(grey.clone()), Pixels::Rgb8(rgb.clone()));
+                for offset in [0.0, 1e-3] {
+                    for y in 0..h {
+                        let (mut a, mut b) = (vec![0f32; w], vec![0f32; w]);
+                        p.row_plus(&g, y, &mut a, offset);
+                        p.row_plus(&c, y, &mut b, offset);
+                        let (a, b): (Vec<u32>, Vec<u32>) = (
+                            a.iter().map(|v| v.to_bits()).collect(),
+                            b.iter().map(|v| v.to_bits()).collect(),
+                        );
+                        assert_eq!(a, b, "{name} {gamma:?} offset {offset} row {y}");
+                    }
+                }
+            }
+        }
     }
 }

@@ -104,6 +104,7 @@ pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
     use image::ImageEncoder;
     let res = match &frame.pixels {
         Pixels::Rgb8(v) => enc.write_image(v, w, h, image::ExtendedColorType::Rgb8),
+        Pixels::Grey8(v) => enc.write_image(&crate::frames::grey_to_rgb(v), w, h, image::ExtendedColorType::Rgb8),
         Pixels::Rgb16(v) => {
             let b: Vec<u8> = v.iter().flat_map(|x| x.to_ne_bytes()).collect();
             enc.write_image(&b, w, h, image::ExtendedColorType::Rgb16)
