@@ -4,7 +4,9 @@
 # natural-image statistics, about 8.3 M events at theta 0.2), read
 #   - as a folder of PNG files (the image crate's default compression),
 #   - as a folder of uncompressed TIFF files,
-#   - as a video (ffmpeg: FFV1, lossless, grey, in Matroska),
+#   - as a video (ffmpeg: FFV1, lossless, grey, in Matroska: `video`),
+#   - as a lossless H.264 video (libx264 -qp 0 -preset ultrafast, Matroska: `h264`; x264 here has no
+#     grey, so it is stored as full-range 4:2:0 with constant chroma, and read back as RGB),
 # and simulated with `--sensor mono --theta-on 0.2 --theta-off 0.2` into `--format null` and into
 # real sinks (AEDAT 4 with its default LZ4, EVT 3.0). Each case is run REPEAT times; the fastest
 # wall time is reported with its CPU time (user + sys), and Mpixel/s = 100 x 1280 x 720 / wall.
@@ -15,7 +17,7 @@
 #
 # Usage: scripts/bench_throughput.sh            (about a minute)
 # Knobs (environment): BASE (baseline binary) BIN (binary under test; default: build target/release)
-#                      FRAMES=100 SIZE=1280x720 REPEAT=5 FORMATS="null aedat4 evt3" INPUTS="png tiff video"
+#                      FRAMES=100 SIZE=1280x720 REPEAT=5 FORMATS="null aedat4 evt3" INPUTS="png tiff video h264"
 #                      CARGO_TARGET_DIR KEEP=1 (keep the frames) WORK=DIR (reuse a folder of frames)
 set -uo pipefail
 
@@ -24,7 +26,7 @@ FRAMES=${FRAMES:-100}
 SIZE=${SIZE:-1280x720}
 REPEAT=${REPEAT:-5}
 FORMATS=${FORMATS:-null aedat4 evt3}
-INPUTS=${INPUTS:-png tiff video}
+INPUTS=${INPUTS:-png tiff video h264}
 TARGET=${CARGO_TARGET_DIR:-target}
 W=${SIZE%x*}
 H=${SIZE#*x}
@@ -53,14 +55,19 @@ if [[ " $INPUTS " == *" video "* ]] && [ ! -f "$WORK/video.mkv" ]; then
     ffmpeg -nostdin -v error -framerate 240 -i "$WORK/png/frame_%06d.png" -c:v ffv1 -pix_fmt gray \
         "$WORK/video.mkv" || exit 1
 fi
+if [[ " $INPUTS " == *" h264 "* ]] && [ ! -f "$WORK/h264.mkv" ]; then
+    ffmpeg -nostdin -v error -framerate 240 -i "$WORK/png/frame_%06d.png" -c:v libx264 -qp 0 -preset ultrafast \
+        "$WORK/h264.mkv" || exit 1
+fi
 echo "== inputs: $(du -sh "$WORK/png" | cut -f1) PNG, $(du -sh "$WORK/tiff" 2>/dev/null | cut -f1) TIFF," \
-    "$(du -sh "$WORK/video.mkv" 2>/dev/null | cut -f1) FFV1" >&2
+    "$(du -sh "$WORK/video.mkv" 2>/dev/null | cut -f1) FFV1, $(du -sh "$WORK/h264.mkv" 2>/dev/null | cut -f1) H.264" >&2
 
 input_path() {
     case $1 in
     png) echo "$WORK/png" ;;
     tiff) echo "$WORK/tiff" ;;
     video) echo "$WORK/video.mkv" ;;
+    h264) echo "$WORK/h264.mkv" ;;
     esac
 }
 ext_of() {
@@ -76,7 +83,7 @@ run_once() {
     local name=$1 bin=$2 input=$3 fmt=$4
     local out="$WORK/out/$name.$input.$(ext_of "$fmt")"
     local fps=()
-    [ "$input" != video ] && fps=(--fps 240)
+    case $input in png | tiff) fps=(--fps 240) ;; esac
     [ "$fmt" = null ] && out=/dev/null
     rm -f "$WORK/out/$name.$input.$(ext_of "$fmt")"
     /usr/bin/time -f "%e %U %S" -o "$WORK/time.txt" "$bin" simulate "$(input_path "$input")" "${fps[@]}" \

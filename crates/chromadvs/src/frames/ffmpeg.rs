@@ -101,9 +101,24 @@ struct StreamInfo {
     rotation: i64,
     bits_per_raw_sample: Option<u32>,
     pix_fmt: Option<String>,
+    codec_name: Option<String>,
 }
 
+/// Codecs whose every packet is one whole picture, shown in the order stored (no inter-frame
+/// prediction, no reordering, no hidden frames): their frames' timestamps are their packets'.
+const INTRA_ONLY_CODECS: &[&str] = &[
+    "ffv1", "rawvideo", "png", "mjpeg", "huffyuv", "ffvhuff", "utvideo", "magicyuv", "prores",
+];
+
 impl StreamInfo {
+    /// True when frame times can be read from the packets without decoding
+    /// ([`INTRA_ONLY_CODECS`]).
+    fn intra_only(&self) -> bool {
+        self.codec_name
+            .as_deref()
+            .is_some_and(|c| INTRA_ONLY_CODECS.contains(&c))
+    }
+
     /// True when the stream has more than 8 bits per sample.
     fn is_deep(&self) -> bool {
         match self.bits_per_raw_sample {
@@ -141,6 +156,7 @@ fn parse_stream_info(text: &str) -> StreamInfo {
             "time_base" => info.time_base = parse_ratio(v),
             "bits_per_raw_sample" => info.bits_per_raw_sample = v.parse().ok(),
             "pix_fmt" => info.pix_fmt = Some(v.to_string()),
+            "codec_name" => info.codec_name = Some(v.to_string()),
             "rotation" | "TAG:rotate" | "rotate" => {
                 if let Ok(r) = v.parse::<f64>() {
                     info.rotation = r.round() as i64;
@@ -150,6 +166,58 @@ fn parse_stream_info(text: &str) -> StreamInfo {
         }
     }
     info
+}
+
+/// Starts `ffprobe` listing the first video stream's frame times, one `key=value` line each
+/// (read by [`TimeLines`]). The frames' `best_effort_timestamp` needs every frame decoded, which
+/// for a lossless intra-only video costs as much CPU as the decoding `ffmpeg` does for the
+/// simulator; for [`INTRA_ONLY_CODECS`] (`by_packets`) the packets' timestamps are the same
+/// values and are listed without decoding.
+fn spawn_time_probe(ffprobe: &str, path: &Path, by_packets: bool) -> Result<Child> {
+    spawn(
+        Command::new(ffprobe)
+            .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+            .arg(if by_packets {
+                "packet=pts,dts"
+            } else {
+                "frame=best_effort_timestamp"
+            })
+            .args(["-of", "default=noprint_wrappers=1"])
+            .arg(path)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    )
+}
+
+/// Reads [`spawn_time_probe`]'s output a line at a time.
+struct TimeLines {
+    by_packets: bool,
+    /// From packets: the current packet's `pts` line, seen (`Some`), holding its value if it had one.
+    pts: Option<Option<i64>>,
+}
+
+impl TimeLines {
+    /// Frame `k`'s time (in the stream time base) once `line` completes it, or `None`. From
+    /// packets: the `pts`, or the `dts` where the container stores no `pts` (ffprobe lists a
+    /// packet's `pts` line before its `dts` line).
+    fn line(&mut self, line: &str, k: usize) -> Option<std::result::Result<i64, String>> {
+        let line = line.trim();
+        let no_time = |v: &str| format!("frame {k}: the container gives no timestamp ('{v}')");
+        if !self.by_packets {
+            let v = line.strip_prefix("best_effort_timestamp=")?.trim();
+            return Some(v.parse::<i64>().map_err(|_| no_time(v)));
+        }
+        if let Some(v) = line.strip_prefix("pts=") {
+            self.pts = Some(v.trim().parse::<i64>().ok());
+            return None;
+        }
+        let v = line.strip_prefix("dts=")?.trim();
+        match self.pts.take() {
+            Some(Some(t)) => Some(Ok(t)),
+            _ => Some(v.parse::<i64>().map_err(|_| no_time(v))),
+        }
+    }
 }
 
 impl VideoSource {
@@ -171,7 +239,7 @@ impl VideoSource {
         let out = spawn(
             Command::new(ffprobe)
                 .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-                .arg("stream=width,height,nb_frames,time_base,pix_fmt,bits_per_raw_sample:stream_side_data=rotation:stream_tags=rotate")
+                .arg("stream=codec_name,width,height,nb_frames,time_base,pix_fmt,bits_per_raw_sample:stream_side_data=rotation:stream_tags=rotate")
                 .args(["-of", "default=noprint_wrappers=1"])
                 .arg(path)
                 .stdin(Stdio::null())
@@ -206,29 +274,18 @@ impl VideoSource {
         let (width, height) = resize.unwrap_or((w_rot, h_rot));
         let native = (w_rot, h_rot);
 
-        let mut probe = spawn(
-            Command::new(ffprobe)
-                .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-                .arg("frame=best_effort_timestamp")
-                .args(["-of", "default=noprint_wrappers=1"])
-                .arg(path)
-                .stdin(Stdio::null())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::null()),
-        )?;
+        let by_packets = info.intra_only();
+        let mut probe = spawn_time_probe(ffprobe, path, by_packets)?;
         let probe_out = probe.stdout.take().expect("piped ffprobe stdout");
         let (tx, times) = mpsc::channel();
         std::thread::spawn(move || {
             let mut k = 0usize;
+            let mut lines = TimeLines { by_packets, pts: None };
             for line in BufReader::new(probe_out).lines() {
                 let Ok(line) = line else { break };
-                let Some(v) = line.trim().strip_prefix("best_effort_timestamp=") else {
+                let Some(msg) = lines.line(&line, k) else {
                     continue;
                 };
-                let msg = v
-                    .trim()
-                    .parse::<i64>()
-                    .map_err(|_| format!("frame {k}: the container gives no timestamp ('{v}')"));
                 k += 1;
                 if tx.send(msg).is_err() {
                     break;
@@ -477,6 +534,83 @@ mod tests {
             .unwrap();
         assert!(st.success());
         out
+    }
+
+    /// All of a video's frame times from `ffprobe`, by decoding or from the packets.
+    fn probed_times(path: &Path, by_packets: bool) -> Vec<i64> {
+        let out = spawn_time_probe("ffprobe", path, by_packets)
+            .unwrap()
+            .wait_with_output()
+            .unwrap();
+        let mut lines = TimeLines { by_packets, pts: None };
+        let text = String::from_utf8(out.stdout).unwrap();
+        let mut times = Vec::new();
+        for line in text.lines() {
+            if let Some(t) = lines.line(line, times.len()) {
+                times.push(t.unwrap());
+            }
+        }
+        times
+    }
+
+    /// For intra-only codecs the packets' timestamps are the decoded frames' `best_effort_timestamp`
+    /// (what the frame times were defined by), also for uneven frame times; the stream is seen as
+    /// intra-only for FFV1 and MJPEG, and not for MPEG-4 Part 2.
+    #[test]
+    fn intra_only_packet_times_are_the_frame_times() {
+        if !have_ffmpeg() {
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        for (codec, pix_fmt, intra) in [
+            ("ffv1", "gray", true),
+            ("mjpeg", "yuvj420p", true),
+            ("mpeg4", "yuv420p", false),
+        ] {
+            for container in ["mkv", "mov"] {
+                let out = dir.path().join(format!("{codec}.{container}"));
+                let st = Command::new("ffmpeg")
+                    .args([
+                        "-v",
+                        "error",
+                        "-f",
+                        "lavfi",
+                        "-i",
+                        "testsrc=size=32x24:rate=25",
+                        "-frames:v",
+                        "9",
+                    ])
+                    // Uneven times: frame n at n² / 25 s.
+                    .args(["-vf", "setpts=N*N", "-fps_mode", "passthrough"])
+                    .args(["-pix_fmt", pix_fmt, "-c:v", codec])
+                    .arg(&out)
+                    .status()
+                    .unwrap();
+                assert!(st.success(), "{codec}.{container}");
+                let info = Command::new("ffprobe")
+                    .args([
+                        "-v",
+                        "error",
+                        "-select_streams",
+                        "v:0",
+                        "-show_entries",
+                        "stream=codec_name",
+                    ])
+                    .args(["-of", "default=noprint_wrappers=1"])
+                    .arg(&out)
+                    .output()
+                    .unwrap();
+                let info = parse_stream_info(&String::from_utf8_lossy(&info.stdout));
+                assert_eq!(info.intra_only(), intra, "{codec}.{container}");
+                let frames = probed_times(&out, false);
+                assert_eq!(frames.len(), 9, "{codec}.{container}");
+                let steps: Vec<i64> = frames.windows(2).map(|w| w[1] - w[0]).collect();
+                assert!(steps.windows(2).all(|s| s[1] > s[0]), "uneven times: {frames:?}");
+                if intra {
+                    assert_eq!(probed_times(&out, true), frames, "{codec}.{container}");
+                }
+            }
+        }
     }
 
     /// A grey video reads as grey, each pixel R = G = B = the value ffmpeg decodes to `rgb24` (the
