@@ -6,13 +6,14 @@
 //! ```
 //!
 //! The scene is a *dead-leaves* image (Matheron's model, the standard procedural model of natural
-//! image statistics: opaque discs of uniformly random grey, radii drawn from a 1/r³ density between
-//! 2 and 400 pixels, dropped until the canvas is covered, so the picture has occlusion edges at
-//! every scale and a close to 1/f² power spectrum), with a mild smooth shading and a fine
-//! deterministic grain on top, as a lens and a sensor would give it. The canvas is generated once,
-//! wider than a frame, and each frame is a crop of it panned by 2.5 pixels right and 0.8 down per
-//! frame, sampled bilinearly (so sub-pixel motion blends edges as a camera does). Everything is
-//! seeded: the same arguments give the same files.
+//! image statistics: opaque discs of random grey, radii drawn from a 1/r³ density between 24 and
+//! 500 pixels, dropped until the canvas is covered, so the picture has occlusion edges at many
+//! scales and a close to 1/f² power spectrum), with a mild smooth shading and a faint deterministic
+//! grain on top. The canvas is generated once, wider than a frame, and each frame is a crop of it
+//! panned by 1 pixel right and 0.35 down per frame, sampled bilinearly (so sub-pixel motion blends
+//! edges as a camera does). Everything is seeded: the same arguments give the same files. At
+//! 1280 × 720 the 100 frames give 8,279,572 events with `--sensor mono --theta-on 0.2 --theta-off
+//! 0.2` (0.090 per pixel per frame; issue 17's case has about 8.2 M).
 //!
 //! Frames are `DIR/frame_000000.png` … (8-bit grey, the `image` crate's default PNG compression),
 //! or `.tif` (uncompressed 8-bit grey) with `--tiff`.
