@@ -72,7 +72,12 @@ fn frame_from(array: &Bound<'_, PyAny>, t_s: f64, width: usize, height: usize) -
         }
     };
     let px = if let Ok(a) = array.downcast::<PyArrayDyn<u8>>() {
-        Pixels::Rgb8(pixels(a, grey)?)
+        if grey {
+            // 8-bit grey stays grey (a third of the bytes; weighted as R = G = B).
+            Pixels::Grey8(pixels(a, false)?)
+        } else {
+            Pixels::Rgb8(pixels(a, false)?)
+        }
     } else if let Ok(a) = array.downcast::<PyArrayDyn<u16>>() {
         Pixels::Rgb16(pixels(a, grey)?)
     } else if let Ok(a) = array.downcast::<PyArrayDyn<f32>>() {
