@@ -46,10 +46,10 @@ use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, 
 use super::{SourceOptions, StreamInfo};
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
 use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
-use std::io::{Read, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 // ---------------------------------------------------------------------------------------------------------
@@ -59,10 +59,6 @@ use std::path::{Path, PathBuf};
 /// Size of the read buffer (2 MiB): every refill asks for at least 1 MiB, so it bypasses the input's own
 /// 1 MiB `BufReader` instead of being copied through it, and decode loops work on long slices.
 pub(super) const READ_BUFFER: usize = 2 << 20;
-
-/// Writers hand the file at least this many bytes at a time (1 MiB, the `AtomicFile` buffer size), so the
-/// bytes go straight to the file instead of being copied into its buffer first.
-pub(super) const WRITE_CHUNK: usize = 1 << 20;
 
 /// Records or events handled per fast-path run: small enough to stay in cache between the check and the
 /// decode passes.
@@ -933,9 +929,7 @@ fn encode_run(
 
 /// Streaming AEDAT 2.0 writer.
 struct Aedat2Sink {
-    file: AtomicFile,
-    path: PathBuf,
-    buf: Vec<u8>,
+    out: SinkFile,
     info: StreamInfo,
     class: String,
     layout: Layout,
@@ -949,11 +943,8 @@ struct Aedat2Sink {
 /// Creates an AEDAT 2.0 writer (see the module documentation for the chip class and metadata lines).
 pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     let (class, layout) = class_for(info)?;
-    let file = AtomicFile::create(path, &opts.outputs)?;
     Ok(Box::new(Aedat2Sink {
-        file,
-        path: path.to_path_buf(),
-        buf: Vec::with_capacity(WRITE_CHUNK + RUN * RECORD + 64),
+        out: SinkFile::create(path, &opts.outputs, WRITE_CHUNK + RUN * RECORD + 64)?,
         info: info.clone(),
         class,
         layout,
@@ -984,21 +975,19 @@ impl Aedat2Sink {
             self.layout.filler()
         ));
         lines.push("End Of ASCII Header".to_string());
-        let mut head = Vec::new();
         for l in lines {
-            head.push(b'#');
-            head.extend_from_slice(l.as_bytes());
-            head.extend_from_slice(b"\r\n");
+            self.out.buf.push(b'#');
+            self.out.buf.extend_from_slice(l.as_bytes());
+            self.out.buf.extend_from_slice(b"\r\n");
         }
-        self.file.write_all(&head).at(&self.path)?;
         self.header_written = true;
         self.t_prev = t0;
         Ok(())
     }
 
     fn push(&mut self, addr: u32, t: i64) {
-        self.buf.extend_from_slice(&addr.to_be_bytes());
-        self.buf.extend_from_slice(&(t as u32).to_be_bytes());
+        self.out.buf.extend_from_slice(&addr.to_be_bytes());
+        self.out.buf.extend_from_slice(&(t as u32).to_be_bytes());
         self.records += 1;
     }
 
@@ -1057,12 +1046,6 @@ impl Aedat2Sink {
         self.t_prev = t;
         Ok(())
     }
-
-    fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.buf.clear();
-        Ok(())
-    }
 }
 
 impl EventSink for Aedat2Sink {
@@ -1079,11 +1062,11 @@ impl EventSink for Aedat2Sink {
             if self.records > 0 {
                 // Fast path: a run of events that need no filler.
                 let end = n.min(i + RUN);
-                let old = self.buf.len();
-                self.buf.resize(old + (end - i) * RECORD, 0);
+                let old = self.out.buf.len();
+                self.out.buf.resize(old + (end - i) * RECORD, 0);
                 let (w1, h1) = (self.w1, self.h1);
                 let (t, x, y, p) = (&batch.t[i..end], &batch.x[i..end], &batch.y[i..end], &batch.p[i..end]);
-                let out = &mut self.buf[old..];
+                let out = &mut self.out.buf[old..];
                 let done = match self.layout {
                     Layout::Davis => encode_run(t, x, y, p, w1, h1, &mut self.t_prev, out, |xr, yr, on| {
                         (yr << 22) | (xr << 12) | ((on as u32) << 11)
@@ -1092,12 +1075,10 @@ impl EventSink for Aedat2Sink {
                         (yr << 8) | (xr << 1) | (!on as u32)
                     }),
                 };
-                self.buf.truncate(old + done * RECORD);
+                self.out.buf.truncate(old + done * RECORD);
                 self.records += done as u64;
                 i += done;
-                if self.buf.len() >= WRITE_CHUNK {
-                    self.flush()?;
-                }
+                self.out.flush_if_full()?;
                 if i == end {
                     continue;
                 }
@@ -1113,8 +1094,7 @@ impl EventSink for Aedat2Sink {
         if !self.header_written {
             self.write_header(0)?;
         }
-        self.flush()?;
-        self.file.commit()
+        self.out.finish()
     }
 }
 

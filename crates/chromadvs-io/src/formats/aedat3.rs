@@ -25,14 +25,13 @@
 //! `DAVIS640`, 128×128 → `DVS128`, 208×192 → `DAVIS208`), else `chromadvs WxH`, and carries our
 //! `#chromadvs-…` metadata lines (sensor, CFA, size, thresholds, parameters, tool).
 
-use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN, WRITE_CHUNK};
+use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN};
 use super::StreamInfo;
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions};
-use crate::error::{Error, ErrorKind, Result, ResultExt};
+use crate::error::{Error, ErrorKind, Result};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
+use std::path::Path;
 
 /// Bytes in a packet header.
 const PACKET_HEADER: usize = 28;
@@ -486,9 +485,7 @@ impl EventSource for Aedat3Source {
 
 /// Streaming AEDAT 3.1 writer.
 struct Aedat3Sink {
-    file: AtomicFile,
-    path: PathBuf,
-    buf: Vec<u8>,
+    out: SinkFile,
     w: u32,
     h: u32,
     /// Where the open packet's header sits in `buf`, its event count and overflow counter.
@@ -515,12 +512,10 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
         head.push_str("\r\n");
     }
     head.push_str("#!END-HEADER\r\n");
-    let mut file = AtomicFile::create(path, &opts.outputs)?;
-    file.write_all(head.as_bytes()).at(path)?;
+    let mut out = SinkFile::create(path, &opts.outputs, WRITE_CHUNK + MAX_PACKET_EVENTS * 8 + PACKET_HEADER)?;
+    out.buf.extend_from_slice(head.as_bytes());
     Ok(Box::new(Aedat3Sink {
-        file,
-        path: path.to_path_buf(),
-        buf: Vec::with_capacity(WRITE_CHUNK + MAX_PACKET_EVENTS * 8 + PACKET_HEADER),
+        out,
         w: info.width as u32,
         h: info.height as u32,
         packet: None,
@@ -564,14 +559,8 @@ impl Aedat3Sink {
             for f in [16, 20, 24] {
                 h[f..f + 4].copy_from_slice(&(n as i32).to_le_bytes());
             }
-            self.buf[at..at + PACKET_HEADER].copy_from_slice(&h);
+            self.out.buf[at..at + PACKET_HEADER].copy_from_slice(&h);
         }
-    }
-
-    fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.buf.clear();
-        Ok(())
     }
 }
 
@@ -597,19 +586,17 @@ impl EventSink for Aedat3Sink {
                 Some((_, count, o)) if o == overflow && (count as usize) < MAX_PACKET_EVENTS => count,
                 _ => {
                     self.close_packet();
-                    if self.buf.len() >= WRITE_CHUNK {
-                        self.flush()?;
-                    }
-                    self.packet = Some((self.buf.len(), 0, overflow));
-                    self.buf.extend_from_slice(&[0u8; PACKET_HEADER]);
+                    self.out.flush_if_full()?;
+                    self.packet = Some((self.out.buf.len(), 0, overflow));
+                    self.out.buf.extend_from_slice(&[0u8; PACKET_HEADER]);
                     0
                 }
             };
             // A run of events with this overflow counter, on the sensor, up to the packet's room; event i
             // qualifies, so the run is never empty.
             let end = n.min(i + (MAX_PACKET_EVENTS - count as usize));
-            let old = self.buf.len();
-            self.buf.resize(old + (end - i) * 8, 0);
+            let old = self.out.buf.len();
+            self.out.buf.resize(old + (end - i) * 8, 0);
             let (w, h) = (self.w, self.h);
             let mut done = 0;
             let events = batch.t[i..end]
@@ -617,7 +604,7 @@ impl EventSink for Aedat3Sink {
                 .zip(&batch.x[i..end])
                 .zip(&batch.y[i..end])
                 .zip(&batch.p[i..end]);
-            for ((((&t, &x), &y), &p), o) in events.zip(self.buf[old..].chunks_exact_mut(8)) {
+            for ((((&t, &x), &y), &p), o) in events.zip(self.out.buf[old..].chunks_exact_mut(8)) {
                 let (x, y) = (x as u32, y as u32);
                 if x >= w || y >= h || t >> 31 != overflow as i64 {
                     break;
@@ -628,7 +615,7 @@ impl EventSink for Aedat3Sink {
                 o.copy_from_slice(&record.to_le_bytes());
                 done += 1;
             }
-            self.buf.truncate(old + done * 8);
+            self.out.buf.truncate(old + done * 8);
             if let Some((_, c, _)) = &mut self.packet {
                 *c += done as u32;
             }
@@ -639,8 +626,7 @@ impl EventSink for Aedat3Sink {
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.close_packet();
-        self.flush()?;
-        self.file.commit()
+        self.out.finish()
     }
 }
 

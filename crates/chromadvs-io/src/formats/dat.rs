@@ -20,9 +20,9 @@ use super::prophesee::{check_sensor_side, dat_header, read_header, writer_t0, Da
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
-use std::io::{Read, Write};
-use std::path::{Path, PathBuf};
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
+use std::io::Read;
+use std::path::Path;
 
 /// Largest sensor side DAT version 2 can address (14-bit coordinates).
 pub const MAX_SIDE: usize = 16_384;
@@ -229,10 +229,8 @@ impl EventSource for DatSource {
 pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     check_sensor_side(info, MAX_SIDE, "DAT")?;
     Ok(Box::new(DatSink {
-        file: AtomicFile::create(path, &opts.outputs)?,
-        path: path.to_path_buf(),
+        out: SinkFile::create(path, &opts.outputs, WRITE_CHUNK)?,
         info: info.clone(),
-        buf: Vec::with_capacity(1 << 20),
         started: false,
         t0: 0,
         prev: 0,
@@ -241,10 +239,8 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
 
 /// Writes DAT version 2.
 pub struct DatSink {
-    file: AtomicFile,
-    path: PathBuf,
+    out: SinkFile,
     info: StreamInfo,
-    buf: Vec<u8>,
     started: bool,
     t0: i64,
     /// Encoded time `t − t0` of the last event.
@@ -254,8 +250,8 @@ pub struct DatSink {
 impl DatSink {
     fn start(&mut self, first_t: i64) {
         self.t0 = writer_t0(first_t.max(0), 1 << 32);
-        self.buf.extend_from_slice(&dat_header(&self.info, self.t0));
-        self.buf.extend_from_slice(&[TYPE_CD, 8]);
+        self.out.buf.extend_from_slice(&dat_header(&self.info, self.t0));
+        self.out.buf.extend_from_slice(&[TYPE_CD, 8]);
         self.prev = first_t.max(0) - self.t0;
         self.started = true;
     }
@@ -270,11 +266,12 @@ impl EventSink for DatSink {
             self.start(batch.t[0]);
         }
         let (w, h) = (self.info.width, self.info.height);
-        self.buf.reserve(batch.len() * 8);
+        let buf = &mut self.out.buf;
+        buf.reserve(batch.len() * 8);
         let mut prev = self.prev;
         for (((&t, &x), &y), &p) in batch.t.iter().zip(&batch.x).zip(&batch.y).zip(&batch.p) {
             if t < 0 || (x as usize) >= w || (y as usize) >= h {
-                return Err(bad_event(&self.path, t, x, y, &self.info));
+                return Err(bad_event(self.out.path(), t, x, y, &self.info));
             }
             let e = t - self.t0;
             let d = e - prev;
@@ -284,28 +281,23 @@ impl EventSink for DatSink {
                     format!(
                         "{}: t = {t} µs is {d} µs from the event before; DAT's 32-bit times can only hold steps \
                          of less than 2^31 µs (35.8 min) between consecutive events",
-                        self.path.display()
+                        self.out.path().display()
                     ),
                 ));
             }
             prev = e;
             let word = (e as u32 as u64) | (((x as u64) | ((y as u64) << 14) | ((p as u64) << 28)) << 32);
-            self.buf.extend_from_slice(&word.to_le_bytes());
+            buf.extend_from_slice(&word.to_le_bytes());
         }
         self.prev = prev;
-        if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).at(&self.path)?;
-            self.buf.clear();
-        }
-        Ok(())
+        self.out.flush_if_full()
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         if !self.started {
             self.start(0);
         }
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.file.commit()
+        self.out.finish()
     }
 }
 

@@ -14,11 +14,10 @@
 
 use super::prophesee::{check_sensor_side, raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
-use crate::error::{Error, Result, ResultExt};
+use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
+use std::path::Path;
 
 /// Largest sensor side EVT 2.0 can address (11-bit coordinates).
 pub const MAX_SIDE: usize = 2048;
@@ -211,10 +210,8 @@ impl EventSource for Evt2Source {
 pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     check_sensor_side(info, MAX_SIDE, "EVT 2.0")?;
     Ok(Box::new(Evt2Sink {
-        file: AtomicFile::create(path, &opts.outputs)?,
-        path: path.to_path_buf(),
+        out: SinkFile::create(path, &opts.outputs, WRITE_CHUNK)?,
         info: info.clone(),
-        buf: Vec::with_capacity(1 << 20),
         started: false,
         t0: 0,
         high: 0,
@@ -223,10 +220,8 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
 
 /// Writes EVT 2.0.
 pub struct Evt2Sink {
-    file: AtomicFile,
-    path: PathBuf,
+    out: SinkFile,
     info: StreamInfo,
-    buf: Vec<u8>,
     /// Header and first time-high written.
     started: bool,
     t0: i64,
@@ -243,8 +238,8 @@ impl Evt2Sink {
     fn start(&mut self, first_t: i64) {
         self.t0 = writer_t0(first_t.max(0), 1 << PERIOD_BITS);
         let h = raw_header(Encoding::Evt2, &self.info, self.t0);
-        self.buf.extend_from_slice(&h);
-        push32(&mut self.buf, 0x8000_0000);
+        self.out.buf.extend_from_slice(&h);
+        push32(&mut self.out.buf, 0x8000_0000);
         self.high = 0;
         self.started = true;
     }
@@ -257,7 +252,7 @@ impl Evt2Sink {
                 "event times",
                 format!(
                     "{}: t = {t} µs is {} µs earlier than the event before; EVT 2.0 can step back at most {} µs",
-                    self.path.display(),
+                    self.out.path().display(),
                     (self.high - target) * 64,
                     MAX_BACK * 64
                 ),
@@ -269,7 +264,7 @@ impl Evt2Sink {
             } else {
                 target
             };
-            push32(&mut self.buf, 0x8000_0000 | (self.high as u32 & 0x0FFF_FFFF));
+            push32(&mut self.out.buf, 0x8000_0000 | (self.high as u32 & 0x0FFF_FFFF));
         }
         Ok(())
     }
@@ -284,34 +279,29 @@ impl EventSink for Evt2Sink {
             self.start(batch.t[0]);
         }
         let (w, h) = (self.info.width, self.info.height);
-        self.buf.reserve(batch.len() * 4 + 64);
+        self.out.buf.reserve(batch.len() * 4 + 64);
         for (((&t, &x), &y), &p) in batch.t.iter().zip(&batch.x).zip(&batch.y).zip(&batch.p) {
             let e = t.wrapping_sub(self.t0);
             if t < 0 || (x as usize) >= w || (y as usize) >= h {
-                return Err(bad_event(&self.path, t, x, y, &self.info));
+                return Err(bad_event(self.out.path(), t, x, y, &self.info));
             }
             let hi = e >> 6;
             if hi != self.high {
                 self.move_high(hi, t)?;
             }
             push32(
-                &mut self.buf,
+                &mut self.out.buf,
                 ((p as u32) << 28) | (((e & 63) as u32) << 22) | ((x as u32) << 11) | y as u32,
             );
         }
-        if self.buf.len() >= 1 << 20 {
-            self.file.write_all(&self.buf).at(&self.path)?;
-            self.buf.clear();
-        }
-        Ok(())
+        self.out.flush_if_full()
     }
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         if !self.started {
             self.start(0);
         }
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.file.commit()
+        self.out.finish()
     }
 }
 

@@ -25,18 +25,16 @@
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
 use crate::io::output::Outputs;
 use crate::limits::{Limits, Reservation};
 use crate::sensor::{Cfa, MAX_SENSOR_SIDE};
-use std::io::{Read, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 /// Writes events as text.
 pub struct TextSink {
-    file: AtomicFile,
-    path: PathBuf,
-    buf: Vec<u8>,
+    out: SinkFile,
 }
 
 /// The header lines (without trailing newline characters) for `info`.
@@ -59,18 +57,12 @@ pub fn header_lines(info: &StreamInfo) -> Vec<String> {
 impl TextSink {
     /// Creates `path` (through a temporary file) and writes the header.
     pub fn create(path: &Path, info: &StreamInfo, outputs: &Outputs) -> Result<TextSink> {
-        let mut file = AtomicFile::create(path, outputs)?;
-        let mut head = String::new();
+        let mut out = SinkFile::create(path, outputs, WRITE_CHUNK)?;
         for l in header_lines(info) {
-            head.push_str(&l);
-            head.push('\n');
+            out.buf.extend_from_slice(l.as_bytes());
+            out.buf.push(b'\n');
         }
-        file.write_all(head.as_bytes()).at(path)?;
-        Ok(TextSink {
-            file,
-            path: path.to_path_buf(),
-            buf: Vec::with_capacity(1 << 20),
-        })
+        Ok(TextSink { out })
     }
 }
 
@@ -111,24 +103,24 @@ pub(crate) fn push_seconds(buf: &mut Vec<u8>, t_us: i64) {
 
 impl EventSink for TextSink {
     fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        let out = &mut self.out;
         for i in 0..batch.len() {
-            push_seconds(&mut self.buf, batch.t[i]);
-            self.buf.push(b' ');
-            push_u64(&mut self.buf, batch.x[i] as u64);
-            self.buf.push(b' ');
-            push_u64(&mut self.buf, batch.y[i] as u64);
-            self.buf.extend_from_slice(if batch.p[i] { b" 1\n" } else { b" 0\n" });
-            if self.buf.len() > (1 << 20) - 64 {
-                self.file.write_all(&self.buf).at(&self.path)?;
-                self.buf.clear();
+            push_seconds(&mut out.buf, batch.t[i]);
+            out.buf.push(b' ');
+            push_u64(&mut out.buf, batch.x[i] as u64);
+            out.buf.push(b' ');
+            push_u64(&mut out.buf, batch.y[i] as u64);
+            out.buf.extend_from_slice(if batch.p[i] { b" 1\n" } else { b" 0\n" });
+            if out.buf.len() > WRITE_CHUNK - 64 {
+                // One line is at most 64 bytes: the buffer never grows past its capacity.
+                out.flush()?;
             }
         }
         Ok(())
     }
 
-    fn finish(mut self: Box<Self>) -> Result<()> {
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.file.commit()
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.out.finish()
     }
 }
 
@@ -137,47 +129,41 @@ impl EventSink for TextSink {
 
 /// Writes events as CSV: a `t,x,y,p` header row, then t in integer µs, x, y and p 1 = ON, 0 = OFF.
 pub struct CsvSink {
-    file: AtomicFile,
-    path: PathBuf,
-    buf: Vec<u8>,
+    out: SinkFile,
 }
 
 /// Creates a CSV writer for `path` (through a temporary file). The format has no room for metadata, so
 /// `_info` is not recorded (the columns are what every CSV reader expects).
 pub fn create_csv(path: &Path, _info: &StreamInfo, outputs: &Outputs) -> Result<Box<dyn EventSink>> {
-    let mut file = AtomicFile::create(path, outputs)?;
-    file.write_all(b"t,x,y,p\n").at(path)?;
-    Ok(Box::new(CsvSink {
-        file,
-        path: path.to_path_buf(),
-        buf: Vec::with_capacity(1 << 20),
-    }))
+    let mut out = SinkFile::create(path, outputs, WRITE_CHUNK)?;
+    out.buf.extend_from_slice(b"t,x,y,p\n");
+    Ok(Box::new(CsvSink { out }))
 }
 
 impl EventSink for CsvSink {
     fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        let out = &mut self.out;
         for i in 0..batch.len() {
             let t = batch.t[i];
             if t < 0 {
-                self.buf.push(b'-');
+                out.buf.push(b'-');
             }
-            push_u64(&mut self.buf, t.unsigned_abs());
-            self.buf.push(b',');
-            push_u64(&mut self.buf, batch.x[i] as u64);
-            self.buf.push(b',');
-            push_u64(&mut self.buf, batch.y[i] as u64);
-            self.buf.extend_from_slice(if batch.p[i] { b",1\n" } else { b",0\n" });
-            if self.buf.len() > (1 << 20) - 64 {
-                self.file.write_all(&self.buf).at(&self.path)?;
-                self.buf.clear();
+            push_u64(&mut out.buf, t.unsigned_abs());
+            out.buf.push(b',');
+            push_u64(&mut out.buf, batch.x[i] as u64);
+            out.buf.push(b',');
+            push_u64(&mut out.buf, batch.y[i] as u64);
+            out.buf.extend_from_slice(if batch.p[i] { b",1\n" } else { b",0\n" });
+            if out.buf.len() > WRITE_CHUNK - 64 {
+                // One line is at most 64 bytes: the buffer never grows past its capacity.
+                out.flush()?;
             }
         }
         Ok(())
     }
 
-    fn finish(mut self: Box<Self>) -> Result<()> {
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.file.commit()
+    fn finish(self: Box<Self>) -> Result<()> {
+        self.out.finish()
     }
 }
 
