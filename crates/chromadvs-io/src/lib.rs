@@ -54,6 +54,7 @@
 
 #![deny(missing_docs)]
 
+mod bytes;
 pub mod error;
 pub mod event;
 pub mod formats;

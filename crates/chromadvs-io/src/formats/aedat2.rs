@@ -44,6 +44,7 @@
 
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, ReadSeek, SinkOptions};
 use super::{SourceOptions, StreamInfo};
+use crate::bytes::be_u32;
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::buffered::{SinkFile, WRITE_CHUNK};
@@ -566,8 +567,8 @@ fn decode(
                 if made == want {
                     break;
                 }
-                let addr = u32::from_be_bytes([r[0], r[1], r[2], r[3]]);
-                let raw = u32::from_be_bytes([r[4], r[5], r[6], r[7]]);
+                let addr = be_u32(r, 0);
+                let raw = be_u32(r, 4);
                 // Nearest 32-bit step: wraps forward and small backward jitter both decode.
                 t = t.wrapping_add(raw.wrapping_sub(ts) as i32 as i64);
                 ts = raw;
@@ -596,8 +597,8 @@ fn decode(
                 if made == want {
                     break;
                 }
-                let addr = u32::from_be_bytes([r[0], r[1], r[2], r[3]]);
-                let raw = u32::from_be_bytes([r[4], r[5], r[6], r[7]]);
+                let addr = be_u32(r, 0);
+                let raw = be_u32(r, 4);
                 t = t.wrapping_add(raw.wrapping_sub(ts) as i32 as i64);
                 ts = raw;
                 used += 1;
@@ -636,11 +637,6 @@ fn raw_xy(layout: Layout, addr: u32) -> (u32, u32) {
     }
 }
 
-#[inline(always)]
-fn be32(r: &[u8], at: usize) -> u32 {
-    u32::from_be_bytes([r[at], r[at + 1], r[at + 2], r[at + 3]])
-}
-
 /// The common case, in two passes: if every record of `data` is a DVS event on the sensor, appends them all
 /// and returns true; otherwise appends nothing and returns false (the caller decodes record by record).
 fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
@@ -650,7 +646,7 @@ fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
         Layout::Dvs128 => DVS128_SPECIAL,
     };
     let bad = data.chunks_exact(RECORD).fold(false, |bad, r| {
-        let a = be32(r, 0);
+        let a = be_u32(r, 0);
         let (xr, yr) = raw_xy(layout, a);
         bad | (a & special != 0) | (xr > w1) | (yr > h1)
     });
@@ -659,7 +655,7 @@ fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
     }
     let (mut t, mut ts) = (st.t, st.ts);
     out.t.extend(data.chunks_exact(RECORD).map(|r| {
-        let raw = be32(r, 4);
+        let raw = be_u32(r, 4);
         // Nearest 32-bit step: wraps forward and small backward jitter both decode.
         t = t.wrapping_add(raw.wrapping_sub(ts) as i32 as i64);
         ts = raw;
@@ -669,11 +665,11 @@ fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
     st.ts = ts;
     out.x.extend(
         data.chunks_exact(RECORD)
-            .map(|r| (w1 - raw_xy(layout, be32(r, 0)).0) as u16),
+            .map(|r| (w1 - raw_xy(layout, be_u32(r, 0)).0) as u16),
     );
     out.y.extend(
         data.chunks_exact(RECORD)
-            .map(|r| (h1 - raw_xy(layout, be32(r, 0)).1) as u16),
+            .map(|r| (h1 - raw_xy(layout, be_u32(r, 0)).1) as u16),
     );
     match layout {
         Layout::Davis => out.p.extend(data.chunks_exact(RECORD).map(|r| r[2] & 0x08 != 0)),
@@ -846,7 +842,7 @@ impl EventSource for Aedat2Source {
             let whole = data.len() / RECORD * RECORD;
             if !self.st.started {
                 // The first record sets the absolute time: base + its 32-bit timestamp.
-                self.st.ts = u32::from_be_bytes([data[4], data[5], data[6], data[7]]);
+                self.st.ts = be_u32(data, 4);
                 self.st.t = self.st.base.wrapping_add(self.st.ts as i64);
                 self.st.started = true;
             }

@@ -28,6 +28,7 @@
 use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN};
 use super::StreamInfo;
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions};
+use crate::bytes::{le_i16, le_i32, le_u32};
 use crate::error::{Error, ErrorKind, Result};
 use crate::event::EventBatch;
 use crate::io::buffered::{SinkFile, WRITE_CHUNK};
@@ -196,14 +197,6 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
     }))
 }
 
-fn le_i16(b: &[u8], at: usize) -> i16 {
-    i16::from_le_bytes([b[at], b[at + 1]])
-}
-
-fn le_i32(b: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
-}
-
 /// Decodes polarity events from `data` (whole events only) until `want` are appended. Returns (events used,
 /// appended, invalid skipped) or the index and pixel of an event off the sensor.
 fn decode_polarity(
@@ -219,8 +212,8 @@ fn decode_polarity(
         if made == want {
             break;
         }
-        let d = u32::from_le_bytes([e[0], e[1], e[2], e[3]]);
-        let ts = u32::from_le_bytes([e[4], e[5], e[6], e[7]]);
+        let d = le_u32(e, 0);
+        let ts = le_u32(e, 4);
         used += 1;
         if d & 1 == 0 {
             invalid += 1;
@@ -241,16 +234,11 @@ fn decode_polarity(
     Ok((used, made, invalid))
 }
 
-#[inline(always)]
-fn le32(e: &[u8], at: usize) -> u32 {
-    u32::from_le_bytes([e[at], e[at + 1], e[at + 2], e[at + 3]])
-}
-
 /// The common case, in two passes: if every event of `data` is valid and on the sensor, appends them all and
 /// returns true; otherwise appends nothing and returns false (the caller decodes event by event).
 fn decode_plain(data: &[u8], base: i64, w: u32, h: u32, out: &mut EventBatch) -> bool {
     let bad = data.chunks_exact(8).fold(false, |bad, e| {
-        let d = le32(e, 0);
+        let d = le_u32(e, 0);
         bad | (d & 1 == 0) | (d >> 17 >= w) | ((d >> 2) & 0x7FFF >= h)
     });
     if bad {
@@ -258,11 +246,11 @@ fn decode_plain(data: &[u8], base: i64, w: u32, h: u32, out: &mut EventBatch) ->
     }
     out.t.extend(
         data.chunks_exact(8)
-            .map(|e| base.wrapping_add((le32(e, 4) & 0x7FFF_FFFF) as i64)),
+            .map(|e| base.wrapping_add((le_u32(e, 4) & 0x7FFF_FFFF) as i64)),
     );
-    out.x.extend(data.chunks_exact(8).map(|e| (le32(e, 0) >> 17) as u16));
+    out.x.extend(data.chunks_exact(8).map(|e| (le_u32(e, 0) >> 17) as u16));
     out.y
-        .extend(data.chunks_exact(8).map(|e| ((le32(e, 0) >> 2) & 0x7FFF) as u16));
+        .extend(data.chunks_exact(8).map(|e| ((le_u32(e, 0) >> 2) & 0x7FFF) as u16));
     out.p.extend(data.chunks_exact(8).map(|e| e[0] & 2 != 0));
     true
 }
@@ -355,7 +343,7 @@ impl Aedat3Source {
         let data = self.s.available();
         let n = ((data.len() / 8) as u64).min(events) as usize;
         for e in data[..n * 8].chunks_exact(8) {
-            let d = u32::from_le_bytes([e[0], e[1], e[2], e[3]]);
+            let d = le_u32(e, 0);
             if d & 1 == 0 {
                 continue;
             }

@@ -18,6 +18,7 @@
 use super::evt2::bad_event;
 use super::prophesee::{check_sensor_side, dat_header, read_header, writer_t0, DataReader};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
+use crate::bytes::le_u32;
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::io::buffered::{SinkFile, WRITE_CHUNK};
@@ -158,7 +159,7 @@ impl EventSource for DatSource {
             }
             let bytes = self.data.available();
             if self.prev.is_none() {
-                let raw = u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]);
+                let raw = le_u32(bytes, 0);
                 self.prev = Some(raw);
                 self.abs = raw as i64;
             }
@@ -179,8 +180,8 @@ impl EventSource for DatSource {
                 .zip(&mut out.y[n0..])
                 .zip(&mut out.p[n0..])
             {
-                let raw = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-                let d = u32::from_le_bytes([c[4], c[5], c[6], c[7]]);
+                let raw = le_u32(c, 0);
+                let d = le_u32(c, 4);
                 let (ex, ey) = (d & 0x3FFF, (d >> 14) & 0x3FFF);
                 if ex >= w || ey >= h {
                     bad = Some((ex, ey));

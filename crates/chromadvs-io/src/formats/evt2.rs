@@ -14,6 +14,7 @@
 
 use super::prophesee::{check_sensor_side, raw_header, read_header, unwrap_step, writer_t0, DataReader, Encoding};
 use super::{off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions, StreamInfo};
+use crate::bytes::le_u32;
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 use crate::io::buffered::{SinkFile, WRITE_CHUNK};
@@ -147,7 +148,7 @@ impl EventSource for Evt2Source {
                     if j == room {
                         break;
                     }
-                    let word = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                    let word = le_u32(c, 0);
                     if word < 0x2000_0000 {
                         let x = (word >> 11) & 0x7FF;
                         let y = word & 0x7FF;

@@ -38,12 +38,8 @@ fn err<T>(at: usize, what: impl Into<String>) -> FbResult<T> {
 /// `N` bytes at `at`, or an error naming `what` was being read.
 #[inline]
 fn bytes<const N: usize>(buf: &[u8], at: usize, what: &str) -> FbResult<[u8; N]> {
-    match at.checked_add(N).and_then(|end| buf.get(at..end)) {
-        Some(s) => {
-            let mut a = [0u8; N];
-            a.copy_from_slice(s);
-            Ok(a)
-        }
+    match crate::bytes::array::<N>(buf, at) {
+        Some(a) => Ok(a),
         None => err(at, format!("{what} runs past the end of the {}-byte buffer", buf.len())),
     }
 }

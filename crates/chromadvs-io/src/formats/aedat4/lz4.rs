@@ -14,6 +14,7 @@
 //! `lz4_flex`'s speed (about 6 ns per event).
 
 use super::codec::Inflate;
+use crate::bytes::{le_u32, le_u64};
 
 /// LZ4 frame magic.
 const MAGIC: u32 = 0x184D_2204;
@@ -36,11 +37,6 @@ const P3: u32 = 3_266_489_917;
 const P4: u32 = 668_265_263;
 const P5: u32 = 374_761_393;
 
-#[inline(always)]
-fn le32(b: &[u8], i: usize) -> u32 {
-    u32::from_le_bytes(b[i..i + 4].try_into().expect("4 bytes"))
-}
-
 /// xxHash32 of `data` with seed 0.
 pub(crate) fn xxh32(data: &[u8]) -> u32 {
     let n = data.len();
@@ -50,7 +46,7 @@ pub(crate) fn xxh32(data: &[u8]) -> u32 {
         while i + 16 <= n {
             for (k, lane) in v.iter_mut().enumerate() {
                 *lane = lane
-                    .wrapping_add(le32(data, i + 4 * k).wrapping_mul(P2))
+                    .wrapping_add(le_u32(data, i + 4 * k).wrapping_mul(P2))
                     .rotate_left(13)
                     .wrapping_mul(P1);
             }
@@ -66,7 +62,7 @@ pub(crate) fn xxh32(data: &[u8]) -> u32 {
     h = h.wrapping_add(n as u32);
     while i + 4 <= n {
         h = h
-            .wrapping_add(le32(data, i).wrapping_mul(P3))
+            .wrapping_add(le_u32(data, i).wrapping_mul(P3))
             .rotate_left(17)
             .wrapping_mul(P4);
         i += 4;
@@ -117,7 +113,7 @@ fn decode_frame(src: &[u8], mut at: usize, limit: usize, out: &mut Vec<u8>, pos:
         }
     };
     need(at, 7)?;
-    if le32(src, at) != MAGIC {
+    if le_u32(src, at) != MAGIC {
         return corrupt(format!("no LZ4 frame magic at byte {at}"));
     }
     let flg = src[at + 4];
@@ -147,7 +143,7 @@ fn decode_frame(src: &[u8], mut at: usize, limit: usize, out: &mut Vec<u8>, pos:
         return corrupt("LZ4 frame header checksum mismatch");
     }
     let declared = if content_size {
-        Some(u64::from_le_bytes(descriptor[2..10].try_into().expect("8 bytes")))
+        Some(le_u64(descriptor, 2))
     } else {
         None
     };
@@ -155,7 +151,7 @@ fn decode_frame(src: &[u8], mut at: usize, limit: usize, out: &mut Vec<u8>, pos:
     let frame_start = *pos;
     loop {
         need(at, 4)?;
-        let word = le32(src, at);
+        let word = le_u32(src, at);
         at += 4;
         if word == 0 {
             break;
@@ -171,7 +167,7 @@ fn decode_frame(src: &[u8], mut at: usize, limit: usize, out: &mut Vec<u8>, pos:
         let block = &src[at..at + len];
         at += len;
         if block_checksum {
-            if xxh32(block) != le32(src, at) {
+            if xxh32(block) != le_u32(src, at) {
                 return corrupt("LZ4 block checksum mismatch");
             }
             at += 4;
@@ -205,7 +201,7 @@ fn decode_frame(src: &[u8], mut at: usize, limit: usize, out: &mut Vec<u8>, pos:
     }
     if content_checksum {
         need(at, 4)?;
-        if xxh32(&out[frame_start..*pos]) != le32(src, at) {
+        if xxh32(&out[frame_start..*pos]) != le_u32(src, at) {
             return corrupt("LZ4 content checksum mismatch");
         }
         at += 4;
@@ -331,8 +327,7 @@ fn put_sequence(dst: &mut [u8], op: &mut usize, src: &[u8], anchor: usize, start
 fn common(src: &[u8], a: usize, b: usize, max: usize) -> usize {
     let mut n = 0;
     while n + 8 <= max {
-        let x = u64::from_le_bytes(src[a + n..a + n + 8].try_into().expect("8 bytes"))
-            ^ u64::from_le_bytes(src[b + n..b + n + 8].try_into().expect("8 bytes"));
+        let x = le_u64(src, a + n) ^ le_u64(src, b + n);
         if x != 0 {
             return n + (x.trailing_zeros() / 8) as usize;
         }
@@ -360,12 +355,12 @@ fn encode_block(src: &[u8], records: usize, dst: &mut [u8]) -> usize {
     while o + REC <= n {
         let s = o + 1;
         let cand = s - REC;
-        if s >= anchor && s + 12 <= n && le32(src, s) == le32(src, cand) {
+        if s >= anchor && s + 12 <= n && le_u32(src, s) == le_u32(src, cand) {
             let mut len = 4 + common(src, s + 4, cand + 4, n - 5 - (s + 4));
             // cand >= 8 here: `o` starts one event after `records`, which is at least 0.
             let back = if cand >= 8 {
-                let a = u64::from_le_bytes(src[s - 8..s].try_into().expect("8 bytes"));
-                let b = u64::from_le_bytes(src[cand - 8..cand].try_into().expect("8 bytes"));
+                let a = le_u64(src, s - 8);
+                let b = le_u64(src, cand - 8);
                 (((a ^ b).leading_zeros() / 8) as usize).min(s - anchor)
             } else {
                 0

@@ -17,6 +17,7 @@ use super::codec::{decompress, Compression, Inflate};
 use super::description::{self, StreamDesc};
 use super::schema::{self, EVENT_BYTES};
 use super::MAGIC;
+use crate::bytes::{le_i32, le_i64, le_u32};
 use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;
 use crate::event::EventBatch;
@@ -196,7 +197,7 @@ impl Aedat4Source {
         if got < 18 {
             return Err(fmt(14, "the file ends before the IOHeader size".into()).with_kind(ErrorKind::Truncated));
         }
-        let n = u32::from_le_bytes(head[14..18].try_into().expect("4 bytes")) as u64;
+        let n = le_u32(&head, 14) as u64;
         if n > MAX_HEADER_BYTES || 18 + n > len {
             return Err(fmt(
                 14,
@@ -312,8 +313,8 @@ impl Aedat4Source {
             let mut h = [0u8; 8];
             self.reader.read_exact(&mut h).at(&self.path)?;
             self.reader_pos += 8;
-            let stream = i32::from_le_bytes(h[0..4].try_into().expect("4 bytes"));
-            let size = u32::from_le_bytes(h[4..8].try_into().expect("4 bytes")) as u64;
+            let stream = le_i32(&h, 0);
+            let size = le_u32(&h, 4) as u64;
             let Some(kind) = self.kind_of(stream) else {
                 self.fail_read(
                     at,
@@ -569,10 +570,7 @@ impl Aedat4Source {
                 let mut h = [0u8; 8];
                 self.reader.read_exact(&mut h).at(&self.path)?;
                 self.reader_pos += 8;
-                let (s, z) = (
-                    i32::from_le_bytes(h[0..4].try_into().expect("4 bytes")),
-                    i32::from_le_bytes(h[4..8].try_into().expect("4 bytes")),
-                );
+                let (s, z) = (le_i32(&h, 0), le_i32(&h, 4));
                 if (s, z) != (e.stream, e.size) {
                     return Err(fmt(format!(
                         "file data table says a packet of stream {} with {} bytes starts at byte {start}, \
@@ -759,9 +757,7 @@ fn decode_events(ctx: &Ctx, offset: u64, el: &[u8]) -> Result<Columns> {
     let ev = || el.chunks_exact(EVENT_BYTES);
     // One pass per column: each is a tight loop over an exact-size iterator (no capacity checks).
     let c = Columns {
-        t: ev()
-            .map(|e| i64::from_le_bytes(e[0..8].try_into().expect("8 bytes")))
-            .collect(),
+        t: ev().map(|e| le_i64(e, 0)).collect(),
         x: ev().map(|e| u16::from_le_bytes([e[8], e[9]])).collect(),
         y: ev().map(|e| u16::from_le_bytes([e[10], e[11]])).collect(),
         p: ev().map(|e| e[12] != 0).collect(),

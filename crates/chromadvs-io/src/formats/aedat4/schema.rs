@@ -24,6 +24,7 @@
 //! the identifier at bytes 8..12; the IOHeader is size-prefixed too.
 
 use super::flatbuf::{size_prefixed_root, FbError, FbResult, WireEvent, WirePacketHeader};
+use crate::bytes::le_i32;
 use crate::formats::side::{ImuSample, Trigger};
 use flatbuffers::{FlatBufferBuilder, WIPOffset};
 
@@ -143,8 +144,8 @@ pub(crate) fn visit_data_table(buf: &[u8], visit: &mut dyn FnMut(TableEntry) -> 
         })?;
         let e = TableEntry {
             byte_offset: d.i64(0, 0)?,
-            stream: i32::from_le_bytes(header[0..4].try_into().expect("4 bytes")),
-            size: i32::from_le_bytes(header[4..8].try_into().expect("4 bytes")),
+            stream: le_i32(header, 0),
+            size: le_i32(header, 4),
             elements: d.i64(2, 0)?,
             start_t: d.i64(3, 0)?,
             end_t: d.i64(4, 0)?,

@@ -14,6 +14,7 @@
 //! levels map as c-blosc maps them (zstd level `2·clevel − 1`, LZ4 acceleration `10 − clevel`).
 
 use super::filters::inflate;
+use crate::bytes::{le_i32, le_u32};
 
 /// Header flag: byte shuffle.
 const DOSHUFFLE: u8 = 0x01;
@@ -83,7 +84,7 @@ pub(crate) fn decompress(src: &[u8], dst: &mut Vec<u8>, limit: usize) -> Result<
     let codec_version = src[1];
     let flags = src[2];
     let typesize = (src[3] as usize).max(1);
-    let le = |i: usize| u32::from_le_bytes([src[i], src[i + 1], src[i + 2], src[i + 3]]) as usize;
+    let le = |i: usize| le_u32(src, i) as usize;
     let nbytes = le(4);
     let blocksize = le(8);
     let cbytes = le(12);
@@ -164,7 +165,7 @@ pub(crate) fn decompress(src: &[u8], dst: &mut Vec<u8>, limit: usize) -> Result<
             if pos < table_end || pos + 4 > src.len() {
                 return Err(format!("Blosc block {j} starts outside the buffer"));
             }
-            let n = i32::from_le_bytes([src[pos], src[pos + 1], src[pos + 2], src[pos + 3]]);
+            let n = le_i32(src, pos);
             pos += 4;
             if n < 0 || n as usize > src.len() - pos {
                 return Err(format!("Blosc block {j} has an impossible compressed size {n}"));

@@ -2,6 +2,15 @@
 //! the 1.8+ format (superblock 2/3, object header 2, fixed and extensible arrays, v2 B-trees), and
 //! HDF5's Fletcher-32 variant for the `fletcher32` chunk filter (filter 3).
 
+/// Whether `block` ends in the lookup3 checksum of the bytes before it (4 bytes, little-endian), as
+/// every version-2 metadata structure does; a block shorter than 4 bytes does not.
+pub(crate) fn ends_in_lookup3(block: &[u8]) -> bool {
+    match block.len().checked_sub(4) {
+        Some(n) => lookup3(&block[..n]) == crate::bytes::le_u32(block, n),
+        None => false,
+    }
+}
+
 /// Jenkins' lookup3 `hashlittle(key, initval = 0)`, as `H5_checksum_metadata` computes it.
 pub(crate) fn lookup3(key: &[u8]) -> u32 {
     #[inline]

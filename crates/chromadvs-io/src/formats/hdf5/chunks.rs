@@ -7,7 +7,7 @@
 //! (signatures, checksums of the 1.8+ structures, levels, strictly increasing B-tree keys), so a hostile
 //! file cannot make the reader allocate without bound, loop, or revisit a node.
 
-use super::checksum::lookup3;
+use super::checksum::ends_in_lookup3;
 use super::error::{Hdf5Error, Result};
 use super::filters::{check_supported, decode_chunk, Filter};
 use super::reader::{ChunkIndex, Cur, Datatype, Layout, Object, H5, MAX_BTREE_DEPTH, UNDEF};
@@ -153,8 +153,9 @@ impl ArrayElems {
     }
 }
 
-/// Reads a checksummed metadata block of `len` bytes at `addr` with signature `sig`.
-fn checked_block(h5: &mut H5, addr: u64, len: u64, sig: &[u8; 4], what: &str) -> Result<(u64, Vec<u8>)> {
+/// Reads a checksummed metadata block of `len` bytes at `addr` with signature `sig` (its last 4 bytes the
+/// lookup3 checksum of the rest).
+pub(super) fn checked_block(h5: &mut H5, addr: u64, len: u64, sig: &[u8; 4], what: &str) -> Result<(u64, Vec<u8>)> {
     let (at, b) = h5.read_meta(addr, len, what)?;
     if (b.len() as u64) < len || b.len() < 8 {
         return Err(h5
@@ -167,8 +168,7 @@ fn checked_block(h5: &mut H5, addr: u64, len: u64, sig: &[u8; 4], what: &str) ->
             format!("expected {what} signature '{}'", String::from_utf8_lossy(sig)),
         ));
     }
-    let n = b.len() - 4;
-    if lookup3(&b[..n]) != u32::from_le_bytes(b[n..].try_into().expect("4 bytes")) {
+    if !ends_in_lookup3(&b) {
         return Err(h5.err(at, format!("{what} checksum mismatch (file corrupt)")));
     }
     Ok((at, b))
@@ -275,8 +275,7 @@ impl FixedArray {
                         .err(at, "fixed array page runs past the end of the file")
                         .with_kind(ErrorKind::Truncated));
                 }
-                let n = b.len() - 4;
-                if lookup3(&b[..n]) != u32::from_le_bytes(b[n..].try_into().expect("4 bytes")) {
+                if !ends_in_lookup3(&b) {
                     return Err(h5.err(at, "fixed array page checksum mismatch (file corrupt)"));
                 }
                 (at, b)
@@ -515,8 +514,7 @@ impl ExtArray {
                         .err(at, "extensible array page runs past the end of the file")
                         .with_kind(ErrorKind::Truncated));
                 }
-                let n = b.len() - 4;
-                if lookup3(&b[..n]) != u32::from_le_bytes(b[n..].try_into().expect("4 bytes")) {
+                if !ends_in_lookup3(&b) {
                     return Err(h5.err(at, "extensible array page checksum mismatch (file corrupt)"));
                 }
                 (at, b)

@@ -6,6 +6,7 @@
 //! objects, over 64 KiB, are an error naming them). Every block is checksummed, every count bounded.
 
 use super::checksum::lookup3;
+use super::chunks::checked_block;
 use super::error::Result;
 use super::reader::{Attr, Cur, H5, MAX_BTREE_DEPTH, MAX_MEMBERS, UNDEF};
 use crate::error::ErrorKind;
@@ -32,27 +33,6 @@ struct Heap {
 /// Bytes needed to encode `v` (libhdf5's `H5VM_limit_enc_size`).
 fn enc_size(v: u64) -> usize {
     (63 - v.max(1).leading_zeros() as usize) / 8 + 1
-}
-
-/// Reads `len` bytes at `addr` whose last 4 bytes are a lookup3 checksum of the rest.
-fn checked(h5: &mut H5, addr: u64, len: u64, sig: &[u8; 4], what: &str) -> Result<(u64, Vec<u8>)> {
-    let (at, b) = h5.read_meta(addr, len, what)?;
-    if (b.len() as u64) < len || b.len() < 8 {
-        return Err(h5
-            .err(at, format!("{what} runs past the end of the file"))
-            .with_kind(ErrorKind::Truncated));
-    }
-    if &b[..4] != sig {
-        return Err(h5.err(
-            at,
-            format!("expected {what} signature '{}'", String::from_utf8_lossy(sig)),
-        ));
-    }
-    let n = b.len() - 4;
-    if lookup3(&b[..n]) != u32::from_le_bytes(b[n..].try_into().expect("4 bytes")) {
-        return Err(h5.err(at, format!("{what} checksum mismatch (file corrupt)")));
-    }
-    Ok((at, b))
 }
 
 impl Heap {
@@ -238,7 +218,7 @@ impl Heap {
             };
             let prefix = 4 + 1 + so + self.off_bytes as u64;
             let len = prefix + (k + n) * so + 4;
-            let (at, b) = checked(h5, iblock, len, b"FHIB", "fractal heap indirect block")?;
+            let (at, b) = checked_block(h5, iblock, len, b"FHIB", "fractal heap indirect block")?;
             let entry = row * self.width + col;
             let mut c = Cur::new(&b, at, h5, "fractal heap indirect block");
             c.skip(prefix as usize + (entry * so) as usize)?;
@@ -278,7 +258,7 @@ impl Heap {
 /// Every record of the version-2 B-tree at `addr` (of record type `rtype`).
 fn btree2_records(h5: &mut H5, addr: u64, rtype: u8) -> Result<Vec<Vec<u8>>> {
     let (so, sl) = (h5.so as u64, h5.sl as u64);
-    let (at, b) = checked(
+    let (at, b) = checked_block(
         h5,
         addr,
         4 + 2 + 4 + 2 + 2 + 2 + so + 2 + sl + 4,
@@ -327,13 +307,13 @@ fn btree2_records(h5: &mut H5, addr: u64, rtype: u8) -> Result<Vec<Vec<u8>>> {
             return Err(h5.err(node, "v2 B-tree is implausibly large"));
         }
         if level == 0 {
-            let (_, b) = checked(h5, node, 6 + n * rec + 4, b"BTLF", "v2 B-tree leaf")?;
+            let (_, b) = checked_block(h5, node, 6 + n * rec + 4, b"BTLF", "v2 B-tree leaf")?;
             for i in 0..n as usize {
                 out.push(b[6 + i * rec as usize..6 + (i + 1) * rec as usize].to_vec());
             }
         } else {
             let ptr = so + nrec_size + cum[level as usize - 1].1;
-            let (at, b) = checked(
+            let (at, b) = checked_block(
                 h5,
                 node,
                 6 + n * rec + (n + 1) * ptr + 4,

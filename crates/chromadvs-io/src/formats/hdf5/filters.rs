@@ -115,7 +115,7 @@ pub(crate) fn decode_chunk(
                     return Err("fletcher32 chunk shorter than its checksum".into());
                 }
                 let n = buf.len() - 4;
-                let stored = u32::from_le_bytes([buf[n], buf[n + 1], buf[n + 2], buf[n + 3]]);
+                let stored = crate::bytes::le_u32(buf, n);
                 let sum = fletcher32(&buf[..n]);
                 // libhdf5 also accepts the byte order HDF5 before 1.6.3 wrote (bytes swapped in each half).
                 let b = sum.to_le_bytes();

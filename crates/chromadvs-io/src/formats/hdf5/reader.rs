@@ -13,6 +13,7 @@
 use super::checksum::lookup3;
 use super::error::{Hdf5Error as Error, IoAt, Result};
 use super::filters::Filter;
+use crate::bytes::ByteCursor;
 use crate::error::ErrorKind;
 use crate::formats::{Input, ReadSeek};
 use crate::limits::{Limits, Reservation};
@@ -41,8 +42,7 @@ const MAX_RANK: usize = 32;
 
 /// A bounds-checked little-endian reader over one metadata block read from the file.
 pub(crate) struct Cur<'a, 'p> {
-    buf: &'a [u8],
-    pos: usize,
+    c: ByteCursor<'a>,
     /// File offset of `buf[0]`.
     at: u64,
     path: &'p Path,
@@ -55,8 +55,7 @@ impl<'a, 'p> Cur<'a, 'p> {
     /// A cursor over `buf`, which was read from file offset `at`; `what` names the structure in errors.
     pub(crate) fn new(buf: &'a [u8], at: u64, h5: &'p H5, what: &'p str) -> Cur<'a, 'p> {
         Cur {
-            buf,
-            pos: 0,
+            c: ByteCursor::new(buf),
             at,
             path: &h5.path,
             what,
@@ -67,26 +66,22 @@ impl<'a, 'p> Cur<'a, 'p> {
 
     /// File offset of the next byte.
     pub(crate) fn offset(&self) -> u64 {
-        self.at + self.pos as u64
+        self.at + self.c.pos() as u64
     }
 
     /// Bytes left.
     pub(crate) fn remaining(&self) -> usize {
-        self.buf.len() - self.pos
+        self.c.remaining()
     }
 
     /// Position within the block.
     pub(crate) fn pos(&self) -> usize {
-        self.pos
+        self.c.pos()
     }
 
     /// Moves to position `pos` within the block.
     pub(crate) fn seek(&mut self, pos: usize) -> Result<()> {
-        if pos > self.buf.len() {
-            return Err(self.truncated());
-        }
-        self.pos = pos;
-        Ok(())
+        self.c.seek(pos).ok_or_else(|| self.truncated())
     }
 
     /// An error at the current position.
@@ -101,12 +96,7 @@ impl<'a, 'p> Cur<'a, 'p> {
 
     /// The next `n` bytes.
     pub(crate) fn bytes(&mut self, n: usize) -> Result<&'a [u8]> {
-        if n > self.remaining() {
-            return Err(self.truncated());
-        }
-        let b = &self.buf[self.pos..self.pos + n];
-        self.pos += n;
-        Ok(b)
+        self.c.take(n).ok_or_else(|| self.truncated())
     }
 
     /// Skips `n` bytes.
@@ -116,12 +106,7 @@ impl<'a, 'p> Cur<'a, 'p> {
 
     /// An unsigned little-endian integer of `n` (0-8) bytes.
     pub(crate) fn uint(&mut self, n: usize) -> Result<u64> {
-        let b = self.bytes(n)?;
-        let mut v = 0u64;
-        for (i, &x) in b.iter().enumerate().take(8) {
-            v |= (x as u64) << (8 * i);
-        }
-        Ok(v)
+        self.c.uint(n).ok_or_else(|| self.truncated())
     }
 
     pub(crate) fn u8(&mut self) -> Result<u8> {
@@ -557,8 +542,7 @@ impl H5 {
         let path = self.path.clone();
         let sb_what = "superblock";
         let mut c = Cur {
-            buf: &buf,
-            pos: 0,
+            c: ByteCursor::new(&buf),
             at,
             path: &path,
             what: sb_what,

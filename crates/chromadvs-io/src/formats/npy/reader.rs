@@ -6,6 +6,7 @@
 use super::dtype::{check_events_header, is_short, Field, Kind, Layout, RECORD, TONIC_LAYOUT};
 use super::header::{read_header, PlainFill};
 use super::unzip::Member;
+use crate::bytes::{le_i16, le_i64};
 use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::EventBatch;
 use crate::formats::{apply_overrides, off_sensor, EventSource, Format, Input, ReadSeek, SourceOptions, StreamInfo};
@@ -190,13 +191,13 @@ impl Decoder {
             .zip(&mut out.y[base..])
             .zip(&mut out.p[base..]);
         for (rec, (((t, x), y), p)) in raw.chunks_exact(RECORD).zip(cols) {
-            let xv = i16::from_le_bytes([rec[0], rec[1]]);
-            let yv = i16::from_le_bytes([rec[2], rec[3]]);
+            let xv = le_i16(rec, 0);
+            let yv = le_i16(rec, 2);
             // A negative i16 becomes a huge u32, so one comparison checks both ends.
             ok &= ((xv as i32 as u32) < w) & ((yv as i32 as u32) < h) & (rec[12] <= 1);
             *x = xv as u16;
             *y = yv as u16;
-            *t = i64::from_le_bytes(rec[4..12].try_into().expect("8 bytes"));
+            *t = le_i64(rec, 4);
             *p = rec[12] != 0;
         }
         if !ok {

@@ -3,6 +3,7 @@
 //! the header values and its CRC checked at the end ([`Member`], a [`Fill`] for the `.npy` reader).
 
 use super::header::Fill;
+use crate::bytes::{le_u16, le_u32, le_u64};
 use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::formats::ReadSeek;
 use crate::limits::Limits;
@@ -25,18 +26,6 @@ pub(super) struct ZipEntry {
     pub(super) local_offset: u64,
     /// Offset of its data, once the local header has been read.
     pub(super) data_offset: u64,
-}
-
-fn le16(b: &[u8], at: usize) -> u16 {
-    u16::from_le_bytes([b[at], b[at + 1]])
-}
-
-fn le32(b: &[u8], at: usize) -> u32 {
-    u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"))
-}
-
-fn le64(b: &[u8], at: usize) -> u64 {
-    u64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
 }
 
 fn read_at(r: &mut dyn ReadSeek, path: &Path, off: u64, buf: &mut [u8], what: &str) -> Result<()> {
@@ -64,7 +53,7 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
     read_at(r, path, tail_start, &mut tail, "the zip directory")?;
     let eocd = (0..=tail.len() - 22)
         .rev()
-        .find(|&i| &tail[i..i + 4] == b"PK\x05\x06" && i + 22 + le16(&tail, i + 20) as usize <= tail.len())
+        .find(|&i| &tail[i..i + 4] == b"PK\x05\x06" && i + 22 + le_u16(&tail, i + 20) as usize <= tail.len())
         .ok_or_else(|| {
             bad(
                 tail_start,
@@ -73,8 +62,8 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
         })?;
     let e = &tail[eocd..eocd + 22];
     let eocd_off = tail_start + eocd as u64;
-    let (mut entries, mut cd_size, mut cd_off) = (le16(e, 10) as u64, le32(e, 12) as u64, le32(e, 16) as u64);
-    if le16(e, 4) != 0 || le16(e, 6) != 0 {
+    let (mut entries, mut cd_size, mut cd_off) = (le_u16(e, 10) as u64, le_u32(e, 12) as u64, le_u32(e, 16) as u64);
+    if le_u16(e, 4) != 0 || le_u16(e, 6) != 0 {
         return Err(bad(eocd_off, "multi-disk zip archives are not supported".into()).with_kind(ErrorKind::Unsupported));
     }
     if entries == 0xFFFF || cd_size == 0xFFFF_FFFF || cd_off == 0xFFFF_FFFF {
@@ -87,7 +76,7 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
         if &loc[..4] != b"PK\x06\x07" {
             return Err(bad(eocd_off - 20, "zip64 archive without a zip64 locator".into()));
         }
-        let z_off = le64(&loc, 8);
+        let z_off = le_u64(&loc, 8);
         if z_off.checked_add(56).is_none_or(|end| end > eocd_off) {
             return Err(bad(
                 eocd_off - 12,
@@ -99,9 +88,9 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
         if &z[..4] != b"PK\x06\x06" {
             return Err(bad(z_off, "bad zip64 end-of-central-directory signature".into()));
         }
-        entries = le64(&z, 32);
-        cd_size = le64(&z, 40);
-        cd_off = le64(&z, 48);
+        entries = le_u64(&z, 32);
+        cd_size = le_u64(&z, 40);
+        cd_off = le_u64(&z, 48);
     }
     if cd_size > MAX_CENTRAL_DIR || cd_off.checked_add(cd_size).is_none_or(|end| end > eocd_off) {
         return Err(bad(
@@ -132,12 +121,12 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
             return Err(bad(here, "bad central directory entry".into()));
         }
         let c = &cd[i..];
-        let flags = le16(c, 8);
-        let method = le16(c, 10);
-        let crc = le32(c, 16);
-        let (mut compressed, mut size) = (le32(c, 20) as u64, le32(c, 24) as u64);
-        let (nlen, xlen, clen) = (le16(c, 28) as usize, le16(c, 30) as usize, le16(c, 32) as usize);
-        let mut local_offset = le32(c, 42) as u64;
+        let flags = le_u16(c, 8);
+        let method = le_u16(c, 10);
+        let crc = le_u32(c, 16);
+        let (mut compressed, mut size) = (le_u32(c, 20) as u64, le_u32(c, 24) as u64);
+        let (nlen, xlen, clen) = (le_u16(c, 28) as usize, le_u16(c, 30) as usize, le_u16(c, 32) as usize);
+        let mut local_offset = le_u32(c, 42) as u64;
         if 46 + nlen + xlen + clen > c.len() {
             return Err(bad(here, "central directory entry runs past the directory".into()));
         }
@@ -145,7 +134,7 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
         // Zip64 extra field: the 64-bit values of the fields that hold 0xFFFFFFFF, in this order.
         let mut x = &c[46 + nlen..46 + nlen + xlen];
         while x.len() >= 4 {
-            let (id, n) = (le16(x, 0), le16(x, 2) as usize);
+            let (id, n) = (le_u16(x, 0), le_u16(x, 2) as usize);
             if 4 + n > x.len() {
                 return Err(bad(here, format!("member '{name}': extra field runs past its entry")));
             }
@@ -156,7 +145,7 @@ pub(super) fn zip_entries(r: &mut dyn ReadSeek, path: &Path, len: u64, limits: &
                         if v.len() < 8 {
                             return Err(bad(here, format!("member '{name}': zip64 field too short")));
                         }
-                        *field = le64(v, 0);
+                        *field = le_u64(v, 0);
                         v = &v[8..];
                     }
                 }
@@ -198,7 +187,7 @@ pub(super) fn locate(r: &mut dyn ReadSeek, path: &Path, len: u64, e: &mut ZipEnt
             format!("member '{}': bad local header signature", e.name),
         ));
     }
-    let data = e.local_offset + 30 + le16(&h, 26) as u64 + le16(&h, 28) as u64;
+    let data = e.local_offset + 30 + le_u16(&h, 26) as u64 + le_u16(&h, 28) as u64;
     if data.checked_add(e.compressed).is_none_or(|end| end > len) {
         return Err(bad(
             e.local_offset,
