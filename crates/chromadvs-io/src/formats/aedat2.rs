@@ -1097,7 +1097,9 @@ impl EventSink for Aedat2Sink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::formats::{create_sink, open_input, read_all};
+    use crate::formats::test_support::{batch, read_in_batches, split_at, write_as};
+    use crate::formats::Format;
+    use crate::formats::{open_input, read_all};
     use proptest::prelude::*;
 
     /// Opens bytes as aedat2 (forced, so files of the other version reach this reader too).
@@ -1258,28 +1260,19 @@ mod tests {
         assert!(e.contains("chromadvs-width") || e.contains("width"), "{e}");
     }
 
-    fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
-        let opts = SinkOptions {
-            format: Some("aedat2".parse().unwrap()),
-            compression: None,
-            ..Default::default()
-        };
-        let mut sink = create_sink(path, &opts, info)?;
-        for b in batches {
-            sink.write_batch(b)?;
-        }
-        sink.finish()
-    }
-
-    use crate::event::batch_of as batch;
-
     #[test]
     fn writer_matches_the_jaer_layout_byte_for_byte() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("w.aedat");
         let mut info = StreamInfo::new(346, 260, Cfa::parse("RG/GB").unwrap());
         info.sensor_name = "davis346-color".into();
-        write(&path, &info, &[batch(&[(7, 325, 249, true), (9, 0, 0, false)])]).unwrap();
+        write_as(
+            &path,
+            Format::Aedat2,
+            &info,
+            &[batch(&[(7, 325, 249, true), (9, 0, 0, false)])],
+        )
+        .unwrap();
         let bytes = std::fs::read(&path).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         assert!(text.starts_with("#!AER-DAT2.0\r\n"));
@@ -1298,7 +1291,7 @@ mod tests {
         let path = dir.path().join("h.aedat");
         let info = StreamInfo::mono(346, 260);
         let ev = batch(&[(3, 345, 119, false), (4, 1, 2, true)]);
-        write(&path, &info, std::slice::from_ref(&ev)).unwrap();
+        write_as(&path, Format::Aedat2, &info, std::slice::from_ref(&ev)).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         // A reader that stops at the first line start without '#' (tonic) must find records there.
         let mut at = 0;
@@ -1314,9 +1307,14 @@ mod tests {
     #[test]
     fn sizes_beyond_the_address_bits_are_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let e = write(&dir.path().join("big.aedat"), &StreamInfo::mono(1280, 720), &[])
-            .unwrap_err()
-            .to_string();
+        let e = write_as(
+            &dir.path().join("big.aedat"),
+            Format::Aedat2,
+            &StreamInfo::mono(1280, 720),
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("1024x512"), "{e}");
         assert!(!dir.path().join("big.aedat").exists());
     }
@@ -1332,7 +1330,7 @@ mod tests {
                 .map(|i| (i * 3, (i % 346) as u16, (i % 260) as u16, i % 3 == 0))
                 .collect::<Vec<_>>(),
         );
-        write(&path, &info, std::slice::from_ref(&ev)).unwrap();
+        write_as(&path, Format::Aedat2, &info, std::slice::from_ref(&ev)).unwrap();
         let written = std::fs::read(&path).unwrap();
         // A jAER-like file with every record kind, and a DVS128 one.
         let mut jaer = header(&[" AEChip: eu.seebetter.ini.chips.davis.Davis346redColor"], "\r\n");
@@ -1416,22 +1414,10 @@ mod tests {
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("p.aedat");
             cuts.sort_unstable();
-            let mut batches = Vec::new();
-            let mut from = 0;
-            for c in cuts.into_iter().chain([events.len()]) {
-                batches.push(events.slice(from..c));
-                from = c;
-            }
-            write(&path, &info, &batches).unwrap();
+            write_as(&path, Format::Aedat2, &info, &split_at(&events, &cuts)).unwrap();
             let mut s = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
             prop_assert_eq!(s.info(), &info);
-            let mut back = EventBatch::default();
-            loop {
-                let n = s.read_batch(&mut back, max).unwrap();
-                prop_assert!(n <= max);
-                if n == 0 { break; }
-            }
-            prop_assert_eq!(&back, &events);
+            prop_assert_eq!(&read_in_batches(s.as_mut(), max), &events);
             prop_assert_eq!(s.extras(), Extras::default());
         }
     }

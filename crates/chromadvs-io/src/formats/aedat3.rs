@@ -621,7 +621,9 @@ impl EventSink for Aedat3Sink {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::formats::{create_sink, open_input, read_all};
+    use crate::formats::test_support::{read_in_batches, split_at, write_as};
+    use crate::formats::Format;
+    use crate::formats::{open_input, read_all};
     use crate::sensor::Cfa;
     use proptest::prelude::*;
 
@@ -771,19 +773,6 @@ mod tests {
         assert_eq!(src(header("Mystery"), &opts).unwrap().info().width, 10);
     }
 
-    fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
-        let opts = SinkOptions {
-            format: Some("aedat3".parse().unwrap()),
-            compression: None,
-            ..Default::default()
-        };
-        let mut sink = create_sink(path, &opts, info)?;
-        for b in batches {
-            sink.write_batch(b)?;
-        }
-        sink.finish()
-    }
-
     #[test]
     fn writer_bytes_follow_the_spec() {
         let dir = tempfile::tempdir().unwrap();
@@ -795,7 +784,7 @@ mod tests {
             y: vec![259, 1],
             p: vec![true, false],
         };
-        write(&path, &info, &[b]).unwrap();
+        write_as(&path, Format::Aedat3, &info, &[b]).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         assert!(text.starts_with("#!AER-DAT3.1\r\n#Format: RAW\r\n#Source 1: DAVIS346B\r\n#Start-Time: "));
@@ -830,7 +819,7 @@ mod tests {
             y: (0..n).map(|i| (i % 260) as u16).collect(),
             p: (0..n).map(|i| i % 2 == 0).collect(),
         };
-        write(&path, &info, &[ev]).unwrap();
+        write_as(&path, Format::Aedat3, &info, &[ev]).unwrap();
         let written = std::fs::read(&path).unwrap();
         // Every packet kind the reader handles.
         let mut mixed = header("DAVIS240C");
@@ -901,24 +890,12 @@ mod tests {
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("p.aedat");
             cuts.sort_unstable();
-            let mut batches = Vec::new();
-            let mut from = 0;
-            for c in cuts.into_iter().chain([events.len()]) {
-                batches.push(events.slice(from..c));
-                from = c;
-            }
-            write(&path, &info, &batches).unwrap();
+            write_as(&path, Format::Aedat3, &info, &split_at(&events, &cuts)).unwrap();
             let mut s = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
             let mut want = info.clone();
             want.sensor_name = info.sensor_name.clone();
             prop_assert_eq!(s.info(), &want);
-            let mut back = EventBatch::default();
-            loop {
-                let n = s.read_batch(&mut back, max).unwrap();
-                prop_assert!(n <= max);
-                if n == 0 { break; }
-            }
-            prop_assert_eq!(&back, &events);
+            prop_assert_eq!(&read_in_batches(s.as_mut(), max), &events);
             prop_assert_eq!(s.extras(), Extras::default());
         }
     }

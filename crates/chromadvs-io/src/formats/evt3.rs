@@ -1177,14 +1177,7 @@ mod tests {
         assert_eq!(all.len(), 21);
         for max in 1..25 {
             let mut s = open(Input::from_bytes("t.raw", file(HDR, &words)), &SourceOptions::default()).unwrap();
-            let mut b = EventBatch::default();
-            loop {
-                let n = s.read_batch(&mut b, max).unwrap();
-                assert!(n <= max);
-                if n == 0 {
-                    break;
-                }
-            }
+            let b = crate::formats::test_support::read_in_batches(s.as_mut(), max);
             assert_eq!(b, all, "max {max}");
         }
     }

@@ -43,6 +43,8 @@ pub mod text;
 
 #[cfg(test)]
 mod robustness_tests;
+#[cfg(test)]
+pub(crate) mod test_support;
 
 use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;

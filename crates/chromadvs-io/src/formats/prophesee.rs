@@ -922,40 +922,9 @@ mod tests {
 #[cfg(test)]
 pub(crate) mod test_support {
     use crate::event::EventBatch;
-    use crate::formats::{open_input, read_all, EventSink, Input, SinkOptions, SourceOptions, StreamInfo};
-    use crate::sensor::Cfa;
+    pub(crate) use crate::formats::test_support::*;
+    use crate::formats::{open_input, read_all, Input, SinkOptions, SourceOptions, StreamInfo};
     use proptest::prelude::*;
-    use std::path::{Path, PathBuf};
-
-    /// The bytes of `../shared/data/real/NAME`, or None (with a note) when absent.
-    pub fn real_sample(name: &str) -> Option<Vec<u8>> {
-        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/real")
-            .join(name);
-        match std::fs::read(&p) {
-            Ok(b) => Some(b),
-            Err(_) => {
-                crate::test_skips::skip(&format!("skipping: {} not found", p.display()));
-                None
-            }
-        }
-    }
-
-    /// faery's SHA3-224 digests of the t (u64 LE), x, y (u16 LE) and on (u8) columns.
-    pub fn digests(b: &EventBatch) -> [String; 4] {
-        use sha3::{Digest, Sha3_224};
-        let mut d = [Sha3_224::new(), Sha3_224::new(), Sha3_224::new(), Sha3_224::new()];
-        for i in 0..b.len() {
-            d[0].update((b.t[i] as u64).to_le_bytes());
-            d[1].update(b.x[i].to_le_bytes());
-            d[2].update(b.y[i].to_le_bytes());
-            d[3].update([b.p[i] as u8]);
-        }
-        d.map(|h| h.finalize().iter().map(|b| format!("{b:02x}")).collect())
-    }
-
-    /// A batch from `(t, x, y, on)` tuples.
-    pub(crate) use crate::event::batch_of as batch;
 
     /// First event times: 0, small, near the EVT 3.0 wrap, Unix-epoch µs.
     pub fn start_time() -> impl Strategy<Value = i64> {
@@ -1003,29 +972,20 @@ pub(crate) mod test_support {
         b
     }
 
-    /// Stream metadata using every field our header lines carry.
-    pub fn rich_info(w: usize, h: usize) -> StreamInfo {
-        let mut info = StreamInfo::new(w, h, Cfa::parse("RG/BW").unwrap());
-        info.sensor_name = "test sensor".into();
-        info.theta_on = 0.25;
-        info.theta_off = 0.3;
-        info.params = vec![("seed".into(), "7".into()), ("a=b".into(), "x\ny".into())];
-        info
-    }
-
-    /// A writer's `create` function.
-    pub type Create = fn(&Path, &StreamInfo, &SinkOptions) -> crate::Result<Box<dyn EventSink>>;
-
     /// Writes `b` with `create` (in two batches) to a file `x.raw`/`x.dat`, reads it back with format
     /// detection and returns the events and metadata read.
-    pub fn round_trip(create: Create, format: &str, b: &EventBatch, info: &StreamInfo) -> (EventBatch, StreamInfo) {
+    pub(crate) fn round_trip(
+        create: Create,
+        format: &str,
+        b: &EventBatch,
+        info: &StreamInfo,
+    ) -> (EventBatch, StreamInfo) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(if format == "dat" { "x.dat" } else { "x.raw" });
         let mut s = create(&path, info, &SinkOptions::default()).unwrap();
         let half = b.len() / 2;
-        let part = |r: std::ops::Range<usize>| b.slice(r);
-        s.write_batch(&part(0..half)).unwrap();
-        s.write_batch(&part(half..b.len())).unwrap();
+        s.write_batch(&b.slice(0..half)).unwrap();
+        s.write_batch(&b.slice(half..b.len())).unwrap();
         s.finish().unwrap();
         let mut src = open_input(Input::open(&path).unwrap(), &SourceOptions::default()).unwrap();
         assert_eq!(src.format(), format);

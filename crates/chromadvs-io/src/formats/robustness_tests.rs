@@ -8,11 +8,8 @@ use crate::error::Error;
 use crate::event::EventBatch;
 use crate::limits::Limits;
 use crate::sensor::Cfa;
-use std::path::PathBuf;
 
-fn real_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/real")
-}
+use super::test_support::real_dir;
 
 /// Cuts: every offset in the first 256 bytes (headers), then `spread` offsets evenly over the rest.
 fn cut_offsets(len: usize, spread: usize) -> Vec<usize> {

@@ -1330,14 +1330,7 @@ mod tests {
         };
         let mut s = open_input(Input::from_bytes("s.txt", text.clone().into_bytes()), &opts).unwrap();
         assert_eq!((s.info().width, s.info().height), (13, 11));
-        let mut all = EventBatch::default();
-        loop {
-            let n = s.read_batch(&mut all, 3).unwrap();
-            assert!(n <= 3);
-            if n == 0 {
-                break;
-            }
-        }
+        let all = crate::formats::test_support::read_in_batches(s.as_mut(), 3);
         assert_eq!(all.len(), 500);
         assert_eq!((all.t[8], all.x[8], all.y[8], all.p[8]), (1_000_008, 8, 8, false));
     }

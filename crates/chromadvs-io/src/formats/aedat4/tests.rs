@@ -12,19 +12,9 @@ use crate::event::EventBatch;
 use crate::formats::{create_sink, open_input, read_all, EventSource, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::sensor::Cfa;
 use proptest::prelude::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn real(name: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/real")
-        .join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        crate::test_skips::skip(&format!("skipping: {} not found", p.display()));
-        None
-    }
-}
+use crate::formats::test_support::real_path as real;
 
 fn open_bytes(bytes: Vec<u8>) -> crate::error::Result<Box<dyn EventSource>> {
     open_input(
@@ -254,14 +244,7 @@ fn real_dvxplorer_sample_matches_readme() {
 
     // Small batches give the same stream.
     let mut src = crate::formats::open_source(&p, &SourceOptions::default()).unwrap();
-    let mut small = EventBatch::default();
-    loop {
-        let n = src.read_batch(&mut small, 777).unwrap();
-        assert!(n <= 777);
-        if n == 0 {
-            break;
-        }
-    }
+    let small = crate::formats::test_support::read_in_batches(src.as_mut(), 777);
     assert_eq!(small, ev);
 
     let bytes = std::fs::read(&p).unwrap();

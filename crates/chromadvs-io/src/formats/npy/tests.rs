@@ -48,9 +48,7 @@ fn read_bytes(name: &str, bytes: Vec<u8>, size: Option<(usize, usize)>) -> Resul
 use crate::event::batch_of as batch;
 
 fn write(path: &Path, info: &StreamInfo, opts: &SinkOptions, b: &EventBatch) -> Result<()> {
-    let mut s = crate::formats::create_sink(path, opts, info)?;
-    s.write_batch(b)?;
-    s.finish()
+    crate::formats::test_support::write_with(path, opts, info, std::slice::from_ref(b))
 }
 
 #[test]
@@ -405,14 +403,7 @@ fn batches_respect_max_and_rescan_restarts() {
         // No sensor size given for .npy: found by a scan, then the reading restarts at event 0.
         let mut s = crate::formats::open_source(&p, &SourceOptions::default()).unwrap();
         assert_eq!((s.info().width, s.info().height), (17, 5));
-        let mut all = EventBatch::default();
-        loop {
-            let n = s.read_batch(&mut all, 7).unwrap();
-            assert!(n <= 7);
-            if n == 0 {
-                break;
-            }
-        }
+        let all = crate::formats::test_support::read_in_batches(s.as_mut(), 7);
         assert_eq!(all, b, "{name}");
     }
 }
