@@ -6,11 +6,10 @@
 #[path = "common/formats.rs"]
 mod shared;
 
-use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::formats::{SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use std::path::Path;
 
 const EVENTS: usize = 4_000_000;
 const W: u16 = 346;
@@ -27,48 +26,8 @@ fn info() -> StreamInfo {
     i
 }
 
-/// The stream cut into batches of 65536 events, as `convert` passes them.
-fn batches(ev: &EventBatch) -> Vec<EventBatch> {
-    (0..ev.len())
-        .step_by(1 << 16)
-        .map(|start| {
-            let end = ev.len().min(start + (1 << 16));
-            ev.slice(start..end)
-        })
-        .collect()
-}
-
-/// Writes the batches to `path` (through a temporary file and a rename, as every sink does).
-fn write(path: &Path, format: &str, batches: &[EventBatch]) {
-    let opts = SinkOptions {
-        format: Some(format.parse().unwrap()),
-        compression: None,
-        outputs: chromadvs::io::output::Outputs::new(true),
-    };
-    let mut sink = create_sink(path, &opts, &info()).unwrap();
-    for b in batches {
-        sink.write_batch(b).unwrap();
-    }
-    sink.finish().unwrap();
-}
-
-/// Reads the whole file in batches of 65536 events; returns the count.
-fn read(path: &Path) -> usize {
-    let mut src = open_source(path, &SourceOptions::default()).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    let mut n = 0;
-    loop {
-        batch.clear();
-        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
-        if k == 0 {
-            return n;
-        }
-        n += k;
-    }
-}
-
 fn bench(c: &mut Criterion) {
-    let ev = batches(&events());
+    let ev = shared::cut(&events());
     let dir = shared::bench_dir();
     let mut g = c.benchmark_group("formats_aedat");
     g.throughput(Throughput::Elements(EVENTS as u64));
@@ -85,14 +44,15 @@ fn bench(c: &mut Criterion) {
                     k += 1;
                     dir.path().join(format!("w{format}{k}.aedat"))
                 },
-                |out| write(&out, format, &ev),
+                |out| shared::write_batches(&out, &shared::sink_options(format, None), &info(), &ev),
                 BatchSize::PerIteration,
             )
         });
         let _ = std::fs::remove_file(dir.path().join(format!("w{format}{k}.aedat")));
-        write(&path, format, &ev);
-        assert_eq!(read(&path), EVENTS);
-        g.bench_function(format!("{format}_read"), |b| b.iter(|| read(&path)));
+        shared::write_batches(&path, &shared::sink_options(format, None), &info(), &ev);
+        let read = || shared::read_count(&path, &SourceOptions::default());
+        assert_eq!(read(), EVENTS);
+        g.bench_function(format!("{format}_read"), |b| b.iter(read));
     }
     g.finish();
 }

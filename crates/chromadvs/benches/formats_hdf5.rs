@@ -8,7 +8,7 @@
 #[path = "common/formats.rs"]
 mod shared;
 
-use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::formats::{SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
@@ -29,35 +29,12 @@ fn info() -> StreamInfo {
     i
 }
 
-/// Writes the stream in batches of 65536 events, as `convert` does.
 fn write(path: &Path, opts: &SinkOptions, ev: &EventBatch) {
-    let mut sink = create_sink(path, opts, &info()).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    for start in (0..ev.len()).step_by(1 << 16) {
-        let end = ev.len().min(start + (1 << 16));
-        batch.clear();
-        batch.t.extend_from_slice(&ev.t[start..end]);
-        batch.x.extend_from_slice(&ev.x[start..end]);
-        batch.y.extend_from_slice(&ev.y[start..end]);
-        batch.p.extend_from_slice(&ev.p[start..end]);
-        sink.write_batch(&batch).unwrap();
-    }
-    sink.finish().unwrap();
+    shared::write_stream(path, opts, &info(), ev);
 }
 
-/// Reads the whole file in batches of 65536 events; returns the count.
 fn read(path: &Path) -> usize {
-    let mut src = open_source(path, &SourceOptions::default()).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    let mut n = 0;
-    loop {
-        batch.clear();
-        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
-        if k == 0 {
-            return n;
-        }
-        n += k;
-    }
+    shared::read_count(path, &SourceOptions::default())
 }
 
 fn bench(c: &mut Criterion) {
@@ -70,11 +47,7 @@ fn bench(c: &mut Criterion) {
         ("h5_v2e_gzip", "h5-v2e", "gzip"),
         ("h5_dsec_blosc_zstd", "h5-dsec", "blosc-zstd"),
     ] {
-        let opts = SinkOptions {
-            format: Some(format.parse().unwrap()),
-            compression: Some(chromadvs::formats::Compression::parse(compression, format.parse().unwrap()).unwrap()),
-            outputs: chromadvs::io::output::Outputs::new(true),
-        };
+        let opts = shared::sink_options(format, Some(compression));
         let path = dir.path().join(format!("{name}.h5"));
         let mut g = c.benchmark_group(format!("formats_{name}"));
         g.throughput(Throughput::Elements(N as u64));

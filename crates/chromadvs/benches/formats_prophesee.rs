@@ -12,7 +12,7 @@
 #[path = "common/formats.rs"]
 mod shared;
 
-use chromadvs::formats::{create_sink, open_source, read_all, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::formats::{open_source, read_all, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -33,42 +33,14 @@ fn info() -> StreamInfo {
     i
 }
 
-/// Writes the stream in batches of 65536 events, as `convert` does.
+/// Writes the stream to a fresh file (as a conversion writes one) in batches of 65536 events.
 fn write(path: &Path, format: &str, ev: &EventBatch) {
-    let opts = SinkOptions {
-        format: Some(format.parse().unwrap()),
-        compression: None,
-        outputs: chromadvs::io::output::Outputs::new(true),
-    };
-    // A fresh file each time, as a conversion writes one.
     let _ = std::fs::remove_file(path);
-    let mut sink = create_sink(path, &opts, &info()).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    for start in (0..ev.len()).step_by(1 << 16) {
-        let end = ev.len().min(start + (1 << 16));
-        batch.clear();
-        batch.t.extend_from_slice(&ev.t[start..end]);
-        batch.x.extend_from_slice(&ev.x[start..end]);
-        batch.y.extend_from_slice(&ev.y[start..end]);
-        batch.p.extend_from_slice(&ev.p[start..end]);
-        sink.write_batch(&batch).unwrap();
-    }
-    sink.finish().unwrap();
+    shared::write_stream(path, &shared::sink_options(format, None), &info(), ev);
 }
 
-/// Reads the whole file in batches of 65536 events; returns the count.
 fn read(path: &Path) -> usize {
-    let mut src = open_source(path, &SourceOptions::default()).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    let mut n = 0;
-    loop {
-        batch.clear();
-        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
-        if k == 0 {
-            return n;
-        }
-        n += k;
-    }
+    shared::read_count(path, &SourceOptions::default())
 }
 
 fn bench(c: &mut Criterion) {
@@ -95,14 +67,7 @@ fn bench(c: &mut Criterion) {
             ..SourceOptions::default()
         };
         let one = read_all(open_source(real, &opts).unwrap().as_mut()).unwrap();
-        let span = one.t[one.len() - 1] - one.t[0] + 1;
-        let mut ev = EventBatch::with_capacity(12 * one.len());
-        for k in 0..12 {
-            ev.t.extend(one.t.iter().map(|&t| t + k * span));
-            ev.x.extend_from_slice(&one.x);
-            ev.y.extend_from_slice(&one.y);
-            ev.p.extend_from_slice(&one.p);
-        }
+        let ev = shared::repeated(&one, 12);
         g.throughput(Throughput::Elements(ev.len() as u64));
         for (format, ext) in [("evt2", "raw"), ("evt3", "raw"), ("dat", "dat")] {
             let path = dir.path().join(format!("real_{format}.{ext}"));

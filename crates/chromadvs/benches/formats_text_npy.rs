@@ -11,7 +11,7 @@
 #[path = "common/formats.rs"]
 mod shared;
 
-use chromadvs::formats::{create_sink, open_source, SinkOptions, SourceOptions, StreamInfo};
+use chromadvs::formats::{SinkOptions, SourceOptions, StreamInfo};
 use chromadvs::sensor::Cfa;
 use chromadvs::EventBatch;
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
@@ -31,39 +31,17 @@ fn info() -> StreamInfo {
     i
 }
 
-/// Writes the stream in batches of 65536 events, as `convert` does.
 fn write(path: &Path, ev: &EventBatch) {
-    let mut sink = create_sink(path, &SinkOptions::default(), &info()).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    for start in (0..ev.len()).step_by(1 << 16) {
-        let end = ev.len().min(start + (1 << 16));
-        batch.clear();
-        batch.t.extend_from_slice(&ev.t[start..end]);
-        batch.x.extend_from_slice(&ev.x[start..end]);
-        batch.y.extend_from_slice(&ev.y[start..end]);
-        batch.p.extend_from_slice(&ev.p[start..end]);
-        sink.write_batch(&batch).unwrap();
-    }
-    sink.finish().unwrap();
+    shared::write_stream(path, &SinkOptions::default(), &info(), ev);
 }
 
-/// Reads the whole file in batches of 65536 events; returns the count.
+/// Reads the whole file, the sensor size given; returns the count.
 fn read(path: &Path) -> usize {
     let opts = SourceOptions {
         sensor_size: Some((W as usize, H as usize)),
         ..Default::default()
     };
-    let mut src = open_source(path, &opts).unwrap();
-    let mut batch = EventBatch::with_capacity(1 << 16);
-    let mut n = 0;
-    loop {
-        batch.clear();
-        let k = src.read_batch(&mut batch, 1 << 16).unwrap();
-        if k == 0 {
-            return n;
-        }
-        n += k;
-    }
+    shared::read_count(path, &opts)
 }
 
 fn bench(c: &mut Criterion) {
