@@ -22,24 +22,29 @@
 //! compiler then points at every `match` that must say what the new format does (its name, extensions,
 //! signatures, and [`create_sink`] / [`open_input`]).
 
-pub mod aedat2;
-pub mod aedat3;
-pub mod aedat4;
-pub mod compression;
-pub mod convert;
-pub mod counting;
-pub mod dat;
-pub mod evt2;
-pub mod evt3;
-pub mod format;
+// One private module per format (the public API is what this module re-exports: the traits, options,
+// `open_source`/`create_sink`, `Format` and `Compression`); `npy` stays public for its header parser and
+// writer, which `chromadvs::io::npy` shares, `fuzzing` for the fuzzer example, and `ros` until its
+// message writer loses an unused method (`Wr::u16`, which a private module would flag).
+pub(crate) mod aedat2;
+pub(crate) mod aedat3;
+pub(crate) mod aedat4;
+mod compression;
+mod convert;
+mod counting;
+pub(crate) mod dat;
+pub(crate) mod evt2;
+pub(crate) mod evt3;
+mod format;
+#[doc(hidden)]
 pub mod fuzzing;
-pub mod hdf5;
+pub(crate) mod hdf5;
 pub mod npy;
-pub mod prophesee;
+pub(crate) mod prophesee;
 pub mod ros;
-pub mod side;
-pub mod summary;
-pub mod text;
+mod side;
+mod summary;
+pub(crate) mod text;
 
 #[cfg(test)]
 mod robustness_tests;

@@ -28,8 +28,6 @@ mod writer;
 #[cfg(test)]
 mod tests;
 
-pub use codec::Compression;
-
 use super::{EventSink, EventSource, Input, SinkOptions, SourceOptions, StreamInfo};
 use crate::error::Result;
 use std::path::Path;
