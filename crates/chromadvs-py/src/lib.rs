@@ -12,6 +12,8 @@
 //! | [`represent`] | histograms, voxel grid, time surface |
 //! | [`error`] | library errors as `ValueError` / `OSError` / `KeyboardInterrupt` |
 
+#![deny(missing_docs)]
+
 pub mod error;
 pub mod evaluate;
 pub mod events;

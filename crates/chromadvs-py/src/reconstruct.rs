@@ -24,27 +24,49 @@ use pyo3::types::PyDict;
 /// The keywords of `chromadvs.reconstruct`: the CLI's flags under their long names.
 #[derive(Default)]
 pub struct Keywords<'a> {
+    /// `--method`: naive, poisson, complementary or learned (`None`: complementary).
     pub method: Option<&'a str>,
+    /// `--bin-ms`: bin length, ms, one output frame per bin.
     pub bin_ms: Option<f64>,
+    /// `--frame-times`: one output frame at each of these times, s, instead of bins.
     pub frame_times_s: Option<Vec<f64>>,
+    /// `--start`: time of the initial frame, s.
     pub start_s: Option<f64>,
+    /// `--end`: reconstruct up to this time, s.
     pub end_s: Option<f64>,
+    /// `--init`: white, gray, aps or a file (a `.npy` log mosaic or an image).
     pub init: Option<&'a str>,
+    /// `--white-balance`: paper, grey-world or none.
     pub white_balance: Option<&'a str>,
+    /// `--demosaic`: bilinear, malvar or rgbw.
     pub demosaic: Option<&'a str>,
+    /// `--crosstalk`: undo or keep the sensor model's channel crosstalk.
     pub crosstalk: Option<&'a str>,
+    /// `--cutoff-hz`: complementary filter cutoff frequency, Hz.
     pub cutoff_hz: Option<f64>,
+    /// `--anchor`: what the complementary filter relaxes towards: median, init or frames.
     pub anchor: Option<&'a str>,
+    /// `--denoise`: a filter list as for `chromadvs filter --method`, or none.
     pub denoise: Option<&'a str>,
+    /// `--iterations`: Poisson solve / re-derive / blend rounds.
     pub iterations: Option<usize>,
+    /// `--blend`: Poisson weight of the re-derived gradient against the noisy one, 0..1.
     pub blend: Option<f64>,
+    /// `--screen`: screening weight λ of the screened Poisson equation.
     pub screen: Option<f64>,
+    /// `--shrink`: Poisson soft threshold of the gradient cleaning, in thresholds.
     pub shrink: Option<f64>,
+    /// `--support-ms`: Poisson support window of the time-surface noise test, ms.
     pub support_ms: Option<f64>,
+    /// `--auto-thresholds`: balance ON and OFF per pixel so its net change is zero.
     pub auto_thresholds: bool,
+    /// `--balance`: manual correction factor on θ_OFF.
     pub balance: Option<f64>,
+    /// `--sensor`: a preset name or TOML file for what the event file does not record.
     pub sensor: Option<&'a str>,
+    /// `--theta-on`: ON threshold, log units.
     pub theta_on: Option<f64>,
+    /// `--theta-off`: OFF threshold, log units.
     pub theta_off: Option<f64>,
 }
 

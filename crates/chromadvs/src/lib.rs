@@ -11,6 +11,8 @@
 //! is re-exported here at its old paths: [`event`], [`formats`], [`limits`], [`error`], and the file
 //! helpers under [`io`].
 
+#![deny(missing_docs)]
+
 pub mod batch;
 pub mod config;
 pub mod demo;

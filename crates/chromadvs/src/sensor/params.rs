@@ -168,16 +168,27 @@ impl PixelParams {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PixelOverrides {
+    /// ON threshold θ_ON, log units.
     pub theta_on: Option<f64>,
+    /// OFF threshold θ_OFF, log units (positive number).
     pub theta_off: Option<f64>,
+    /// Standard deviation of the per-pixel ON threshold, log units.
     pub sigma_theta_on: Option<f64>,
+    /// Standard deviation of the per-pixel OFF threshold, log units.
     pub sigma_theta_off: Option<f64>,
+    /// Refractory period after each event, µs.
     pub refractory_us: Option<f64>,
+    /// Photoreceptor low-pass cutoff at full-scale photocurrent, Hz (0 = infinitely fast).
     pub cutoff_hz: Option<f64>,
+    /// Mean leak-event rate, Hz per pixel.
     pub leak_hz: Option<f64>,
+    /// Log-normal spread of the per-pixel leak rate, decades.
     pub leak_spread_decades: Option<f64>,
+    /// Shot-noise event rate of a pixel in the dark, Hz.
     pub shot_hz: Option<f64>,
+    /// Fraction of pixels that are hot (0..1).
     pub hot_pixel_fraction: Option<f64>,
+    /// Event rate of a hot pixel, Hz.
     pub hot_pixel_hz: Option<f64>,
 }
 
@@ -209,12 +220,16 @@ impl PixelOverrides {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ChannelOverrides {
+    /// Red pixels (`[channel.R]`).
     #[serde(rename = "R", skip_serializing_if = "PixelOverrides::is_empty")]
     pub r: PixelOverrides,
+    /// Green pixels (`[channel.G]`).
     #[serde(rename = "G", skip_serializing_if = "PixelOverrides::is_empty")]
     pub g: PixelOverrides,
+    /// Blue pixels (`[channel.B]`).
     #[serde(rename = "B", skip_serializing_if = "PixelOverrides::is_empty")]
     pub b: PixelOverrides,
+    /// Unfiltered (white) pixels (`[channel.W]`).
     #[serde(rename = "W", skip_serializing_if = "PixelOverrides::is_empty")]
     pub w: PixelOverrides,
 }

@@ -5,13 +5,21 @@
 #[derive(Clone, Copy, Debug)]
 #[repr(u64)]
 pub enum Purpose {
+    /// Each pixel's frozen ON threshold mismatch.
     ThetaOn = 1,
+    /// Each pixel's frozen OFF threshold mismatch.
     ThetaOff = 2,
+    /// Each pixel's frozen leak rate (its log-normal spread).
     LeakRate = 3,
+    /// Which pixels are hot.
     HotPixel = 4,
+    /// The times of a hot pixel's events.
     HotEvents = 5,
+    /// Which pixels may fire a shot-noise event in a frame interval.
     ShotCandidates = 6,
+    /// The time and polarity of each shot-noise event.
     ShotDetail = 7,
+    /// The noise of APS frames.
     ApsNoise = 8,
 }
 

@@ -23,8 +23,9 @@ pub struct RunSummary {
     pub counts: EventCounts,
     /// APS frames written.
     pub aps_frames: u64,
-    /// Time of the first and last frame, s.
+    /// Time of the first frame, s.
     pub t_first_s: f64,
+    /// Time of the last frame, s.
     pub t_last_s: f64,
     /// Pixels processed (sensor pixels × frames).
     pub pixels: u64,
