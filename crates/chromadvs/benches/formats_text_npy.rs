@@ -68,6 +68,8 @@ fn bench(c: &mut Criterion) {
                 BatchSize::PerIteration,
             )
         });
+        // The last timed write left its file, and SinkOptions::default() refuses to replace one.
+        let _ = std::fs::remove_file(&path);
         write(&path, &ev);
         g.bench_function("read", |b| b.iter(|| assert_eq!(read(&path), n)));
         g.finish();
