@@ -17,6 +17,18 @@
 //! `render`, `reconstruct` and `filter`), so a claim that passes its own bound can still be refused with
 //! an [`Error::Limit`] naming the file, the place and the size. `--memory-limit` sets the budget.
 //!
+//! The `MAX_*` constants are of three kinds. Format limits, which the bytes themselves impose: sensor
+//! sides (`MAX_SIDE` of DAT, EVT 2.0/3.0 and the AEDAT 4 writer, from their coordinate widths), time
+//! steps (`MAX_BACK`, `MAX_STEP`, `MAX_GAP`), AEDAT 3.1's `MAX_PACKET_EVENTS` and deflate's
+//! `MAX_DEFLATE_RATIO`. Walk and count bounds, which stop loops rather than allocations (`MAX_RANK`,
+//! `MAX_DEPTH`, `MAX_BTREE_DEPTH`, `MAX_NODES`, `MAX_HEADER_BLOCKS`, `MAX_MEMBERS`, `MAX_STREAMS`,
+//! `MAX_SPLITS`; `MAX_PER_CALL` is the events one decode call handles). And
+//! per-value plausibility bounds on sizes a file claims (headers, lines, metadata blocks, packets,
+//! chunks, tables, the zip central directory), which the budget also covers: they stay because a
+//! compressed payload can claim far less than it inflates to (the AEDAT 4 decompression-bomb test
+//! inflates 600 MiB of zeros from under 1 MiB), and a bound far below the budget refuses it before the
+//! work, not after.
+//!
 //! Adding a format: one new file here with an `open` function returning a `Box<dyn EventSource>` and/or a
 //! `create` function returning a `Box<dyn EventSink>`, and one variant of [`Format`] (format.rs): the
 //! compiler then points at every `match` that must say what the new format does (its name, extensions,
