@@ -44,12 +44,13 @@
 
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, ReadSeek, SinkOptions};
 use super::{SourceOptions, StreamInfo};
+use crate::bytes::be_u32;
 use crate::error::{Error, Result, ResultExt};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
 use crate::limits::{Limits, Reservation};
 use crate::sensor::Cfa;
-use std::io::{Read, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 // ---------------------------------------------------------------------------------------------------------
@@ -59,10 +60,6 @@ use std::path::{Path, PathBuf};
 /// Size of the read buffer (2 MiB): every refill asks for at least 1 MiB, so it bypasses the input's own
 /// 1 MiB `BufReader` instead of being copied through it, and decode loops work on long slices.
 pub(super) const READ_BUFFER: usize = 2 << 20;
-
-/// Writers hand the file at least this many bytes at a time (1 MiB, the `AtomicFile` buffer size), so the
-/// bytes go straight to the file instead of being copied into its buffer first.
-pub(super) const WRITE_CHUNK: usize = 1 << 20;
 
 /// Records or events handled per fast-path run: small enough to stay in cache between the check and the
 /// decode passes.
@@ -570,8 +567,8 @@ fn decode(
                 if made == want {
                     break;
                 }
-                let addr = u32::from_be_bytes([r[0], r[1], r[2], r[3]]);
-                let raw = u32::from_be_bytes([r[4], r[5], r[6], r[7]]);
+                let addr = be_u32(r, 0);
+                let raw = be_u32(r, 4);
                 // Nearest 32-bit step: wraps forward and small backward jitter both decode.
                 t = t.wrapping_add(raw.wrapping_sub(ts) as i32 as i64);
                 ts = raw;
@@ -600,8 +597,8 @@ fn decode(
                 if made == want {
                     break;
                 }
-                let addr = u32::from_be_bytes([r[0], r[1], r[2], r[3]]);
-                let raw = u32::from_be_bytes([r[4], r[5], r[6], r[7]]);
+                let addr = be_u32(r, 0);
+                let raw = be_u32(r, 4);
                 t = t.wrapping_add(raw.wrapping_sub(ts) as i32 as i64);
                 ts = raw;
                 used += 1;
@@ -640,11 +637,6 @@ fn raw_xy(layout: Layout, addr: u32) -> (u32, u32) {
     }
 }
 
-#[inline(always)]
-fn be32(r: &[u8], at: usize) -> u32 {
-    u32::from_be_bytes([r[at], r[at + 1], r[at + 2], r[at + 3]])
-}
-
 /// The common case, in two passes: if every record of `data` is a DVS event on the sensor, appends them all
 /// and returns true; otherwise appends nothing and returns false (the caller decodes record by record).
 fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
@@ -654,7 +646,7 @@ fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
         Layout::Dvs128 => DVS128_SPECIAL,
     };
     let bad = data.chunks_exact(RECORD).fold(false, |bad, r| {
-        let a = be32(r, 0);
+        let a = be_u32(r, 0);
         let (xr, yr) = raw_xy(layout, a);
         bad | (a & special != 0) | (xr > w1) | (yr > h1)
     });
@@ -663,7 +655,7 @@ fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
     }
     let (mut t, mut ts) = (st.t, st.ts);
     out.t.extend(data.chunks_exact(RECORD).map(|r| {
-        let raw = be32(r, 4);
+        let raw = be_u32(r, 4);
         // Nearest 32-bit step: wraps forward and small backward jitter both decode.
         t = t.wrapping_add(raw.wrapping_sub(ts) as i32 as i64);
         ts = raw;
@@ -673,11 +665,11 @@ fn decode_plain(data: &[u8], st: &mut State, out: &mut EventBatch) -> bool {
     st.ts = ts;
     out.x.extend(
         data.chunks_exact(RECORD)
-            .map(|r| (w1 - raw_xy(layout, be32(r, 0)).0) as u16),
+            .map(|r| (w1 - raw_xy(layout, be_u32(r, 0)).0) as u16),
     );
     out.y.extend(
         data.chunks_exact(RECORD)
-            .map(|r| (h1 - raw_xy(layout, be32(r, 0)).1) as u16),
+            .map(|r| (h1 - raw_xy(layout, be_u32(r, 0)).1) as u16),
     );
     match layout {
         Layout::Davis => out.p.extend(data.chunks_exact(RECORD).map(|r| r[2] & 0x08 != 0)),
@@ -850,7 +842,7 @@ impl EventSource for Aedat2Source {
             let whole = data.len() / RECORD * RECORD;
             if !self.st.started {
                 // The first record sets the absolute time: base + its 32-bit timestamp.
-                self.st.ts = u32::from_be_bytes([data[4], data[5], data[6], data[7]]);
+                self.st.ts = be_u32(data, 4);
                 self.st.t = self.st.base.wrapping_add(self.st.ts as i64);
                 self.st.started = true;
             }
@@ -933,9 +925,7 @@ fn encode_run(
 
 /// Streaming AEDAT 2.0 writer.
 struct Aedat2Sink {
-    file: AtomicFile,
-    path: PathBuf,
-    buf: Vec<u8>,
+    out: SinkFile,
     info: StreamInfo,
     class: String,
     layout: Layout,
@@ -949,11 +939,8 @@ struct Aedat2Sink {
 /// Creates an AEDAT 2.0 writer (see the module documentation for the chip class and metadata lines).
 pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<dyn EventSink>> {
     let (class, layout) = class_for(info)?;
-    let file = AtomicFile::create(path, &opts.outputs)?;
     Ok(Box::new(Aedat2Sink {
-        file,
-        path: path.to_path_buf(),
-        buf: Vec::with_capacity(WRITE_CHUNK + RUN * RECORD + 64),
+        out: SinkFile::create(path, &opts.outputs, WRITE_CHUNK + RUN * RECORD + 64)?,
         info: info.clone(),
         class,
         layout,
@@ -984,21 +971,19 @@ impl Aedat2Sink {
             self.layout.filler()
         ));
         lines.push("End Of ASCII Header".to_string());
-        let mut head = Vec::new();
         for l in lines {
-            head.push(b'#');
-            head.extend_from_slice(l.as_bytes());
-            head.extend_from_slice(b"\r\n");
+            self.out.buf.push(b'#');
+            self.out.buf.extend_from_slice(l.as_bytes());
+            self.out.buf.extend_from_slice(b"\r\n");
         }
-        self.file.write_all(&head).at(&self.path)?;
         self.header_written = true;
         self.t_prev = t0;
         Ok(())
     }
 
     fn push(&mut self, addr: u32, t: i64) {
-        self.buf.extend_from_slice(&addr.to_be_bytes());
-        self.buf.extend_from_slice(&(t as u32).to_be_bytes());
+        self.out.buf.extend_from_slice(&addr.to_be_bytes());
+        self.out.buf.extend_from_slice(&(t as u32).to_be_bytes());
         self.records += 1;
     }
 
@@ -1057,12 +1042,6 @@ impl Aedat2Sink {
         self.t_prev = t;
         Ok(())
     }
-
-    fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.buf.clear();
-        Ok(())
-    }
 }
 
 impl EventSink for Aedat2Sink {
@@ -1079,11 +1058,11 @@ impl EventSink for Aedat2Sink {
             if self.records > 0 {
                 // Fast path: a run of events that need no filler.
                 let end = n.min(i + RUN);
-                let old = self.buf.len();
-                self.buf.resize(old + (end - i) * RECORD, 0);
+                let old = self.out.buf.len();
+                self.out.buf.resize(old + (end - i) * RECORD, 0);
                 let (w1, h1) = (self.w1, self.h1);
                 let (t, x, y, p) = (&batch.t[i..end], &batch.x[i..end], &batch.y[i..end], &batch.p[i..end]);
-                let out = &mut self.buf[old..];
+                let out = &mut self.out.buf[old..];
                 let done = match self.layout {
                     Layout::Davis => encode_run(t, x, y, p, w1, h1, &mut self.t_prev, out, |xr, yr, on| {
                         (yr << 22) | (xr << 12) | ((on as u32) << 11)
@@ -1092,12 +1071,10 @@ impl EventSink for Aedat2Sink {
                         (yr << 8) | (xr << 1) | (!on as u32)
                     }),
                 };
-                self.buf.truncate(old + done * RECORD);
+                self.out.buf.truncate(old + done * RECORD);
                 self.records += done as u64;
                 i += done;
-                if self.buf.len() >= WRITE_CHUNK {
-                    self.flush()?;
-                }
+                self.out.flush_if_full()?;
                 if i == end {
                     continue;
                 }
@@ -1113,15 +1090,16 @@ impl EventSink for Aedat2Sink {
         if !self.header_written {
             self.write_header(0)?;
         }
-        self.flush()?;
-        self.file.commit()
+        self.out.finish()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::formats::{create_sink, open_input, read_all};
+    use crate::formats::test_support::{batch, read_in_batches, split_at, write_as};
+    use crate::formats::Format;
+    use crate::formats::{open_input, read_all};
     use proptest::prelude::*;
 
     /// Opens bytes as aedat2 (forced, so files of the other version reach this reader too).
@@ -1282,28 +1260,19 @@ mod tests {
         assert!(e.contains("chromadvs-width") || e.contains("width"), "{e}");
     }
 
-    fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
-        let opts = SinkOptions {
-            format: Some("aedat2".parse().unwrap()),
-            compression: None,
-            ..Default::default()
-        };
-        let mut sink = create_sink(path, &opts, info)?;
-        for b in batches {
-            sink.write_batch(b)?;
-        }
-        sink.finish()
-    }
-
-    use crate::event::batch_of as batch;
-
     #[test]
     fn writer_matches_the_jaer_layout_byte_for_byte() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("w.aedat");
         let mut info = StreamInfo::new(346, 260, Cfa::parse("RG/GB").unwrap());
         info.sensor_name = "davis346-color".into();
-        write(&path, &info, &[batch(&[(7, 325, 249, true), (9, 0, 0, false)])]).unwrap();
+        write_as(
+            &path,
+            Format::Aedat2,
+            &info,
+            &[batch(&[(7, 325, 249, true), (9, 0, 0, false)])],
+        )
+        .unwrap();
         let bytes = std::fs::read(&path).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         assert!(text.starts_with("#!AER-DAT2.0\r\n"));
@@ -1322,7 +1291,7 @@ mod tests {
         let path = dir.path().join("h.aedat");
         let info = StreamInfo::mono(346, 260);
         let ev = batch(&[(3, 345, 119, false), (4, 1, 2, true)]);
-        write(&path, &info, std::slice::from_ref(&ev)).unwrap();
+        write_as(&path, Format::Aedat2, &info, std::slice::from_ref(&ev)).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         // A reader that stops at the first line start without '#' (tonic) must find records there.
         let mut at = 0;
@@ -1338,9 +1307,14 @@ mod tests {
     #[test]
     fn sizes_beyond_the_address_bits_are_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let e = write(&dir.path().join("big.aedat"), &StreamInfo::mono(1280, 720), &[])
-            .unwrap_err()
-            .to_string();
+        let e = write_as(
+            &dir.path().join("big.aedat"),
+            Format::Aedat2,
+            &StreamInfo::mono(1280, 720),
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("1024x512"), "{e}");
         assert!(!dir.path().join("big.aedat").exists());
     }
@@ -1356,7 +1330,7 @@ mod tests {
                 .map(|i| (i * 3, (i % 346) as u16, (i % 260) as u16, i % 3 == 0))
                 .collect::<Vec<_>>(),
         );
-        write(&path, &info, std::slice::from_ref(&ev)).unwrap();
+        write_as(&path, Format::Aedat2, &info, std::slice::from_ref(&ev)).unwrap();
         let written = std::fs::read(&path).unwrap();
         // A jAER-like file with every record kind, and a DVS128 one.
         let mut jaer = header(&[" AEChip: eu.seebetter.ini.chips.davis.Davis346redColor"], "\r\n");
@@ -1440,22 +1414,10 @@ mod tests {
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("p.aedat");
             cuts.sort_unstable();
-            let mut batches = Vec::new();
-            let mut from = 0;
-            for c in cuts.into_iter().chain([events.len()]) {
-                batches.push(events.slice(from..c));
-                from = c;
-            }
-            write(&path, &info, &batches).unwrap();
+            write_as(&path, Format::Aedat2, &info, &split_at(&events, &cuts)).unwrap();
             let mut s = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
             prop_assert_eq!(s.info(), &info);
-            let mut back = EventBatch::default();
-            loop {
-                let n = s.read_batch(&mut back, max).unwrap();
-                prop_assert!(n <= max);
-                if n == 0 { break; }
-            }
-            prop_assert_eq!(&back, &events);
+            prop_assert_eq!(&read_in_batches(s.as_mut(), max), &events);
             prop_assert_eq!(s.extras(), Extras::default());
         }
     }

@@ -25,14 +25,14 @@
 //! `DAVIS640`, 128×128 → `DVS128`, 208×192 → `DAVIS208`), else `chromadvs WxH`, and carries our
 //! `#chromadvs-…` metadata lines (sensor, CFA, size, thresholds, parameters, tool).
 
-use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN, WRITE_CHUNK};
+use super::aedat2::{check_size, meta_lines, ByteStream, Meta, RUN};
 use super::StreamInfo;
 use super::{apply_overrides, off_sensor, EventSink, EventSource, Extras, Input, SinkOptions, SourceOptions};
-use crate::error::{Error, ErrorKind, Result, ResultExt};
+use crate::bytes::{le_i16, le_i32, le_u32};
+use crate::error::{Error, ErrorKind, Result};
 use crate::event::EventBatch;
-use crate::io::atomic::AtomicFile;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use crate::io::buffered::{SinkFile, WRITE_CHUNK};
+use std::path::Path;
 
 /// Bytes in a packet header.
 const PACKET_HEADER: usize = 28;
@@ -197,14 +197,6 @@ pub fn open(input: Input, opts: &SourceOptions) -> Result<Box<dyn EventSource>> 
     }))
 }
 
-fn le_i16(b: &[u8], at: usize) -> i16 {
-    i16::from_le_bytes([b[at], b[at + 1]])
-}
-
-fn le_i32(b: &[u8], at: usize) -> i32 {
-    i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
-}
-
 /// Decodes polarity events from `data` (whole events only) until `want` are appended. Returns (events used,
 /// appended, invalid skipped) or the index and pixel of an event off the sensor.
 fn decode_polarity(
@@ -220,8 +212,8 @@ fn decode_polarity(
         if made == want {
             break;
         }
-        let d = u32::from_le_bytes([e[0], e[1], e[2], e[3]]);
-        let ts = u32::from_le_bytes([e[4], e[5], e[6], e[7]]);
+        let d = le_u32(e, 0);
+        let ts = le_u32(e, 4);
         used += 1;
         if d & 1 == 0 {
             invalid += 1;
@@ -242,16 +234,11 @@ fn decode_polarity(
     Ok((used, made, invalid))
 }
 
-#[inline(always)]
-fn le32(e: &[u8], at: usize) -> u32 {
-    u32::from_le_bytes([e[at], e[at + 1], e[at + 2], e[at + 3]])
-}
-
 /// The common case, in two passes: if every event of `data` is valid and on the sensor, appends them all and
 /// returns true; otherwise appends nothing and returns false (the caller decodes event by event).
 fn decode_plain(data: &[u8], base: i64, w: u32, h: u32, out: &mut EventBatch) -> bool {
     let bad = data.chunks_exact(8).fold(false, |bad, e| {
-        let d = le32(e, 0);
+        let d = le_u32(e, 0);
         bad | (d & 1 == 0) | (d >> 17 >= w) | ((d >> 2) & 0x7FFF >= h)
     });
     if bad {
@@ -259,11 +246,11 @@ fn decode_plain(data: &[u8], base: i64, w: u32, h: u32, out: &mut EventBatch) ->
     }
     out.t.extend(
         data.chunks_exact(8)
-            .map(|e| base.wrapping_add((le32(e, 4) & 0x7FFF_FFFF) as i64)),
+            .map(|e| base.wrapping_add((le_u32(e, 4) & 0x7FFF_FFFF) as i64)),
     );
-    out.x.extend(data.chunks_exact(8).map(|e| (le32(e, 0) >> 17) as u16));
+    out.x.extend(data.chunks_exact(8).map(|e| (le_u32(e, 0) >> 17) as u16));
     out.y
-        .extend(data.chunks_exact(8).map(|e| ((le32(e, 0) >> 2) & 0x7FFF) as u16));
+        .extend(data.chunks_exact(8).map(|e| ((le_u32(e, 0) >> 2) & 0x7FFF) as u16));
     out.p.extend(data.chunks_exact(8).map(|e| e[0] & 2 != 0));
     true
 }
@@ -356,7 +343,7 @@ impl Aedat3Source {
         let data = self.s.available();
         let n = ((data.len() / 8) as u64).min(events) as usize;
         for e in data[..n * 8].chunks_exact(8) {
-            let d = u32::from_le_bytes([e[0], e[1], e[2], e[3]]);
+            let d = le_u32(e, 0);
             if d & 1 == 0 {
                 continue;
             }
@@ -486,9 +473,7 @@ impl EventSource for Aedat3Source {
 
 /// Streaming AEDAT 3.1 writer.
 struct Aedat3Sink {
-    file: AtomicFile,
-    path: PathBuf,
-    buf: Vec<u8>,
+    out: SinkFile,
     w: u32,
     h: u32,
     /// Where the open packet's header sits in `buf`, its event count and overflow counter.
@@ -515,12 +500,10 @@ pub fn create(path: &Path, info: &StreamInfo, opts: &SinkOptions) -> Result<Box<
         head.push_str("\r\n");
     }
     head.push_str("#!END-HEADER\r\n");
-    let mut file = AtomicFile::create(path, &opts.outputs)?;
-    file.write_all(head.as_bytes()).at(path)?;
+    let mut out = SinkFile::create(path, &opts.outputs, WRITE_CHUNK + MAX_PACKET_EVENTS * 8 + PACKET_HEADER)?;
+    out.buf.extend_from_slice(head.as_bytes());
     Ok(Box::new(Aedat3Sink {
-        file,
-        path: path.to_path_buf(),
-        buf: Vec::with_capacity(WRITE_CHUNK + MAX_PACKET_EVENTS * 8 + PACKET_HEADER),
+        out,
         w: info.width as u32,
         h: info.height as u32,
         packet: None,
@@ -564,14 +547,8 @@ impl Aedat3Sink {
             for f in [16, 20, 24] {
                 h[f..f + 4].copy_from_slice(&(n as i32).to_le_bytes());
             }
-            self.buf[at..at + PACKET_HEADER].copy_from_slice(&h);
+            self.out.buf[at..at + PACKET_HEADER].copy_from_slice(&h);
         }
-    }
-
-    fn flush(&mut self) -> Result<()> {
-        self.file.write_all(&self.buf).at(&self.path)?;
-        self.buf.clear();
-        Ok(())
     }
 }
 
@@ -597,19 +574,17 @@ impl EventSink for Aedat3Sink {
                 Some((_, count, o)) if o == overflow && (count as usize) < MAX_PACKET_EVENTS => count,
                 _ => {
                     self.close_packet();
-                    if self.buf.len() >= WRITE_CHUNK {
-                        self.flush()?;
-                    }
-                    self.packet = Some((self.buf.len(), 0, overflow));
-                    self.buf.extend_from_slice(&[0u8; PACKET_HEADER]);
+                    self.out.flush_if_full()?;
+                    self.packet = Some((self.out.buf.len(), 0, overflow));
+                    self.out.buf.extend_from_slice(&[0u8; PACKET_HEADER]);
                     0
                 }
             };
             // A run of events with this overflow counter, on the sensor, up to the packet's room; event i
             // qualifies, so the run is never empty.
             let end = n.min(i + (MAX_PACKET_EVENTS - count as usize));
-            let old = self.buf.len();
-            self.buf.resize(old + (end - i) * 8, 0);
+            let old = self.out.buf.len();
+            self.out.buf.resize(old + (end - i) * 8, 0);
             let (w, h) = (self.w, self.h);
             let mut done = 0;
             let events = batch.t[i..end]
@@ -617,7 +592,7 @@ impl EventSink for Aedat3Sink {
                 .zip(&batch.x[i..end])
                 .zip(&batch.y[i..end])
                 .zip(&batch.p[i..end]);
-            for ((((&t, &x), &y), &p), o) in events.zip(self.buf[old..].chunks_exact_mut(8)) {
+            for ((((&t, &x), &y), &p), o) in events.zip(self.out.buf[old..].chunks_exact_mut(8)) {
                 let (x, y) = (x as u32, y as u32);
                 if x >= w || y >= h || t >> 31 != overflow as i64 {
                     break;
@@ -628,7 +603,7 @@ impl EventSink for Aedat3Sink {
                 o.copy_from_slice(&record.to_le_bytes());
                 done += 1;
             }
-            self.buf.truncate(old + done * 8);
+            self.out.buf.truncate(old + done * 8);
             if let Some((_, c, _)) = &mut self.packet {
                 *c += done as u32;
             }
@@ -639,15 +614,16 @@ impl EventSink for Aedat3Sink {
 
     fn finish(mut self: Box<Self>) -> Result<()> {
         self.close_packet();
-        self.flush()?;
-        self.file.commit()
+        self.out.finish()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::formats::{create_sink, open_input, read_all};
+    use crate::formats::test_support::{read_in_batches, split_at, write_as};
+    use crate::formats::Format;
+    use crate::formats::{open_input, read_all};
     use crate::sensor::Cfa;
     use proptest::prelude::*;
 
@@ -797,19 +773,6 @@ mod tests {
         assert_eq!(src(header("Mystery"), &opts).unwrap().info().width, 10);
     }
 
-    fn write(path: &Path, info: &StreamInfo, batches: &[EventBatch]) -> Result<()> {
-        let opts = SinkOptions {
-            format: Some("aedat3".parse().unwrap()),
-            compression: None,
-            ..Default::default()
-        };
-        let mut sink = create_sink(path, &opts, info)?;
-        for b in batches {
-            sink.write_batch(b)?;
-        }
-        sink.finish()
-    }
-
     #[test]
     fn writer_bytes_follow_the_spec() {
         let dir = tempfile::tempdir().unwrap();
@@ -821,7 +784,7 @@ mod tests {
             y: vec![259, 1],
             p: vec![true, false],
         };
-        write(&path, &info, &[b]).unwrap();
+        write_as(&path, Format::Aedat3, &info, &[b]).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         assert!(text.starts_with("#!AER-DAT3.1\r\n#Format: RAW\r\n#Source 1: DAVIS346B\r\n#Start-Time: "));
@@ -856,7 +819,7 @@ mod tests {
             y: (0..n).map(|i| (i % 260) as u16).collect(),
             p: (0..n).map(|i| i % 2 == 0).collect(),
         };
-        write(&path, &info, &[ev]).unwrap();
+        write_as(&path, Format::Aedat3, &info, &[ev]).unwrap();
         let written = std::fs::read(&path).unwrap();
         // Every packet kind the reader handles.
         let mut mixed = header("DAVIS240C");
@@ -927,24 +890,12 @@ mod tests {
             let dir = tempfile::tempdir().unwrap();
             let path = dir.path().join("p.aedat");
             cuts.sort_unstable();
-            let mut batches = Vec::new();
-            let mut from = 0;
-            for c in cuts.into_iter().chain([events.len()]) {
-                batches.push(events.slice(from..c));
-                from = c;
-            }
-            write(&path, &info, &batches).unwrap();
+            write_as(&path, Format::Aedat3, &info, &split_at(&events, &cuts)).unwrap();
             let mut s = crate::formats::open_source(&path, &SourceOptions::default()).unwrap();
             let mut want = info.clone();
             want.sensor_name = info.sensor_name.clone();
             prop_assert_eq!(s.info(), &want);
-            let mut back = EventBatch::default();
-            loop {
-                let n = s.read_batch(&mut back, max).unwrap();
-                prop_assert!(n <= max);
-                if n == 0 { break; }
-            }
-            prop_assert_eq!(&back, &events);
+            prop_assert_eq!(&read_in_batches(s.as_mut(), max), &events);
             prop_assert_eq!(s.extras(), Extras::default());
         }
     }

@@ -17,32 +17,51 @@
 //! `render`, `reconstruct` and `filter`), so a claim that passes its own bound can still be refused with
 //! an [`Error::Limit`] naming the file, the place and the size. `--memory-limit` sets the budget.
 //!
+//! The `MAX_*` constants are of three kinds. Format limits, which the bytes themselves impose: sensor
+//! sides (`MAX_SIDE` of DAT, EVT 2.0/3.0 and the AEDAT 4 writer, from their coordinate widths), time
+//! steps (`MAX_BACK`, `MAX_STEP`, `MAX_GAP`), AEDAT 3.1's `MAX_PACKET_EVENTS` and deflate's
+//! `MAX_DEFLATE_RATIO`. Walk and count bounds, which stop loops rather than allocations (`MAX_RANK`,
+//! `MAX_DEPTH`, `MAX_BTREE_DEPTH`, `MAX_NODES`, `MAX_HEADER_BLOCKS`, `MAX_MEMBERS`, `MAX_STREAMS`,
+//! `MAX_SPLITS`; `MAX_PER_CALL` is the events one decode call handles). And
+//! per-value plausibility bounds on sizes a file claims (headers, lines, metadata blocks, packets,
+//! chunks, tables, the zip central directory), which the budget also covers: they stay because a
+//! compressed payload can claim far less than it inflates to (the AEDAT 4 decompression-bomb test
+//! inflates 600 MiB of zeros from under 1 MiB), and a bound far below the budget refuses it before the
+//! work, not after.
+//!
 //! Adding a format: one new file here with an `open` function returning a `Box<dyn EventSource>` and/or a
 //! `create` function returning a `Box<dyn EventSink>`, and one variant of [`Format`] (format.rs): the
 //! compiler then points at every `match` that must say what the new format does (its name, extensions,
 //! signatures, and [`create_sink`] / [`open_input`]).
 
-pub mod aedat2;
-pub mod aedat3;
-pub mod aedat4;
-pub mod compression;
-pub mod convert;
-pub mod counting;
-pub mod dat;
-pub mod evt2;
-pub mod evt3;
-pub mod format;
+// One private module per format (the public API is what this module re-exports: the traits, options,
+// `open_source`/`create_sink`, `Format` and `Compression`); `npy` stays public for its header parser and
+// writer, which `chromadvs::io::npy` shares, `fuzzing` for the fuzzer example, and `ros` until its
+// message writer loses an unused method (`Wr::u16`, which a private module would flag).
+pub(crate) mod aedat2;
+pub(crate) mod aedat3;
+pub(crate) mod aedat4;
+mod compression;
+mod convert;
+mod counting;
+pub(crate) mod dat;
+pub(crate) mod evt2;
+pub(crate) mod evt3;
+mod format;
+#[doc(hidden)]
 pub mod fuzzing;
-pub mod hdf5;
+pub(crate) mod hdf5;
 pub mod npy;
-pub mod prophesee;
+pub(crate) mod prophesee;
 pub mod ros;
-pub mod side;
-pub mod summary;
-pub mod text;
+mod side;
+mod summary;
+pub(crate) mod text;
 
 #[cfg(test)]
 mod robustness_tests;
+#[cfg(test)]
+pub(crate) mod test_support;
 
 use crate::error::{Error, ErrorKind, Result, ResultExt};
 use crate::event::ApsFrame;

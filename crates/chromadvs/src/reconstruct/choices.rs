@@ -48,52 +48,52 @@ impl Spelling {
 /// `cutoff_hz`, log units for the thresholds.
 #[derive(Default)]
 pub struct ReconstructChoices {
-    /// `naive`, `poisson`, `complementary` or `learned` (default: [`Method::blind_default`]).
+    /// `--method`: naive, poisson, complementary or learned (default: [`Method::blind_default`]).
     pub method: Option<String>,
-    /// Frame bin length, ms.
+    /// `--bin-ms`: bin length, ms, one output frame per bin.
     pub bin_ms: Option<f64>,
-    /// One output frame at each of these times.
+    /// `--frame-times`: one output frame at each of these times, s, instead of bins.
     pub frame_times: Option<FrameTimes>,
-    /// First event time to use, s.
+    /// `--start`: time of the initial frame, s.
     pub start_s: Option<f64>,
-    /// Last event time to use, s.
+    /// `--end`: reconstruct up to this time, s.
     pub end_s: Option<f64>,
-    /// Initial frame ([`InitSpec::parse`]).
+    /// `--init`: white, gray, aps or a file (a `.npy` log mosaic or an image) ([`InitSpec::parse`]).
     pub init: Option<String>,
-    /// `paper`, `none`, ... ([`WhiteBalance::parse`]).
+    /// `--white-balance`: paper, grey-world or none ([`WhiteBalance::parse`]).
     pub white_balance: Option<String>,
-    /// Demosaicing method ([`DemosaicMethod::parse`]).
+    /// `--demosaic`: bilinear, malvar or rgbw ([`DemosaicMethod::parse`]).
     pub demosaic: Option<String>,
-    /// `undo` (default) or `keep` the crosstalk.
+    /// `--crosstalk`: undo (default) or keep the sensor model's channel crosstalk.
     pub crosstalk: Option<String>,
     /// A colour-correction matrix was given (the front end reads it into
     /// [`ReconstructOptions::ccm`]).
     pub ccm_given: bool,
-    /// Complementary filter cut-off, Hz.
+    /// `--cutoff-hz`: complementary filter cutoff frequency, Hz.
     pub cutoff_hz: Option<f64>,
-    /// Complementary filter anchor ([`Anchor::parse`]).
+    /// `--anchor`: what the complementary filter relaxes towards: median, init or frames.
     pub anchor: Option<String>,
-    /// Event denoising before reconstruction (default: no filter).
+    /// `--denoise` and its options: event denoising before reconstruction (default: no filter).
     pub denoise: Option<DenoiseOptions>,
-    /// Poisson solver iterations.
+    /// `--iterations`: Poisson solve / re-derive / blend rounds.
     pub iterations: Option<usize>,
-    /// Poisson blend weight.
+    /// `--blend`: Poisson weight of the re-derived gradient against the noisy one, 0..1.
     pub blend: Option<f64>,
-    /// Poisson screening weight.
+    /// `--screen`: screening weight λ of the screened Poisson equation.
     pub screen: Option<f64>,
-    /// Poisson gradient shrinkage.
+    /// `--shrink`: Poisson soft threshold of the gradient cleaning, in thresholds.
     pub shrink: Option<f64>,
-    /// Poisson support window, ms (0 = off).
+    /// `--support-ms`: Poisson support window of the time-surface noise test, ms (0 = off).
     pub support_ms: Option<f64>,
-    /// Estimate the thresholds from the events (a first pass).
+    /// `--auto-thresholds`: balance ON and OFF per pixel so its net change is zero.
     pub auto_thresholds: bool,
-    /// Balance between ON and OFF thresholds for `auto_thresholds`.
+    /// `--balance`: manual correction factor on θ_OFF.
     pub balance: Option<f64>,
-    /// The sensor model for files that do not record one.
+    /// `--sensor`: the sensor model for what the event file does not record.
     pub sensor: Option<Sensor>,
-    /// ON threshold for files that do not record one, log units.
+    /// `--theta-on`: ON threshold for files that do not record one, log units.
     pub theta_on: Option<f64>,
-    /// OFF threshold for files that do not record one, log units.
+    /// `--theta-off`: OFF threshold for files that do not record one, log units.
     pub theta_off: Option<f64>,
 }
 
