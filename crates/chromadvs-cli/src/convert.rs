@@ -59,6 +59,10 @@ pub struct ConvertArgs {
     /// ROS bag / MCAP topic to read (default: the one event topic).
     #[arg(long, value_name = "NAME")]
     topic: Option<String>,
+    /// ROS bag / MCAP `sensor_msgs/Image` topic read as APS frames (default: the one image topic; `none`:
+    /// no frames).
+    #[arg(long, value_name = "NAME")]
+    frames_topic: Option<String>,
     /// Compression where the output format has a choice: aedat4 lz4|zstd|none; h5 gzip|none|blosc-zstd.
     #[arg(long, value_name = "C")]
     compression: Option<String>,
@@ -85,6 +89,7 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
             sensor_size,
             limits: crate::budget(),
             topic: args.topic.clone(),
+            frames_topic: args.frames_topic.clone(),
             ..Default::default()
         }
         .assume_sensor(sensor.as_ref()),

@@ -42,6 +42,10 @@ pub struct InfoArgs {
     /// ROS bag / MCAP topic to read (default: the one event topic).
     #[arg(long, value_name = "NAME")]
     topic: Option<String>,
+    /// ROS bag / MCAP `sensor_msgs/Image` topic read as APS frames (default: the one image topic; `none`:
+    /// no frames).
+    #[arg(long, value_name = "NAME")]
+    frames_topic: Option<String>,
 }
 
 pub fn run(args: InfoArgs) -> Result<(), CliError> {
@@ -54,6 +58,7 @@ pub fn run(args: InfoArgs) -> Result<(), CliError> {
             .transpose()?,
         limits: crate::budget(),
         topic: args.topic.clone(),
+        frames_topic: args.frames_topic.clone(),
         ..Default::default()
     }
     .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref());

@@ -203,6 +203,10 @@ pub struct ReconstructArgs {
     /// ROS bag / MCAP topic to read (default: the one event topic).
     #[arg(long, value_name = "NAME")]
     topic: Option<String>,
+    /// ROS bag / MCAP `sensor_msgs/Image` topic read as APS frames (default: the one image topic; `none`:
+    /// no frames).
+    #[arg(long, value_name = "NAME")]
+    frames_topic: Option<String>,
 
     /// GIF / video playback rate, frames/s [default: real time, at most 50].
     #[arg(long, value_name = "F")]
@@ -333,6 +337,7 @@ impl ReconstructArgs {
                 cfa: sensor.map(|s| s.cfa),
                 limits: crate::budget(),
                 topic: self.topic.clone(),
+                frames_topic: self.frames_topic.clone(),
                 ..Default::default()
             },
             playback_fps: self.playback_fps,

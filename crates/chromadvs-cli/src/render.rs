@@ -116,6 +116,8 @@ pub fn run(args: RenderArgs) -> Result<(), CliError> {
                 .transpose()?,
             limits: crate::budget(),
             topic: args.topic.clone(),
+            // Rendering uses events only: a file's image topics are not read.
+            frames_topic: Some("none".into()),
             ..Default::default()
         }
         .assume_sensor(args.sensor.as_deref().map(load_sensor).transpose()?.as_ref()),

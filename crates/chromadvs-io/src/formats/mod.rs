@@ -278,6 +278,9 @@ pub struct SourceOptions {
     pub limits: Limits,
     /// The topic to read from a ROS bag or MCAP file (`--topic`); by default the one event topic.
     pub topic: Option<String>,
+    /// The `sensor_msgs/Image` topic whose images a ROS bag or MCAP file gives as APS frames
+    /// (`--frames-topic`; `none` for no frames); by default the one image topic.
+    pub frames_topic: Option<String>,
 }
 
 impl SourceOptions {

@@ -121,6 +121,8 @@ pub fn summarize_source(path: &Path, src: &mut dyn EventSource) -> Result<FileSu
         if src.read_batch(&mut batch, 1 << 16)? == 0 {
             break;
         }
+        // Frames are counted in the extras; dropping them keeps memory bounded on long recordings.
+        drop(src.take_frames());
         for i in 0..batch.len() {
             let (t, x, y, p) = (batch.t[i], batch.x[i], batch.y[i], batch.p[i]);
             if s.t_first_us.is_none() {

@@ -409,7 +409,7 @@ impl Container for BagReader {
         &self.topics
     }
 
-    fn next(&mut self, want: usize) -> Result<Option<i64>> {
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>> {
         loop {
             while self.at < self.chunk.len() {
                 let c = &self.chunk;
@@ -446,11 +446,11 @@ impl Container for BagReader {
                         "a message on connection {conn}, which the index does not list"
                     )));
                 };
-                if t == want {
+                if want.contains(&t) {
                     let time = f.time("time").map_err(bad)?;
                     self.msg = d0..d0 + dl;
                     self.msg_at = at;
-                    return Ok(Some(time));
+                    return Ok(Some((t, time)));
                 }
             }
             // The next chunk holding a message of the topic.
@@ -459,7 +459,7 @@ impl Container for BagReader {
                 self.chunks[k]
                     .conns
                     .iter()
-                    .any(|&(c, n)| n > 0 && conn_topic.get(&c) == Some(&want))
+                    .any(|&(c, n)| n > 0 && conn_topic.get(&c).is_some_and(|t| want.contains(t)))
             });
             let Some(k) = k else {
                 self.chunk.clear();

@@ -197,7 +197,7 @@ impl McapReader {
             }
             None => {
                 // No summary: one pass for channels, counts and metadata.
-                while r.next(usize::MAX)?.is_some() {}
+                while r.next(&[])?.is_some() {}
                 r.counting = false;
             }
         }
@@ -298,7 +298,7 @@ impl McapReader {
         } else {
             // No statistics: count by one pass.
             self.end = start;
-            while self.next(usize::MAX)?.is_some() {}
+            while self.next(&[])?.is_some() {}
             self.counting = false;
         }
         for (off, n) in meta_at {
@@ -485,14 +485,14 @@ impl McapReader {
         Ok(())
     }
 
-    /// A Message record's body: Some(log time) when it is on topic `want`.
+    /// A Message record's body: Some((topic, log time)) when it is on one of the topics `want`.
     fn message_record(
         &mut self,
         body: std::ops::Range<usize>,
         inside: In,
-        want: usize,
+        want: &[usize],
         place: u64,
-    ) -> Result<Option<i64>> {
+    ) -> Result<Option<(usize, i64)>> {
         let buf = if inside == In::Chunk { &self.chunk } else { &self.single };
         let mut b = Body::new(&buf[body.clone()]);
         let bad = |p: String| Error::format(&self.path, format!("message at byte {place}"), p);
@@ -509,13 +509,13 @@ impl McapReader {
         if self.counting {
             self.topics[t].count += 1;
         }
-        if t != want {
+        if !want.contains(&t) {
             return Ok(None);
         }
         self.msg = data_start..body.end;
         self.msg_in = inside;
         self.msg_place = place;
-        Ok(Some(log.min(i64::MAX as u64) as i64))
+        Ok(Some((t, log.min(i64::MAX as u64) as i64)))
     }
 }
 
@@ -524,7 +524,7 @@ impl Container for McapReader {
         &self.topics
     }
 
-    fn next(&mut self, want: usize) -> Result<Option<i64>> {
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>> {
         loop {
             while self.at < self.chunk_end {
                 let at = self.at;

@@ -7,6 +7,8 @@
 //! - [`sqlite`]: a read-only SQLite table reader for rosbag2's `.db3`;
 //! - [`msgs`]: the event messages in ROS 1 and CDR serialisation, and `EventPacket`'s payload
 //!   encodings;
+//! - [`image`]: `sensor_msgs/Image` as APS frames (its encodings, and how colour and Bayer images map
+//!   onto a frame's raw mosaic);
 //! - this file: [`RosSource`], which turns one topic's messages into [`EventBatch`]es, the topic choice,
 //!   and our own metadata.
 //!
@@ -20,12 +22,19 @@
 //! message (see [`msgs`]) is read, and a file with none or several is an error listing every topic with its
 //! type. [`EventSource::topics`] lists every topic with its type and message count (`info`).
 //!
+//! Frames: the images of one `sensor_msgs/Image` topic become APS frames ([`EventSource::take_frames`],
+//! see [`image`]), read in file order between the events, so `reconstruct --init aps` anchors on them
+//! as on an AEDAT 4 file's frames. `--frames-topic` ([`SourceOptions::frames_topic`]) names the topic
+//! (`none`: no frames); without it the one image topic is read, and a file with several is an error
+//! listing them. Images in encodings [`image`] does not read are counted as skipped.
+//!
 //! Sensor: the size is the first message's `width` × `height` (`--sensor-size` overrides it, and is needed
 //! when a driver leaves them 0). Bags record no CFA or thresholds: `--sensor` gives them, except in files
 //! chromadvs wrote, which carry [`StreamInfo`]'s fields as `chromadvs_*` connection header fields (ROS 1)
 //! or a `chromadvs` metadata record (MCAP), read back here ([`META_PREFIX`]).
 
 pub mod bag;
+pub mod image;
 pub mod mcap;
 pub mod msgs;
 pub mod sqlite;
@@ -34,7 +43,7 @@ use super::{
     apply_overrides, check_side_of, off_sensor, EventSource, Extras, Format, Input, SourceOptions, StreamInfo,
 };
 use crate::error::{Error, Result};
-use crate::event::EventBatch;
+use crate::event::{ApsFrame, EventBatch};
 use crate::limits::Limits;
 use crate::sensor::Cfa;
 use msgs::{ArrayHead, CmpState, Encoding, EventLayout, MsgKind, PacketHead, Ser};
@@ -78,9 +87,9 @@ pub struct TopicSummary {
 pub trait Container: Send {
     /// Every topic.
     fn topics(&self) -> &[Topic];
-    /// Moves to the next message of topic `want` (an index into [`Container::topics`]); returns its log
-    /// time, ns, or None at the end.
-    fn next(&mut self, want: usize) -> Result<Option<i64>>;
+    /// Moves to the next message of the topics `want` (indices into [`Container::topics`]); returns its
+    /// topic and log time, ns, or None at the end.
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>>;
     /// The bytes of the current message.
     fn message(&self) -> &[u8];
     /// Where the current message is, for messages (e.g. `chunk at byte 4109, message at byte 812`).
@@ -236,6 +245,54 @@ fn choose_topic(path: &Path, topics: &[Topic], wanted: Option<&str>) -> Result<u
     }
 }
 
+/// The image topic to read frames from: `wanted` by name (`none`: no frames), else the one image topic.
+fn choose_frames_topic(path: &Path, topics: &[Topic], wanted: Option<&str>) -> Result<Option<usize>> {
+    let images: Vec<usize> = (0..topics.len())
+        .filter(|&i| image::is_image(&topics[i].msg_type))
+        .collect();
+    let list = || {
+        let items: Vec<String> = images
+            .iter()
+            .map(|&i| format!("{} ({} messages)", topics[i].name, topics[i].count))
+            .collect();
+        format!(
+            "image topics: {}",
+            if items.is_empty() {
+                "none".into()
+            } else {
+                items.join(", ")
+            }
+        )
+    };
+    match wanted {
+        Some("none") => Ok(None),
+        Some(w) => match images.iter().find(|&&i| topics[i].name == w) {
+            Some(&i) => Ok(Some(i)),
+            None => Err(Error::param(
+                "--frames-topic",
+                format!(
+                    "'{w}' is not a sensor_msgs/Image topic of {}; {} (or 'none')",
+                    path.display(),
+                    list()
+                ),
+            )),
+        },
+        None => match images.as_slice() {
+            [] => Ok(None),
+            [one] => Ok(Some(*one)),
+            _ => Err(Error::param(
+                "--frames-topic",
+                format!(
+                    "{} has {} image topics: pass --frames-topic NAME (or 'none'); {}",
+                    path.display(),
+                    images.len(),
+                    list()
+                ),
+            )),
+        },
+    }
+}
+
 /// How the current message is being decoded.
 enum Cur {
     /// A packet: its encoding, `time_base` in µs, and the next payload byte / the end.
@@ -275,12 +332,26 @@ pub struct RosSource {
     caer_wraps: i64,
     /// Encoding of the first packet (all packets of a topic must share it).
     encoding: Option<Encoding>,
+    /// The image topic read as APS frames, its serialisation, and how its images map onto frames.
+    frame_topic: Option<usize>,
+    frame_ser: Ser,
+    frame_map: image::FrameMapping,
+    /// Our files: an image's log time is its exposure end.
+    frame_end_is_log: bool,
+    /// Frames decoded and not yet taken, the bytes reserved for them, and the next frame's index.
+    frames: Vec<ApsFrame>,
+    frames_bytes: u64,
+    frame_index: u64,
+    limits: Limits,
+    /// Images skipped, by encoding.
+    images_skipped: Vec<(String, u64)>,
 }
 
 impl RosSource {
     /// Chooses the topic, reads its first message for the sensor size and builds the stream info.
     pub fn new(path: PathBuf, format: Format, c: Box<dyn Container>, opts: &SourceOptions) -> Result<RosSource> {
         let topic = choose_topic(&path, c.topics(), opts.topic.as_deref())?;
+        let frame_topic = choose_frames_topic(&path, c.topics(), opts.frames_topic.as_deref())?;
         let t = c.topics()[topic].clone();
         let kind = MsgKind::of(&t.msg_type).expect("chosen topics hold event messages");
         let layout = match kind {
@@ -308,14 +379,47 @@ impl RosSource {
             caer_last: 0,
             caer_wraps: 0,
             encoding: None,
+            frame_topic,
+            frame_ser: Ser::Ros1,
+            frame_map: image::FrameMapping {
+                cfa: Cfa::mono(),
+                bits16: None,
+            },
+            frame_end_is_log: false,
+            frames: Vec::new(),
+            frames_bytes: 0,
+            frame_index: 0,
+            limits: opts.limits.clone(),
+            images_skipped: Vec::new(),
         };
-        let (w, h) = match s.c.next(topic)? {
-            Some(_) => {
+        // The CFA first (it maps colour images onto frames, which may come before the first events).
+        let mut info = StreamInfo::mono(1, 1);
+        let has_cfa = read_meta(&path, &t.meta, &mut info)?;
+        let cfa = apply_overrides(info, opts, has_cfa).cfa;
+        if let Some(ft) = frame_topic {
+            let f = &s.c.topics()[ft];
+            s.frame_ser = f.ser;
+            let get = |k: &str| f.meta.iter().find(|(m, _)| m == k).map(|(_, v)| v.clone());
+            let bits16 = match get("aps_bits") {
+                Some(v) => Some(v.parse::<u32>().ok().filter(|b| (1..=16).contains(b)).ok_or_else(|| {
+                    Error::format(
+                        &path,
+                        format!("metadata {META_PREFIX}aps_bits"),
+                        format!("'{v}' is not a number of bits (1 to 16)"),
+                    )
+                })?),
+                None => None,
+            };
+            s.frame_end_is_log = get("aps_end").as_deref() == Some("log_time");
+            s.frame_map = image::FrameMapping { cfa, bits16 };
+        }
+        let (w, h) = match s.next_event_message()? {
+            true => {
                 let (cur, w, h) = s.parse_message()?;
                 s.first = Some(cur);
                 (w as usize, h as usize)
             }
-            None => (0, 0),
+            false => (0, 0),
         };
         let (w, h) = match (opts.sensor_size, w, h) {
             (Some(sz), _, _) => sz,
@@ -365,6 +469,44 @@ impl RosSource {
 
     fn err(&self, problem: impl Into<String>) -> Error {
         Error::format(&self.path, self.c.place(), problem)
+    }
+
+    /// Moves to the next message of the event topic, turning the images before it into frames; false
+    /// at the end.
+    fn next_event_message(&mut self) -> Result<bool> {
+        let want: Vec<usize> = std::iter::once(self.topic).chain(self.frame_topic).collect();
+        loop {
+            match self.c.next(&want)? {
+                None => return Ok(false),
+                Some((t, _)) if t == self.topic => return Ok(true),
+                Some((_, log_ns)) => self.read_image(log_ns)?,
+            }
+        }
+    }
+
+    /// The current message, an image logged at `log_ns`, as a frame.
+    fn read_image(&mut self, log_ns: i64) -> Result<()> {
+        let msg = self.c.message();
+        let h = image::image_head(msg, self.frame_ser).map_err(|p| self.err(p))?;
+        if image::PixelFormat::parse(&h.encoding).is_err() {
+            match self.images_skipped.iter_mut().find(|(e, _)| *e == h.encoding) {
+                Some((_, n)) => *n += 1,
+                None => self.images_skipped.push((h.encoding.clone(), 1)),
+            }
+            return Ok(());
+        }
+        let bytes = 2 * h.width as u64 * h.height as u64;
+        let what = || format!("{}: an image of {}x{} pixels", self.path.display(), h.width, h.height);
+        self.limits.reserve(bytes, what())?;
+        self.frames_bytes += bytes;
+        let mut f = image::to_frame(msg, &h, &self.frame_map).map_err(|p| self.err(p))?;
+        if self.frame_end_is_log {
+            f.t_end_us = log_ns.div_euclid(1000).max(f.t_start_us);
+        }
+        f.index = self.frame_index;
+        self.frame_index += 1;
+        self.frames.push(f);
+        Ok(())
     }
 
     /// Parses the current message's head: how to decode it, and its width and height.
@@ -417,9 +559,9 @@ impl RosSource {
                 if let Some(f) = self.first.take() {
                     self.cur = Some(f);
                 } else {
-                    match self.c.next(self.topic)? {
-                        None => return Ok(false),
-                        Some(_) => {
+                    match self.next_event_message()? {
+                        false => return Ok(false),
+                        true => {
                             let (cur, _, _) = self.parse_message()?;
                             self.cur = Some(cur);
                         }
@@ -721,9 +863,13 @@ impl EventSource for RosSource {
 
     fn extras(&self) -> Extras {
         let mut e = Extras {
+            frames: self.frame_index,
             triggers: self.triggers + self.evt3.as_ref().map_or(0, |d| d.triggers()),
             ..Extras::default()
         };
+        for (enc, n) in &self.images_skipped {
+            e.skip(&format!("images in encoding {enc} (not read)"), *n);
+        }
         if let Some(n) = self.evt3.as_ref().map(|d| d.skipped_words()).filter(|&n| n > 0) {
             e.skip("evt3 words other than events and triggers", n);
         }
@@ -731,11 +877,16 @@ impl EventSource for RosSource {
             e.skip("libcaer_cmp words of an unknown code", self.cmp.unknown);
         }
         for (i, t) in self.c.topics().iter().enumerate() {
-            if i != self.topic && t.count > 0 {
+            if i != self.topic && Some(i) != self.frame_topic && t.count > 0 {
                 e.skip(&format!("messages on {} ({})", t.name, t.msg_type), t.count);
             }
         }
         e
+    }
+
+    fn take_frames(&mut self) -> Vec<ApsFrame> {
+        self.limits.free(std::mem::take(&mut self.frames_bytes));
+        std::mem::take(&mut self.frames)
     }
 
     fn topics(&self) -> Vec<TopicSummary> {

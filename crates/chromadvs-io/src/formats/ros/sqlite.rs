@@ -523,8 +523,7 @@ impl Container for Rosbag2Reader {
         &self.topics
     }
 
-    fn next(&mut self, want: usize) -> Result<Option<i64>> {
-        let want_id = self.ids.get(want).copied();
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>> {
         while let Some((no, c)) = self.step()? {
             let (rowid, _, local, _) = self.leaf_cell(c)?;
             self.place = format!("messages row {rowid} (page {no})");
@@ -534,9 +533,13 @@ impl Container for Rosbag2Reader {
                 Some(Value::Int(t)) => Some(*t),
                 _ => None,
             };
-            if tid.is_none() || tid != want_id {
+            let Some(topic) = want
+                .iter()
+                .copied()
+                .find(|&w| tid.is_some() && self.ids.get(w).copied() == tid)
+            else {
                 continue;
-            }
+            };
             self.full_payload(c)?;
             let v = record(&self.msg).map_err(|p| self.err(&self.place, p))?;
             let time = match v.get(self.cols.1) {
@@ -547,7 +550,7 @@ impl Container for Rosbag2Reader {
                 Some(Value::Bytes(b)) => self.data = b.clone(),
                 _ => return Err(self.err(&self.place, "the data column is not a blob")),
             }
-            return Ok(Some(time));
+            return Ok(Some((topic, time)));
         }
         Ok(None)
     }
