@@ -1,6 +1,6 @@
 """Read a ROS 1 bag or an MCAP file with the pure-Python rosbags package and dump its events.
 
-Usage: ros_rosbags_read.py IN OUT.bin
+Usage: ros_rosbags_read.py IN OUT.bin [FRAMES.bin]
 
 IN is a ROS 1 bag (.bag, read with rosbags.rosbag1) or an MCAP file (.mcap, read with rosbags.rosbag2;
 its metadata records are read with the mcap package). The one topic's messages are decoded with rosbags'
@@ -11,7 +11,13 @@ is added when the file has it).
 
 OUT.bin gets one packed 13-byte record per event, in file order: t (uint64 LE, µs), x, y (uint16 LE),
 on (uint8). Prints a JSON line: n, width, height, topic, msgtype, messages, and meta (the `chromadvs`
-metadata record of an MCAP file, else {}).
+metadata record of an MCAP file, else {}); with a `sensor_msgs/Image` topic also images, image_topic,
+image_msgtype and encodings.
+
+FRAMES.bin, when given, gets each image of the one image topic, in file order, decoded here from the
+message fields (rows `step` bytes apart, 16-bit samples in the byte order `is_bigendian` gives): stamp
+(uint64 LE, ns), log time (uint64 LE, ns), width, height (uint32 LE), then one uint16 LE sample per pixel
+of the first channel, row-major (mono and Bayer images have one).
 """
 
 import json
@@ -53,6 +59,23 @@ def mcap_meta(path: str) -> dict:
     return {}
 
 
+def image_record(m, log_time: int) -> bytes:
+    """One FRAMES.bin record from a sensor_msgs/Image."""
+    wide = m.encoding.endswith("16")
+    size = 2 if wide else 1
+    channels = 3 if m.encoding.startswith(("rgb", "bgr")) else 1
+    if m.encoding.startswith(("rgba", "bgra")):
+        channels = 4
+    data = np.asarray(m.data, dtype=np.uint8)
+    rows = np.stack([data[y * m.step : y * m.step + m.width * channels * size] for y in range(m.height)])
+    if wide:
+        rows = rows.view(">u2" if m.is_bigendian else "<u2")
+    samples = rows.reshape(m.height, m.width, channels)[:, :, 0].astype("<u2")
+    stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+    head = np.array([stamp, log_time], dtype="<u8").tobytes() + np.array([m.width, m.height], dtype="<u4").tobytes()
+    return head + samples.tobytes()
+
+
 def main() -> None:
     from rosbags.typesys import Stores, get_typestore
 
@@ -72,12 +95,21 @@ def main() -> None:
     ts, xs, ys, ps = [], [], [], []
     payload = bytearray()
     width = height = 0
+    frames = bytearray()
+    images = 0
+    encodings = set()
     with Reader(Path(src)) as reader:
-        (conn,) = reader.connections
+        (conn,) = [c for c in reader.connections if not c.msgtype.endswith("/Image")]
         register(store, conn.msgtype, conn.msgdef.data)
+        image_conns = [c for c in reader.connections if c.msgtype.endswith("/Image")]
         messages = 0
-        for c, _, raw in reader.messages():
+        for c, log_time, raw in reader.messages():
             m = deserialize(raw, c.msgtype)
+            if c.msgtype.endswith("/Image"):
+                images += 1
+                encodings.add(m.encoding)
+                frames += image_record(m, log_time)
+                continue
             messages += 1
             width, height = m.width, m.height
             if c.msgtype.endswith("EventArray"):
@@ -108,6 +140,16 @@ def main() -> None:
             packed[name] = events[name]
         packed["t"] += int(meta.get("evt3_t0_us", "0"))
     packed.tofile(out)
+    extra = {}
+    if len(sys.argv) > 3:
+        Path(sys.argv[3]).write_bytes(bytes(frames))
+    if image_conns:
+        extra = {
+            "images": images,
+            "image_topic": image_conns[0].topic,
+            "image_msgtype": image_conns[0].msgtype,
+            "encodings": sorted(encodings),
+        }
     print(json.dumps({
         "n": int(len(packed)),
         "width": int(width),
@@ -116,6 +158,7 @@ def main() -> None:
         "msgtype": conn.msgtype,
         "messages": messages,
         "meta": meta,
+        **extra,
     }))
 
 

@@ -23,7 +23,9 @@
 //! The writer ([`BagSink`]) writes `dvs_msgs/EventArray` messages, the layout of ESIM, `rpg_dvs_ros` and
 //! the Color Event Camera Dataset, on one topic (`/dvs/events`), one message per time window (see
 //! [`BagSink`]), in uncompressed chunks with their index, so `rosbag` and `rosbags` read it with or
-//! without the index. Our metadata travels as `chromadvs_*` fields of the connection header.
+//! without the index. Our metadata travels as `chromadvs_*` fields of the connection header. APS frames,
+//! when the stream has them, go to a second connection, `sensor_msgs/Image` on `/dvs/image_raw` (CED's
+//! layout; see [`super::image`]), each after the events written before it.
 
 use super::msgs::Ser;
 use super::{Container, Held, Topic, META_PREFIX};
@@ -500,6 +502,8 @@ fn read_exact(input: &mut Input, buf: &mut [u8], pos: u64) -> Result<()> {
 
 /// Topic the writers put events on (rpg_dvs_ros' and ESIM's).
 pub const DVS_TOPIC: &str = "/dvs/events";
+/// Topic the writers put APS frames on (rpg_dvs_ros' and the Color Event Camera Dataset's).
+pub const IMAGE_TOPIC: &str = "/dvs/image_raw";
 /// Chunk size the writer aims at before compression (`rosbag record`'s default, 768 KiB).
 const CHUNK_BYTES: usize = 768 << 10;
 
@@ -623,7 +627,34 @@ enum Compression {
     Bz2,
 }
 
-/// Writes a ROS 1 bag of `dvs_msgs/EventArray` messages.
+/// A chunk written: position, start and end times, and (connection, messages) pairs.
+type Written = (u64, i64, i64, Vec<(u32, u32)>);
+
+/// One connection of the writer: its topic and connection header, whether the current chunk has its
+/// connection record, and its (time, offset) index and message count in the current chunk.
+struct Conn {
+    topic: &'static str,
+    header: Vec<u8>,
+    in_chunk: bool,
+    index: Vec<u8>,
+    count: u32,
+}
+
+impl Conn {
+    fn new(topic: &'static str, header: Vec<u8>) -> Conn {
+        Conn {
+            topic,
+            header,
+            in_chunk: false,
+            index: Vec::new(),
+            count: 0,
+        }
+    }
+}
+
+/// Writes a ROS 1 bag of `dvs_msgs/EventArray` messages on [`DVS_TOPIC`] and, when the stream has APS
+/// frames, `sensor_msgs/Image` messages on [`IMAGE_TOPIC`] (see [`super::image`]: the raw mosaic as a
+/// Bayer or mono image, stamped at the exposure start and logged at its end).
 pub struct BagSink {
     file: crate::io::atomic::AtomicFile,
     path: std::path::PathBuf,
@@ -635,17 +666,19 @@ pub struct BagSink {
     n: u32,
     last_t: i64,
     seq: u32,
-    /// The current chunk's records, its (time, offset) index and time span.
+    /// The current chunk's records, its messages and time span.
     chunk: Vec<u8>,
-    index: Vec<u8>,
     chunk_msgs: u32,
     span: (i64, i64),
     /// Bytes written so far.
     pos: u64,
-    /// (position, start, end, messages) per chunk written.
-    infos: Vec<(u64, i64, i64, u32)>,
-    conn_data: Vec<u8>,
-    wrote_conn: bool,
+    /// (position, start, end, (connection, messages) pairs) per chunk written.
+    infos: Vec<Written>,
+    /// Connection 0, the events; connection 1, the frames (made at the first frame).
+    conns: Vec<Conn>,
+    /// The frames' encoding and bits (all frames of a bag share them), and the next image's seq.
+    image_enc: Option<(String, u32)>,
+    image_seq: u32,
     scratch: Vec<u8>,
 }
 
@@ -667,7 +700,6 @@ pub fn create(
         return Err(Error::param("sensor size", "dvs_msgs/Event holds 16-bit coordinates"));
     }
     let mut file = crate::io::atomic::AtomicFile::create_seekable(path, &opts.outputs)?;
-    let mut conn = Vec::new();
     let meta: Vec<(String, String)> = super::write_meta(info)
         .into_iter()
         .map(|(k, v)| (format!("{META_PREFIX}{k}"), v))
@@ -683,7 +715,7 @@ pub fn create(
     for (k, v) in &meta {
         fields.push((k.as_str(), v.as_bytes()));
     }
-    conn.extend_from_slice(&record_header(&fields));
+    let conn = record_header(&fields);
     let mut head = MAGIC.to_vec();
     bag_header(&mut head, 0, 0, 0);
     use std::io::Write;
@@ -699,13 +731,13 @@ pub fn create(
         last_t: 0,
         seq: 0,
         chunk: Vec::with_capacity(CHUNK_BYTES + (1 << 16)),
-        index: Vec::new(),
         chunk_msgs: 0,
         span: (i64::MAX, i64::MIN),
         pos: head.len() as u64,
         infos: Vec::new(),
-        conn_data: conn,
-        wrote_conn: false,
+        conns: vec![Conn::new(DVS_TOPIC, conn)],
+        image_enc: None,
+        image_seq: 0,
         scratch: Vec::new(),
     }))
 }
@@ -726,16 +758,45 @@ fn bag_header(out: &mut Vec<u8>, index_pos: u64, conns: u32, chunks: u32) {
 }
 
 impl BagSink {
-    fn connection_record(&self, out: &mut Vec<u8>) {
+    fn connection_record(conn: u32, c: &Conn, out: &mut Vec<u8>) {
         push_record(
             out,
             &[
                 ("op", &[0x07]),
-                ("conn", &0u32.to_le_bytes()),
-                ("topic", DVS_TOPIC.as_bytes()),
+                ("conn", &conn.to_le_bytes()),
+                ("topic", c.topic.as_bytes()),
             ],
-            &self.conn_data,
+            &c.header,
         );
+    }
+
+    /// Puts a message record on connection `conn`, logged at `log_ns`, whose data is `parts` one after
+    /// the other, into the chunk (after the connection record, the first time in a chunk).
+    fn push_message(&mut self, conn: u32, log_ns: i64, parts: &[&[u8]]) -> Result<()> {
+        let c = &mut self.conns[conn as usize];
+        if !c.in_chunk {
+            Self::connection_record(conn, c, &mut self.chunk);
+            c.in_chunk = true;
+        }
+        let offset = self.chunk.len() as u32;
+        let time = time_field(log_ns);
+        let h = record_header(&[("op", &[0x02]), ("conn", &conn.to_le_bytes()), ("time", &time)]);
+        self.chunk.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        self.chunk.extend_from_slice(&h);
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        self.chunk.extend_from_slice(&(len as u32).to_le_bytes());
+        for p in parts {
+            self.chunk.extend_from_slice(p);
+        }
+        c.index.extend_from_slice(&time);
+        c.index.extend_from_slice(&offset.to_le_bytes());
+        c.count += 1;
+        self.chunk_msgs += 1;
+        self.span = (self.span.0.min(log_ns), self.span.1.max(log_ns));
+        if self.chunk.len() >= CHUNK_BYTES {
+            self.flush_chunk()?;
+        }
+        Ok(())
     }
 
     /// Ends the open message: its record into the chunk.
@@ -743,38 +804,19 @@ impl BagSink {
         if self.n == 0 {
             return Ok(());
         }
-        if !self.wrote_conn {
-            let mut c = std::mem::take(&mut self.chunk);
-            self.connection_record(&mut c);
-            self.chunk = c;
-            self.wrote_conn = true;
-        }
         let stamp = self.last_t * 1000;
-        let mut m = super::msgs::Wr::new(Ser::Ros1, 32 + self.events.len());
+        let mut m = super::msgs::Wr::new(Ser::Ros1, 32);
         m.header(self.seq, stamp);
         m.u32(self.info.height as u32);
         m.u32(self.info.width as u32);
         m.u32(self.n);
-        let offset = self.chunk.len() as u32;
-        let time = time_field(stamp);
-        let h = record_header(&[("op", &[0x02]), ("conn", &0u32.to_le_bytes()), ("time", &time)]);
-        self.chunk.extend_from_slice(&(h.len() as u32).to_le_bytes());
-        self.chunk.extend_from_slice(&h);
-        self.chunk
-            .extend_from_slice(&((m.b.len() + self.events.len()) as u32).to_le_bytes());
-        self.chunk.extend_from_slice(&m.b);
-        self.chunk.extend_from_slice(&self.events);
-        self.index.extend_from_slice(&time);
-        self.index.extend_from_slice(&offset.to_le_bytes());
-        self.chunk_msgs += 1;
-        self.span = (self.span.0.min(stamp), self.span.1.max(stamp));
-        self.seq = self.seq.wrapping_add(1);
+        let events = std::mem::take(&mut self.events);
+        let r = self.push_message(0, stamp, &[&m.b, &events]);
+        self.events = events;
         self.events.clear();
+        self.seq = self.seq.wrapping_add(1);
         self.n = 0;
-        if self.chunk.len() >= CHUNK_BYTES {
-            self.flush_chunk()?;
-        }
-        Ok(())
+        r
     }
 
     /// Writes the current chunk and its index record.
@@ -819,20 +861,28 @@ impl BagSink {
         }
         self.pos += (out.len() + data.len()) as u64;
         out.clear();
-        push_record(
-            &mut out,
-            &[
-                ("op", &[0x04]),
-                ("ver", &1u32.to_le_bytes()),
-                ("conn", &0u32.to_le_bytes()),
-                ("count", &self.chunk_msgs.to_le_bytes()),
-            ],
-            &self.index,
-        );
-        self.infos.push((chunk_pos, self.span.0, self.span.1, self.chunk_msgs));
+        let mut counts = Vec::new();
+        for (k, c) in self.conns.iter_mut().enumerate() {
+            if c.count > 0 {
+                push_record(
+                    &mut out,
+                    &[
+                        ("op", &[0x04]),
+                        ("ver", &1u32.to_le_bytes()),
+                        ("conn", &(k as u32).to_le_bytes()),
+                        ("count", &c.count.to_le_bytes()),
+                    ],
+                    &c.index,
+                );
+                counts.push((k as u32, c.count));
+            }
+            c.index.clear();
+            c.count = 0;
+            c.in_chunk = false;
+        }
+        self.infos.push((chunk_pos, self.span.0, self.span.1, counts));
         self.write(&out)?;
         self.chunk.clear();
-        self.index.clear();
         self.chunk_msgs = 0;
         self.span = (i64::MAX, i64::MIN);
         Ok(())
@@ -882,6 +932,48 @@ impl crate::formats::EventSink for BagSink {
         r
     }
 
+    fn write_aps_frame(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
+        super::image::check_frame(&self.path, f, &self.info, u32::MAX as i64, "ROS time (0 to 2^32 s)")?;
+        let (enc, bits) = match &self.image_enc {
+            Some(e) => e.clone(),
+            None => {
+                let enc = super::image::encoding_for(&self.info.cfa, f.bits);
+                let bits = f.bits.to_string();
+                let fields: Vec<(&str, &[u8])> = vec![
+                    ("topic", IMAGE_TOPIC.as_bytes()),
+                    ("type", super::image::IMAGE_TYPE.as_bytes()),
+                    ("md5sum", super::image::IMAGE_MD5.as_bytes()),
+                    ("message_definition", super::image::IMAGE_DEF.as_bytes()),
+                    ("callerid", b"/chromadvs"),
+                    ("latching", b"0"),
+                    ("chromadvs_aps_bits", bits.as_bytes()),
+                    ("chromadvs_aps_end", b"log_time"),
+                ];
+                self.conns.push(Conn::new(IMAGE_TOPIC, record_header(&fields)));
+                self.image_enc = Some((enc, f.bits));
+                self.image_enc.clone().expect("set")
+            }
+        };
+        if f.bits != bits {
+            return Err(Error::param(
+                "APS frame",
+                format!("{}-bit after {bits}-bit frames: a bag's frames share one depth", f.bits),
+            ));
+        }
+        // Events before the frame go out first, so the messages stay in the stream's order.
+        let mut w = std::mem::take(&mut self.windows);
+        let r = w.finish(|_, _| self.end_message());
+        self.windows = w;
+        r?;
+        let m = super::image::write_image(Ser::Ros1, self.image_seq, f, &enc);
+        self.image_seq = self.image_seq.wrapping_add(1);
+        self.push_message(1, f.t_end_us * 1000, &[&m])
+    }
+
+    fn supports_frames(&self) -> bool {
+        true
+    }
+
     fn finish(mut self: Box<Self>) -> Result<()> {
         let mut w = std::mem::take(&mut self.windows);
         w.finish(|_, _| self.end_message())?;
@@ -889,27 +981,31 @@ impl crate::formats::EventSink for BagSink {
         self.flush_chunk()?;
         let index_pos = self.pos;
         let mut out = Vec::new();
-        self.connection_record(&mut out);
-        for &(pos, start, end, count) in &self.infos {
-            let mut data = Vec::with_capacity(8);
-            data.extend_from_slice(&0u32.to_le_bytes());
-            data.extend_from_slice(&count.to_le_bytes());
+        for (k, c) in self.conns.iter().enumerate() {
+            Self::connection_record(k as u32, c, &mut out);
+        }
+        for (pos, start, end, counts) in &self.infos {
+            let mut data = Vec::with_capacity(8 * counts.len());
+            for (conn, n) in counts {
+                data.extend_from_slice(&conn.to_le_bytes());
+                data.extend_from_slice(&n.to_le_bytes());
+            }
             push_record(
                 &mut out,
                 &[
                     ("op", &[0x06]),
                     ("ver", &1u32.to_le_bytes()),
                     ("chunk_pos", &pos.to_le_bytes()),
-                    ("start_time", &time_field(start)),
-                    ("end_time", &time_field(end)),
-                    ("count", &1u32.to_le_bytes()),
+                    ("start_time", &time_field(*start)),
+                    ("end_time", &time_field(*end)),
+                    ("count", &(counts.len() as u32).to_le_bytes()),
                 ],
                 &data,
             );
         }
         self.write(&out)?;
         let mut head = Vec::new();
-        bag_header(&mut head, index_pos, 1, self.infos.len() as u32);
+        bag_header(&mut head, index_pos, self.conns.len() as u32, self.infos.len() as u32);
         use std::io::{Seek, Write};
         let path = self.path.clone();
         self.file

@@ -294,6 +294,51 @@ pub fn write_image(ser: Ser, seq: u32, f: &ApsFrame, encoding: &str) -> Vec<u8> 
     m.b
 }
 
+/// Checks a frame the writers are given: a positive size whose pixel count matches its values, at
+/// most 2^16 − 1 bits per sample, and exposure times a ROS time of `what` can hold (0 to `max_s` s),
+/// the end not before the start.
+pub fn check_frame(
+    path: &std::path::Path,
+    f: &ApsFrame,
+    info: &crate::formats::StreamInfo,
+    max_s: i64,
+    what: &str,
+) -> crate::error::Result<()> {
+    use crate::error::Error;
+    if f.width == 0 || f.height == 0 || f.values.len() != f.width * f.height || !(1..=16).contains(&f.bits) {
+        return Err(Error::param(
+            "APS frame",
+            format!(
+                "frame {}: {} values of {} bits for {}x{} pixels",
+                f.index,
+                f.values.len(),
+                f.bits,
+                f.width,
+                f.height
+            ),
+        ));
+    }
+    if (f.width, f.height) != (info.width, info.height) {
+        return Err(Error::param(
+            "APS frame",
+            format!(
+                "frame {} is {}x{} but the sensor is {}x{}",
+                f.index, f.width, f.height, info.width, info.height
+            ),
+        ));
+    }
+    if f.t_end_us < f.t_start_us {
+        return Err(Error::param(
+            "APS frame",
+            format!(
+                "frame {} ends ({} µs) before it starts ({} µs)",
+                f.index, f.t_end_us, f.t_start_us
+            ),
+        ));
+    }
+    super::check_ros_times(path, &[f.t_start_us, f.t_end_us], max_s, what)
+}
+
 /// `sensor_msgs/Image`'s ROS 1 definition (`gendeps --cat`).
 pub const IMAGE_DEF: &str = "Header header\n\
 uint32 height\n\

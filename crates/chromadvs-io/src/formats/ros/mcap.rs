@@ -28,6 +28,10 @@
 //! records whose buffers it sizes from the file's length fields itself, so the sizes could not be checked
 //! against the file and reserved from [`crate::limits::Limits`] before allocating, and its lz4 support
 //! binds the C liblz4. The records needed here are the ten above: the reader is about 500 lines.
+//!
+//! The writer ([`McapSink`]) puts the events on channel 1 and, when the stream has APS frames,
+//! `sensor_msgs/msg/Image` messages on channel 2 (`/dvs/image_raw`, see [`super::image`]), whose schema and
+//! channel records open the chunk of the first frame; each chunk has one message index per channel.
 
 use super::msgs::Ser;
 use super::{Container, Held, Topic};
@@ -649,6 +653,10 @@ enum Compression {
     Lz4,
 }
 
+/// A chunk index entry: (start, end, chunk offset, chunk length, message index length, compressed and
+/// uncompressed size), and the (channel, message index offset) pairs.
+type ChunkEntry = ([u64; 7], Vec<(u16, u64)>);
+
 /// Writes an MCAP file (profile `ros2`, CDR messages).
 pub struct McapSink {
     file: crate::io::atomic::AtomicFile,
@@ -664,16 +672,20 @@ pub struct McapSink {
     last_t: i64,
     evt3: Option<crate::formats::evt3::WordEncoder>,
     seq: u32,
-    /// The current chunk's records, its message index entries (log time, offset) and time span.
+    /// The current chunk's records, its message index entries (channel, log time, offset) and time span.
     chunk: Vec<u8>,
-    index: Vec<(u64, u64)>,
+    index: Vec<(u16, u64, u64)>,
     span: (u64, u64),
     pos: u64,
-    /// Chunk index entries: (start, end, chunk offset, chunk length, message index offset, its length,
-    /// compressed and uncompressed size).
-    chunks: Vec<[u64; 8]>,
-    messages: u64,
+    /// Chunk index entries: (start, end, chunk offset, chunk length, message index length, compressed
+    /// and uncompressed size) and the (channel, message index offset) pairs.
+    chunks: Vec<ChunkEntry>,
+    /// Messages per channel (1: events, 2: frames).
+    messages: [u64; 2],
     time_span: (u64, u64),
+    /// The frames' encoding and bits, once the first frame made channel 2, and the next image's seq.
+    image_enc: Option<(String, u32)>,
+    image_seq: u32,
     scratch: Vec<u8>,
 }
 
@@ -748,8 +760,10 @@ pub fn create(
         span: (u64::MAX, 0),
         pos: 0,
         chunks: Vec::new(),
-        messages: 0,
+        messages: [0; 2],
         time_span: (u64::MAX, 0),
+        image_enc: None,
+        image_seq: 0,
         scratch: Vec::new(),
     };
     let mut out = MAGIC.to_vec();
@@ -760,6 +774,21 @@ pub fn create(
     s.definitions(&mut out);
     s.write(&out)?;
     Ok(Box::new(s))
+}
+
+/// The Schema and Channel records of the frames (schema and channel 2).
+fn image_definitions(out: &mut Vec<u8>) {
+    let mut b = 2u16.to_le_bytes().to_vec();
+    put_str(&mut b, "sensor_msgs/msg/Image");
+    put_str(&mut b, "ros2msg");
+    put_str(&mut b, super::image::IMAGE_DEF_ROS2);
+    put_record(out, 0x03, &b);
+    let mut b = 2u16.to_le_bytes().to_vec();
+    b.extend_from_slice(&2u16.to_le_bytes());
+    put_str(&mut b, super::bag::IMAGE_TOPIC);
+    put_str(&mut b, "cdr");
+    b.extend_from_slice(&string_map(&[]));
+    put_record(out, 0x04, &b);
 }
 
 impl McapSink {
@@ -788,6 +817,9 @@ impl McapSink {
         put_str(&mut b, "cdr");
         b.extend_from_slice(&string_map(&[]));
         put_record(out, 0x04, &b);
+        if self.image_enc.is_some() {
+            image_definitions(out);
+        }
     }
 
     fn write(&mut self, b: &[u8]) -> Result<()> {
@@ -825,22 +857,33 @@ impl McapSink {
             }
         }
         let log = (self.last_t * 1000) as u64;
-        let offset = self.chunk.len() as u64;
-        let body_len = 22 + m.b.len() + self.payload.len();
-        self.chunk.push(0x05);
-        self.chunk.extend_from_slice(&(body_len as u64).to_le_bytes());
-        self.chunk.extend_from_slice(&1u16.to_le_bytes());
-        self.chunk.extend_from_slice(&self.seq.to_le_bytes());
-        self.chunk.extend_from_slice(&log.to_le_bytes());
-        self.chunk.extend_from_slice(&log.to_le_bytes());
-        self.chunk.extend_from_slice(&m.b);
-        self.chunk.extend_from_slice(&self.payload);
-        self.index.push((log, offset));
-        self.span = (self.span.0.min(log), self.span.1.max(log));
-        self.seq = self.seq.wrapping_add(1);
-        self.messages += 1;
+        let payload = std::mem::take(&mut self.payload);
+        let seq = self.seq;
+        let r = self.push_message(1, seq, log, &[&m.b, &payload]);
+        self.payload = payload;
         self.payload.clear();
+        self.seq = self.seq.wrapping_add(1);
         self.n = 0;
+        r
+    }
+
+    /// Puts a Message record on `channel` (1 or 2), logged and published at `log` ns, whose data is
+    /// `parts` one after the other, into the chunk.
+    fn push_message(&mut self, channel: u16, seq: u32, log: u64, parts: &[&[u8]]) -> Result<()> {
+        let offset = self.chunk.len() as u64;
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        self.chunk.push(0x05);
+        self.chunk.extend_from_slice(&((22 + len) as u64).to_le_bytes());
+        self.chunk.extend_from_slice(&channel.to_le_bytes());
+        self.chunk.extend_from_slice(&seq.to_le_bytes());
+        self.chunk.extend_from_slice(&log.to_le_bytes());
+        self.chunk.extend_from_slice(&log.to_le_bytes());
+        for p in parts {
+            self.chunk.extend_from_slice(p);
+        }
+        self.index.push((channel, log, offset));
+        self.span = (self.span.0.min(log), self.span.1.max(log));
+        self.messages[channel as usize - 1] += 1;
         if self.chunk.len() >= CHUNK_BYTES {
             self.flush_chunk()?;
         }
@@ -891,25 +934,40 @@ impl McapSink {
         let chunk_len = (out.len() + data.len()) as u64;
         self.pos += chunk_len;
         out.clear();
-        // The message index of channel 1.
-        let mut mi = 1u16.to_le_bytes().to_vec();
-        mi.extend_from_slice(&((self.index.len() * 16) as u32).to_le_bytes());
-        for &(t, o) in &self.index {
-            mi.extend_from_slice(&t.to_le_bytes());
-            mi.extend_from_slice(&o.to_le_bytes());
+        // A message index per channel with messages in the chunk.
+        let mut offsets = Vec::new();
+        for ch in [1u16, 2] {
+            let entries: Vec<(u64, u64)> = self
+                .index
+                .iter()
+                .filter(|e| e.0 == ch)
+                .map(|&(_, t, o)| (t, o))
+                .collect();
+            if entries.is_empty() {
+                continue;
+            }
+            offsets.push((ch, chunk_pos + chunk_len + out.len() as u64));
+            let mut mi = ch.to_le_bytes().to_vec();
+            mi.extend_from_slice(&((entries.len() * 16) as u32).to_le_bytes());
+            for (t, o) in entries {
+                mi.extend_from_slice(&t.to_le_bytes());
+                mi.extend_from_slice(&o.to_le_bytes());
+            }
+            put_record(&mut out, 0x07, &mi);
         }
-        put_record(&mut out, 0x07, &mi);
         let mi_len = out.len() as u64;
-        self.chunks.push([
-            self.span.0,
-            self.span.1,
-            chunk_pos,
-            chunk_len,
-            chunk_pos + chunk_len,
-            mi_len,
-            compressed,
-            self.chunk.len() as u64,
-        ]);
+        self.chunks.push((
+            [
+                self.span.0,
+                self.span.1,
+                chunk_pos,
+                chunk_len,
+                mi_len,
+                compressed,
+                self.chunk.len() as u64,
+            ],
+            offsets,
+        ));
         self.time_span = (self.time_span.0.min(self.span.0), self.time_span.1.max(self.span.1));
         self.write(&out)?;
         self.chunk.clear();
@@ -970,6 +1028,44 @@ impl crate::formats::EventSink for McapSink {
         r
     }
 
+    fn write_aps_frame(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
+        super::image::check_frame(&self.path, f, &self.info, i32::MAX as i64, "ROS 2 time (0 to 2^31 s)")?;
+        let (enc, bits) = match &self.image_enc {
+            Some(e) => e.clone(),
+            None => {
+                // Its schema and channel go into the chunk, before its first message.
+                let mut defs = Vec::new();
+                image_definitions(&mut defs);
+                self.chunk.extend_from_slice(&defs);
+                let e = (super::image::encoding_for(&self.info.cfa, f.bits), f.bits);
+                self.image_enc = Some(e.clone());
+                e
+            }
+        };
+        if f.bits != bits {
+            return Err(Error::param(
+                "APS frame",
+                format!(
+                    "{}-bit after {bits}-bit frames: an MCAP file's frames share one depth",
+                    f.bits
+                ),
+            ));
+        }
+        // Events before the frame go out first, so the messages stay in the stream's order.
+        let mut w = std::mem::take(&mut self.windows);
+        let r = w.finish(|_, _| self.end_message());
+        self.windows = w;
+        r?;
+        let m = super::image::write_image(Ser::Cdr, self.image_seq, f, &enc);
+        let seq = self.image_seq;
+        self.image_seq = self.image_seq.wrapping_add(1);
+        self.push_message(2, seq, (f.t_end_us * 1000) as u64, &[&m])
+    }
+
+    fn supports_frames(&self) -> bool {
+        true
+    }
+
     fn finish(mut self: Box<Self>) -> Result<()> {
         let mut w = std::mem::take(&mut self.windows);
         w.finish(|_, _| self.end_message())?;
@@ -978,6 +1074,10 @@ impl crate::formats::EventSink for McapSink {
         let mut meta = super::write_meta(&self.info);
         if let Some(e) = &self.evt3 {
             meta.push(("evt3_t0_us".into(), e.t0().to_string()));
+        }
+        if let Some((_, bits)) = &self.image_enc {
+            meta.push(("aps_bits".into(), bits.to_string()));
+            meta.push(("aps_end".into(), "log_time".into()));
         }
         let mut b = Vec::new();
         put_str(&mut b, META_NAME);
@@ -992,19 +1092,23 @@ impl crate::formats::EventSink for McapSink {
         let summary_start = self.pos;
         let mut out = Vec::new();
         self.definitions(&mut out);
+        let channels: u16 = if self.image_enc.is_some() { 2 } else { 1 };
+        let total: u64 = self.messages.iter().sum();
         let mut st = Vec::new();
-        st.extend_from_slice(&self.messages.to_le_bytes());
-        st.extend_from_slice(&1u16.to_le_bytes());
-        st.extend_from_slice(&1u32.to_le_bytes());
+        st.extend_from_slice(&total.to_le_bytes());
+        st.extend_from_slice(&channels.to_le_bytes());
+        st.extend_from_slice(&(channels as u32).to_le_bytes());
         st.extend_from_slice(&0u32.to_le_bytes());
         st.extend_from_slice(&1u32.to_le_bytes());
         st.extend_from_slice(&(self.chunks.len() as u32).to_le_bytes());
-        let (t0, t1) = if self.messages == 0 { (0, 0) } else { self.time_span };
+        let (t0, t1) = if total == 0 { (0, 0) } else { self.time_span };
         st.extend_from_slice(&t0.to_le_bytes());
         st.extend_from_slice(&t1.to_le_bytes());
-        st.extend_from_slice(&10u32.to_le_bytes());
-        st.extend_from_slice(&1u16.to_le_bytes());
-        st.extend_from_slice(&self.messages.to_le_bytes());
+        st.extend_from_slice(&(10 * channels as u32).to_le_bytes());
+        for ch in 1..=channels {
+            st.extend_from_slice(&ch.to_le_bytes());
+            st.extend_from_slice(&self.messages[ch as usize - 1].to_le_bytes());
+        }
         put_record(&mut out, 0x0B, &st);
         let mut mi = Vec::new();
         mi.extend_from_slice(&meta_at.to_le_bytes());
@@ -1016,18 +1120,20 @@ impl crate::formats::EventSink for McapSink {
             Compression::Zstd => "zstd",
             Compression::Lz4 => "lz4",
         };
-        for c in &self.chunks {
+        for (c, offsets) in &self.chunks {
             let mut b = Vec::new();
             for v in &c[..4] {
                 b.extend_from_slice(&v.to_le_bytes());
             }
-            b.extend_from_slice(&10u32.to_le_bytes());
-            b.extend_from_slice(&1u16.to_le_bytes());
+            b.extend_from_slice(&((10 * offsets.len()) as u32).to_le_bytes());
+            for (ch, off) in offsets {
+                b.extend_from_slice(&ch.to_le_bytes());
+                b.extend_from_slice(&off.to_le_bytes());
+            }
             b.extend_from_slice(&c[4].to_le_bytes());
-            b.extend_from_slice(&c[5].to_le_bytes());
             put_str(&mut b, cname);
+            b.extend_from_slice(&c[5].to_le_bytes());
             b.extend_from_slice(&c[6].to_le_bytes());
-            b.extend_from_slice(&c[7].to_le_bytes());
             put_record(&mut out, 0x08, &b);
         }
         let mut f = Vec::new();

@@ -289,3 +289,142 @@ fn writers_refuse_times_ros_cannot_hold() {
         );
     }
 }
+
+/// A 10-bit frame whose values follow the pixel position (so any shift, swap or stride error shows).
+fn aps_frame(t: i64, exposure: i64, bits: u32, w: usize, h: usize) -> crate::event::ApsFrame {
+    let max = (1u32 << bits) - 1;
+    crate::event::ApsFrame {
+        t_start_us: t,
+        t_end_us: t + exposure,
+        index: 0,
+        bits,
+        width: w,
+        height: h,
+        values: (0..w * h)
+            .map(|i| ((i as u32 * 7 + t as u32) % (max + 1)) as u16)
+            .collect(),
+    }
+}
+
+/// Frames written between batches come back equal (values, depth, exposure start and end, index), as
+/// the topic `/dvs/image_raw`, each delivered with the first event written after it, in every writer;
+/// `info`'s count is the extras' frames.
+#[test]
+fn writers_round_trip_frames_between_the_events() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let ev = stream(30_000, 346, 260, 1_000_000, 9);
+    let info = colour_info();
+    // Frames after events 0 (none before), 10,000 and 20,000, with 10 bits (16-bit Bayer) and 8 bits.
+    let cuts = [0usize, 10_000, 20_000, 30_000];
+    for bits in [10u32, 8] {
+        for (format, c) in [("bag", "none"), ("bag", "lz4"), ("mcap", "none"), ("mcap-dvs", "zstd")] {
+            let path = dir.path().join(format!(
+                "f_{bits}_{format}_{c}.{}",
+                if format == "bag" { "bag" } else { "mcap" }
+            ));
+            let f: crate::formats::Format = format.parse().unwrap();
+            let opts = SinkOptions {
+                format: Some(f),
+                compression: Some(crate::formats::Compression::parse(c, f).unwrap()),
+                ..Default::default()
+            };
+            let mut sink = create_sink(&path, &opts, &info).unwrap();
+            assert!(sink.supports_frames());
+            let mut frames = Vec::new();
+            for k in 0..3 {
+                sink.write_batch(&ev.slice(cuts[k]..cuts[k + 1])).unwrap();
+                let mut fr = aps_frame(ev.t[cuts[k + 1] - 1] - 5_000, 4_000, bits, 346, 260);
+                fr.index = k as u64;
+                sink.write_aps_frame(&fr).unwrap();
+                frames.push(fr);
+            }
+            sink.finish().unwrap();
+            let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+            let image = s.topics().into_iter().find(|t| t.name == "/dvs/image_raw").unwrap();
+            assert_eq!(image.messages, 3, "{format}");
+            assert!(image.msg_type.ends_with("Image"), "{}", image.msg_type);
+            // One event at a time: each frame comes with the first event after it.
+            let (mut back, mut got) = (crate::event::EventBatch::default(), Vec::new());
+            while s.read_batch(&mut back, 1).unwrap() == 1 {
+                for fr in s.take_frames() {
+                    got.push((back.len(), fr));
+                }
+            }
+            got.extend(s.take_frames().into_iter().map(|f| (back.len(), f)));
+            assert_eq!(back, ev, "{format} {c}");
+            let want: Vec<(usize, crate::event::ApsFrame)> = vec![
+                (10_001, frames[0].clone()),
+                (20_001, frames[1].clone()),
+                (30_000, frames[2].clone()),
+            ];
+            assert_eq!(got, want, "{format} {c} {bits}");
+            let e = s.extras();
+            assert_eq!(e.frames, 3);
+            assert!(e.skipped.is_empty(), "{:?}", e.skipped);
+            // --frames-topic none: the events alone, the images counted as skipped messages.
+            let none = SourceOptions {
+                frames_topic: Some("none".into()),
+                ..Default::default()
+            };
+            let mut s = open_source(&path, &none).unwrap();
+            assert_eq!(read_all(s.as_mut()).unwrap(), ev);
+            assert!(s.take_frames().is_empty());
+            assert_eq!(s.extras().frames, 0);
+        }
+    }
+}
+
+/// The frames' topic: the one image topic, by name, or none; several are an error listing them.
+#[test]
+fn frames_topic_choice() {
+    let p = std::path::Path::new("x.bag");
+    let mut topics = vec![
+        topic("/dvs/events", "dvs_msgs/EventArray", 7),
+        topic("/dvs/image_raw", "sensor_msgs/Image", 5),
+    ];
+    assert_eq!(super::choose_frames_topic(p, &topics, None).unwrap(), Some(1));
+    assert_eq!(super::choose_frames_topic(p, &topics, Some("none")).unwrap(), None);
+    assert_eq!(super::choose_frames_topic(p, &topics[..1], None).unwrap(), None);
+    topics.push(topic("/dvs/image_color", "sensor_msgs/msg/Image", 4));
+    let e = super::choose_frames_topic(p, &topics, None).unwrap_err().to_string();
+    assert!(e.contains("2 image topics: pass --frames-topic NAME"), "{e}");
+    assert!(
+        e.contains("/dvs/image_raw (5 messages), /dvs/image_color (4 messages)"),
+        "{e}"
+    );
+    assert_eq!(
+        super::choose_frames_topic(p, &topics, Some("/dvs/image_color")).unwrap(),
+        Some(2)
+    );
+    let e = super::choose_frames_topic(p, &topics, Some("/dvs/events"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("'/dvs/events' is not a sensor_msgs/Image topic"), "{e}");
+}
+
+/// Frames a ROS message or the sensor cannot hold are refused by name.
+#[test]
+fn writers_refuse_bad_frames() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    for file in ["a.bag", "b.mcap"] {
+        let mut sink = create_sink(&dir.path().join(file), &SinkOptions::default(), &colour_info()).unwrap();
+        let e = sink
+            .write_aps_frame(&aps_frame(0, 10, 10, 10, 10))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("is 10x10 but the sensor is 346x260"), "{e}");
+        let e = sink
+            .write_aps_frame(&aps_frame(-5, 10, 10, 346, 260))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t = -5 µs"), "{e}");
+        sink.write_aps_frame(&aps_frame(0, 10, 10, 346, 260)).unwrap();
+        let e = sink
+            .write_aps_frame(&aps_frame(100, 10, 8, 346, 260))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("8-bit after 10-bit frames"), "{e}");
+    }
+}
