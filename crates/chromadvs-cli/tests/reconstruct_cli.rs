@@ -393,3 +393,116 @@ fn gif_of_fine_bins_plays_in_real_time() {
     ]));
     assert_eq!(gif_frames(&slow), bins);
 }
+
+/// Issue 16's "done when": a colour reconstruction from a bag with APS frames. One colour DAVIS
+/// simulation with APS frames (50 frames/s for 0.3 s: 15 frames) is written as a ROS 1 bag and as AEDAT
+/// 4. `info` finds the 15 frames in the bag, on `/dvs/image_raw`. `reconstruct --init aps` from the bag
+/// that `convert` makes of the AEDAT 4 file (the same 8-bit frames at the same places in the stream)
+/// writes exactly the frames the AEDAT 4 file gives; from the simulator's own bag (its 10-bit frames,
+/// which AEDAT 4 rounds to 8 bits) it is at least as close to the truth, and far closer than without
+/// the frames.
+#[test]
+fn colour_reconstruction_from_a_bag_with_aps_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for out in ["sim.bag", "sim.aedat4"] {
+        ok(&run(&[
+            "simulate",
+            "stimulus:blobs",
+            "--sensor",
+            "davis346-color",
+            "--size",
+            "64x48",
+            "--duration",
+            "0.3",
+            "--aps-fps",
+            "50",
+            "--aps-exposure-us",
+            "5000",
+            "--seed",
+            "7",
+            "--save-frames",
+            s(&d.join(format!("truth-{out}"))),
+            "-o",
+            s(&d.join(out)),
+            "-q",
+        ]));
+    }
+    let truth = d.join("truth-sim.bag");
+    let o = run(&["info", s(&d.join("sim.bag")), "--json"]);
+    ok(&o);
+    let info: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(info["extras"]["frames"], 15, "{info}");
+    assert_eq!(info["cfa"], "RG/GB");
+    let image = info["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "/dvs/image_raw");
+    assert_eq!(image.unwrap()["messages"], 15, "{info}");
+    ok(&run(&[
+        "convert",
+        s(&d.join("sim.aedat4")),
+        s(&d.join("conv.bag")),
+        "-q",
+    ]));
+    let stamps = truth.join("timestamps.txt");
+    let mut scores = std::collections::HashMap::new();
+    for (input, aps) in [
+        ("sim.aedat4", true),
+        ("conv.bag", true),
+        ("sim.bag", true),
+        ("sim.bag", false),
+    ] {
+        let name = format!("rec-{}-{aps}", input.replace('.', "-"));
+        let rec = d.join(&name);
+        let summary = d.join(format!("{name}.json"));
+        let input = d.join(input);
+        let mut args = vec![
+            "reconstruct",
+            s(&input),
+            "-o",
+            s(&rec),
+            "--frame-times",
+            s(&stamps),
+        ];
+        args.extend(["--summary-json", s(&summary), "-q"]);
+        if aps {
+            args.extend(["--init", "aps"]);
+        }
+        ok(&run(&args));
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap();
+        assert_eq!(j["init"], if aps { "aps" } else { "gray" }, "{name}");
+        let o = run(&["eval", "--truth", s(&truth), "--recon", s(&rec), "--json", "-q"]);
+        ok(&o);
+        let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(e["overall"]["frames_matched"], 301, "{name}");
+        let score = |k: &str| e["overall"][k].as_f64().unwrap();
+        scores.insert(name, (score("psnr"), score("ssim"), score("delta_e00_mean")));
+    }
+    // The converted bag reconstructs to the very files the AEDAT 4 one does.
+    let (a, b) = (d.join("rec-sim-aedat4-true"), d.join("rec-conv-bag-true"));
+    for sub in [
+        "timestamps.txt",
+        "frames/000000.png",
+        "frames/000150.png",
+        "frames/000300.png",
+        "log/000300.npy",
+    ] {
+        assert!(
+            std::fs::read(a.join(sub)).unwrap() == std::fs::read(b.join(sub)).unwrap(),
+            "{sub} differs"
+        );
+    }
+    let ours = scores["rec-sim-bag-true"];
+    let aedat = scores["rec-sim-aedat4-true"];
+    let blind = scores["rec-sim-bag-false"];
+    assert!(
+        ours.0 >= aedat.0 - 0.05 && ours.1 >= aedat.1 - 0.005,
+        "{ours:?} vs {aedat:?}"
+    );
+    assert!(
+        ours.0 > blind.0 + 10.0 && ours.2 < blind.2 / 4.0,
+        "{ours:?} vs blind {blind:?}"
+    );
+}
