@@ -66,6 +66,10 @@ pub struct ConvertArgs {
     /// Compression where the output format has a choice: aedat4 lz4|zstd|none; h5 gzip|none|blosc-zstd.
     #[arg(long, value_name = "C")]
     compression: Option<String>,
+    /// ROS bag / MCAP output: events per message by time (33ms, 1000us) and/or count (5000ev), e.g.
+    /// 10ms,5000ev [default: 33.333ms, rpg_dvs_ros' 30 messages/s].
+    #[arg(long, value_name = "W")]
+    message_window: Option<String>,
     /// No progress bar and no summary (warnings about what was dropped are still printed).
     #[arg(short, long)]
     quiet: bool,
@@ -97,6 +101,11 @@ pub fn run(args: ConvertArgs) -> Result<(), CliError> {
             format: out_format,
             compression: crate::parse_compression(args.compression.as_deref(), &args.output, out_format)?,
             outputs: Outputs::new(args.overwrite),
+            message_split: args
+                .message_window
+                .as_deref()
+                .map(chromadvs::formats::ros::sink::MessageSplit::parse)
+                .transpose()?,
         },
         start_us: args.start_us,
         end_us: args.end_us,

@@ -161,6 +161,7 @@ pub fn run(args: FilterArgs) -> Result<(), CliError> {
             format: out_format,
             compression: crate::parse_compression(args.compression.as_deref(), &args.output, out_format)?,
             outputs: Outputs::new(args.overwrite),
+            ..Default::default()
         },
         denoise: args.filters.options(&args.method, "--method")?,
         labels: args.labels.clone(),

@@ -72,6 +72,11 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "C")]
     compression: Option<String>,
 
+    /// ROS bag / MCAP output: events per message by time (33ms, 1000us) and/or count (5000ev), e.g.
+    /// 10ms,5000ev [default: 33.333ms, rpg_dvs_ros' 30 messages/s].
+    #[arg(long, value_name = "W")]
+    message_window: Option<String>,
+
     /// Sensor preset (sdavis192, davis346-color, mono) or a sensor TOML file [default: sdavis192].
     #[arg(long, value_name = "NAME|FILE.toml")]
     sensor: Option<String>,
@@ -230,6 +235,7 @@ impl SimulateArgs {
             output: self.output.clone(),
             format: self.format.clone(),
             compression: self.compression.clone(),
+            message_window: self.message_window.clone(),
             sensor: self.sensor.clone(),
             qe: self.qe.clone(),
             ir_cut_nm: self.ir_cut,

@@ -45,6 +45,7 @@ fn write_ours(path: &Path, compression: &str) -> (StreamInfo, EventBatch, Vec<Ap
         ),
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, &info).unwrap();
     let mut from = 0;

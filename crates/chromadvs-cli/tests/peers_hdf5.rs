@@ -33,6 +33,7 @@ fn write(path: &Path, format: &str, compression: Option<&str>, info: &StreamInfo
         compression: compression.map(|c| chromadvs::formats::Compression::parse(c, format.parse().unwrap()).unwrap()),
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     // Odd batch sizes, so chunks fill across batches.

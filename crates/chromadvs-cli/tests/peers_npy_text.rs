@@ -21,6 +21,7 @@ fn write(path: &Path, compression: Option<&str>, info: &StreamInfo, events: &Eve
         }),
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     sink.write_batch(events).unwrap();

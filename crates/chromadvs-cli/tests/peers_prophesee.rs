@@ -51,6 +51,7 @@ fn write(path: &Path, format: &str, info: &StreamInfo, events: &EventBatch) {
         compression: None,
         // Tests write the same path more than once.
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     // Several batches, as a streaming producer would send them.

@@ -52,6 +52,7 @@ fn write(path: &Path, format: &str, compression: &str, info: &StreamInfo, events
         format: Some(format.parse().unwrap()),
         compression: Some(chromadvs::formats::Compression::parse(compression, format.parse().unwrap()).unwrap()),
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, info).unwrap();
     for c in (0..events.len()).step_by(4099) {

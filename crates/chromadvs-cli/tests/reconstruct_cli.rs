@@ -458,14 +458,7 @@ fn colour_reconstruction_from_a_bag_with_aps_frames() {
         let rec = d.join(&name);
         let summary = d.join(format!("{name}.json"));
         let input = d.join(input);
-        let mut args = vec![
-            "reconstruct",
-            s(&input),
-            "-o",
-            s(&rec),
-            "--frame-times",
-            s(&stamps),
-        ];
+        let mut args = vec!["reconstruct", s(&input), "-o", s(&rec), "--frame-times", s(&stamps)];
         args.extend(["--summary-json", s(&summary), "-q"]);
         if aps {
             args.extend(["--init", "aps"]);

@@ -199,6 +199,7 @@ pub fn write(
         format,
         compression,
         outputs: Outputs::new(overwrite),
+        ..Default::default()
     };
     py.allow_threads(|| -> chromadvs::Result<()> {
         let mut sink = formats::create_sink(&path, &opts, &info)?;

@@ -44,6 +44,7 @@ fn write(path: &Path, format: &str, batches: &[EventBatch]) {
         format: Some(format.parse().unwrap()),
         compression: None,
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, &info()).unwrap();
     for b in batches {

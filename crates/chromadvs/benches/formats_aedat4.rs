@@ -36,6 +36,7 @@ fn write(path: &Path, compression: &str, ev: &EventBatch) {
             chromadvs::formats::Compression::parse(compression, chromadvs::formats::Format::Aedat4).unwrap(),
         ),
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut sink = create_sink(path, &opts, &info()).unwrap();
     let mut batch = EventBatch::with_capacity(1 << 16);

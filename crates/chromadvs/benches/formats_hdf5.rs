@@ -74,6 +74,7 @@ fn bench(c: &mut Criterion) {
             format: Some(format.parse().unwrap()),
             compression: Some(chromadvs::formats::Compression::parse(compression, format.parse().unwrap()).unwrap()),
             outputs: chromadvs::io::output::Outputs::new(true),
+            message_split: None,
         };
         let path = dir.path().join(format!("{name}.h5"));
         let mut g = c.benchmark_group(format!("formats_{name}"));

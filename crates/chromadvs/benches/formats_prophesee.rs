@@ -39,6 +39,7 @@ fn write(path: &Path, format: &str, ev: &EventBatch) {
         format: Some(format.parse().unwrap()),
         compression: None,
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     // A fresh file each time, as a conversion writes one.
     let _ = std::fs::remove_file(path);

@@ -33,6 +33,7 @@ fn write(path: &Path, format: &str, ev: &EventBatch, info: &StreamInfo) {
         format: Some(format.parse().unwrap()),
         compression: None,
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     };
     let _ = std::fs::remove_file(path);
     let mut sink = create_sink(path, &opts, info).unwrap();

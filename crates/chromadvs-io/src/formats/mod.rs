@@ -308,6 +308,9 @@ pub struct SinkOptions {
     /// How the output file is written: may it replace an existing file, is it committed with the run's
     /// other outputs (see [`crate::io::output`]).
     pub outputs: Outputs,
+    /// How the ROS writers (bag, MCAP) cut events into messages (`--message-window`, parsed with
+    /// [`ros::sink::MessageSplit::parse`]); `None`: 1/30 s windows, as `rpg_dvs_ros`.
+    pub message_split: Option<ros::sink::MessageSplit>,
 }
 
 /// The format to write `path` in: `format` if given, else from the extension (see
@@ -321,6 +324,12 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
     let f = sink_format(path, opts.format)?;
     check_geometry(info)?;
     check_compression(f, opts.compression)?;
+    if opts.message_split.is_some() && !matches!(f, Format::Bag | Format::Mcap | Format::McapDvs) {
+        return Err(Error::param(
+            "--message-window",
+            format!("applies to ROS bag and MCAP outputs, not {}", f.name()),
+        ));
+    }
     Ok(match f {
         Format::Txt => Box::new(TextSink::create(path, info, &opts.outputs)?),
         Format::Csv => text::create_csv(path, info, &opts.outputs)?,

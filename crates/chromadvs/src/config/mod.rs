@@ -204,6 +204,9 @@ pub struct SimulateOptions {
     pub format: Option<String>,
     /// `--compression C`: for AEDAT 4 (`lz4`, `zstd`, `none`) and HDF5 (`gzip`, `none`, `blosc-zstd`).
     pub compression: Option<String>,
+    /// `--message-window W`: how ROS bag / MCAP outputs cut events into messages (`33ms`, `5000ev`,
+    /// `10ms,5000ev`; default 1/30 s, as `rpg_dvs_ros`).
+    pub message_window: Option<String>,
     /// `--sensor NAME|FILE.toml` (default [`DEFAULT_SENSOR`]).
     pub sensor: Option<String>,
     /// `--qe FILE`: QE curves CSV replacing the sensor's.
@@ -337,7 +340,7 @@ impl SimulateOptions {
     pub fn overlay(self, over: SimulateOptions) -> SimulateOptions {
         let base = self;
         overlay_fields!(base, over;
-            input, output, format, compression, sensor, qe, ir_cut_nm, illuminant, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
+            input, output, format, compression, message_window, sensor, qe, ir_cut_nm, illuminant, realism, theta_on, theta_off, sigma_theta, sigma_theta_on,
             sigma_theta_off, refractory_us, cutoff_hz, leak_hz, leak_spread_decades, shot_hz,
             hot_pixel_fraction, hot_pixel_hz, log_eps, input_gamma, seed, primaries_nm, fps, resize, resize_fit, size,
             duration, threads, save_frames, noise_labels, aps_fps, aps_exposure_us, aps_read_noise, aps_dir, quiet,
@@ -470,6 +473,11 @@ impl SimulateOptions {
             .compression
             .as_deref()
             .map(|c| Compression::parse(c, format))
+            .transpose()?;
+        let message_split = self
+            .message_window
+            .as_deref()
+            .map(formats::ros::sink::MessageSplit::parse)
             .transpose()?;
         if self.threads == Some(0) {
             return Err(Error::param("--threads", "0 (must be at least 1)"));
@@ -626,6 +634,7 @@ impl SimulateOptions {
             output,
             format,
             compression,
+            message_split,
             save_frames: self.save_frames.clone(),
             noise_labels: self.noise_labels.clone(),
             aps_dir: self.aps_dir.clone(),
@@ -716,6 +725,8 @@ pub struct PreparedSimulation {
     pub format: formats::Format,
     /// Output compression, where the format has a choice (parsed against `format`).
     pub compression: Option<Compression>,
+    /// How a ROS output cuts events into messages (`--message-window`).
+    pub message_split: Option<formats::ros::sink::MessageSplit>,
     /// `--save-frames` folder.
     pub save_frames: Option<PathBuf>,
     /// `--noise-labels` file.
@@ -865,6 +876,7 @@ impl PreparedSimulation {
             format: Some(self.format),
             compression: self.compression,
             outputs: outputs.clone(),
+            message_split: self.message_split,
         };
         let (output, save_frames, aps_dir) = (&self.output, &self.save_frames, &self.aps_dir);
         let noise_labels = &self.noise_labels;

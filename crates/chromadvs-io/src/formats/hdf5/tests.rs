@@ -56,6 +56,7 @@ fn write_file(path: &Path, layout: &str, comp: Option<&str>, info: &StreamInfo, 
         format: None,
         compression: comp.map(|c| Compression::parse(c, Format::parse(layout).unwrap()).unwrap()),
         outputs: crate::io::output::Outputs::new(true),
+        message_split: None,
     };
     let mut s = create(path, layout, info, &opts).unwrap();
     for part in 0..b.len().div_ceil(batch.max(1)) {

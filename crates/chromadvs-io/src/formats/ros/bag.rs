@@ -28,6 +28,7 @@
 //! layout; see [`super::image`]), each after the events written before it.
 
 use super::msgs::Ser;
+use super::sink::{MessageSink, MessageWriter};
 use super::{Container, Held, Topic, META_PREFIX};
 use crate::error::{Error, Result};
 use crate::formats::Input;
@@ -507,87 +508,6 @@ pub const IMAGE_TOPIC: &str = "/dvs/image_raw";
 /// Chunk size the writer aims at before compression (`rosbag record`'s default, 768 KiB).
 const CHUNK_BYTES: usize = 768 << 10;
 
-/// How the writers cut a stream into messages: one message per `window_us` of event time (windows
-/// aligned to multiples of it), at most `max_events` events each (a longer window is split).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct MessageSplit {
-    /// Window, µs.
-    pub window_us: i64,
-    /// Most events per message.
-    pub max_events: usize,
-}
-
-impl Default for MessageSplit {
-    /// 1/30 s windows, `rpg_dvs_ros`' default `streaming_rate` of 30 messages per second (its
-    /// `max_events` default, 0, sets no cap; here 2^20 keeps each message a few MiB).
-    fn default() -> Self {
-        MessageSplit {
-            window_us: 33_333,
-            max_events: 1 << 20,
-        }
-    }
-}
-
-/// Cuts time-ordered events into messages by [`MessageSplit`]: feeds ranges of each batch.
-#[derive(Clone, Debug, Default)]
-pub struct Windows {
-    split: MessageSplit,
-    /// Window index of the open message, and its events so far.
-    open: Option<i64>,
-    n: usize,
-}
-
-impl Windows {
-    /// Cutting by `split`.
-    pub fn new(split: MessageSplit) -> Windows {
-        Windows {
-            split,
-            open: None,
-            n: 0,
-        }
-    }
-
-    /// Splits `t` into runs for messages: calls `f(range, ends_message)` for each run of events of one
-    /// message (`ends_message` when the run closes it).
-    pub fn cut(&mut self, t: &[i64], mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
-        let w = self.split.window_us.max(1);
-        let mut i = 0;
-        while i < t.len() {
-            let k = t[i].div_euclid(w);
-            match self.open {
-                Some(o) if k <= o && self.n < self.split.max_events => {}
-                Some(_) => {
-                    f(i..i, true)?;
-                    self.open = Some(k);
-                    self.n = 0;
-                }
-                None => {
-                    self.open = Some(k);
-                    self.n = 0;
-                }
-            }
-            let o = self.open.expect("an open window");
-            let room = self.split.max_events - self.n;
-            // Events before the next window's start (one compare per event, no division).
-            let end = o.saturating_add(1).saturating_mul(w);
-            let stop = t.len().min(i + room);
-            let j = i + t[i..stop].iter().position(|&x| x >= end).unwrap_or(stop - i);
-            self.n += j - i;
-            f(i..j, false)?;
-            i = j;
-        }
-        Ok(())
-    }
-
-    /// Closes the open message, if any: calls `f` with an empty run ending it.
-    pub fn finish(&mut self, mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
-        if self.open.take().is_some() {
-            f(0..0, true)?;
-        }
-        Ok(())
-    }
-}
-
 /// A record header from its fields.
 fn record_header(fields: &[(&str, &[u8])]) -> Vec<u8> {
     let mut h = Vec::new();
@@ -660,7 +580,6 @@ pub struct BagSink {
     path: std::path::PathBuf,
     info: crate::formats::StreamInfo,
     compression: Compression,
-    windows: Windows,
     /// The open message's events, serialised (13 bytes each) and counted, and its last time.
     events: Vec<u8>,
     n: u32,
@@ -720,12 +639,11 @@ pub fn create(
     bag_header(&mut head, 0, 0, 0);
     use std::io::Write;
     file.write_all(&head).map_err(|e| Error::io(path, e))?;
-    Ok(Box::new(BagSink {
+    let sink = BagSink {
         file,
         path: path.to_path_buf(),
         info: info.clone(),
         compression,
-        windows: Windows::new(MessageSplit::default()),
         events: Vec::new(),
         n: 0,
         last_t: 0,
@@ -739,7 +657,15 @@ pub fn create(
         image_enc: None,
         image_seq: 0,
         scratch: Vec::new(),
-    }))
+    };
+    Ok(Box::new(MessageSink::new(
+        sink,
+        opts.message_split.unwrap_or_default(),
+        path.to_path_buf(),
+        info.clone(),
+        u32::MAX as i64,
+        "ROS time (0 to 2^32 s)",
+    )))
 }
 
 /// The bag header record, padded to 4096 bytes.
@@ -800,7 +726,7 @@ impl BagSink {
     }
 
     /// Ends the open message: its record into the chunk.
-    fn end_message(&mut self) -> Result<()> {
+    fn close_message(&mut self) -> Result<()> {
         if self.n == 0 {
             return Ok(());
         }
@@ -896,45 +822,38 @@ impl BagSink {
     }
 }
 
-impl crate::formats::EventSink for BagSink {
-    fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
-        let n = b.len();
-        super::check_ros_times(&self.path, &b.t[..n], u32::MAX as i64, "ROS time (0 to 2^32 s)")?;
-        let mut w = std::mem::take(&mut self.windows);
-        let r = w.cut(&b.t[..n], |r, ends| {
-            // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.
-            let at = self.events.len();
-            self.events.resize(at + r.len() * 13, 0);
-            let cols = b.t[r.clone()]
-                .iter()
-                .zip(&b.x[r.clone()])
-                .zip(&b.y[r.clone()])
-                .zip(&b.p[r.clone()]);
-            for (e, (((&t, &x), &y), &p)) in self.events[at..].chunks_exact_mut(13).zip(cols) {
-                let mut a = [0u8; 13];
-                a[0..2].copy_from_slice(&x.to_le_bytes());
-                a[2..4].copy_from_slice(&y.to_le_bytes());
-                a[4..8].copy_from_slice(&((t / 1_000_000) as u32).to_le_bytes());
-                a[8..12].copy_from_slice(&((t % 1_000_000 * 1000) as u32).to_le_bytes());
-                a[12] = p as u8;
-                e.copy_from_slice(&a);
-            }
-            if let Some(i) = r.clone().last() {
-                self.last_t = b.t[i];
-            }
-            self.n += r.len() as u32;
-            if ends {
-                self.end_message()?;
-            }
-            Ok(())
-        });
-        self.windows = w;
-        r
+impl MessageWriter for BagSink {
+    fn add_events(&mut self, b: &crate::event::EventBatch, r: std::ops::Range<usize>) -> Result<()> {
+        // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.
+        let at = self.events.len();
+        self.events.resize(at + r.len() * 13, 0);
+        let cols = b.t[r.clone()]
+            .iter()
+            .zip(&b.x[r.clone()])
+            .zip(&b.y[r.clone()])
+            .zip(&b.p[r.clone()]);
+        for (e, (((&t, &x), &y), &p)) in self.events[at..].chunks_exact_mut(13).zip(cols) {
+            let mut a = [0u8; 13];
+            a[0..2].copy_from_slice(&x.to_le_bytes());
+            a[2..4].copy_from_slice(&y.to_le_bytes());
+            a[4..8].copy_from_slice(&((t / 1_000_000) as u32).to_le_bytes());
+            a[8..12].copy_from_slice(&((t % 1_000_000 * 1000) as u32).to_le_bytes());
+            a[12] = p as u8;
+            e.copy_from_slice(&a);
+        }
+        if let Some(i) = r.clone().last() {
+            self.last_t = b.t[i];
+        }
+        self.n += r.len() as u32;
+        Ok(())
     }
 
-    fn write_aps_frame(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
-        super::image::check_frame(&self.path, f, &self.info, u32::MAX as i64, "ROS time (0 to 2^32 s)")?;
-        let (enc, bits) = match &self.image_enc {
+    fn end_message(&mut self) -> Result<()> {
+        self.close_message()
+    }
+
+    fn write_image(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
+        let (enc, _) = match &self.image_enc {
             Some(e) => e.clone(),
             None => {
                 let enc = super::image::encoding_for(&self.info.cfa, f.bits);
@@ -954,30 +873,12 @@ impl crate::formats::EventSink for BagSink {
                 self.image_enc.clone().expect("set")
             }
         };
-        if f.bits != bits {
-            return Err(Error::param(
-                "APS frame",
-                format!("{}-bit after {bits}-bit frames: a bag's frames share one depth", f.bits),
-            ));
-        }
-        // Events before the frame go out first, so the messages stay in the stream's order.
-        let mut w = std::mem::take(&mut self.windows);
-        let r = w.finish(|_, _| self.end_message());
-        self.windows = w;
-        r?;
         let m = super::image::write_image(Ser::Ros1, self.image_seq, f, &enc);
         self.image_seq = self.image_seq.wrapping_add(1);
         self.push_message(1, f.t_end_us * 1000, &[&m])
     }
 
-    fn supports_frames(&self) -> bool {
-        true
-    }
-
-    fn finish(mut self: Box<Self>) -> Result<()> {
-        let mut w = std::mem::take(&mut self.windows);
-        w.finish(|_, _| self.end_message())?;
-        self.end_message()?;
+    fn finish(mut self) -> Result<()> {
         self.flush_chunk()?;
         let index_pos = self.pos;
         let mut out = Vec::new();

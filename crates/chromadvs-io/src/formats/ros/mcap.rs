@@ -34,6 +34,7 @@
 //! channel records open the chunk of the first frame; each chunk has one message index per channel.
 
 use super::msgs::Ser;
+use super::sink::{MessageSink, MessageWriter};
 use super::{Container, Held, Topic};
 use crate::error::{Error, Result};
 use crate::formats::Input;
@@ -664,7 +665,6 @@ pub struct McapSink {
     info: crate::formats::StreamInfo,
     kind: McapMessages,
     compression: Compression,
-    windows: super::bag::Windows,
     /// The open message's payload (evt3 words, or serialised dvs events) and its events and times.
     payload: Vec<u8>,
     n: u32,
@@ -748,7 +748,6 @@ pub fn create(
         info: info.clone(),
         kind,
         compression,
-        windows: super::bag::Windows::new(super::bag::MessageSplit::default()),
         payload: Vec::new(),
         n: 0,
         first_t: 0,
@@ -773,7 +772,14 @@ pub fn create(
     put_record(&mut out, 0x01, &h);
     s.definitions(&mut out);
     s.write(&out)?;
-    Ok(Box::new(s))
+    Ok(Box::new(MessageSink::new(
+        s,
+        opts.message_split.unwrap_or_default(),
+        path.to_path_buf(),
+        info.clone(),
+        i32::MAX as i64,
+        "ROS 2 time (0 to 2^31 s)",
+    )))
 }
 
 /// The Schema and Channel records of the frames (schema and channel 2).
@@ -830,7 +836,7 @@ impl McapSink {
     }
 
     /// Ends the open message: its Message record into the chunk.
-    fn end_message(&mut self) -> Result<()> {
+    fn close_message(&mut self) -> Result<()> {
         if self.n == 0 {
             return Ok(());
         }
@@ -977,13 +983,10 @@ impl McapSink {
     }
 }
 
-impl crate::formats::EventSink for McapSink {
-    fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
-        let n = b.len();
-        super::check_ros_times(&self.path, &b.t[..n], i32::MAX as i64, "ROS 2 time (0 to 2^31 s)")?;
-        let mut w = std::mem::take(&mut self.windows);
-        let path = self.path.clone();
-        let r = w.cut(&b.t[..n], |r, ends| {
+impl MessageWriter for McapSink {
+    fn add_events(&mut self, b: &crate::event::EventBatch, r: std::ops::Range<usize>) -> Result<()> {
+        let path = &self.path;
+        {
             if let Some(i) = r.clone().next() {
                 if self.n == 0 {
                     self.first_t = b.t[i];
@@ -993,7 +996,7 @@ impl crate::formats::EventSink for McapSink {
             match self.kind {
                 McapMessages::PacketEvt3 => {
                     let enc = self.evt3.as_mut().expect("an evt3 encoder");
-                    enc.encode(b, r.clone(), &mut self.payload, &path)?;
+                    enc.encode(b, r.clone(), &mut self.payload, path)?;
                 }
                 McapMessages::DvsArray => {
                     // CDR alignment, counted from the payload's start (4-aligned in the message, after the
@@ -1019,18 +1022,16 @@ impl crate::formats::EventSink for McapSink {
                 }
             }
             self.n += r.len() as u32;
-            if ends {
-                self.end_message()?;
-            }
             Ok(())
-        });
-        self.windows = w;
-        r
+        }
     }
 
-    fn write_aps_frame(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
-        super::image::check_frame(&self.path, f, &self.info, i32::MAX as i64, "ROS 2 time (0 to 2^31 s)")?;
-        let (enc, bits) = match &self.image_enc {
+    fn end_message(&mut self) -> Result<()> {
+        self.close_message()
+    }
+
+    fn write_image(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
+        let (enc, _) = match &self.image_enc {
             Some(e) => e.clone(),
             None => {
                 // Its schema and channel go into the chunk, before its first message.
@@ -1042,33 +1043,13 @@ impl crate::formats::EventSink for McapSink {
                 e
             }
         };
-        if f.bits != bits {
-            return Err(Error::param(
-                "APS frame",
-                format!(
-                    "{}-bit after {bits}-bit frames: an MCAP file's frames share one depth",
-                    f.bits
-                ),
-            ));
-        }
-        // Events before the frame go out first, so the messages stay in the stream's order.
-        let mut w = std::mem::take(&mut self.windows);
-        let r = w.finish(|_, _| self.end_message());
-        self.windows = w;
-        r?;
         let m = super::image::write_image(Ser::Cdr, self.image_seq, f, &enc);
         let seq = self.image_seq;
         self.image_seq = self.image_seq.wrapping_add(1);
         self.push_message(2, seq, (f.t_end_us * 1000) as u64, &[&m])
     }
 
-    fn supports_frames(&self) -> bool {
-        true
-    }
-
-    fn finish(mut self: Box<Self>) -> Result<()> {
-        let mut w = std::mem::take(&mut self.windows);
-        w.finish(|_, _| self.end_message())?;
+    fn finish(mut self) -> Result<()> {
         self.flush_chunk()?;
         // Our metadata, with the evt3 time offset.
         let mut meta = super::write_meta(&self.info);

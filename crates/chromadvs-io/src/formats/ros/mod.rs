@@ -5,6 +5,8 @@
 //! - [`bag`]: the ROS 1 bag container (records, chunks uncompressed, bz2 or lz4, the index);
 //! - [`mcap`]: the MCAP container (records, chunks uncompressed, zstd or lz4, the summary);
 //! - [`sqlite`]: a read-only SQLite table reader for rosbag2's `.db3`;
+//! - [`sink`]: what the two writers share: the message window ([`sink::MessageSplit`],
+//!   `--message-window`) and the sink skeleton that drives them;
 //! - [`msgs`]: the event messages in ROS 1 and CDR serialisation, and `EventPacket`'s payload
 //!   encodings;
 //! - [`image`]: `sensor_msgs/Image` as APS frames (its encodings, and how colour and Bayer images map
@@ -37,6 +39,7 @@ pub mod bag;
 pub mod image;
 pub mod mcap;
 pub mod msgs;
+pub mod sink;
 pub mod sqlite;
 
 use super::{

@@ -428,3 +428,57 @@ fn writers_refuse_bad_frames() {
         assert!(e.contains("8-bit after 10-bit frames"), "{e}");
     }
 }
+
+/// `--message-window` in both writers: N events per message gives ⌈n / N⌉ messages, a time window one
+/// message per window that holds events (each at most the cap), and the events come back unchanged; a
+/// format without messages refuses the option.
+#[test]
+fn message_windows_in_both_writers() {
+    use crate::formats::ros::sink::MessageSplit;
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let ev = stream(50_000, 346, 260, 2_000_000, 13);
+    let windows = |w: i64| {
+        ev.t.iter()
+            .map(|t| t / w)
+            .collect::<std::collections::BTreeSet<i64>>()
+            .len() as u64
+    };
+    // Events per 1 ms window, split at 10 events.
+    let mut per_ms = std::collections::BTreeMap::new();
+    for t in &ev.t {
+        *per_ms.entry(t / 1000).or_insert(0u64) += 1;
+    }
+    let capped: u64 = per_ms.values().map(|n| n.div_ceil(10)).sum();
+    for format in ["bag", "mcap", "mcap-dvs"] {
+        for (spec, want) in [
+            ("5000ev", 10),
+            ("4096ev", 50_000u64.div_ceil(4096)),
+            ("1ms", windows(1000)),
+            ("0.1s", windows(100_000)),
+            ("1ms,10ev", capped),
+        ] {
+            let path = dir.path().join(format!("w_{format}_{spec}.x"));
+            let opts = SinkOptions {
+                format: Some(format.parse().unwrap()),
+                message_split: Some(MessageSplit::parse(spec).unwrap()),
+                ..Default::default()
+            };
+            let mut sink = create_sink(&path, &opts, &colour_info()).unwrap();
+            sink.write_batch(&ev.slice(0..12_345)).unwrap();
+            sink.write_batch(&ev.slice(12_345..50_000)).unwrap();
+            sink.finish().unwrap();
+            let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+            assert_eq!(read_all(s.as_mut()).unwrap(), ev, "{format} {spec}");
+            assert_eq!(s.topics()[0].messages, want, "{format} {spec}");
+        }
+    }
+    let opts = SinkOptions {
+        message_split: Some(MessageSplit::parse("1ms").unwrap()),
+        ..Default::default()
+    };
+    let e = create_sink(&dir.path().join("x.aedat4"), &opts, &colour_info())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("--message-window"), "{e}");
+}
