@@ -573,8 +573,37 @@ pub const DETECT_BYTES: usize = 1 << 16;
 /// Opens an event file, detecting its format from its content (or taking `opts.format`).
 pub fn open_source(path: &Path, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
     if path.is_dir() && path.join("metadata.yaml").is_file() {
-        // A rosbag2 folder: its storage file.
-        return open_input(Input::open(&ros::bag_folder_file(path)?)?, opts);
+        // A rosbag2 folder: its storage file, or its split files one after the other.
+        let files = ros::bag_folder_files(path)?;
+        if let [one] = files.as_slice() {
+            return open_input(Input::open(one)?, opts);
+        }
+        let ext = |f: &PathBuf| {
+            f.extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("")
+                .to_ascii_lowercase()
+        };
+        let format = match ext(&files[0]).as_str() {
+            "db3" => Format::Db3,
+            "mcap" => Format::Mcap,
+            _ => Format::Db3,
+        };
+        if let Some(odd) = files
+            .iter()
+            .find(|f| !matches!(ext(f).as_str(), "db3" | "mcap") || ext(f) != ext(&files[0]))
+        {
+            return Err(Error::format(
+                path.join("metadata.yaml"),
+                "relative_file_paths",
+                format!(
+                    "lists {} files, '{}' among them: a split rosbag2 recording is all .db3 or all .mcap",
+                    files.len(),
+                    odd.display()
+                ),
+            ));
+        }
+        return ros::open_split(&files, format, opts);
     }
     open_input(Input::open(path)?, opts)
 }

@@ -30,6 +30,12 @@
 //! (`none`: no frames); without it the one image topic is read, and a file with several is an error
 //! listing them. Images in encodings [`image`] does not read are counted as skipped.
 //!
+//! Side streams: the one `sensor_msgs/Imu` topic gives IMU samples ([`msgs::imu_sample`]; with several,
+//! none is read and their messages count as skipped), and `EventPacket`s in the `trigger` encoding give
+//! triggers; both are counted in [`Extras`] and, with [`SourceOptions::side_streams`] (`convert`),
+//! handed out ([`EventSource::take_imu`], [`EventSource::take_triggers`]). Triggers inside `evt3`
+//! payloads are counted only, as the `.raw` reader does.
+//!
 //! Sensor: the size is the first message's `width` × `height` (`--sensor-size` overrides it, and is needed
 //! when a driver leaves them 0). Bags record no CFA or thresholds: `--sensor` gives them, except in files
 //! chromadvs wrote, which carry [`StreamInfo`]'s fields as `chromadvs_*` connection header fields (ROS 1)
@@ -43,7 +49,8 @@ pub mod sink;
 pub mod sqlite;
 
 use super::{
-    apply_overrides, check_side_of, off_sensor, EventSource, Extras, Format, Input, SourceOptions, StreamInfo,
+    apply_overrides, check_side_of, off_sensor, EventSource, Extras, Format, ImuSample, Input, SourceOptions,
+    StreamInfo, Trigger,
 };
 use crate::error::{Error, Result};
 use crate::event::{ApsFrame, EventBatch};
@@ -131,8 +138,9 @@ impl Drop for Held {
     }
 }
 
-/// A rosbag2 folder's storage file: the one `relative_file_paths` entry of its `metadata.yaml`.
-pub fn bag_folder_file(dir: &Path) -> Result<PathBuf> {
+/// A rosbag2 folder's storage files: the `relative_file_paths` entries of its `metadata.yaml`, in the
+/// order listed (rosbag2 splits a recording into `name_0.db3`, `name_1.db3`, … in time order).
+pub fn bag_folder_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let meta = dir.join("metadata.yaml");
     let text = std::fs::read_to_string(&meta).map_err(|e| Error::io(&meta, e))?;
     let mut files = Vec::new();
@@ -150,23 +158,106 @@ pub fn bag_folder_file(dir: &Path) -> Result<PathBuf> {
             }
         }
     }
-    match files.as_slice() {
-        [one] if !one.contains('/') && !one.contains("..") => Ok(dir.join(one)),
-        [] => Err(Error::format(&meta, "relative_file_paths", "lists no storage file")),
-        [one] => Err(Error::format(
+    if files.is_empty() {
+        return Err(Error::format(&meta, "relative_file_paths", "lists no storage file"));
+    }
+    if let Some(bad) = files.iter().find(|f| f.contains('/') || f.contains("..")) {
+        return Err(Error::format(
             &meta,
             "relative_file_paths",
-            format!("'{one}' is not a file name in the folder"),
-        )),
-        many => Err(Error::format(
-            &meta,
-            "relative_file_paths",
-            format!(
-                "lists {} storage files ({}); chromadvs reads one: pass the file to read",
-                many.len(),
-                many.join(", ")
-            ),
-        )),
+            format!("'{bad}' is not a file name in the folder"),
+        ));
+    }
+    Ok(files.iter().map(|f| dir.join(f)).collect())
+}
+
+/// Opens the storage files of one rosbag2 recording (all `.db3` or all `.mcap`) as one stream, read
+/// file after file ([`Chain`]).
+pub fn open_split(files: &[PathBuf], format: Format, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
+    let mut parts: Vec<Box<dyn Container>> = Vec::with_capacity(files.len());
+    for f in files {
+        let input = Input::open(f)?;
+        parts.push(match format {
+            Format::Db3 => Box::new(sqlite::Rosbag2Reader::open(input, &opts.limits)?),
+            _ => Box::new(mcap::McapReader::open(input, &opts.limits)?),
+        });
+    }
+    let path = files[0].parent().map_or_else(|| files[0].clone(), Path::to_path_buf);
+    Ok(Box::new(RosSource::new(
+        path,
+        format,
+        Box::new(Chain::new(parts)),
+        opts,
+    )?))
+}
+
+/// Several containers of one recording read as one, in order: their topics merged by name and type
+/// (message counts added), each message's topic mapped to the merged list.
+pub struct Chain {
+    parts: Vec<Box<dyn Container>>,
+    topics: Vec<Topic>,
+    /// Per part: the merged index of each of its topics.
+    to_merged: Vec<Vec<usize>>,
+    cur: usize,
+}
+
+impl Chain {
+    /// The chain of `parts`, read first to last.
+    pub fn new(parts: Vec<Box<dyn Container>>) -> Chain {
+        let mut topics: Vec<Topic> = Vec::new();
+        let mut to_merged = Vec::new();
+        for p in &parts {
+            let mut map = Vec::new();
+            for t in p.topics() {
+                let k = match topics.iter().position(|m| m.name == t.name && m.msg_type == t.msg_type) {
+                    Some(k) => {
+                        topics[k].count += t.count;
+                        if topics[k].meta.is_empty() {
+                            topics[k].meta = t.meta.clone();
+                        }
+                        k
+                    }
+                    None => {
+                        topics.push(t.clone());
+                        topics.len() - 1
+                    }
+                };
+                map.push(k);
+            }
+            to_merged.push(map);
+        }
+        Chain {
+            parts,
+            topics,
+            to_merged,
+            cur: 0,
+        }
+    }
+}
+
+impl Container for Chain {
+    fn topics(&self) -> &[Topic] {
+        &self.topics
+    }
+
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>> {
+        while self.cur < self.parts.len() {
+            let map = &self.to_merged[self.cur];
+            let local: Vec<usize> = (0..map.len()).filter(|&i| want.contains(&map[i])).collect();
+            if let Some((t, log)) = self.parts[self.cur].next(&local)? {
+                return Ok(Some((map[t], log)));
+            }
+            self.cur += 1;
+        }
+        Ok(None)
+    }
+
+    fn message(&self) -> &[u8] {
+        self.parts[self.cur.min(self.parts.len() - 1)].message()
+    }
+
+    fn place(&self) -> String {
+        self.parts[self.cur.min(self.parts.len() - 1)].place()
     }
 }
 
@@ -348,6 +439,13 @@ pub struct RosSource {
     limits: Limits,
     /// Images skipped, by encoding.
     images_skipped: Vec<(String, u64)>,
+    /// The IMU topic, the samples read (kept with `side_streams`) and their count; the triggers kept.
+    imu_topic: Option<usize>,
+    imu_ser: Ser,
+    side_streams: bool,
+    imu: Vec<ImuSample>,
+    imu_count: u64,
+    kept_triggers: Vec<Trigger>,
 }
 
 impl RosSource {
@@ -394,7 +492,20 @@ impl RosSource {
             frame_index: 0,
             limits: opts.limits.clone(),
             images_skipped: Vec::new(),
+            imu_topic: None,
+            imu_ser: Ser::Ros1,
+            side_streams: opts.side_streams,
+            imu: Vec::new(),
+            imu_count: 0,
+            kept_triggers: Vec::new(),
         };
+        let imus: Vec<usize> = (0..s.c.topics().len())
+            .filter(|&i| msgs::is_imu(&s.c.topics()[i].msg_type))
+            .collect();
+        if let [one] = imus.as_slice() {
+            s.imu_topic = Some(*one);
+            s.imu_ser = s.c.topics()[*one].ser;
+        }
         // The CFA first (it maps colour images onto frames, which may come before the first events).
         let mut info = StreamInfo::mono(1, 1);
         let has_cfa = read_meta(&path, &t.meta, &mut info)?;
@@ -477,11 +588,21 @@ impl RosSource {
     /// Moves to the next message of the event topic, turning the images before it into frames; false
     /// at the end.
     fn next_event_message(&mut self) -> Result<bool> {
-        let want: Vec<usize> = std::iter::once(self.topic).chain(self.frame_topic).collect();
+        let want: Vec<usize> = std::iter::once(self.topic)
+            .chain(self.frame_topic)
+            .chain(self.imu_topic)
+            .collect();
         loop {
             match self.c.next(&want)? {
                 None => return Ok(false),
                 Some((t, _)) if t == self.topic => return Ok(true),
+                Some((t, _)) if Some(t) == self.imu_topic => {
+                    let v = msgs::imu_sample(self.c.message(), self.imu_ser).map_err(|p| self.err(p))?;
+                    self.imu_count += 1;
+                    if self.side_streams {
+                        self.imu.push(v);
+                    }
+                }
                 Some((_, log_ns)) => self.read_image(log_ns)?,
             }
         }
@@ -676,6 +797,11 @@ impl RosSource {
                                 }
                                 _ => {
                                     self.triggers += 1;
+                                    if self.side_streams {
+                                        let t = ((*base_ns).saturating_add(lo as u64) / 1000).min(i64::MAX as u64);
+                                        let kind = if hi >> 31 != 0 { 1 } else { 2 };
+                                        self.kept_triggers.push(Trigger { t_us: t as i64, kind });
+                                    }
                                     continue;
                                 }
                             };
@@ -867,6 +993,7 @@ impl EventSource for RosSource {
     fn extras(&self) -> Extras {
         let mut e = Extras {
             frames: self.frame_index,
+            imu: self.imu_count,
             triggers: self.triggers + self.evt3.as_ref().map_or(0, |d| d.triggers()),
             ..Extras::default()
         };
@@ -880,11 +1007,19 @@ impl EventSource for RosSource {
             e.skip("libcaer_cmp words of an unknown code", self.cmp.unknown);
         }
         for (i, t) in self.c.topics().iter().enumerate() {
-            if i != self.topic && Some(i) != self.frame_topic && t.count > 0 {
+            if i != self.topic && Some(i) != self.frame_topic && Some(i) != self.imu_topic && t.count > 0 {
                 e.skip(&format!("messages on {} ({})", t.name, t.msg_type), t.count);
             }
         }
         e
+    }
+
+    fn take_imu(&mut self) -> Vec<ImuSample> {
+        std::mem::take(&mut self.imu)
+    }
+
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        std::mem::take(&mut self.kept_triggers)
     }
 
     fn take_frames(&mut self) -> Vec<ApsFrame> {

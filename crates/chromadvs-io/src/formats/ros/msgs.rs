@@ -32,7 +32,7 @@
 //! | `libcaer_cmp` | 16-bit words, code in bits 15–12: 0 time high (bits 11–0 are time bits 23–12), 1 time low, 2 x (bits 10–0), 3 y (bits 10–0, polarity bit 11: one event at the current x), 4 vector base y with polarity, 5 vector: an event at (x, base + i) per set bit i of bits 7–0, then base += 8; t = `time_base` (ns) + time µs; the time resets at each packet, x and the vector base do not |
 //! | `libcaer` | 8 bytes per event: a `u32` (bit 1 polarity, bits 16–2 y, bits 31–17 x; bit 0, valid, is not read, as in the reference decoder) and an `i32` µs time; t = `time_base` (ns) + time µs, plus 2^31 µs for each time that is less than the one before it in the packet (libcaer's 31-bit counter rolling over) |
 //! | `mono` | a `u64` per event: bits 31–0 t − `time_base` (ns), 47–32 x, 62–48 y, 63 polarity |
-//! | `trigger` | a `u64` per trigger: bits 31–0 t − `time_base` (ns), 62–48 id, 63 edge; counted as triggers |
+//! | `trigger` | a `u64` per trigger: bits 31–0 t − `time_base` (ns), 62–48 id, 63 edge (1 rising, 0 falling); triggers (DV's kinds 1 and 2), handed out with `side_streams` |
 //!
 //! Times become µs (ns / 1000, rounded down).
 
@@ -181,6 +181,11 @@ impl<'a> Rd<'a> {
         })
     }
 
+    /// A `float64`.
+    pub fn f64(&mut self, what: &str) -> Result<f64, Problem> {
+        Ok(f64::from_bits(self.u64(what)?))
+    }
+
     /// A string (lossy UTF-8).
     pub fn string(&mut self, what: &str) -> Result<String, Problem> {
         let n = self.u32(what)? as usize;
@@ -218,6 +223,46 @@ impl<'a> Rd<'a> {
         let sec = if self.cdr { sec as i32 as i64 } else { sec as i64 };
         Ok(sec * 1_000_000_000 + nsec as i64)
     }
+}
+
+/// `sensor_msgs/Imu`: `Header header, geometry_msgs/Quaternion orientation, float64[9]
+/// orientation_covariance, geometry_msgs/Vector3 angular_velocity (rad/s), float64[9]
+/// angular_velocity_covariance, geometry_msgs/Vector3 linear_acceleration (m/s²), float64[9]
+/// linear_acceleration_covariance`, as an [`ImuSample`](crate::formats::ImuSample) in AEDAT 4's units:
+/// degrees per second (× 180 / π) and g (÷ 9.80665, standard gravity); the message has no temperature
+/// or magnetic field (0).
+pub fn imu_sample(b: &[u8], ser: Ser) -> Result<crate::formats::ImuSample, Problem> {
+    let mut r = Rd::new(b, ser)?;
+    let stamp = r.header()?;
+    for _ in 0..4 + 9 {
+        r.f64("orientation")?;
+    }
+    let mut gyro = [0f32; 3];
+    for g in &mut gyro {
+        *g = r.f64("angular_velocity")?.to_degrees() as f32;
+    }
+    for _ in 0..9 {
+        r.f64("angular_velocity_covariance")?;
+    }
+    let mut accel = [0f32; 3];
+    for a in &mut accel {
+        *a = (r.f64("linear_acceleration")? / 9.80665) as f32;
+    }
+    for _ in 0..9 {
+        r.f64("linear_acceleration_covariance")?;
+    }
+    Ok(crate::formats::ImuSample {
+        t_us: stamp.div_euclid(1000),
+        temperature_c: 0.0,
+        accel_g: accel,
+        gyro_dps: gyro,
+        mag_ut: [0.0; 3],
+    })
+}
+
+/// True for `sensor_msgs/Imu` (or `sensor_msgs/msg/Imu`).
+pub fn is_imu(msg_type: &str) -> bool {
+    normal_type(msg_type) == "sensor_msgs/Imu"
 }
 
 /// The fields of an `EventPacket` before its payload.

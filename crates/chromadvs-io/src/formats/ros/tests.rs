@@ -482,3 +482,174 @@ fn message_windows_in_both_writers() {
         .unwrap();
     assert!(e.to_string().contains("--message-window"), "{e}");
 }
+
+/// A container over messages in memory: (topic index, log time ns, bytes).
+struct Mock {
+    topics: Vec<super::Topic>,
+    msgs: Vec<(usize, i64, Vec<u8>)>,
+    at: usize,
+}
+
+impl super::Container for Mock {
+    fn topics(&self) -> &[super::Topic] {
+        &self.topics
+    }
+    fn next(&mut self, want: &[usize]) -> crate::Result<Option<(usize, i64)>> {
+        while self.at < self.msgs.len() {
+            self.at += 1;
+            let (t, log, _) = &self.msgs[self.at - 1];
+            if want.contains(t) {
+                return Ok(Some((*t, *log)));
+            }
+        }
+        Ok(None)
+    }
+    fn message(&self) -> &[u8] {
+        &self.msgs[self.at - 1].2
+    }
+    fn place(&self) -> String {
+        format!("message {}", self.at - 1)
+    }
+}
+
+/// A CDR `sensor_msgs/Imu` stamped `stamp_ns`, its fields written one by one from the definition.
+fn cdr_imu(stamp_ns: i64, gyro: [f64; 3], accel: [f64; 3]) -> Vec<u8> {
+    let mut m = super::msgs::Wr::new(super::msgs::Ser::Cdr, 400);
+    m.header(0, stamp_ns); // stamp, frame_id "" (4 + 1 bytes): the next f64 is padded to 8
+    let f = |m: &mut super::msgs::Wr, v: f64| m.u64(v.to_bits());
+    for v in [0.0, 0.0, 0.0, 1.0] {
+        f(&mut m, v);
+    }
+    for _ in 0..9 {
+        f(&mut m, -1.0);
+    }
+    for v in gyro {
+        f(&mut m, v);
+    }
+    for _ in 0..9 {
+        f(&mut m, -1.0);
+    }
+    for v in accel {
+        f(&mut m, v);
+    }
+    for _ in 0..9 {
+        f(&mut m, -1.0);
+    }
+    m.b
+}
+
+/// A CDR `EventPacket` of `encoding` with `payload`.
+fn cdr_packet(encoding: &str, time_base: u64, payload: &[u8]) -> Vec<u8> {
+    let mut m = super::msgs::Wr::new(super::msgs::Ser::Cdr, 64 + payload.len());
+    m.header(0, time_base as i64);
+    m.u32(260);
+    m.u32(346);
+    m.u64(0);
+    m.u64(time_base);
+    m.string(encoding);
+    m.u8(0);
+    m.u32(payload.len() as u32);
+    m.b.extend_from_slice(payload);
+    m.b
+}
+
+/// IMU samples from the one `sensor_msgs/Imu` topic, in AEDAT 4's units (π rad/s = 180 °/s, 9.80665
+/// m/s² = 1 g), and triggers from `trigger` packets (bit 63 1: rising, kind 1; 0: falling, kind 2;
+/// t = time_base + bits 31–0 ns), handed out with side_streams and counted without.
+#[test]
+fn imu_samples_and_trigger_packets() {
+    use crate::formats::{EventSource, Format};
+    let topics = vec![
+        topic("/events", "event_camera_msgs/msg/EventPacket", 2),
+        topic("/imu", "sensor_msgs/msg/Imu", 2),
+    ];
+    let trig =
+        |dt_ns: u32, rising: bool| -> [u8; 8] { (dt_ns as u64 | (3u64 << 48) | ((rising as u64) << 63)).to_le_bytes() };
+    let mut p1 = Vec::new();
+    p1.extend_from_slice(&trig(5_000, true));
+    p1.extend_from_slice(&trig(9_999, false));
+    let msgs = vec![
+        (
+            1,
+            10,
+            cdr_imu(
+                1_000_000_500,
+                [std::f64::consts::PI, 0.0, -std::f64::consts::FRAC_PI_2],
+                [0.0, 9.80665, -19.6133],
+            ),
+        ),
+        (0, 20, cdr_packet("trigger", 2_000_000_000, &p1)),
+        (1, 30, cdr_imu(3_000_000_000, [0.0; 3], [0.0; 3])),
+        (0, 40, cdr_packet("trigger", 4_000_000_000, &trig(1_000, true))),
+    ];
+    for side in [true, false] {
+        let mock = Mock {
+            topics: topics.clone(),
+            msgs: msgs.clone(),
+            at: 0,
+        };
+        let opts = SourceOptions {
+            side_streams: side,
+            sensor_size: Some((346, 260)),
+            ..Default::default()
+        };
+        let mut s = super::RosSource::new("mock.mcap".into(), Format::Mcap, Box::new(mock), &opts).unwrap();
+        assert_eq!(read_all(&mut s).unwrap().len(), 0);
+        let e = s.extras();
+        assert_eq!((e.imu, e.triggers), (2, 3));
+        assert!(e.skipped.is_empty(), "{:?}", e.skipped);
+        let (imu, trig) = (s.take_imu(), s.take_triggers());
+        if !side {
+            assert!(imu.is_empty() && trig.is_empty());
+            continue;
+        }
+        assert_eq!(imu.len(), 2);
+        assert_eq!(imu[0].t_us, 1_000_000);
+        assert_eq!(imu[0].gyro_dps, [180.0, 0.0, -90.0]);
+        assert_eq!(imu[0].accel_g, [0.0, 1.0, -2.0]);
+        assert_eq!((imu[0].temperature_c, imu[0].mag_ut), (0.0, [0.0; 3]));
+        assert_eq!(imu[1].t_us, 3_000_000);
+        let got: Vec<(i64, i8)> = trig.iter().map(|t| (t.t_us, t.kind)).collect();
+        assert_eq!(got, vec![(2_000_005, 1), (2_000_009, 2), (4_000_001, 1)]);
+    }
+}
+
+/// A rosbag2 folder whose `metadata.yaml` lists several storage files (a split recording) reads them
+/// in the order listed, as one stream: here the real libcaer file twice gives its events twice, in
+/// order (2 × 334,331), and its topic's messages added (2 × 201); a listed file of another kind is
+/// refused by name.
+#[test]
+fn split_rosbag2_folders_read_in_order() {
+    let Some(d) = ros_dir() else { return };
+    let src = d.join("libcaer_rollover");
+    let one = read_all(open_source(&src, &SourceOptions::default()).unwrap().as_mut()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let meta = std::fs::read_to_string(src.join("metadata.yaml")).unwrap();
+    for name in ["rec_0.db3", "rec_1.db3"] {
+        std::fs::copy(src.join("libcaer_rollover_0.db3"), dir.path().join(name)).unwrap();
+    }
+    let split = meta.replace(
+        "  relative_file_paths:\n    - libcaer_rollover_0.db3\n",
+        "  relative_file_paths:\n    - rec_0.db3\n    - rec_1.db3\n",
+    );
+    assert_ne!(split, meta);
+    std::fs::write(dir.path().join("metadata.yaml"), &split).unwrap();
+    let mut s = open_source(dir.path(), &SourceOptions::default()).unwrap();
+    assert_eq!(s.format(), "db3");
+    assert_eq!(s.topics()[0].messages, 402);
+    let both = read_all(s.as_mut()).unwrap();
+    assert_eq!(both.len(), 2 * 334_331);
+    assert_eq!(both.slice(0..one.len()), one);
+    assert_eq!(both.slice(one.len()..both.len()), one);
+    std::fs::write(dir.path().join("rec_2.bag"), b"#ROSBAG V2.0\n").unwrap();
+    std::fs::write(
+        dir.path().join("metadata.yaml"),
+        split.replace("    - rec_1.db3\n", "    - rec_1.db3\n    - rec_2.bag\n"),
+    )
+    .unwrap();
+    let e = open_source(dir.path(), &SourceOptions::default())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("rec_2.bag") && e.contains("all .db3 or all .mcap"), "{e}");
+}
