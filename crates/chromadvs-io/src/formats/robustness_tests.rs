@@ -265,3 +265,51 @@ fn a_file_cut_inside_its_data_is_truncated() {
         assert!(errors > 0, "{format}: no cut was reported");
     }
 }
+
+/// Our bags and MCAP files with APS frames (`sensor_msgs/Image`) beside the events survive truncation
+/// and corruption like the others; and under a small budget every byte the frames held comes back when
+/// the source is dropped with its frames untaken.
+#[test]
+fn ros_files_with_frames_survive_truncation_corruption_and_small_budgets() {
+    let dir = tempfile::tempdir().unwrap();
+    let events = random_stream(2000, 64, 48, 17);
+    let info = StreamInfo::new(64, 48, Cfa::parse("RG/GB").unwrap());
+    for (i, (format, file)) in [("bag", "f.bag"), ("mcap", "f.mcap"), ("mcap-dvs", "fd.mcap")]
+        .into_iter()
+        .enumerate()
+    {
+        let path = dir.path().join(file);
+        let opts = SinkOptions {
+            format: Some(format.parse().unwrap()),
+            ..Default::default()
+        };
+        let mut sink = create_sink(&path, &opts, &info).unwrap();
+        for k in 0..4 {
+            sink.write_batch(&events.slice(k * 500..(k + 1) * 500)).unwrap();
+            let t = events.t[k * 500 + 499];
+            sink.write_aps_frame(&crate::event::ApsFrame {
+                t_start_us: t,
+                t_end_us: t + 100,
+                index: k as u64,
+                bits: 10,
+                width: 64,
+                height: 48,
+                values: (0..64 * 48).map(|v| (v % 1024) as u16).collect(),
+            })
+            .unwrap();
+        }
+        sink.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let src_opts = SourceOptions::default();
+        assert_eq!(
+            checked_decode(file, bytes.clone(), &src_opts).unwrap(),
+            Outcome::Events(2000)
+        );
+        hammer(file, &bytes, &src_opts, 7000 + i as u64, scale(100), scale(200));
+        // A small budget: the file reads or gives a limit error, and no reservation outlives the source.
+        let limits = Limits::with_max_bytes(64 << 10);
+        let r = decode_with(file, bytes.clone(), &limits);
+        assert!(r.is_ok() || matches!(r, Err(Error::Limit { .. })), "{format}: {r:?}");
+        assert_eq!(limits.reserved(), 0, "{format}: frames not taken are given back");
+    }
+}

@@ -967,6 +967,13 @@ pub fn write_meta(info: &StreamInfo) -> Vec<(String, String)> {
     m
 }
 
+impl Drop for RosSource {
+    /// Gives back what the frames not taken hold.
+    fn drop(&mut self) {
+        self.limits.free(self.frames_bytes);
+    }
+}
+
 impl EventSource for RosSource {
     fn format(&self) -> Format {
         self.format
