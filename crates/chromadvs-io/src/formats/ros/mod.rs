@@ -619,7 +619,7 @@ impl RosSource {
             }
             return Ok(());
         }
-        let bytes = 2 * h.width as u64 * h.height as u64;
+        let bytes = (h.width as u64 * h.height as u64).saturating_mul(2);
         let what = || format!("{}: an image of {}x{} pixels", self.path.display(), h.width, h.height);
         self.limits.reserve(bytes, what())?;
         self.frames_bytes += bytes;
