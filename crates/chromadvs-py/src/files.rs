@@ -208,6 +208,7 @@ pub fn write(
         format,
         compression,
         outputs: Outputs::new(overwrite),
+        ..Default::default()
     };
     let aps = events.aps();
     py.allow_threads(|| -> chromadvs::Result<usize> {

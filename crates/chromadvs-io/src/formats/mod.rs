@@ -297,6 +297,9 @@ pub struct SourceOptions {
     pub limits: Limits,
     /// The topic to read from a ROS bag or MCAP file (`--topic`); by default the one event topic.
     pub topic: Option<String>,
+    /// The `sensor_msgs/Image` topic whose images a ROS bag or MCAP file gives as APS frames
+    /// (`--frames-topic`; `none` for no frames); by default the one image topic.
+    pub frames_topic: Option<String>,
 }
 
 impl SourceOptions {
@@ -324,6 +327,9 @@ pub struct SinkOptions {
     /// How the output file is written: may it replace an existing file, is it committed with the run's
     /// other outputs (see [`crate::io::output`]).
     pub outputs: Outputs,
+    /// How the ROS writers (bag, MCAP) cut events into messages (`--message-window`, parsed with
+    /// [`ros::sink::MessageSplit::parse`]); `None`: 1/30 s windows, as `rpg_dvs_ros`.
+    pub message_split: Option<ros::sink::MessageSplit>,
 }
 
 /// The format to write `path` in: `format` if given, else from the extension (see
@@ -337,6 +343,12 @@ pub fn create_sink(path: &Path, opts: &SinkOptions, info: &StreamInfo) -> Result
     let f = sink_format(path, opts.format)?;
     check_geometry(info)?;
     check_compression(f, opts.compression)?;
+    if opts.message_split.is_some() && !matches!(f, Format::Bag | Format::Mcap | Format::McapDvs) {
+        return Err(Error::param(
+            "--message-window",
+            format!("applies to ROS bag and MCAP outputs, not {}", f.name()),
+        ));
+    }
     Ok(match f {
         Format::Txt => Box::new(TextSink::create(path, info, &opts.outputs)?),
         Format::Csv => text::create_csv(path, info, &opts.outputs)?,
@@ -580,8 +592,37 @@ pub const DETECT_BYTES: usize = 1 << 16;
 /// Opens an event file, detecting its format from its content (or taking `opts.format`).
 pub fn open_source(path: &Path, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
     if path.is_dir() && path.join("metadata.yaml").is_file() {
-        // A rosbag2 folder: its storage file.
-        return open_input(Input::open(&ros::bag_folder_file(path)?)?, opts);
+        // A rosbag2 folder: its storage file, or its split files one after the other.
+        let files = ros::bag_folder_files(path)?;
+        if let [one] = files.as_slice() {
+            return open_input(Input::open(one)?, opts);
+        }
+        let ext = |f: &PathBuf| {
+            f.extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("")
+                .to_ascii_lowercase()
+        };
+        let format = match ext(&files[0]).as_str() {
+            "db3" => Format::Db3,
+            "mcap" => Format::Mcap,
+            _ => Format::Db3,
+        };
+        if let Some(odd) = files
+            .iter()
+            .find(|f| !matches!(ext(f).as_str(), "db3" | "mcap") || ext(f) != ext(&files[0]))
+        {
+            return Err(Error::format(
+                path.join("metadata.yaml"),
+                "relative_file_paths",
+                format!(
+                    "lists {} files, '{}' among them: a split rosbag2 recording is all .db3 or all .mcap",
+                    files.len(),
+                    odd.display()
+                ),
+            ));
+        }
+        return ros::open_split(&files, format, opts);
     }
     open_input(Input::open(path)?, opts)
 }

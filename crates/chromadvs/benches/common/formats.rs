@@ -21,6 +21,7 @@ pub fn sink_options(format: &str, compression: Option<&str>) -> SinkOptions {
         format: Some(format),
         compression: compression.map(|c| Compression::parse(c, format).unwrap()),
         outputs: chromadvs::io::output::Outputs::new(true),
+        message_split: None,
     }
 }
 

@@ -23,9 +23,12 @@
 //! The writer ([`BagSink`]) writes `dvs_msgs/EventArray` messages, the layout of ESIM, `rpg_dvs_ros` and
 //! the Color Event Camera Dataset, on one topic (`/dvs/events`), one message per time window (see
 //! [`BagSink`]), in uncompressed chunks with their index, so `rosbag` and `rosbags` read it with or
-//! without the index. Our metadata travels as `chromadvs_*` fields of the connection header.
+//! without the index. Our metadata travels as `chromadvs_*` fields of the connection header. APS frames,
+//! when the stream has them, go to a second connection, `sensor_msgs/Image` on `/dvs/image_raw` (CED's
+//! layout; see [`super::image`]), each after the events written before it.
 
 use super::msgs::Ser;
+use super::sink::{MessageSink, MessageWriter};
 use super::{Container, Held, Topic, META_PREFIX};
 use crate::error::{Error, Result};
 use crate::formats::Input;
@@ -409,7 +412,7 @@ impl Container for BagReader {
         &self.topics
     }
 
-    fn next(&mut self, want: usize) -> Result<Option<i64>> {
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>> {
         loop {
             while self.at < self.chunk.len() {
                 let c = &self.chunk;
@@ -446,11 +449,11 @@ impl Container for BagReader {
                         "a message on connection {conn}, which the index does not list"
                     )));
                 };
-                if t == want {
+                if want.contains(&t) {
                     let time = f.time("time").map_err(bad)?;
                     self.msg = d0..d0 + dl;
                     self.msg_at = at;
-                    return Ok(Some(time));
+                    return Ok(Some((t, time)));
                 }
             }
             // The next chunk holding a message of the topic.
@@ -459,7 +462,7 @@ impl Container for BagReader {
                 self.chunks[k]
                     .conns
                     .iter()
-                    .any(|&(c, n)| n > 0 && conn_topic.get(&c) == Some(&want))
+                    .any(|&(c, n)| n > 0 && conn_topic.get(&c).is_some_and(|t| want.contains(t)))
             });
             let Some(k) = k else {
                 self.chunk.clear();
@@ -500,89 +503,10 @@ fn read_exact(input: &mut Input, buf: &mut [u8], pos: u64) -> Result<()> {
 
 /// Topic the writers put events on (rpg_dvs_ros' and ESIM's).
 pub const DVS_TOPIC: &str = "/dvs/events";
+/// Topic the writers put APS frames on (rpg_dvs_ros' and the Color Event Camera Dataset's).
+pub const IMAGE_TOPIC: &str = "/dvs/image_raw";
 /// Chunk size the writer aims at before compression (`rosbag record`'s default, 768 KiB).
 const CHUNK_BYTES: usize = 768 << 10;
-
-/// How the writers cut a stream into messages: one message per `window_us` of event time (windows
-/// aligned to multiples of it), at most `max_events` events each (a longer window is split).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct MessageSplit {
-    /// Window, µs.
-    pub window_us: i64,
-    /// Most events per message.
-    pub max_events: usize,
-}
-
-impl Default for MessageSplit {
-    /// 1/30 s windows, `rpg_dvs_ros`' default `streaming_rate` of 30 messages per second (its
-    /// `max_events` default, 0, sets no cap; here 2^20 keeps each message a few MiB).
-    fn default() -> Self {
-        MessageSplit {
-            window_us: 33_333,
-            max_events: 1 << 20,
-        }
-    }
-}
-
-/// Cuts time-ordered events into messages by [`MessageSplit`]: feeds ranges of each batch.
-#[derive(Clone, Debug, Default)]
-pub struct Windows {
-    split: MessageSplit,
-    /// Window index of the open message, and its events so far.
-    open: Option<i64>,
-    n: usize,
-}
-
-impl Windows {
-    /// Cutting by `split`.
-    pub fn new(split: MessageSplit) -> Windows {
-        Windows {
-            split,
-            open: None,
-            n: 0,
-        }
-    }
-
-    /// Splits `t` into runs for messages: calls `f(range, ends_message)` for each run of events of one
-    /// message (`ends_message` when the run closes it).
-    pub fn cut(&mut self, t: &[i64], mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
-        let w = self.split.window_us.max(1);
-        let mut i = 0;
-        while i < t.len() {
-            let k = t[i].div_euclid(w);
-            match self.open {
-                Some(o) if k <= o && self.n < self.split.max_events => {}
-                Some(_) => {
-                    f(i..i, true)?;
-                    self.open = Some(k);
-                    self.n = 0;
-                }
-                None => {
-                    self.open = Some(k);
-                    self.n = 0;
-                }
-            }
-            let o = self.open.expect("an open window");
-            let room = self.split.max_events - self.n;
-            // Events before the next window's start (one compare per event, no division).
-            let end = o.saturating_add(1).saturating_mul(w);
-            let stop = t.len().min(i + room);
-            let j = i + t[i..stop].iter().position(|&x| x >= end).unwrap_or(stop - i);
-            self.n += j - i;
-            f(i..j, false)?;
-            i = j;
-        }
-        Ok(())
-    }
-
-    /// Closes the open message, if any: calls `f` with an empty run ending it.
-    pub fn finish(&mut self, mut f: impl FnMut(std::ops::Range<usize>, bool) -> Result<()>) -> Result<()> {
-        if self.open.take().is_some() {
-            f(0..0, true)?;
-        }
-        Ok(())
-    }
-}
 
 /// A record header from its fields.
 fn record_header(fields: &[(&str, &[u8])]) -> Vec<u8> {
@@ -623,29 +547,57 @@ enum Compression {
     Bz2,
 }
 
-/// Writes a ROS 1 bag of `dvs_msgs/EventArray` messages.
+/// A chunk written: position, start and end times, and (connection, messages) pairs.
+type Written = (u64, i64, i64, Vec<(u32, u32)>);
+
+/// One connection of the writer: its topic and connection header, whether the current chunk has its
+/// connection record, and its (time, offset) index and message count in the current chunk.
+struct Conn {
+    topic: &'static str,
+    header: Vec<u8>,
+    in_chunk: bool,
+    index: Vec<u8>,
+    count: u32,
+}
+
+impl Conn {
+    fn new(topic: &'static str, header: Vec<u8>) -> Conn {
+        Conn {
+            topic,
+            header,
+            in_chunk: false,
+            index: Vec::new(),
+            count: 0,
+        }
+    }
+}
+
+/// Writes a ROS 1 bag of `dvs_msgs/EventArray` messages on [`DVS_TOPIC`] and, when the stream has APS
+/// frames, `sensor_msgs/Image` messages on [`IMAGE_TOPIC`] (see [`super::image`]: the raw mosaic as a
+/// Bayer or mono image, stamped at the exposure start and logged at its end).
 pub struct BagSink {
     file: crate::io::atomic::AtomicFile,
     path: std::path::PathBuf,
     info: crate::formats::StreamInfo,
     compression: Compression,
-    windows: Windows,
     /// The open message's events, serialised (13 bytes each) and counted, and its last time.
     events: Vec<u8>,
     n: u32,
     last_t: i64,
     seq: u32,
-    /// The current chunk's records, its (time, offset) index and time span.
+    /// The current chunk's records, its messages and time span.
     chunk: Vec<u8>,
-    index: Vec<u8>,
     chunk_msgs: u32,
     span: (i64, i64),
     /// Bytes written so far.
     pos: u64,
-    /// (position, start, end, messages) per chunk written.
-    infos: Vec<(u64, i64, i64, u32)>,
-    conn_data: Vec<u8>,
-    wrote_conn: bool,
+    /// (position, start, end, (connection, messages) pairs) per chunk written.
+    infos: Vec<Written>,
+    /// Connection 0, the events; connection 1, the frames (made at the first frame).
+    conns: Vec<Conn>,
+    /// The frames' encoding and bits (all frames of a bag share them), and the next image's seq.
+    image_enc: Option<(String, u32)>,
+    image_seq: u32,
     scratch: Vec<u8>,
 }
 
@@ -667,7 +619,6 @@ pub fn create(
         return Err(Error::param("sensor size", "dvs_msgs/Event holds 16-bit coordinates"));
     }
     let mut file = crate::io::atomic::AtomicFile::create_seekable(path, &opts.outputs)?;
-    let mut conn = Vec::new();
     let meta: Vec<(String, String)> = super::write_meta(info)
         .into_iter()
         .map(|(k, v)| (format!("{META_PREFIX}{k}"), v))
@@ -683,31 +634,38 @@ pub fn create(
     for (k, v) in &meta {
         fields.push((k.as_str(), v.as_bytes()));
     }
-    conn.extend_from_slice(&record_header(&fields));
+    let conn = record_header(&fields);
     let mut head = MAGIC.to_vec();
     bag_header(&mut head, 0, 0, 0);
     use std::io::Write;
     file.write_all(&head).map_err(|e| Error::io(path, e))?;
-    Ok(Box::new(BagSink {
+    let sink = BagSink {
         file,
         path: path.to_path_buf(),
         info: info.clone(),
         compression,
-        windows: Windows::new(MessageSplit::default()),
         events: Vec::new(),
         n: 0,
         last_t: 0,
         seq: 0,
         chunk: Vec::with_capacity(CHUNK_BYTES + (1 << 16)),
-        index: Vec::new(),
         chunk_msgs: 0,
         span: (i64::MAX, i64::MIN),
         pos: head.len() as u64,
         infos: Vec::new(),
-        conn_data: conn,
-        wrote_conn: false,
+        conns: vec![Conn::new(DVS_TOPIC, conn)],
+        image_enc: None,
+        image_seq: 0,
         scratch: Vec::new(),
-    }))
+    };
+    Ok(Box::new(MessageSink::new(
+        sink,
+        opts.message_split.unwrap_or_default(),
+        path.to_path_buf(),
+        info.clone(),
+        u32::MAX as i64,
+        "ROS time (0 to 2^32 s)",
+    )))
 }
 
 /// The bag header record, padded to 4096 bytes.
@@ -726,55 +684,65 @@ fn bag_header(out: &mut Vec<u8>, index_pos: u64, conns: u32, chunks: u32) {
 }
 
 impl BagSink {
-    fn connection_record(&self, out: &mut Vec<u8>) {
+    fn connection_record(conn: u32, c: &Conn, out: &mut Vec<u8>) {
         push_record(
             out,
             &[
                 ("op", &[0x07]),
-                ("conn", &0u32.to_le_bytes()),
-                ("topic", DVS_TOPIC.as_bytes()),
+                ("conn", &conn.to_le_bytes()),
+                ("topic", c.topic.as_bytes()),
             ],
-            &self.conn_data,
+            &c.header,
         );
     }
 
-    /// Ends the open message: its record into the chunk.
-    fn end_message(&mut self) -> Result<()> {
-        if self.n == 0 {
-            return Ok(());
+    /// Puts a message record on connection `conn`, logged at `log_ns`, whose data is `parts` one after
+    /// the other, into the chunk (after the connection record, the first time in a chunk).
+    fn push_message(&mut self, conn: u32, log_ns: i64, parts: &[&[u8]]) -> Result<()> {
+        let c = &mut self.conns[conn as usize];
+        if !c.in_chunk {
+            Self::connection_record(conn, c, &mut self.chunk);
+            c.in_chunk = true;
         }
-        if !self.wrote_conn {
-            let mut c = std::mem::take(&mut self.chunk);
-            self.connection_record(&mut c);
-            self.chunk = c;
-            self.wrote_conn = true;
-        }
-        let stamp = self.last_t * 1000;
-        let mut m = super::msgs::Wr::new(Ser::Ros1, 32 + self.events.len());
-        m.header(self.seq, stamp);
-        m.u32(self.info.height as u32);
-        m.u32(self.info.width as u32);
-        m.u32(self.n);
         let offset = self.chunk.len() as u32;
-        let time = time_field(stamp);
-        let h = record_header(&[("op", &[0x02]), ("conn", &0u32.to_le_bytes()), ("time", &time)]);
+        let time = time_field(log_ns);
+        let h = record_header(&[("op", &[0x02]), ("conn", &conn.to_le_bytes()), ("time", &time)]);
         self.chunk.extend_from_slice(&(h.len() as u32).to_le_bytes());
         self.chunk.extend_from_slice(&h);
-        self.chunk
-            .extend_from_slice(&((m.b.len() + self.events.len()) as u32).to_le_bytes());
-        self.chunk.extend_from_slice(&m.b);
-        self.chunk.extend_from_slice(&self.events);
-        self.index.extend_from_slice(&time);
-        self.index.extend_from_slice(&offset.to_le_bytes());
+        let len: usize = parts.iter().map(|p| p.len()).sum();
+        self.chunk.extend_from_slice(&(len as u32).to_le_bytes());
+        for p in parts {
+            self.chunk.extend_from_slice(p);
+        }
+        c.index.extend_from_slice(&time);
+        c.index.extend_from_slice(&offset.to_le_bytes());
+        c.count += 1;
         self.chunk_msgs += 1;
-        self.span = (self.span.0.min(stamp), self.span.1.max(stamp));
-        self.seq = self.seq.wrapping_add(1);
-        self.events.clear();
-        self.n = 0;
+        self.span = (self.span.0.min(log_ns), self.span.1.max(log_ns));
         if self.chunk.len() >= CHUNK_BYTES {
             self.flush_chunk()?;
         }
         Ok(())
+    }
+
+    /// Ends the open message: its record into the chunk.
+    fn close_message(&mut self) -> Result<()> {
+        if self.n == 0 {
+            return Ok(());
+        }
+        let stamp = self.last_t * 1000;
+        let mut m = super::msgs::Wr::new(Ser::Ros1, 32);
+        m.header(self.seq, stamp);
+        m.u32(self.info.height as u32);
+        m.u32(self.info.width as u32);
+        m.u32(self.n);
+        let events = std::mem::take(&mut self.events);
+        let r = self.push_message(0, stamp, &[&m.b, &events]);
+        self.events = events;
+        self.events.clear();
+        self.seq = self.seq.wrapping_add(1);
+        self.n = 0;
+        r
     }
 
     /// Writes the current chunk and its index record.
@@ -819,20 +787,28 @@ impl BagSink {
         }
         self.pos += (out.len() + data.len()) as u64;
         out.clear();
-        push_record(
-            &mut out,
-            &[
-                ("op", &[0x04]),
-                ("ver", &1u32.to_le_bytes()),
-                ("conn", &0u32.to_le_bytes()),
-                ("count", &self.chunk_msgs.to_le_bytes()),
-            ],
-            &self.index,
-        );
-        self.infos.push((chunk_pos, self.span.0, self.span.1, self.chunk_msgs));
+        let mut counts = Vec::new();
+        for (k, c) in self.conns.iter_mut().enumerate() {
+            if c.count > 0 {
+                push_record(
+                    &mut out,
+                    &[
+                        ("op", &[0x04]),
+                        ("ver", &1u32.to_le_bytes()),
+                        ("conn", &(k as u32).to_le_bytes()),
+                        ("count", &c.count.to_le_bytes()),
+                    ],
+                    &c.index,
+                );
+                counts.push((k as u32, c.count));
+            }
+            c.index.clear();
+            c.count = 0;
+            c.in_chunk = false;
+        }
+        self.infos.push((chunk_pos, self.span.0, self.span.1, counts));
         self.write(&out)?;
         self.chunk.clear();
-        self.index.clear();
         self.chunk_msgs = 0;
         self.span = (i64::MAX, i64::MIN);
         Ok(())
@@ -846,70 +822,91 @@ impl BagSink {
     }
 }
 
-impl crate::formats::EventSink for BagSink {
-    fn write_batch(&mut self, b: &crate::event::EventBatch) -> Result<()> {
-        let n = b.len();
-        super::check_ros_times(&self.path, &b.t[..n], u32::MAX as i64, "ROS time (0 to 2^32 s)")?;
-        let mut w = std::mem::take(&mut self.windows);
-        let r = w.cut(&b.t[..n], |r, ends| {
-            // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.
-            let at = self.events.len();
-            self.events.resize(at + r.len() * 13, 0);
-            let cols = b.t[r.clone()]
-                .iter()
-                .zip(&b.x[r.clone()])
-                .zip(&b.y[r.clone()])
-                .zip(&b.p[r.clone()]);
-            for (e, (((&t, &x), &y), &p)) in self.events[at..].chunks_exact_mut(13).zip(cols) {
-                let mut a = [0u8; 13];
-                a[0..2].copy_from_slice(&x.to_le_bytes());
-                a[2..4].copy_from_slice(&y.to_le_bytes());
-                a[4..8].copy_from_slice(&((t / 1_000_000) as u32).to_le_bytes());
-                a[8..12].copy_from_slice(&((t % 1_000_000 * 1000) as u32).to_le_bytes());
-                a[12] = p as u8;
-                e.copy_from_slice(&a);
-            }
-            if let Some(i) = r.clone().last() {
-                self.last_t = b.t[i];
-            }
-            self.n += r.len() as u32;
-            if ends {
-                self.end_message()?;
-            }
-            Ok(())
-        });
-        self.windows = w;
-        r
+impl MessageWriter for BagSink {
+    fn add_events(&mut self, b: &crate::event::EventBatch, r: std::ops::Range<usize>) -> Result<()> {
+        // 13 packed bytes per event: x, y, ts (u32 s, u32 ns), polarity.
+        let at = self.events.len();
+        self.events.resize(at + r.len() * 13, 0);
+        let cols = b.t[r.clone()]
+            .iter()
+            .zip(&b.x[r.clone()])
+            .zip(&b.y[r.clone()])
+            .zip(&b.p[r.clone()]);
+        for (e, (((&t, &x), &y), &p)) in self.events[at..].chunks_exact_mut(13).zip(cols) {
+            let mut a = [0u8; 13];
+            a[0..2].copy_from_slice(&x.to_le_bytes());
+            a[2..4].copy_from_slice(&y.to_le_bytes());
+            a[4..8].copy_from_slice(&((t / 1_000_000) as u32).to_le_bytes());
+            a[8..12].copy_from_slice(&((t % 1_000_000 * 1000) as u32).to_le_bytes());
+            a[12] = p as u8;
+            e.copy_from_slice(&a);
+        }
+        if let Some(i) = r.clone().last() {
+            self.last_t = b.t[i];
+        }
+        self.n += r.len() as u32;
+        Ok(())
     }
 
-    fn finish(mut self: Box<Self>) -> Result<()> {
-        let mut w = std::mem::take(&mut self.windows);
-        w.finish(|_, _| self.end_message())?;
-        self.end_message()?;
+    fn end_message(&mut self) -> Result<()> {
+        self.close_message()
+    }
+
+    fn write_image(&mut self, f: &crate::event::ApsFrame) -> Result<()> {
+        let (enc, _) = match &self.image_enc {
+            Some(e) => e.clone(),
+            None => {
+                let enc = super::image::encoding_for(&self.info.cfa, f.bits);
+                let bits = f.bits.to_string();
+                let fields: Vec<(&str, &[u8])> = vec![
+                    ("topic", IMAGE_TOPIC.as_bytes()),
+                    ("type", super::image::IMAGE_TYPE.as_bytes()),
+                    ("md5sum", super::image::IMAGE_MD5.as_bytes()),
+                    ("message_definition", super::image::IMAGE_DEF.as_bytes()),
+                    ("callerid", b"/chromadvs"),
+                    ("latching", b"0"),
+                    ("chromadvs_aps_bits", bits.as_bytes()),
+                    ("chromadvs_aps_end", b"log_time"),
+                ];
+                self.conns.push(Conn::new(IMAGE_TOPIC, record_header(&fields)));
+                self.image_enc = Some((enc, f.bits));
+                self.image_enc.clone().expect("set")
+            }
+        };
+        let m = super::image::write_image(Ser::Ros1, self.image_seq, f, &enc);
+        self.image_seq = self.image_seq.wrapping_add(1);
+        self.push_message(1, f.t_end_us * 1000, &[&m])
+    }
+
+    fn finish(mut self) -> Result<()> {
         self.flush_chunk()?;
         let index_pos = self.pos;
         let mut out = Vec::new();
-        self.connection_record(&mut out);
-        for &(pos, start, end, count) in &self.infos {
-            let mut data = Vec::with_capacity(8);
-            data.extend_from_slice(&0u32.to_le_bytes());
-            data.extend_from_slice(&count.to_le_bytes());
+        for (k, c) in self.conns.iter().enumerate() {
+            Self::connection_record(k as u32, c, &mut out);
+        }
+        for (pos, start, end, counts) in &self.infos {
+            let mut data = Vec::with_capacity(8 * counts.len());
+            for (conn, n) in counts {
+                data.extend_from_slice(&conn.to_le_bytes());
+                data.extend_from_slice(&n.to_le_bytes());
+            }
             push_record(
                 &mut out,
                 &[
                     ("op", &[0x06]),
                     ("ver", &1u32.to_le_bytes()),
                     ("chunk_pos", &pos.to_le_bytes()),
-                    ("start_time", &time_field(start)),
-                    ("end_time", &time_field(end)),
-                    ("count", &1u32.to_le_bytes()),
+                    ("start_time", &time_field(*start)),
+                    ("end_time", &time_field(*end)),
+                    ("count", &(counts.len() as u32).to_le_bytes()),
                 ],
                 &data,
             );
         }
         self.write(&out)?;
         let mut head = Vec::new();
-        bag_header(&mut head, index_pos, 1, self.infos.len() as u32);
+        bag_header(&mut head, index_pos, self.conns.len() as u32, self.infos.len() as u32);
         use std::io::{Seek, Write};
         let path = self.path.clone();
         self.file

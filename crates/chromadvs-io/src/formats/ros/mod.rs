@@ -5,8 +5,12 @@
 //! - [`bag`]: the ROS 1 bag container (records, chunks uncompressed, bz2 or lz4, the index);
 //! - [`mcap`]: the MCAP container (records, chunks uncompressed, zstd or lz4, the summary);
 //! - [`sqlite`]: a read-only SQLite table reader for rosbag2's `.db3`;
+//! - [`sink`]: what the two writers share: the message window ([`sink::MessageSplit`],
+//!   `--message-window`) and the sink skeleton that drives them;
 //! - [`msgs`]: the event messages in ROS 1 and CDR serialisation, and `EventPacket`'s payload
 //!   encodings;
+//! - [`image`]: `sensor_msgs/Image` as APS frames (its encodings, and how colour and Bayer images map
+//!   onto a frame's raw mosaic);
 //! - this file: [`RosSource`], which turns one topic's messages into [`EventBatch`]es, the topic choice,
 //!   and our own metadata.
 //!
@@ -20,21 +24,36 @@
 //! message (see [`msgs`]) is read, and a file with none or several is an error listing every topic with its
 //! type. [`EventSource::topics`] lists every topic with its type and message count (`info`).
 //!
+//! Frames: the images of one `sensor_msgs/Image` topic become APS frames ([`EventSource::take_frames`],
+//! see [`image`]), read in file order between the events, so `reconstruct --init aps` anchors on them
+//! as on an AEDAT 4 file's frames. `--frames-topic` ([`SourceOptions::frames_topic`]) names the topic
+//! (`none`: no frames); without it the one image topic is read, and a file with several is an error
+//! listing them. Images in encodings [`image`] does not read are counted as skipped.
+//!
+//! Side streams: the one `sensor_msgs/Imu` topic gives IMU samples ([`msgs::imu_sample`]; with several,
+//! none is read and their messages count as skipped), and `EventPacket`s in the `trigger` encoding give
+//! triggers; both are counted in [`Extras`] and, with [`SourceOptions::side_streams`] (`convert`),
+//! handed out ([`EventSource::take_imu`], [`EventSource::take_triggers`]). Triggers inside `evt3`
+//! payloads are counted only, as the `.raw` reader does.
+//!
 //! Sensor: the size is the first message's `width` × `height` (`--sensor-size` overrides it, and is needed
 //! when a driver leaves them 0). Bags record no CFA or thresholds: `--sensor` gives them, except in files
 //! chromadvs wrote, which carry [`StreamInfo`]'s fields as `chromadvs_*` connection header fields (ROS 1)
 //! or a `chromadvs` metadata record (MCAP), read back here ([`META_PREFIX`]).
 
 pub mod bag;
+pub mod image;
 pub mod mcap;
 pub mod msgs;
+pub mod sink;
 pub mod sqlite;
 
 use super::{
-    apply_overrides, check_side_of, off_sensor, EventSource, Extras, Format, Input, SourceOptions, StreamInfo,
+    apply_overrides, check_side_of, off_sensor, EventSource, Extras, Format, ImuSample, Input, SourceOptions,
+    StreamInfo, Trigger,
 };
 use crate::error::{Error, Result};
-use crate::event::EventBatch;
+use crate::event::{ApsFrame, EventBatch};
 use crate::limits::Limits;
 use crate::sensor::Cfa;
 use msgs::{ArrayHead, CmpState, Encoding, EventLayout, MsgKind, PacketHead, Ser};
@@ -78,9 +97,9 @@ pub struct TopicSummary {
 pub trait Container: Send {
     /// Every topic.
     fn topics(&self) -> &[Topic];
-    /// Moves to the next message of topic `want` (an index into [`Container::topics`]); returns its log
-    /// time, ns, or None at the end.
-    fn next(&mut self, want: usize) -> Result<Option<i64>>;
+    /// Moves to the next message of the topics `want` (indices into [`Container::topics`]); returns its
+    /// topic and log time, ns, or None at the end.
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>>;
     /// The bytes of the current message.
     fn message(&self) -> &[u8];
     /// Where the current message is, for messages (e.g. `chunk at byte 4109, message at byte 812`).
@@ -119,8 +138,9 @@ impl Drop for Held {
     }
 }
 
-/// A rosbag2 folder's storage file: the one `relative_file_paths` entry of its `metadata.yaml`.
-pub fn bag_folder_file(dir: &Path) -> Result<PathBuf> {
+/// A rosbag2 folder's storage files: the `relative_file_paths` entries of its `metadata.yaml`, in the
+/// order listed (rosbag2 splits a recording into `name_0.db3`, `name_1.db3`, … in time order).
+pub fn bag_folder_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let meta = dir.join("metadata.yaml");
     let text = std::fs::read_to_string(&meta).map_err(|e| Error::io(&meta, e))?;
     let mut files = Vec::new();
@@ -138,23 +158,106 @@ pub fn bag_folder_file(dir: &Path) -> Result<PathBuf> {
             }
         }
     }
-    match files.as_slice() {
-        [one] if !one.contains('/') && !one.contains("..") => Ok(dir.join(one)),
-        [] => Err(Error::format(&meta, "relative_file_paths", "lists no storage file")),
-        [one] => Err(Error::format(
+    if files.is_empty() {
+        return Err(Error::format(&meta, "relative_file_paths", "lists no storage file"));
+    }
+    if let Some(bad) = files.iter().find(|f| f.contains('/') || f.contains("..")) {
+        return Err(Error::format(
             &meta,
             "relative_file_paths",
-            format!("'{one}' is not a file name in the folder"),
-        )),
-        many => Err(Error::format(
-            &meta,
-            "relative_file_paths",
-            format!(
-                "lists {} storage files ({}); chromadvs reads one: pass the file to read",
-                many.len(),
-                many.join(", ")
-            ),
-        )),
+            format!("'{bad}' is not a file name in the folder"),
+        ));
+    }
+    Ok(files.iter().map(|f| dir.join(f)).collect())
+}
+
+/// Opens the storage files of one rosbag2 recording (all `.db3` or all `.mcap`) as one stream, read
+/// file after file ([`Chain`]).
+pub fn open_split(files: &[PathBuf], format: Format, opts: &SourceOptions) -> Result<Box<dyn EventSource>> {
+    let mut parts: Vec<Box<dyn Container>> = Vec::with_capacity(files.len());
+    for f in files {
+        let input = Input::open(f)?;
+        parts.push(match format {
+            Format::Db3 => Box::new(sqlite::Rosbag2Reader::open(input, &opts.limits)?),
+            _ => Box::new(mcap::McapReader::open(input, &opts.limits)?),
+        });
+    }
+    let path = files[0].parent().map_or_else(|| files[0].clone(), Path::to_path_buf);
+    Ok(Box::new(RosSource::new(
+        path,
+        format,
+        Box::new(Chain::new(parts)),
+        opts,
+    )?))
+}
+
+/// Several containers of one recording read as one, in order: their topics merged by name and type
+/// (message counts added), each message's topic mapped to the merged list.
+pub struct Chain {
+    parts: Vec<Box<dyn Container>>,
+    topics: Vec<Topic>,
+    /// Per part: the merged index of each of its topics.
+    to_merged: Vec<Vec<usize>>,
+    cur: usize,
+}
+
+impl Chain {
+    /// The chain of `parts`, read first to last.
+    pub fn new(parts: Vec<Box<dyn Container>>) -> Chain {
+        let mut topics: Vec<Topic> = Vec::new();
+        let mut to_merged = Vec::new();
+        for p in &parts {
+            let mut map = Vec::new();
+            for t in p.topics() {
+                let k = match topics.iter().position(|m| m.name == t.name && m.msg_type == t.msg_type) {
+                    Some(k) => {
+                        topics[k].count += t.count;
+                        if topics[k].meta.is_empty() {
+                            topics[k].meta = t.meta.clone();
+                        }
+                        k
+                    }
+                    None => {
+                        topics.push(t.clone());
+                        topics.len() - 1
+                    }
+                };
+                map.push(k);
+            }
+            to_merged.push(map);
+        }
+        Chain {
+            parts,
+            topics,
+            to_merged,
+            cur: 0,
+        }
+    }
+}
+
+impl Container for Chain {
+    fn topics(&self) -> &[Topic] {
+        &self.topics
+    }
+
+    fn next(&mut self, want: &[usize]) -> Result<Option<(usize, i64)>> {
+        while self.cur < self.parts.len() {
+            let map = &self.to_merged[self.cur];
+            let local: Vec<usize> = (0..map.len()).filter(|&i| want.contains(&map[i])).collect();
+            if let Some((t, log)) = self.parts[self.cur].next(&local)? {
+                return Ok(Some((map[t], log)));
+            }
+            self.cur += 1;
+        }
+        Ok(None)
+    }
+
+    fn message(&self) -> &[u8] {
+        self.parts[self.cur.min(self.parts.len() - 1)].message()
+    }
+
+    fn place(&self) -> String {
+        self.parts[self.cur.min(self.parts.len() - 1)].place()
     }
 }
 
@@ -236,6 +339,54 @@ fn choose_topic(path: &Path, topics: &[Topic], wanted: Option<&str>) -> Result<u
     }
 }
 
+/// The image topic to read frames from: `wanted` by name (`none`: no frames), else the one image topic.
+fn choose_frames_topic(path: &Path, topics: &[Topic], wanted: Option<&str>) -> Result<Option<usize>> {
+    let images: Vec<usize> = (0..topics.len())
+        .filter(|&i| image::is_image(&topics[i].msg_type))
+        .collect();
+    let list = || {
+        let items: Vec<String> = images
+            .iter()
+            .map(|&i| format!("{} ({} messages)", topics[i].name, topics[i].count))
+            .collect();
+        format!(
+            "image topics: {}",
+            if items.is_empty() {
+                "none".into()
+            } else {
+                items.join(", ")
+            }
+        )
+    };
+    match wanted {
+        Some("none") => Ok(None),
+        Some(w) => match images.iter().find(|&&i| topics[i].name == w) {
+            Some(&i) => Ok(Some(i)),
+            None => Err(Error::param(
+                "--frames-topic",
+                format!(
+                    "'{w}' is not a sensor_msgs/Image topic of {}; {} (or 'none')",
+                    path.display(),
+                    list()
+                ),
+            )),
+        },
+        None => match images.as_slice() {
+            [] => Ok(None),
+            [one] => Ok(Some(*one)),
+            _ => Err(Error::param(
+                "--frames-topic",
+                format!(
+                    "{} has {} image topics: pass --frames-topic NAME (or 'none'); {}",
+                    path.display(),
+                    images.len(),
+                    list()
+                ),
+            )),
+        },
+    }
+}
+
 /// How the current message is being decoded.
 enum Cur {
     /// A packet: its encoding, `time_base` in µs, and the next payload byte / the end.
@@ -275,12 +426,33 @@ pub struct RosSource {
     caer_wraps: i64,
     /// Encoding of the first packet (all packets of a topic must share it).
     encoding: Option<Encoding>,
+    /// The image topic read as APS frames, its serialisation, and how its images map onto frames.
+    frame_topic: Option<usize>,
+    frame_ser: Ser,
+    frame_map: image::FrameMapping,
+    /// Our files: an image's log time is its exposure end.
+    frame_end_is_log: bool,
+    /// Frames decoded and not yet taken, the bytes reserved for them, and the next frame's index.
+    frames: Vec<ApsFrame>,
+    frames_bytes: u64,
+    frame_index: u64,
+    limits: Limits,
+    /// Images skipped, by encoding.
+    images_skipped: Vec<(String, u64)>,
+    /// The IMU topic, the samples read (kept with `side_streams`) and their count; the triggers kept.
+    imu_topic: Option<usize>,
+    imu_ser: Ser,
+    side_streams: bool,
+    imu: Vec<ImuSample>,
+    imu_count: u64,
+    kept_triggers: Vec<Trigger>,
 }
 
 impl RosSource {
     /// Chooses the topic, reads its first message for the sensor size and builds the stream info.
     pub fn new(path: PathBuf, format: Format, c: Box<dyn Container>, opts: &SourceOptions) -> Result<RosSource> {
         let topic = choose_topic(&path, c.topics(), opts.topic.as_deref())?;
+        let frame_topic = choose_frames_topic(&path, c.topics(), opts.frames_topic.as_deref())?;
         let t = c.topics()[topic].clone();
         let kind = MsgKind::of(&t.msg_type).expect("chosen topics hold event messages");
         let layout = match kind {
@@ -308,14 +480,60 @@ impl RosSource {
             caer_last: 0,
             caer_wraps: 0,
             encoding: None,
+            frame_topic,
+            frame_ser: Ser::Ros1,
+            frame_map: image::FrameMapping {
+                cfa: Cfa::mono(),
+                bits16: None,
+            },
+            frame_end_is_log: false,
+            frames: Vec::new(),
+            frames_bytes: 0,
+            frame_index: 0,
+            limits: opts.limits.clone(),
+            images_skipped: Vec::new(),
+            imu_topic: None,
+            imu_ser: Ser::Ros1,
+            side_streams: opts.side_streams,
+            imu: Vec::new(),
+            imu_count: 0,
+            kept_triggers: Vec::new(),
         };
-        let (w, h) = match s.c.next(topic)? {
-            Some(_) => {
+        let imus: Vec<usize> = (0..s.c.topics().len())
+            .filter(|&i| msgs::is_imu(&s.c.topics()[i].msg_type))
+            .collect();
+        if let [one] = imus.as_slice() {
+            s.imu_topic = Some(*one);
+            s.imu_ser = s.c.topics()[*one].ser;
+        }
+        // The CFA first (it maps colour images onto frames, which may come before the first events).
+        let mut info = StreamInfo::mono(1, 1);
+        let has_cfa = read_meta(&path, &t.meta, &mut info)?;
+        let cfa = apply_overrides(info, opts, has_cfa).cfa;
+        if let Some(ft) = frame_topic {
+            let f = &s.c.topics()[ft];
+            s.frame_ser = f.ser;
+            let get = |k: &str| f.meta.iter().find(|(m, _)| m == k).map(|(_, v)| v.clone());
+            let bits16 = match get("aps_bits") {
+                Some(v) => Some(v.parse::<u32>().ok().filter(|b| (1..=16).contains(b)).ok_or_else(|| {
+                    Error::format(
+                        &path,
+                        format!("metadata {META_PREFIX}aps_bits"),
+                        format!("'{v}' is not a number of bits (1 to 16)"),
+                    )
+                })?),
+                None => None,
+            };
+            s.frame_end_is_log = get("aps_end").as_deref() == Some("log_time");
+            s.frame_map = image::FrameMapping { cfa, bits16 };
+        }
+        let (w, h) = match s.next_event_message()? {
+            true => {
                 let (cur, w, h) = s.parse_message()?;
                 s.first = Some(cur);
                 (w as usize, h as usize)
             }
-            None => (0, 0),
+            false => (0, 0),
         };
         let (w, h) = match (opts.sensor_size, w, h) {
             (Some(sz), _, _) => sz,
@@ -365,6 +583,54 @@ impl RosSource {
 
     fn err(&self, problem: impl Into<String>) -> Error {
         Error::format(&self.path, self.c.place(), problem)
+    }
+
+    /// Moves to the next message of the event topic, turning the images before it into frames; false
+    /// at the end.
+    fn next_event_message(&mut self) -> Result<bool> {
+        let want: Vec<usize> = std::iter::once(self.topic)
+            .chain(self.frame_topic)
+            .chain(self.imu_topic)
+            .collect();
+        loop {
+            match self.c.next(&want)? {
+                None => return Ok(false),
+                Some((t, _)) if t == self.topic => return Ok(true),
+                Some((t, _)) if Some(t) == self.imu_topic => {
+                    let v = msgs::imu_sample(self.c.message(), self.imu_ser).map_err(|p| self.err(p))?;
+                    self.imu_count += 1;
+                    if self.side_streams {
+                        self.imu.push(v);
+                    }
+                }
+                Some((_, log_ns)) => self.read_image(log_ns)?,
+            }
+        }
+    }
+
+    /// The current message, an image logged at `log_ns`, as a frame.
+    fn read_image(&mut self, log_ns: i64) -> Result<()> {
+        let msg = self.c.message();
+        let h = image::image_head(msg, self.frame_ser).map_err(|p| self.err(p))?;
+        if image::PixelFormat::parse(&h.encoding).is_err() {
+            match self.images_skipped.iter_mut().find(|(e, _)| *e == h.encoding) {
+                Some((_, n)) => *n += 1,
+                None => self.images_skipped.push((h.encoding.clone(), 1)),
+            }
+            return Ok(());
+        }
+        let bytes = (h.width as u64 * h.height as u64).saturating_mul(2);
+        let what = || format!("{}: an image of {}x{} pixels", self.path.display(), h.width, h.height);
+        self.limits.reserve(bytes, what())?;
+        self.frames_bytes += bytes;
+        let mut f = image::to_frame(msg, &h, &self.frame_map).map_err(|p| self.err(p))?;
+        if self.frame_end_is_log {
+            f.t_end_us = log_ns.div_euclid(1000).max(f.t_start_us);
+        }
+        f.index = self.frame_index;
+        self.frame_index += 1;
+        self.frames.push(f);
+        Ok(())
     }
 
     /// Parses the current message's head: how to decode it, and its width and height.
@@ -417,9 +683,9 @@ impl RosSource {
                 if let Some(f) = self.first.take() {
                     self.cur = Some(f);
                 } else {
-                    match self.c.next(self.topic)? {
-                        None => return Ok(false),
-                        Some(_) => {
+                    match self.next_event_message()? {
+                        false => return Ok(false),
+                        true => {
                             let (cur, _, _) = self.parse_message()?;
                             self.cur = Some(cur);
                         }
@@ -531,6 +797,11 @@ impl RosSource {
                                 }
                                 _ => {
                                     self.triggers += 1;
+                                    if self.side_streams {
+                                        let t = ((*base_ns).saturating_add(lo as u64) / 1000).min(i64::MAX as u64);
+                                        let kind = if hi >> 31 != 0 { 1 } else { 2 };
+                                        self.kept_triggers.push(Trigger { t_us: t as i64, kind });
+                                    }
                                     continue;
                                 }
                             };
@@ -696,6 +967,13 @@ pub fn write_meta(info: &StreamInfo) -> Vec<(String, String)> {
     m
 }
 
+impl Drop for RosSource {
+    /// Gives back what the frames not taken hold.
+    fn drop(&mut self) {
+        self.limits.free(self.frames_bytes);
+    }
+}
+
 impl EventSource for RosSource {
     fn format(&self) -> Format {
         self.format
@@ -721,9 +999,14 @@ impl EventSource for RosSource {
 
     fn extras(&self) -> Extras {
         let mut e = Extras {
+            frames: self.frame_index,
+            imu: self.imu_count,
             triggers: self.triggers + self.evt3.as_ref().map_or(0, |d| d.triggers()),
             ..Extras::default()
         };
+        for (enc, n) in &self.images_skipped {
+            e.skip(&format!("images in encoding {enc} (not read)"), *n);
+        }
         if let Some(n) = self.evt3.as_ref().map(|d| d.skipped_words()).filter(|&n| n > 0) {
             e.skip("evt3 words other than events and triggers", n);
         }
@@ -731,11 +1014,24 @@ impl EventSource for RosSource {
             e.skip("libcaer_cmp words of an unknown code", self.cmp.unknown);
         }
         for (i, t) in self.c.topics().iter().enumerate() {
-            if i != self.topic && t.count > 0 {
+            if i != self.topic && Some(i) != self.frame_topic && Some(i) != self.imu_topic && t.count > 0 {
                 e.skip(&format!("messages on {} ({})", t.name, t.msg_type), t.count);
             }
         }
         e
+    }
+
+    fn take_imu(&mut self) -> Vec<ImuSample> {
+        std::mem::take(&mut self.imu)
+    }
+
+    fn take_triggers(&mut self) -> Vec<Trigger> {
+        std::mem::take(&mut self.kept_triggers)
+    }
+
+    fn take_frames(&mut self) -> Vec<ApsFrame> {
+        self.limits.free(std::mem::take(&mut self.frames_bytes));
+        std::mem::take(&mut self.frames)
     }
 
     fn topics(&self) -> Vec<TopicSummary> {

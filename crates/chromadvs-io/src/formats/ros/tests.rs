@@ -289,3 +289,367 @@ fn writers_refuse_times_ros_cannot_hold() {
         );
     }
 }
+
+/// A 10-bit frame whose values follow the pixel position (so any shift, swap or stride error shows).
+fn aps_frame(t: i64, exposure: i64, bits: u32, w: usize, h: usize) -> crate::event::ApsFrame {
+    let max = (1u32 << bits) - 1;
+    crate::event::ApsFrame {
+        t_start_us: t,
+        t_end_us: t + exposure,
+        index: 0,
+        bits,
+        width: w,
+        height: h,
+        values: (0..w * h)
+            .map(|i| ((i as u32 * 7 + t as u32) % (max + 1)) as u16)
+            .collect(),
+    }
+}
+
+/// Frames written between batches come back equal (values, depth, exposure start and end, index), as
+/// the topic `/dvs/image_raw`, each delivered with the first event written after it, in every writer;
+/// `info`'s count is the extras' frames.
+#[test]
+fn writers_round_trip_frames_between_the_events() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let ev = stream(30_000, 346, 260, 1_000_000, 9);
+    let info = colour_info();
+    // Frames after events 0 (none before), 10,000 and 20,000, with 10 bits (16-bit Bayer) and 8 bits.
+    let cuts = [0usize, 10_000, 20_000, 30_000];
+    for bits in [10u32, 8] {
+        for (format, c) in [("bag", "none"), ("bag", "lz4"), ("mcap", "none"), ("mcap-dvs", "zstd")] {
+            let path = dir.path().join(format!(
+                "f_{bits}_{format}_{c}.{}",
+                if format == "bag" { "bag" } else { "mcap" }
+            ));
+            let f: crate::formats::Format = format.parse().unwrap();
+            let opts = SinkOptions {
+                format: Some(f),
+                compression: Some(crate::formats::Compression::parse(c, f).unwrap()),
+                ..Default::default()
+            };
+            let mut sink = create_sink(&path, &opts, &info).unwrap();
+            assert!(sink.supports_frames());
+            let mut frames = Vec::new();
+            for k in 0..3 {
+                sink.write_batch(&ev.slice(cuts[k]..cuts[k + 1])).unwrap();
+                let mut fr = aps_frame(ev.t[cuts[k + 1] - 1] - 5_000, 4_000, bits, 346, 260);
+                fr.index = k as u64;
+                sink.write_aps_frame(&fr).unwrap();
+                frames.push(fr);
+            }
+            sink.finish().unwrap();
+            let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+            let image = s.topics().into_iter().find(|t| t.name == "/dvs/image_raw").unwrap();
+            assert_eq!(image.messages, 3, "{format}");
+            assert!(image.msg_type.ends_with("Image"), "{}", image.msg_type);
+            // One event at a time: each frame comes with the first event after it.
+            let (mut back, mut got) = (crate::event::EventBatch::default(), Vec::new());
+            while s.read_batch(&mut back, 1).unwrap() == 1 {
+                for fr in s.take_frames() {
+                    got.push((back.len(), fr));
+                }
+            }
+            got.extend(s.take_frames().into_iter().map(|f| (back.len(), f)));
+            assert_eq!(back, ev, "{format} {c}");
+            let want: Vec<(usize, crate::event::ApsFrame)> = vec![
+                (10_001, frames[0].clone()),
+                (20_001, frames[1].clone()),
+                (30_000, frames[2].clone()),
+            ];
+            assert_eq!(got, want, "{format} {c} {bits}");
+            let e = s.extras();
+            assert_eq!(e.frames, 3);
+            assert!(e.skipped.is_empty(), "{:?}", e.skipped);
+            // --frames-topic none: the events alone, the images counted as skipped messages.
+            let none = SourceOptions {
+                frames_topic: Some("none".into()),
+                ..Default::default()
+            };
+            let mut s = open_source(&path, &none).unwrap();
+            assert_eq!(read_all(s.as_mut()).unwrap(), ev);
+            assert!(s.take_frames().is_empty());
+            assert_eq!(s.extras().frames, 0);
+        }
+    }
+}
+
+/// The frames' topic: the one image topic, by name, or none; several are an error listing them.
+#[test]
+fn frames_topic_choice() {
+    let p = std::path::Path::new("x.bag");
+    let mut topics = vec![
+        topic("/dvs/events", "dvs_msgs/EventArray", 7),
+        topic("/dvs/image_raw", "sensor_msgs/Image", 5),
+    ];
+    assert_eq!(super::choose_frames_topic(p, &topics, None).unwrap(), Some(1));
+    assert_eq!(super::choose_frames_topic(p, &topics, Some("none")).unwrap(), None);
+    assert_eq!(super::choose_frames_topic(p, &topics[..1], None).unwrap(), None);
+    topics.push(topic("/dvs/image_color", "sensor_msgs/msg/Image", 4));
+    let e = super::choose_frames_topic(p, &topics, None).unwrap_err().to_string();
+    assert!(e.contains("2 image topics: pass --frames-topic NAME"), "{e}");
+    assert!(
+        e.contains("/dvs/image_raw (5 messages), /dvs/image_color (4 messages)"),
+        "{e}"
+    );
+    assert_eq!(
+        super::choose_frames_topic(p, &topics, Some("/dvs/image_color")).unwrap(),
+        Some(2)
+    );
+    let e = super::choose_frames_topic(p, &topics, Some("/dvs/events"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("'/dvs/events' is not a sensor_msgs/Image topic"), "{e}");
+}
+
+/// Frames a ROS message or the sensor cannot hold are refused by name.
+#[test]
+fn writers_refuse_bad_frames() {
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    for file in ["a.bag", "b.mcap"] {
+        let mut sink = create_sink(&dir.path().join(file), &SinkOptions::default(), &colour_info()).unwrap();
+        let e = sink
+            .write_aps_frame(&aps_frame(0, 10, 10, 10, 10))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("is 10x10 but the sensor is 346x260"), "{e}");
+        let e = sink
+            .write_aps_frame(&aps_frame(-5, 10, 10, 346, 260))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t = -5 µs"), "{e}");
+        sink.write_aps_frame(&aps_frame(0, 10, 10, 346, 260)).unwrap();
+        let e = sink
+            .write_aps_frame(&aps_frame(100, 10, 8, 346, 260))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("8-bit after 10-bit frames"), "{e}");
+    }
+}
+
+/// `--message-window` in both writers: N events per message gives ⌈n / N⌉ messages, a time window one
+/// message per window that holds events (each at most the cap), and the events come back unchanged; a
+/// format without messages refuses the option.
+#[test]
+fn message_windows_in_both_writers() {
+    use crate::formats::ros::sink::MessageSplit;
+    use crate::formats::{create_sink, SinkOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let ev = stream(50_000, 346, 260, 2_000_000, 13);
+    let windows = |w: i64| {
+        ev.t.iter()
+            .map(|t| t / w)
+            .collect::<std::collections::BTreeSet<i64>>()
+            .len() as u64
+    };
+    // Events per 1 ms window, split at 10 events.
+    let mut per_ms = std::collections::BTreeMap::new();
+    for t in &ev.t {
+        *per_ms.entry(t / 1000).or_insert(0u64) += 1;
+    }
+    let capped: u64 = per_ms.values().map(|n| n.div_ceil(10)).sum();
+    for format in ["bag", "mcap", "mcap-dvs"] {
+        for (spec, want) in [
+            ("5000ev", 10),
+            ("4096ev", 50_000u64.div_ceil(4096)),
+            ("1ms", windows(1000)),
+            ("0.1s", windows(100_000)),
+            ("1ms,10ev", capped),
+        ] {
+            let path = dir.path().join(format!("w_{format}_{spec}.x"));
+            let opts = SinkOptions {
+                format: Some(format.parse().unwrap()),
+                message_split: Some(MessageSplit::parse(spec).unwrap()),
+                ..Default::default()
+            };
+            let mut sink = create_sink(&path, &opts, &colour_info()).unwrap();
+            sink.write_batch(&ev.slice(0..12_345)).unwrap();
+            sink.write_batch(&ev.slice(12_345..50_000)).unwrap();
+            sink.finish().unwrap();
+            let mut s = open_source(&path, &SourceOptions::default()).unwrap();
+            assert_eq!(read_all(s.as_mut()).unwrap(), ev, "{format} {spec}");
+            assert_eq!(s.topics()[0].messages, want, "{format} {spec}");
+        }
+    }
+    let opts = SinkOptions {
+        message_split: Some(MessageSplit::parse("1ms").unwrap()),
+        ..Default::default()
+    };
+    let e = create_sink(&dir.path().join("x.aedat4"), &opts, &colour_info())
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("--message-window"), "{e}");
+}
+
+/// A container over messages in memory: (topic index, log time ns, bytes).
+struct Mock {
+    topics: Vec<super::Topic>,
+    msgs: Vec<(usize, i64, Vec<u8>)>,
+    at: usize,
+}
+
+impl super::Container for Mock {
+    fn topics(&self) -> &[super::Topic] {
+        &self.topics
+    }
+    fn next(&mut self, want: &[usize]) -> crate::Result<Option<(usize, i64)>> {
+        while self.at < self.msgs.len() {
+            self.at += 1;
+            let (t, log, _) = &self.msgs[self.at - 1];
+            if want.contains(t) {
+                return Ok(Some((*t, *log)));
+            }
+        }
+        Ok(None)
+    }
+    fn message(&self) -> &[u8] {
+        &self.msgs[self.at - 1].2
+    }
+    fn place(&self) -> String {
+        format!("message {}", self.at - 1)
+    }
+}
+
+/// A CDR `sensor_msgs/Imu` stamped `stamp_ns`, its fields written one by one from the definition.
+fn cdr_imu(stamp_ns: i64, gyro: [f64; 3], accel: [f64; 3]) -> Vec<u8> {
+    let mut m = super::msgs::Wr::new(super::msgs::Ser::Cdr, 400);
+    m.header(0, stamp_ns); // stamp, frame_id "" (4 + 1 bytes): the next f64 is padded to 8
+    let f = |m: &mut super::msgs::Wr, v: f64| m.u64(v.to_bits());
+    for v in [0.0, 0.0, 0.0, 1.0] {
+        f(&mut m, v);
+    }
+    for _ in 0..9 {
+        f(&mut m, -1.0);
+    }
+    for v in gyro {
+        f(&mut m, v);
+    }
+    for _ in 0..9 {
+        f(&mut m, -1.0);
+    }
+    for v in accel {
+        f(&mut m, v);
+    }
+    for _ in 0..9 {
+        f(&mut m, -1.0);
+    }
+    m.b
+}
+
+/// A CDR `EventPacket` of `encoding` with `payload`.
+fn cdr_packet(encoding: &str, time_base: u64, payload: &[u8]) -> Vec<u8> {
+    let mut m = super::msgs::Wr::new(super::msgs::Ser::Cdr, 64 + payload.len());
+    m.header(0, time_base as i64);
+    m.u32(260);
+    m.u32(346);
+    m.u64(0);
+    m.u64(time_base);
+    m.string(encoding);
+    m.u8(0);
+    m.u32(payload.len() as u32);
+    m.b.extend_from_slice(payload);
+    m.b
+}
+
+/// IMU samples from the one `sensor_msgs/Imu` topic, in AEDAT 4's units (π rad/s = 180 °/s, 9.80665
+/// m/s² = 1 g), and triggers from `trigger` packets (bit 63 1: rising, kind 1; 0: falling, kind 2;
+/// t = time_base + bits 31–0 ns), handed out with side_streams and counted without.
+#[test]
+fn imu_samples_and_trigger_packets() {
+    use crate::formats::{EventSource, Format};
+    let topics = vec![
+        topic("/events", "event_camera_msgs/msg/EventPacket", 2),
+        topic("/imu", "sensor_msgs/msg/Imu", 2),
+    ];
+    let trig =
+        |dt_ns: u32, rising: bool| -> [u8; 8] { (dt_ns as u64 | (3u64 << 48) | ((rising as u64) << 63)).to_le_bytes() };
+    let mut p1 = Vec::new();
+    p1.extend_from_slice(&trig(5_000, true));
+    p1.extend_from_slice(&trig(9_999, false));
+    let msgs = vec![
+        (
+            1,
+            10,
+            cdr_imu(
+                1_000_000_500,
+                [std::f64::consts::PI, 0.0, -std::f64::consts::FRAC_PI_2],
+                [0.0, 9.80665, -19.6133],
+            ),
+        ),
+        (0, 20, cdr_packet("trigger", 2_000_000_000, &p1)),
+        (1, 30, cdr_imu(3_000_000_000, [0.0; 3], [0.0; 3])),
+        (0, 40, cdr_packet("trigger", 4_000_000_000, &trig(1_000, true))),
+    ];
+    for side in [true, false] {
+        let mock = Mock {
+            topics: topics.clone(),
+            msgs: msgs.clone(),
+            at: 0,
+        };
+        let opts = SourceOptions {
+            side_streams: side,
+            sensor_size: Some((346, 260)),
+            ..Default::default()
+        };
+        let mut s = super::RosSource::new("mock.mcap".into(), Format::Mcap, Box::new(mock), &opts).unwrap();
+        assert_eq!(read_all(&mut s).unwrap().len(), 0);
+        let e = s.extras();
+        assert_eq!((e.imu, e.triggers), (2, 3));
+        assert!(e.skipped.is_empty(), "{:?}", e.skipped);
+        let (imu, trig) = (s.take_imu(), s.take_triggers());
+        if !side {
+            assert!(imu.is_empty() && trig.is_empty());
+            continue;
+        }
+        assert_eq!(imu.len(), 2);
+        assert_eq!(imu[0].t_us, 1_000_000);
+        assert_eq!(imu[0].gyro_dps, [180.0, 0.0, -90.0]);
+        assert_eq!(imu[0].accel_g, [0.0, 1.0, -2.0]);
+        assert_eq!((imu[0].temperature_c, imu[0].mag_ut), (0.0, [0.0; 3]));
+        assert_eq!(imu[1].t_us, 3_000_000);
+        let got: Vec<(i64, i8)> = trig.iter().map(|t| (t.t_us, t.kind)).collect();
+        assert_eq!(got, vec![(2_000_005, 1), (2_000_009, 2), (4_000_001, 1)]);
+    }
+}
+
+/// A rosbag2 folder whose `metadata.yaml` lists several storage files (a split recording) reads them
+/// in the order listed, as one stream: here the real libcaer file twice gives its events twice, in
+/// order (2 × 334,331), and its topic's messages added (2 × 201); a listed file of another kind is
+/// refused by name.
+#[test]
+fn split_rosbag2_folders_read_in_order() {
+    let Some(d) = ros_dir() else { return };
+    let src = d.join("libcaer_rollover");
+    let one = read_all(open_source(&src, &SourceOptions::default()).unwrap().as_mut()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let meta = std::fs::read_to_string(src.join("metadata.yaml")).unwrap();
+    for name in ["rec_0.db3", "rec_1.db3"] {
+        std::fs::copy(src.join("libcaer_rollover_0.db3"), dir.path().join(name)).unwrap();
+    }
+    let split = meta.replace(
+        "  relative_file_paths:\n    - libcaer_rollover_0.db3\n",
+        "  relative_file_paths:\n    - rec_0.db3\n    - rec_1.db3\n",
+    );
+    assert_ne!(split, meta);
+    std::fs::write(dir.path().join("metadata.yaml"), &split).unwrap();
+    let mut s = open_source(dir.path(), &SourceOptions::default()).unwrap();
+    assert_eq!(s.format(), "db3");
+    assert_eq!(s.topics()[0].messages, 402);
+    let both = read_all(s.as_mut()).unwrap();
+    assert_eq!(both.len(), 2 * 334_331);
+    assert_eq!(both.slice(0..one.len()), one);
+    assert_eq!(both.slice(one.len()..both.len()), one);
+    std::fs::write(dir.path().join("rec_2.bag"), b"#ROSBAG V2.0\n").unwrap();
+    std::fs::write(
+        dir.path().join("metadata.yaml"),
+        split.replace("    - rec_1.db3\n", "    - rec_1.db3\n    - rec_2.bag\n"),
+    )
+    .unwrap();
+    let e = open_source(dir.path(), &SourceOptions::default())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("rec_2.bag") && e.contains("all .db3 or all .mcap"), "{e}");
+}
