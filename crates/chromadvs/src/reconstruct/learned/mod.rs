@@ -82,22 +82,26 @@ impl LearnedState {
         let t0 = self.prev_us.unwrap_or(t_us);
         self.prev_us = Some(t_us);
         let (cols, rows) = self.net.size();
-        let tiles = self.net.step(self.voxel.build(t0, t_us))?;
+        self.net.step(self.voxel.build(t0, t_us))?;
+        let net = &self.net;
         let crop = Crop {
-            tiles,
+            tiles: net.tiles(),
             plane: cols * rows,
             cols,
             weights: &self.weights,
             log_eps: self.log_eps,
             to_linear: &self.to_linear,
         };
-        // Rows are independent: spread over the cores (a few ms per frame on one at 346 × 260).
+        // Rows are independent: spread over the network's threads (a few ms per frame on one at
+        // 346 × 260); on its own pool, as a second pool's idle workers would spin against it.
         let w = self.width;
-        self.rgb
-            .par_chunks_mut(3 * w)
-            .zip(self.log.par_chunks_mut(w))
-            .enumerate()
-            .for_each(|(y, (rgb, log))| crop.row(y, rgb, log));
+        let (rgb, log) = (&mut self.rgb, &mut self.log);
+        net.install(|| {
+            rgb.par_chunks_mut(3 * w)
+                .zip(log.par_chunks_mut(w))
+                .enumerate()
+                .for_each(|(y, (rgb, log))| crop.row(y, rgb, log))
+        });
         Ok(())
     }
 

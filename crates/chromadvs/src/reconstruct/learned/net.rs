@@ -86,6 +86,20 @@ impl Network {
         })
     }
 
+    /// Runs `f` on the network's own threads (one thread: here), so work between steps uses the
+    /// threads that just ran the step instead of a second pool competing with them for the cores.
+    pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.executor {
+            Executor::MultiThread(pool) => pool.install(f),
+            _ => f(),
+        }
+    }
+
+    /// The tile planes of the last [`Network::step`] (empty before the first).
+    pub fn tiles(&self) -> &[f32] {
+        &self.tiles
+    }
+
     /// Input size (cols, rows) in tiles.
     pub fn size(&self) -> (usize, usize) {
         (self.cols, self.rows)
