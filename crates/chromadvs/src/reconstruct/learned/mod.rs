@@ -137,7 +137,9 @@ impl Crop<'_> {
             let mut lin = [0.0f32; 3];
             for (c, l) in lin.iter_mut().enumerate() {
                 let v = self.tiles[(3 * p + c) * self.plane + at];
-                let code = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                // Nearest code, halves up: `+ 0.5` and truncation, not `round` (a library call
+                // per value on baseline x86-64, 3 % of a frame's profile).
+                let code = (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
                 px[c] = code;
                 *l = self.to_linear[code as usize];
             }

@@ -299,7 +299,7 @@ fn frames_are_the_tile_planes_cropped_to_the_sensor() {
             let mut current = 0.0f64;
             for c in 0..3 {
                 let v = tiles[(3 * p + c) * plane + (y / 2) * cols + x / 2];
-                let code = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                let code = (v.clamp(0.0, 1.0) as f64 * 255.0 + 0.5).floor() as u8;
                 assert_eq!(state.rgb()[3 * (y * w + x) + c], code, "({x}, {y}) colour {c}");
                 current += model.weights[ch][c] * srgb_to_linear(code as f32 / 255.0) as f64;
             }
