@@ -54,6 +54,11 @@ def test_dtypes_agree():
     runs = [chromadvs.simulate(f, [0.0, 0.01], sensor="mono", seed=3) for f in (f8, f16, f32)]
     for r in runs[1:]:
         assert np.array_equal(r.t, runs[0].t) and np.array_equal(r.x, runs[0].x)
+    # Contiguous frames are read in place, strided ones copied first: the same events either way.
+    rgb = np.repeat(f8[..., None], 3, axis=3)
+    for f in (rgb, np.asfortranarray(rgb), rgb.astype(np.float32)[:, :, :, ::-1] / 255):
+        r = chromadvs.simulate(f, [0.0, 0.01], sensor="mono", seed=3)
+        assert np.array_equal(r.t, runs[0].t) and np.array_equal(r.x, runs[0].x) and np.array_equal(r.p, runs[0].p)
 
 
 def test_streaming_equals_one_call_and_seed_reproduces():

@@ -11,12 +11,12 @@ use crate::events::Events;
 use chromadvs::config::{run_stream_info, SimulateOptions};
 use chromadvs::event::ApsFrame;
 use chromadvs::formats::StreamInfo;
-use chromadvs::frames::{Frame, Pixels};
+use chromadvs::frames::{Frame, FrameView, Pixels, PixelsView};
 use chromadvs::sensor::Sensor;
 use chromadvs::simulate::SimulationConfig;
 use chromadvs::simulate::Simulator as Core;
 use chromadvs::EventBatch;
-use numpy::{PyArrayDyn, PyArrayMethods};
+use numpy::{PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use std::sync::Arc;
@@ -39,25 +39,17 @@ fn pool(threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
     }
 }
 
-/// One frame of `array` ((H, W, 3) or (H, W), uint8, uint16 or float32) as the simulator's input.
-fn frame_from(array: &Bound<'_, PyAny>, t_s: f64, width: usize, height: usize) -> PyResult<Frame> {
-    fn pixels<T: numpy::Element + Copy>(a: &Bound<'_, PyArrayDyn<T>>, grey: bool) -> PyResult<Vec<T>> {
-        let view = a.try_readonly()?;
-        if let Ok(flat) = view.as_slice() {
-            // C-contiguous (the usual case): one copy into the frame, no per-element iteration.
-            return Ok(if grey {
-                flat.iter().flat_map(|&g| [g, g, g]).collect()
-            } else {
-                flat.to_vec()
-            });
-        }
-        let v = view.as_array();
-        Ok(if grey {
-            v.iter().flat_map(|&g| [g, g, g]).collect()
-        } else {
-            v.iter().copied().collect()
-        })
-    }
+/// Calls `f` with one frame of `array` ((H, W, 3) or (H, W), uint8, uint16 or float32) as the
+/// simulator's input: a C-contiguous RGB array, or a C-contiguous (H, W) uint8 one (grey, weighted as
+/// R = G = B), is read in place; other arrays (strided, or grey uint16 / float32, which the sensor
+/// model takes as RGB) are copied once into a frame first.
+fn with_frame<R>(
+    array: &Bound<'_, PyAny>,
+    t_s: f64,
+    width: usize,
+    height: usize,
+    f: impl FnOnce(FrameView<'_>) -> PyResult<R>,
+) -> PyResult<R> {
     let shape: Vec<usize> = array
         .getattr("shape")?
         .extract()
@@ -71,34 +63,60 @@ fn frame_from(array: &Bound<'_, PyAny>, t_s: f64, width: usize, height: usize) -
             )))
         }
     };
-    let px = if let Ok(a) = array.downcast::<PyArrayDyn<u8>>() {
-        if grey {
-            // 8-bit grey stays grey (a third of the bytes; weighted as R = G = B).
-            Pixels::Grey8(pixels(a, false)?)
-        } else {
-            Pixels::Rgb8(pixels(a, false)?)
-        }
-    } else if let Ok(a) = array.downcast::<PyArrayDyn<u16>>() {
-        Pixels::Rgb16(pixels(a, grey)?)
-    } else if let Ok(a) = array.downcast::<PyArrayDyn<f32>>() {
-        Pixels::RgbF32(pixels(a, grey)?)
-    } else {
-        let dtype = array.getattr("dtype")?.str()?.to_string();
-        return Err(PyTypeError::new_err(format!(
-            "frames of dtype {dtype}: use uint8, uint16 or float32 (1.0 = full scale)"
-        )));
-    };
     if !(t_s.is_finite() && t_s >= 0.0) {
         return Err(PyValueError::new_err(format!(
             "frame time {t_s} s: must be finite and >= 0"
         )));
     }
-    Ok(Frame {
+    let frame = |pixels| FrameView {
         t_s,
         width,
         height,
-        pixels: px,
-    })
+        pixels,
+    };
+    let owned = |pixels: Pixels| Frame {
+        t_s,
+        width,
+        height,
+        pixels,
+    };
+    if let Ok(a) = array.downcast::<PyArrayDyn<u8>>() {
+        let guard = a.try_readonly()?;
+        return match (guard.as_slice(), grey) {
+            (Ok(v), true) => f(frame(PixelsView::Grey8(v))),
+            (Ok(v), false) => f(frame(PixelsView::Rgb8(v))),
+            (Err(_), true) => f(owned(Pixels::Grey8(guard.as_array().iter().copied().collect())).view()),
+            (Err(_), false) => f(owned(Pixels::Rgb8(guard.as_array().iter().copied().collect())).view()),
+        };
+    }
+    if let Ok(a) = array.downcast::<PyArrayDyn<u16>>() {
+        let guard = a.try_readonly()?;
+        return match (guard.as_slice(), grey) {
+            (Ok(v), false) => f(frame(PixelsView::Rgb16(v))),
+            _ => f(owned(Pixels::Rgb16(rgb_values(&guard, grey))).view()),
+        };
+    }
+    if let Ok(a) = array.downcast::<PyArrayDyn<f32>>() {
+        let guard = a.try_readonly()?;
+        return match (guard.as_slice(), grey) {
+            (Ok(v), false) => f(frame(PixelsView::RgbF32(v))),
+            _ => f(owned(Pixels::RgbF32(rgb_values(&guard, grey))).view()),
+        };
+    }
+    let dtype = array.getattr("dtype")?.str()?.to_string();
+    Err(PyTypeError::new_err(format!(
+        "frames of dtype {dtype}: use uint8, uint16 or float32 (1.0 = full scale)"
+    )))
+}
+
+/// The values of `a` as interleaved RGB (grey values repeated three times), in row-major order.
+fn rgb_values<T: numpy::Element + Copy>(a: &PyReadonlyArrayDyn<'_, T>, grey: bool) -> Vec<T> {
+    let v = a.as_array();
+    if grey {
+        v.iter().flat_map(|&g| [g, g, g]).collect()
+    } else {
+        v.iter().copied().collect()
+    }
 }
 
 /// A streaming simulator: frames in one by one, events out.
@@ -139,7 +157,7 @@ impl Simulator {
     }
 
     /// Simulates one frame with the GIL released: its events and the APS frames it completed.
-    fn step(&mut self, py: Python<'_>, frame: Frame) -> PyResult<(EventBatch, Vec<ApsFrame>)> {
+    fn step(&mut self, py: Python<'_>, frame: FrameView<'_>) -> PyResult<(EventBatch, Vec<ApsFrame>)> {
         let (mut out, mut aps) = (EventBatch::default(), Vec::new());
         self.step_into(py, frame, &mut out, &mut aps)?;
         Ok((out, aps))
@@ -150,7 +168,7 @@ impl Simulator {
     fn step_into(
         &mut self,
         py: Python<'_>,
-        frame: Frame,
+        frame: FrameView<'_>,
         out: &mut EventBatch,
         aps: &mut Vec<ApsFrame>,
     ) -> PyResult<()> {
@@ -165,7 +183,7 @@ impl Simulator {
         self.last_t = Some(frame.t_s);
         let (core, pool) = (&mut self.core, &self.pool);
         py.allow_threads(|| {
-            let mut run = || core.process_frame(&frame, out, aps);
+            let mut run = || core.process_view(frame, out, aps);
             match pool {
                 Some(p) => p.install(run),
                 None => run(),
@@ -185,8 +203,8 @@ impl Simulator {
 
     /// Simulates `frame` at `t_s` seconds; returns the events since the previous frame.
     fn feed(&mut self, py: Python<'_>, frame: &Bound<'_, PyAny>, t_s: f64) -> PyResult<Events> {
-        let f = frame_from(frame, t_s, self.info.width, self.info.height)?;
-        let (batch, aps) = self.step(py, f)?;
+        let (w, h) = (self.info.width, self.info.height);
+        let (batch, aps) = with_frame(frame, t_s, w, h, |f| self.step(py, f))?;
         Ok(Events::from_batch(py, batch, self.info.clone()).with_aps(aps))
     }
 
@@ -255,8 +273,9 @@ pub fn simulate_array(
     let mut sim = Simulator::create(options_json, Some(shape[2]), Some(shape[1]))?;
     let (mut all, mut aps) = (EventBatch::default(), Vec::new());
     for (k, &t) in times_s.iter().enumerate() {
-        let f = frame_from(&frames.get_item(k)?, t, shape[2], shape[1])?;
-        sim.step_into(py, f, &mut all, &mut aps)?;
+        with_frame(&frames.get_item(k)?, t, shape[2], shape[1], |f| {
+            sim.step_into(py, f, &mut all, &mut aps)
+        })?;
         reserve_ahead(&mut all, k + 1, shape[0]);
         py.check_signals()?;
         if let Some(cb) = &progress {
@@ -291,7 +310,7 @@ pub fn simulate_input(
     loop {
         let next = py.allow_threads(|| prepared.source.next_frame()).py()?;
         let Some(frame) = next else { break };
-        sim.step_into(py, frame, &mut all, &mut aps)?;
+        sim.step_into(py, frame.view(), &mut all, &mut aps)?;
         py.check_signals()?;
         k += 1;
         if let Some(cb) = &progress {
@@ -315,7 +334,16 @@ pub fn _bench_library_simulate(
     let shape: Vec<usize> = frames.getattr("shape")?.extract()?;
     let mut sim = Simulator::create(options_json, Some(shape[2]), Some(shape[1]))?;
     let all: Vec<Frame> = (0..shape[0])
-        .map(|k| frame_from(&frames.get_item(k)?, times_s[k], shape[2], shape[1]))
+        .map(|k| {
+            with_frame(&frames.get_item(k)?, times_s[k], shape[2], shape[1], |f| {
+                Ok(Frame {
+                    t_s: f.t_s,
+                    width: f.width,
+                    height: f.height,
+                    pixels: f.pixels.to_pixels(),
+                })
+            })
+        })
         .collect::<PyResult<_>>()?;
     let (core, pool) = (&mut sim.core, &sim.pool);
     py.allow_threads(|| {

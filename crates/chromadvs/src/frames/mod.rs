@@ -77,6 +77,64 @@ impl Pixels {
     }
 }
 
+/// Pixels borrowed from wherever they live (a [`Pixels`], or a caller's buffer such as a NumPy
+/// array): what the sensor model reads, so a caller's frame needs no copy. Variants as [`Pixels`].
+#[derive(Clone, Copy, Debug)]
+pub enum PixelsView<'a> {
+    /// 8 bits per channel, interleaved RGB.
+    Rgb8(&'a [u8]),
+    /// 8-bit grey, one value per pixel (R = G = B).
+    Grey8(&'a [u8]),
+    /// 16 bits per channel, interleaved RGB.
+    Rgb16(&'a [u16]),
+    /// 32-bit float per channel, interleaved RGB, 1.0 = full scale.
+    RgbF32(&'a [f32]),
+    /// Spectral pixels.
+    Spectral(&'a SpectralPlane),
+}
+
+impl PixelsView<'_> {
+    /// Number of RGB values (3 per pixel).
+    pub fn len(&self) -> usize {
+        match self {
+            PixelsView::Rgb8(v) => v.len(),
+            PixelsView::Grey8(v) => v.len() * 3,
+            PixelsView::Rgb16(v) => v.len(),
+            PixelsView::RgbF32(v) => v.len(),
+            PixelsView::Spectral(p) => p.pixels() * 3,
+        }
+    }
+
+    /// True when no value is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The pixels copied into a [`Pixels`] of their own.
+    pub fn to_pixels(&self) -> Pixels {
+        match *self {
+            PixelsView::Rgb8(v) => Pixels::Rgb8(v.to_vec()),
+            PixelsView::Grey8(v) => Pixels::Grey8(v.to_vec()),
+            PixelsView::Rgb16(v) => Pixels::Rgb16(v.to_vec()),
+            PixelsView::RgbF32(v) => Pixels::RgbF32(v.to_vec()),
+            PixelsView::Spectral(p) => Pixels::Spectral(p.clone()),
+        }
+    }
+}
+
+impl Pixels {
+    /// The pixels, borrowed.
+    pub fn view(&self) -> PixelsView<'_> {
+        match self {
+            Pixels::Rgb8(v) => PixelsView::Rgb8(v),
+            Pixels::Grey8(v) => PixelsView::Grey8(v),
+            Pixels::Rgb16(v) => PixelsView::Rgb16(v),
+            Pixels::RgbF32(v) => PixelsView::RgbF32(v),
+            Pixels::Spectral(p) => PixelsView::Spectral(p),
+        }
+    }
+}
+
 /// Grey samples as RGB with R = G = B.
 pub fn grey_to_rgb(grey: &[u8]) -> Vec<u8> {
     let mut rgb = vec![0u8; grey.len() * 3];
@@ -99,7 +157,30 @@ pub struct Frame {
     pub pixels: Pixels,
 }
 
+/// A frame whose pixels are borrowed ([`PixelsView`]): what [`crate::simulate::Simulator`] reads.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameView<'a> {
+    /// Time of the frame in seconds from the start of the input.
+    pub t_s: f64,
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `width * height * 3` values.
+    pub pixels: PixelsView<'a>,
+}
+
 impl Frame {
+    /// The frame with its pixels borrowed.
+    pub fn view(&self) -> FrameView<'_> {
+        FrameView {
+            t_s: self.t_s,
+            width: self.width,
+            height: self.height,
+            pixels: self.pixels.view(),
+        }
+    }
+
     /// The (r, g, b) of pixel (x, y), 1.0 = full scale.
     pub fn rgb(&self, x: usize, y: usize) -> [f32; 3] {
         let i = (y * self.width + x) * 3;

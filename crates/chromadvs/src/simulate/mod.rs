@@ -21,7 +21,7 @@ pub mod run;
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
-use crate::frames::{Frame, Pixels};
+use crate::frames::{Frame, FrameView, PixelsView};
 use crate::sensor::{Channel, InputGamma, PixelParams, Sensor};
 use kernel::{Band, BandBuffers, ChannelModel, ChannelTable, IntervalCtx, Isa, PixelRows, ThetaRows};
 use order::{BoundaryHold, KeyCodec, LabelsFrom, Orderer};
@@ -344,6 +344,17 @@ impl Simulator {
     /// the events of the interval before the previous frame, and [`Simulator::finish`] the rest.
     /// APS frames completed by this frame are appended to `aps_out`.
     pub fn process_frame(&mut self, frame: &Frame, out: &mut EventBatch, aps_out: &mut Vec<ApsFrame>) -> Result<()> {
+        self.process_view(frame.view(), out, aps_out)
+    }
+
+    /// [`Simulator::process_frame`] of a frame whose pixels are borrowed (a caller's buffer, read
+    /// in place).
+    pub fn process_view(
+        &mut self,
+        frame: FrameView<'_>,
+        out: &mut EventBatch,
+        aps_out: &mut Vec<ApsFrame>,
+    ) -> Result<()> {
         let (w, h) = (self.sensor.width, self.sensor.height);
         if frame.width != w || frame.height != h {
             return Err(Error::param(
@@ -360,9 +371,9 @@ impl Simulator {
                 format!("frame {} has the wrong number of values", self.frame_index),
             ));
         }
-        let floats = match &frame.pixels {
-            Pixels::RgbF32(v) => Some((v, 3)),
-            Pixels::Spectral(p) => Some((&p.weights, p.basis.len())),
+        let floats = match frame.pixels {
+            PixelsView::RgbF32(v) => Some((v, 3)),
+            PixelsView::Spectral(p) => Some((&p.weights[..], p.basis.len())),
             _ => None,
         };
         if let Some((v, per_pixel)) = floats {
@@ -393,7 +404,7 @@ impl Simulator {
                 ),
             ));
         }
-        self.photo.prepare(&frame.pixels);
+        self.photo.prepare(frame.pixels);
         match self.t_prev_s {
             None => self.initialise(frame),
             Some(t_prev) => {
@@ -410,7 +421,7 @@ impl Simulator {
             }
         }
         if self.aps.is_some() {
-            let current = self.photocurrent(frame);
+            let current = self.photocurrent_of(frame.pixels);
             if let Some(a) = &mut self.aps {
                 a.add_frame(frame.t_s, &current, self.config.seed, aps_out);
             }
@@ -423,13 +434,18 @@ impl Simulator {
     /// Photocurrent I_c of every pixel for `frame` (normalised: 1 = full-scale white on the most
     /// sensitive channel), row-major.
     pub fn photocurrent(&mut self, frame: &Frame) -> Vec<f32> {
+        self.photocurrent_of(frame.pixels.view())
+    }
+
+    /// [`Simulator::photocurrent`] of borrowed pixels.
+    fn photocurrent_of(&mut self, pixels: PixelsView<'_>) -> Vec<f32> {
         let w = self.sensor.width;
-        self.photo.prepare(&frame.pixels);
+        self.photo.prepare(pixels);
         let mut out = vec![0.0f32; w * self.sensor.height];
         let photo = &self.photo;
         out.par_chunks_mut(w)
             .enumerate()
-            .for_each(|(y, row)| photo.row(&frame.pixels, y, row));
+            .for_each(|(y, row)| photo.row(pixels, y, row));
         out
     }
 
@@ -443,13 +459,13 @@ impl Simulator {
     }
 
     /// Sets every pixel's brightness and reference from the first frame.
-    fn initialise(&mut self, frame: &Frame) {
+    fn initialise(&mut self, frame: FrameView<'_>) {
         let w = self.sensor.width;
         let eps = self.config.log_eps as f32;
         let photo = &self.photo;
         let general = self.general;
         self.signal.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-            photo.row(&frame.pixels, y, row);
+            photo.row(frame.pixels, y, row);
             for v in row.iter_mut() {
                 *v = if general { fastmath::ln(*v + eps) } else { *v + eps };
             }
@@ -467,7 +483,7 @@ impl Simulator {
         }
     }
 
-    fn interval(&mut self, t_prev: f64, frame: &Frame, out: &mut EventBatch) -> Result<()> {
+    fn interval(&mut self, t_prev: f64, frame: FrameView<'_>, out: &mut EventBatch) -> Result<()> {
         let w = self.sensor.width;
         let h = self.sensor.height;
         let t0_us = t_prev * 1e6;
@@ -493,7 +509,7 @@ impl Simulator {
             iv: Interval { t0_us, dt_us },
             dt_s,
             base_us,
-            pixels: &frame.pixels,
+            pixels: frame.pixels,
             shot_threshold: [u64::MAX; 4],
             shot_lambda: [0.0; 4],
             shot_stream: rng::stream(seed, Purpose::ShotCandidates, f),

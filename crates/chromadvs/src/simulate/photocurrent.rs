@@ -1,7 +1,7 @@
 //! Input pixels to photocurrent: decode the input's transfer curve, then weight the three primaries
 //! by the QE of the pixel's CFA channel (see [`crate::sensor`]).
 
-use crate::frames::Pixels;
+use crate::frames::PixelsView;
 use crate::sensor::{Channel, InputGamma, Sensor};
 use crate::spectral::{SpectralBasis, SpectralPlane};
 use std::sync::Arc;
@@ -62,11 +62,11 @@ impl Photocurrent {
 
     /// Makes sure the tables needed for `pixels` exist (the 16-bit table is 256 KiB, built lazily).
     /// A spectral frame's basis weights are integrated once per basis.
-    pub fn prepare(&mut self, pixels: &Pixels) {
-        if matches!(pixels, Pixels::Rgb16(_)) && self.lut16.is_empty() {
+    pub fn prepare(&mut self, pixels: PixelsView<'_>) {
+        if matches!(pixels, PixelsView::Rgb16(_)) && self.lut16.is_empty() {
             self.lut16 = (0..65536).map(|v| self.gamma.decode(v as f32 / 65535.0)).collect();
         }
-        if let Pixels::Spectral(p) = pixels {
+        if let PixelsView::Spectral(p) = pixels {
             let same = self
                 .spectral
                 .as_ref()
@@ -89,25 +89,25 @@ impl Photocurrent {
 
     /// Photocurrent of every pixel of row `y` into `out` (length = width).
     #[inline(always)]
-    pub fn row(&self, pixels: &Pixels, y: usize, out: &mut [f32]) {
+    pub fn row(&self, pixels: PixelsView<'_>, y: usize, out: &mut [f32]) {
         self.row_plus(pixels, y, out, 0.0);
     }
 
     /// Photocurrent plus `offset`, I + offset, of every pixel of row `y` into `out` (adding 0 changes
     /// nothing, so [`Photocurrent::row`] is this with 0).
     #[inline(always)]
-    pub fn row_plus(&self, pixels: &Pixels, y: usize, out: &mut [f32], offset: f32) {
+    pub fn row_plus(&self, pixels: PixelsView<'_>, y: usize, out: &mut [f32], offset: f32) {
         let w = self.width;
         let [wr, wg, wb] = &self.weight_planes[y % self.weight_planes.len()];
         let (wr, wg, wb) = (&wr[..w], &wg[..w], &wb[..w]);
         let out = &mut out[..w];
-        if let Pixels::Spectral(p) = pixels {
+        if let PixelsView::Spectral(p) = pixels {
             self.spectral_row(p, y, out, offset);
             return;
         }
         let start = y * w * 3;
         match pixels {
-            Pixels::Rgb8(v) => {
+            PixelsView::Rgb8(v) => {
                 let row = &v[start..start + 3 * w];
                 let lut: &[f32; 256] = self.lut8[..256].try_into().unwrap();
                 // Blocks of 16 into a local array, so the compiler sees that the output cannot
@@ -129,7 +129,7 @@ impl Photocurrent {
                 }
                 weighted(out, [wr, wg, wb], blocks * B, offset, |i| lut[row[i] as usize]);
             }
-            Pixels::Grey8(v) => {
+            PixelsView::Grey8(v) => {
                 // R = G = B: one lookup per pixel, weighted exactly as the RGB path weights three
                 // equal values (same products, same order of the sums), so the photocurrent is
                 // bit-for-bit that of the same frame as Rgb8.
@@ -152,12 +152,12 @@ impl Photocurrent {
                 }
                 weighted(out, [wr, wg, wb], blocks * B, offset, |i| lut[row[i / 3] as usize]);
             }
-            Pixels::Rgb16(v) => {
+            PixelsView::Rgb16(v) => {
                 let row = &v[start..start + 3 * w];
                 let lut = &self.lut16[..65536];
                 weighted(out, [wr, wg, wb], 0, offset, |i| lut[row[i] as usize]);
             }
-            Pixels::RgbF32(v) => {
+            PixelsView::RgbF32(v) => {
                 let row = &v[start..start + 3 * w];
                 match self.gamma {
                     InputGamma::Srgb => {
@@ -188,7 +188,7 @@ impl Photocurrent {
                     InputGamma::Linear => weighted(out, [wr, wg, wb], 0, offset, |i| self.gamma.decode(row[i])),
                 }
             }
-            Pixels::Spectral(_) => unreachable!("handled above"),
+            PixelsView::Spectral(_) => unreachable!("handled above"),
         }
     }
 
@@ -218,6 +218,7 @@ fn weighted(out: &mut [f32], [wr, wg, wb]: [&[f32]; 3], x0: usize, offset: f32, 
 #[cfg(test)]
 mod spectral_tests {
     use super::*;
+    use crate::frames::Pixels;
     use crate::sensor::presets::preset;
     use crate::spectral::basis::tents;
     use crate::spectral::{SpectralBasis, Spectrum};
@@ -240,19 +241,19 @@ mod spectral_tests {
             })
         };
         let (l, w) = (plane(line), plane(white));
-        p.prepare(&l);
+        p.prepare(l.view());
         let mut row0 = [0f32; 2];
         let mut row1 = [0f32; 2];
-        p.row(&l, 0, &mut row0);
-        p.row(&l, 1, &mut row1);
+        p.row(l.view(), 0, &mut row0);
+        p.row(l.view(), 1, &mut row1);
         // RG/BW: (0,0) R, (1,0) G, (0,1) B, (1,1) W.
         let qe = |c| sensor.qe.value(c, 650.0);
         let ratio = |a: f32, b: f32| a as f64 / b as f64;
         assert!((ratio(row0[1], row0[0]) - qe(Channel::G) / qe(Channel::R)).abs() < 1e-3);
         assert!((ratio(row1[0], row0[0]) - qe(Channel::B) / qe(Channel::R)).abs() < 1e-3);
         assert!((ratio(row1[1], row0[0]) - qe(Channel::W) / qe(Channel::R)).abs() < 1e-3);
-        p.prepare(&w);
-        p.row(&w, 1, &mut row1);
+        p.prepare(w.view());
+        p.row(w.view(), 1, &mut row1);
         assert!((row1[1] - 1.0).abs() < 1e-6, "W sees white as 1: {row1:?}");
     }
 }
@@ -260,6 +261,7 @@ mod spectral_tests {
 #[cfg(test)]
 mod grey_tests {
     use super::*;
+    use crate::frames::Pixels;
     use crate::sensor::presets::preset;
 
     /// A grey frame is the RGB frame with R = G = B: every pixel's photocurrent is the same to the
@@ -279,8 +281,8 @@ mod grey_tests {
                 for offset in [0.0, 1e-3] {
                     for y in 0..h {
                         let (mut a, mut b) = (vec![0f32; w], vec![0f32; w]);
-                        p.row_plus(&g, y, &mut a, offset);
-                        p.row_plus(&c, y, &mut b, offset);
+                        p.row_plus(g.view(), y, &mut a, offset);
+                        p.row_plus(c.view(), y, &mut b, offset);
                         let (a, b): (Vec<u32>, Vec<u32>) = (
                             a.iter().map(|v| v.to_bits()).collect(),
                             b.iter().map(|v| v.to_bits()).collect(),

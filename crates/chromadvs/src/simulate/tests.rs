@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::event::Event;
+use crate::frames::Pixels;
 use crate::sensor::presets::preset;
 
 fn mono(w: usize, h: usize) -> Sensor {

@@ -4,6 +4,7 @@
 
 use super::*;
 use crate::event::Event;
+use crate::frames::Pixels;
 use crate::sensor::presets::preset;
 
 /// `x` as an exact integer multiple of 2⁻¹⁰⁰ (every f32 brightness and threshold here is one).

@@ -10,7 +10,7 @@ use super::order::KeyCodec;
 use super::photocurrent::Photocurrent;
 use super::pixel::{Interval, NoiseReset};
 use super::EventCounts;
-use crate::frames::Pixels;
+use crate::frames::PixelsView;
 use crate::sensor::{Channel, Sensor};
 
 /// The instruction set the kernel is compiled for. Every choice gives identical results: Rust never
@@ -75,7 +75,7 @@ pub(super) struct IntervalCtx<'a> {
     /// floor(start), µs: event times are packed relative to it.
     pub base_us: i64,
     /// The frame closing the interval.
-    pub pixels: &'a Pixels,
+    pub pixels: PixelsView<'a>,
     /// exp(−λ_max)·2⁶⁴ per channel: a shot-noise candidate exists when the pixel's draw is ≥ this.
     pub shot_threshold: [u64; 4],
     /// Expected shot-noise candidates per pixel in this interval, per channel (λ_max).
