@@ -118,18 +118,13 @@ fn main() -> ExitCode {
         eprintln!("make_pan_frames: N must be a whole number, got '{}'", args[1]);
         return ExitCode::from(2);
     };
-    let (w, h) = match args.get(2) {
+    let (w, h) = match args.get(2).map(|s| chromadvs::config::parse_size(s, "WxH")) {
         None => (1280, 720),
-        Some(s) => match s
-            .split_once(['x', 'X'])
-            .map(|(a, b)| (a.parse::<usize>(), b.parse::<usize>()))
-        {
-            Some((Ok(w), Ok(h))) if w > 0 && h > 0 => (w, h),
-            _ => {
-                eprintln!("make_pan_frames: size must be WxH, e.g. 640x480, got '{s}'");
-                return ExitCode::from(2);
-            }
-        },
+        Some(Ok(size)) => size,
+        Some(Err(e)) => {
+            eprintln!("make_pan_frames: {e}");
+            return ExitCode::from(2);
+        }
     };
     let start = std::time::Instant::now();
     let cw = w + (PAN.0 * n as f32).ceil() as usize + 2;
