@@ -197,10 +197,14 @@ def read(
     format: Optional[str] = None,
     sensor_size: Optional[tuple] = None,
     cfa: Optional[str] = None,
+    topic: Optional[str] = None,
+    frames_topic: Optional[str] = None,
 ) -> Events:
     """Reads every event of ``path`` (any format ``chromadvs info`` reads; ``format`` overrides
-    detection, ``sensor_size=(w, h)`` and ``cfa`` (e.g. ``"RG/GB"``) where the file records none)."""
-    return _native.read(os.fspath(path), format, sensor_size, cfa)
+    detection, ``sensor_size=(w, h)`` and ``cfa`` (e.g. ``"RG/GB"``) where the file records none).
+    ROS bags and MCAP: ``topic`` (default: the one event topic) and ``frames_topic`` (default: the
+    one ``sensor_msgs/Image`` topic; ``"none"``: no frames), as ``--topic`` / ``--frames-topic``."""
+    return _native.read(os.fspath(path), format, sensor_size, cfa, topic, frames_topic)
 
 
 def open(
@@ -211,11 +215,13 @@ def open(
     format: Optional[str] = None,
     sensor_size: Optional[tuple] = None,
     cfa: Optional[str] = None,
+    topic: Optional[str] = None,
+    frames_topic: Optional[str] = None,
 ) -> Reader:
     """Opens ``path`` for reading in bounded memory: iterating gives ``Events`` chunks of
     ``n_events`` events (default 2**20) or of ``window_us`` µs time windows, each with the APS
-    frames decoded while reading it."""
-    return Reader(os.fspath(path), n_events, window_us, format, sensor_size, cfa)
+    frames decoded while reading it; other keywords as for ``read``."""
+    return Reader(os.fspath(path), n_events, window_us, format, sensor_size, cfa, topic, frames_topic)
 
 
 def write(

@@ -114,6 +114,8 @@ def read(
     format: Optional[str] = None,
     sensor_size: Optional[Tuple[int, int]] = None,
     cfa: Optional[str] = None,
+    topic: Optional[str] = None,
+    frames_topic: Optional[str] = None,
 ) -> Events: ...
 def open(
     path: PathLike,
@@ -123,6 +125,8 @@ def open(
     format: Optional[str] = None,
     sensor_size: Optional[Tuple[int, int]] = None,
     cfa: Optional[str] = None,
+    topic: Optional[str] = None,
+    frames_topic: Optional[str] = None,
 ) -> Reader: ...
 def write(
     events: Events,

@@ -171,6 +171,22 @@ def test_real_recordings_read_to_their_counts():
         assert (len(ev), int(ev.p.sum())) == (n, on), name
 
 
+def test_bag_topics_are_chosen_as_on_the_command_line():
+    # The real ROS 1 bag has one event topic, /event_camera/events (its README): the default and the
+    # named topic read the same events; an unknown topic is refused with the topics listed.
+    bag = SHARED / "data" / "real" / "ros" / "evt3_640x480.bag"
+    whole = chromadvs.read(bag)
+    named = chromadvs.read(bag, topic="/event_camera/events", frames_topic="none")
+    assert len(whole) == 343_474 and np.array_equal(named.t, whole.t)
+    assert sum(len(c) for c in chromadvs.open(bag, n_events=100_000, topic="/event_camera/events")) == 343_474
+    try:
+        chromadvs.read(bag, topic="/nope")
+    except ValueError as e:
+        assert "/event_camera/events" in str(e), e
+    else:
+        raise AssertionError("unknown topic read")
+
+
 def test_representations_follow_their_definitions():
     ev = chromadvs.Events(np.array([0, 50, 100], np.int64), np.array([0, 1, 1], np.uint16),
                           np.array([0, 0, 1], np.uint16), np.array([1, 0, 1], np.uint8), width=2, height=2,

@@ -17,26 +17,33 @@ fn source_options(
     format: Option<String>,
     sensor_size: Option<(usize, usize)>,
     cfa: Option<&str>,
+    topic: Option<String>,
+    frames_topic: Option<String>,
 ) -> PyResult<SourceOptions> {
     Ok(SourceOptions {
         format: format.as_deref().map(Format::parse).transpose().py()?,
         sensor_size,
         cfa: cfa.map(parse_cfa).transpose()?,
+        topic,
+        frames_topic,
         ..SourceOptions::default()
     })
 }
 
 /// Reads the whole file at `path`.
 #[pyfunction]
-#[pyo3(signature = (path, format = None, sensor_size = None, cfa = None))]
+#[pyo3(signature = (path, format = None, sensor_size = None, cfa = None, topic = None, frames_topic = None))]
+#[allow(clippy::too_many_arguments)] // the Python keywords
 pub fn read(
     py: Python<'_>,
     path: PathBuf,
     format: Option<String>,
     sensor_size: Option<(usize, usize)>,
     cfa: Option<&str>,
+    topic: Option<String>,
+    frames_topic: Option<String>,
 ) -> PyResult<Events> {
-    let opts = source_options(format, sensor_size, cfa)?;
+    let opts = source_options(format, sensor_size, cfa, topic, frames_topic)?;
     let (batch, aps, info) = py
         .allow_threads(|| -> chromadvs::Result<(EventBatch, Vec<ApsFrame>, StreamInfo)> {
             let mut src = formats::open_source(&path, &opts)?;
@@ -68,7 +75,9 @@ pub struct Reader {
 #[pymethods]
 impl Reader {
     #[new]
-    #[pyo3(signature = (path, n_events = None, window_us = None, format = None, sensor_size = None, cfa = None))]
+    #[pyo3(signature = (path, n_events = None, window_us = None, format = None, sensor_size = None, cfa = None,
+        topic = None, frames_topic = None))]
+    #[allow(clippy::too_many_arguments)] // the Python keywords
     fn new(
         py: Python<'_>,
         path: PathBuf,
@@ -77,6 +86,8 @@ impl Reader {
         format: Option<String>,
         sensor_size: Option<(usize, usize)>,
         cfa: Option<&str>,
+        topic: Option<String>,
+        frames_topic: Option<String>,
     ) -> PyResult<Reader> {
         if n_events == Some(0) || window_us.is_some_and(|w| w <= 0) {
             return Err(PyValueError::new_err("n_events and window_us must be positive"));
@@ -84,7 +95,7 @@ impl Reader {
         if n_events.is_some() && window_us.is_some() {
             return Err(PyValueError::new_err("give n_events or window_us, not both"));
         }
-        let opts = source_options(format, sensor_size, cfa)?;
+        let opts = source_options(format, sensor_size, cfa, topic, frames_topic)?;
         let source = py.allow_threads(|| formats::open_source(&path, &opts)).py()?;
         let info = Arc::new(source.info().clone());
         Ok(Reader {
