@@ -62,3 +62,25 @@ pub fn forget_run(ppid: u32) {
         .collect();
     let _ = std::fs::write(&path, kept);
 }
+
+/// The Python interpreter of the peer tests (dv-processing, faery, h5py, numpy, tonic, rosbags, ...):
+/// `$CHROMADVS_PEER_PYTHON`, else `.venv-peers/bin/python` in the repository. None, with
+/// [`skip`]`(skipped)`, when neither exists, unless `CHROMADVS_REQUIRE_PEERS=1` (set by `.ci/run`),
+/// which makes it a failure.
+pub fn peer_python(skipped: &str) -> Option<PathBuf> {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let candidate = std::env::var_os("CHROMADVS_PEER_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo.join(".venv-peers/bin/python"));
+    if candidate.exists() {
+        return Some(candidate);
+    }
+    if std::env::var("CHROMADVS_REQUIRE_PEERS").as_deref() == Ok("1") {
+        panic!(
+            "CHROMADVS_REQUIRE_PEERS=1 but no peer Python at {}",
+            candidate.display()
+        );
+    }
+    skip(skipped);
+    None
+}

@@ -21,22 +21,9 @@ fn profile_dir() -> PathBuf {
 }
 
 fn python() -> Option<PathBuf> {
-    let candidate = std::env::var_os("CHROMADVS_PEER_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join(".venv-peers/bin/python"));
-    if candidate.exists() {
-        return Some(candidate);
-    }
-    if std::env::var("CHROMADVS_REQUIRE_PEERS").as_deref() == Ok("1") {
-        panic!(
-            "CHROMADVS_REQUIRE_PEERS=1 but no peer Python at {}",
-            candidate.display()
-        );
-    }
-    chromadvs::test_skips::skip(
+    chromadvs::test_skips::peer_python(
         "skipping the Python package tests: no Python with NumPy (run .ci/run or set CHROMADVS_PEER_PYTHON)",
-    );
-    None
+    )
 }
 
 #[test]

@@ -41,26 +41,11 @@ pub fn real_sample(name: &str) -> Option<PathBuf> {
     }
 }
 
-/// The Python interpreter with the peer packages (dv-processing, faery, h5py, hdf5plugin, numpy, tonic):
-/// `$CHROMADVS_PEER_PYTHON`, else `.venv-peers/bin/python` in the repository. None (the test skips)
-/// when neither exists, unless `CHROMADVS_REQUIRE_PEERS=1` (set by `.ci/run`), which makes it a failure.
+/// The Python interpreter with the peer packages ([`chromadvs::test_skips::peer_python`]).
 pub fn peer_python() -> Option<PathBuf> {
-    let candidate = std::env::var_os("CHROMADVS_PEER_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo_root().join(".venv-peers/bin/python"));
-    if candidate.exists() {
-        return Some(candidate);
-    }
-    if std::env::var("CHROMADVS_REQUIRE_PEERS").as_deref() == Ok("1") {
-        panic!(
-            "CHROMADVS_REQUIRE_PEERS=1 but no peer Python at {}",
-            candidate.display()
-        );
-    }
-    chromadvs::test_skips::skip(
+    chromadvs::test_skips::peer_python(
         "skipping peer test: no Python with the peer packages (run .ci/run or set CHROMADVS_PEER_PYTHON)",
-    );
-    None
+    )
 }
 
 /// Runs `scripts/peers/SCRIPT` with the peer Python and `args`; panics with its output on failure.
